@@ -1,0 +1,22 @@
+"""secenv: multi-robot security against plan-deviation attacks.
+
+Scenarios (:mod:`secenv.scenario`), plans (:mod:`secenv.plan`), the security audit
+(:mod:`secenv.security`) and the geometry they rest on (:mod:`secenv.geometry`).
+"""
+
+from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
+from secenv.scenario import Scenario, ScenarioError, load_scenario
+from secenv.security import AuditReport, audit, regroup_table
+
+__all__ = [
+    "AuditReport",
+    "Plan",
+    "PlanError",
+    "Scenario",
+    "ScenarioError",
+    "VerificationEvent",
+    "audit",
+    "load_plan",
+    "load_scenario",
+    "regroup_table",
+]

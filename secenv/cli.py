@@ -1,0 +1,127 @@
+"""``secenv`` command line: show, audit, scenarios, demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from secenv.plan import Plan, PlanError, atomic_write_text, load_plan
+from secenv.scenario import (
+    CONFIG_DIR,
+    SCENARIO_DIR,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    load_yaml,
+)
+
+PLAN_DIR = CONFIG_DIR / "plans"
+DEMO_PLAN = PLAN_DIR / "thesis_4_5_1_naive.yaml"
+
+
+def load_any(name_or_path: str) -> Scenario | Plan:
+    """A scenario or a plan, from a file or the name of a shipped one."""
+    p = Path(name_or_path)
+    if not p.exists():
+        for cand in (PLAN_DIR / f"{name_or_path}.yaml", PLAN_DIR / f"{name_or_path}.json"):
+            if cand.exists():
+                return load_plan(cand)
+        return load_scenario(name_or_path)
+    if p.suffix == ".json":
+        return load_plan(p)
+    data = load_yaml(p)
+    if isinstance(data, dict) and "trajectories" in data:
+        return load_plan(p)
+    return Scenario.from_dict(data, source=str(p))
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from secenv.plotting import figure
+    from secenv.security import audit
+
+    obj = load_any(args.target)
+    report = audit(obj) if isinstance(obj, Plan) and not args.no_windows else None
+    out = figure(obj, args.output, report)
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_audit(args: argparse.Namespace) -> int:
+    from secenv.security import audit
+
+    obj = load_any(args.plan)
+    if not isinstance(obj, Plan):
+        print(f"error: {args.plan} is a scenario, not a plan", file=sys.stderr)
+        return 2
+    report = audit(obj)
+    print(report.table())
+    if args.json:
+        atomic_write_text(Path(args.json), json.dumps(report.to_dict(), indent=1))
+        print(f"wrote {args.json}")
+    return 0 if report.secure else 1
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    for p in sorted(SCENARIO_DIR.glob("*.yaml")):
+        sc = load_scenario(p)
+        print(f"{sc.name:<24} {sc.description}")
+    for p in sorted(PLAN_DIR.glob("*.*")):
+        print(f"plan: {p.relative_to(CONFIG_DIR.parent)}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    """Until the planner-vs-attacker job lands: audit the shipped example plan, draw it."""
+    from secenv.plotting import figure
+    from secenv.security import audit
+
+    out = Path(args.out)
+    plan = load_plan(DEMO_PLAN)
+    print(
+        f"[1/3] loaded {DEMO_PLAN.relative_to(CONFIG_DIR.parent)} "
+        f"(scenario {plan.scenario.name}, {len(plan.robots)} robots)"
+    )
+    report = audit(plan)
+    print("[2/3] audit:")
+    print(report.table())
+    atomic_write_text(out / "audit.txt", report.table() + "\n")
+    atomic_write_text(out / "audit.json", json.dumps(report.to_dict(), indent=1))
+    fig = figure(plan, out / "audit.png", report)
+    print(f"[3/3] wrote {out / 'audit.txt'}, {out / 'audit.json'} and {fig}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="secenv", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("show", help="draw a scenario or a plan (with its audited windows)")
+    s.add_argument("target", help="scenario or plan: a file, or the name of a shipped one")
+    s.add_argument("-o", "--output", default="secenv.png", help="image file to write")
+    s.add_argument("--no-windows", action="store_true", help="do not draw window regions")
+    s.set_defaults(func=_cmd_show)
+    a = sub.add_parser("audit", help="audit a plan; exit status 1 when it is not secure")
+    a.add_argument("plan", help="plan file, or the name of a shipped plan")
+    a.add_argument("--json", help="also write the full report as JSON here")
+    a.set_defaults(func=_cmd_audit)
+    c = sub.add_parser("scenarios", help="list shipped scenarios and plans")
+    c.set_defaults(func=_cmd_scenarios)
+    d = sub.add_parser("demo", help="the main job (for now: audit of the shipped example plan)")
+    d.add_argument("--out", default="runs/demo", help="output folder")
+    d.set_defaults(func=_cmd_demo)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, PlanError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Convex polygons as half-space intersections, vectorized over batches of query points.
+
+A polygon is a ``(m, 2)`` array of vertices in counter-clockwise order (see
+:func:`check_convex_polygon`, which validates and normalizes). Query arrays have shape
+``(..., 2)``; results broadcast over the leading axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+#: Relative tolerance used to call a cross product zero when validating polygons.
+_DEGENERATE_TOL = 1e-12
+
+
+def check_convex_polygon(vertices: ArrayLike) -> Array:
+    """Validate a convex polygon and return its vertices counter-clockwise.
+
+    Raises ``ValueError`` (with a message saying what is wrong) when the vertices are not a
+    finite ``(m, 2)`` array with ``m >= 3``, when two consecutive vertices coincide, when three
+    consecutive vertices are collinear, when the polygon is not convex or is self-intersecting
+    (winds more than once), or when its area is zero.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise ValueError(f"polygon vertices must have shape (m, 2), got {v.shape}")
+    if v.shape[0] < 3:
+        raise ValueError(f"polygon needs at least 3 vertices, got {v.shape[0]}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("polygon vertices must be finite")
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-300)
+    edges = np.roll(v, -1, axis=0) - v
+    lengths = np.linalg.norm(edges, axis=1)
+    if np.any(lengths <= _DEGENERATE_TOL * scale):
+        i = int(np.argmin(lengths))
+        raise ValueError(f"polygon has repeated consecutive vertices (vertex {i} and {i + 1})")
+    nxt = np.roll(edges, -1, axis=0)
+    cross = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
+    if np.any(np.abs(cross) <= _DEGENERATE_TOL * scale**2):
+        i = (int(np.argmin(np.abs(cross))) + 1) % len(v)
+        raise ValueError(f"polygon is degenerate: vertex {i} is collinear with its neighbours")
+    if not (np.all(cross > 0) or np.all(cross < 0)):
+        raise ValueError("polygon is not convex (its edges turn both left and right)")
+    # Total turning of a simple convex polygon is exactly 2*pi; a star polygon winds more.
+    turning = np.arctan2(cross, np.sum(edges * nxt, axis=1))
+    if abs(abs(turning.sum()) - 2 * np.pi) > 1e-6:
+        raise ValueError("polygon is self-intersecting (it winds around more than once)")
+    return v if cross[0] > 0 else v[::-1].copy()
+
+
+def halfspaces(vertices: ArrayLike) -> tuple[Array, Array]:
+    """Half-space form ``A x <= b`` of a CCW convex polygon; rows of ``A``: outward unit normals."""
+    v = np.asarray(vertices, dtype=np.float64)
+    e = np.roll(v, -1, axis=0) - v
+    normals = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals, np.einsum("ij,ij->i", normals, v)
+
+
+def contains(vertices: ArrayLike, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
+    """Whether each point lies in the closed polygon (enlarged by ``tol`` metres)."""
+    a, b = halfspaces(vertices)
+    p = np.asarray(points, dtype=np.float64)
+    return np.all(p @ a.T <= b + tol, axis=-1)
+
+
+def _closest_on_edges(vertices: Array, points: Array) -> tuple[Array, Array]:
+    """Closest point on each edge: returns ``(..., m, 2)`` points and ``(..., m)`` distances."""
+    v0 = vertices
+    e = np.roll(vertices, -1, axis=0) - v0
+    rel = points[..., None, :] - v0
+    s = np.clip(np.sum(rel * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
+    q = v0 + s[..., None] * e
+    return q, np.linalg.norm(points[..., None, :] - q, axis=-1)
+
+
+def closest_point(vertices: ArrayLike, points: ArrayLike) -> Array:
+    """Closest point of the closed polygon to each query point (the point itself if inside)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    q, d = _closest_on_edges(v, p)
+    best = np.take_along_axis(q, np.argmin(d, axis=-1)[..., None, None], axis=-2)[..., 0, :]
+    return np.where(contains(v, p)[..., None], p, best)
+
+
+def signed_distance(vertices: ArrayLike, points: ArrayLike) -> Array:
+    """Signed distance to the polygon boundary: positive outside, negative inside."""
+    v = np.asarray(vertices, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    a, b = halfspaces(v)
+    inside_depth = np.max(p @ a.T - b, axis=-1)  # exact inside a convex polygon
+    _, d = _closest_on_edges(v, p)
+    return np.where(inside_depth <= 0.0, inside_depth, np.min(d, axis=-1))
+
+
+def segment_hits(
+    vertices: ArrayLike, start: ArrayLike, end: ArrayLike, tol: float = 0.0
+) -> tuple[NDArray[np.bool_], Array]:
+    """Whether each segment ``[start, end]`` meets the closed polygon (swept-motion test).
+
+    Liang-Barsky clipping against every half-space. Returns ``(hit, s_in)`` where ``s_in`` in
+    ``[0, 1]`` is the fraction of the segment travelled at first contact (``nan`` when no hit),
+    so a fast robot cannot jump over a thin region between two steps.
+    """
+    a, b = halfspaces(vertices)
+    p0 = np.asarray(start, dtype=np.float64)
+    d = np.asarray(end, dtype=np.float64) - p0
+    num = b + tol - p0 @ a.T  # a.(p0 + s d) <= b  <=>  s (a.d) <= num
+    den = d @ a.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = num / den
+    entering = den < 0
+    leaving = den > 0
+    parallel_out = (den == 0) & (num < 0)
+    s_lo = np.max(np.where(entering, ratio, 0.0), axis=-1, initial=0.0)
+    s_hi = np.min(np.where(leaving, ratio, 1.0), axis=-1, initial=1.0)
+    hit = (s_lo <= s_hi) & ~np.any(parallel_out, axis=-1)
+    return hit, np.where(hit, s_lo, np.nan)
+
+
+@dataclass(frozen=True)
+class ConvexPolygon:
+    """A named convex polygon with cached half-spaces (vertices CCW, validated)."""
+
+    name: str
+    vertices: Array
+
+    @classmethod
+    def from_vertices(cls, name: str, vertices: ArrayLike) -> ConvexPolygon:
+        return cls(name, check_convex_polygon(vertices))
+
+    @property
+    def centroid(self) -> Array:
+        return self.vertices.mean(axis=0)
+
+    def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
+        return contains(self.vertices, points, tol)
+
+    def signed_distance(self, points: ArrayLike) -> Array:
+        return signed_distance(self.vertices, points)
+
+    def closest_point(self, points: ArrayLike) -> Array:
+        return closest_point(self.vertices, points)
+
+    def segment_hits(
+        self, start: ArrayLike, end: ArrayLike, tol: float = 0.0
+    ) -> tuple[NDArray[np.bool_], Array]:
+        return segment_hits(self.vertices, start, end, tol)

@@ -1,0 +1,382 @@
+"""Scenario model: the world a plan is made for, loaded strictly from YAML.
+
+A scenario holds the workspace bounds, obstacles and forbidden regions (convex polygons), the
+teams (start, goal, number of robots), the time grid (horizon ``T`` steps of ``dt`` seconds), the
+speed limit ``v_max`` and sensing distance ``d_max``, the sensing field of the mapping objective
+(Sec. 2.4), fixed cameras, the co-observation schedule and waypoints a planner must satisfy, the
+online-task process (Ch. 6) and the attacker's settings.
+
+Loading is strict: unknown keys, NaN/inf, duplicate YAML keys and type coercions (``"1"`` for a
+number, ``true`` for a number, ``1.5`` for an integer) are errors, and every error names the path
+of the offending field, e.g. ``forbidden[1].vertices: polygon is not convex``.
+
+Numbering: teams are numbered from 1 in the order they are listed (as in the thesis: "robot 1",
+"robot 2"); robot ``k`` (from 1) of team ``p`` has the id ``robot_<p>_<k>``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from secenv.geometry.polygon import ConvexPolygon, check_convex_polygon
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+SCENARIO_DIR = CONFIG_DIR / "scenarios"
+DEFAULT_SCENARIO = "thesis_4_5_1"
+
+Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+NonNegInt = Annotated[int, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded; the message names the file and every bad field."""
+
+
+def robot_id(team: int, k: int) -> str:
+    """Id of robot ``k`` (from 1) of team ``team`` (from 1)."""
+    return f"robot_{team}_{k}"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+
+class Region(_Model):
+    """A named convex polygon; vertices are validated and stored counter-clockwise."""
+
+    name: str
+    vertices: Annotated[list[Point], Field(min_length=3)]
+
+    @field_validator("vertices")
+    @classmethod
+    def _convex(cls, v: list[list[float]]) -> list[list[float]]:
+        return check_convex_polygon(v).tolist()
+
+    def polygon(self) -> ConvexPolygon:
+        return ConvexPolygon(self.name, np.asarray(self.vertices, dtype=np.float64))
+
+
+class Team(_Model):
+    """A sub-team: robots sharing one reference trajectory from ``start`` to ``goal``."""
+
+    start: Point
+    goal: Point
+    robots: Annotated[int, Field(ge=1)] = 1
+
+
+class CoObservation(_Model):
+    """Two teams must be within ``d_max`` of each other at step ``t`` (Sec. 4.3)."""
+
+    teams: Annotated[list[Annotated[int, Field(ge=1)]], Field(min_length=2, max_length=2)]
+    t: NonNegInt
+
+
+class Waypoint(_Model):
+    """A team must pass within ``radius`` of ``position`` during the window (Sec. 3.3.5)."""
+
+    team: Annotated[int, Field(ge=1)]
+    position: Point
+    window: Annotated[list[NonNegInt], Field(min_length=2, max_length=2)]
+    radius: NonNeg = 0.0
+
+
+class Camera(_Model):
+    """A fixed camera (checkpoint) verifying robots of ``teams`` within ``range`` at ``times``."""
+
+    name: str
+    position: Point
+    range: Positive
+    times: Annotated[list[NonNegInt], Field(min_length=1)]
+    teams: Annotated[list[Annotated[int, Field(ge=1)]], Field(min_length=1)]
+
+
+class Field_(_Model):
+    """Sensing field of the mapping objective (Sec. 2.4, eqs. 2.2-2.4).
+
+    Field points are the centres of a regular grid of cells of side ``spacing`` covering the
+    bounds. ``sigma_c`` and ``gain`` (``K``) shape the Gaussian information of eq. (2.4);
+    points farther than ``sensing_range`` from a robot receive no information from it;
+    ``process_noise`` is the diagonal of ``Q`` in eq. (2.2).
+    """
+
+    spacing: Positive = 1.0
+    sigma_c: Positive = 1.0
+    gain: Positive = 1.0
+    sensing_range: Positive = 3.0
+    process_noise: NonNeg = 0.0
+
+
+class ScriptedTask(_Model):
+    """An online task appearing at step ``t`` at ``position``; served within ``radius``."""
+
+    t: NonNegInt
+    position: Point
+    radius: Positive = 0.3
+    lifetime: Annotated[int, Field(ge=1)] | None = None
+
+
+class ScriptedTasks(_Model):
+    kind: Literal["scripted"]
+    items: list[ScriptedTask] = []
+
+
+class PoissonTasks(_Model):
+    """Tasks arriving as a Poisson process (``rate`` per step), uniform in ``area``."""
+
+    kind: Literal["poisson"]
+    rate: Positive
+    area: Annotated[list[Point], Field(min_length=2, max_length=2)] | None = None
+    radius: Positive = 0.3
+    lifetime: Annotated[int, Field(ge=1)] = 10
+
+
+class Attacker(_Model):
+    """Which robots may be compromised (``None``: any) and from which step on."""
+
+    robots: list[str] | None = None
+    from_time: NonNegInt = 0
+
+
+class Security(_Model):
+    """Verification radii of the base stations.
+
+    A robot's start is known exactly (radius 0: the CE deployed it there). At the goal the base
+    checks it within ``goal_radius`` (default ``d_max``).
+    """
+
+    goal_radius: NonNeg | None = None
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "<root>"
+
+
+class Scenario(_Model):
+    """A validated world. Build it with :func:`load_scenario` or :meth:`from_dict`."""
+
+    name: str
+    description: str = ""
+    bounds: Annotated[list[Point], Field(min_length=2, max_length=2)]
+    horizon: Annotated[int, Field(ge=1)]
+    dt: Positive = 1.0
+    v_max: Positive
+    d_max: Positive
+    obstacles: list[Region] = []
+    forbidden: list[Region] = []
+    teams: Annotated[list[Team], Field(min_length=1)]
+    schedule: list[CoObservation] = []
+    waypoints: list[Waypoint] = []
+    cameras: list[Camera] = []
+    field: Field_ = Field_()
+    tasks: Annotated[ScriptedTasks | PoissonTasks, Field(discriminator="kind")] | None = None
+    attacker: Attacker = Attacker()
+    security: Security = Security()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        errors: list[str] = []
+        (x0, y0), (x1, y1) = self.bounds
+        if not (x1 > x0 and y1 > y0):
+            errors.append(
+                f"bounds: need [[xmin, ymin], [xmax, ymax]] with max > min, got {self.bounds}"
+            )
+
+        def inside(p: list[float]) -> bool:
+            return x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+
+        names: set[str] = set()
+        for group in ("obstacles", "forbidden"):
+            for i, reg in enumerate(getattr(self, group)):
+                if reg.name in names:
+                    errors.append(f"{group}[{i}].name: duplicate region name {reg.name!r}")
+                names.add(reg.name)
+                for j, v in enumerate(reg.vertices):
+                    if not inside(v):
+                        errors.append(
+                            f"{group}[{i}].vertices: vertex {j} {v} is outside the bounds"
+                        )
+        blocked = [("obstacle", r) for r in self.obstacles]
+        blocked += [("forbidden region", r) for r in self.forbidden]
+        for i, team in enumerate(self.teams):
+            for key in ("start", "goal"):
+                p = getattr(team, key)
+                if not inside(p):
+                    errors.append(f"teams[{i}].{key}: {p} is outside the bounds")
+                for g, reg in blocked:
+                    if reg.polygon().contains(np.asarray(p))[()]:
+                        errors.append(f"teams[{i}].{key}: {p} lies inside {g} {reg.name!r}")
+        n_teams = len(self.teams)
+        T = self.horizon
+        for i, c in enumerate(self.schedule):
+            for team in c.teams:
+                if team > n_teams:
+                    errors.append(
+                        f"schedule[{i}].teams: team {team} does not exist (there are {n_teams})"
+                    )
+            if c.teams[0] == c.teams[1]:
+                errors.append(f"schedule[{i}].teams: a team cannot co-observe itself")
+            if c.t > T:
+                errors.append(f"schedule[{i}].t: {c.t} is after the horizon {T}")
+        for i, w in enumerate(self.waypoints):
+            if w.team > n_teams:
+                errors.append(f"waypoints[{i}].team: team {w.team} does not exist")
+            if not (w.window[0] <= w.window[1] <= T):
+                errors.append(f"waypoints[{i}].window: need 0 <= start <= end <= horizon ({T})")
+            if not inside(w.position):
+                errors.append(f"waypoints[{i}].position: {w.position} is outside the bounds")
+        for i, cam in enumerate(self.cameras):
+            if not inside(cam.position):
+                errors.append(f"cameras[{i}].position: {cam.position} is outside the bounds")
+            for t in cam.times:
+                if t > T:
+                    errors.append(f"cameras[{i}].times: {t} is after the horizon {T}")
+            for team in cam.teams:
+                if team > n_teams:
+                    errors.append(f"cameras[{i}].teams: team {team} does not exist")
+        if isinstance(self.tasks, ScriptedTasks):
+            for i, task in enumerate(self.tasks.items):
+                if task.t > T:
+                    errors.append(f"tasks.items[{i}].t: {task.t} is after the horizon {T}")
+                if not inside(task.position):
+                    errors.append(
+                        f"tasks.items[{i}].position: {task.position} is outside the bounds"
+                    )
+        ids = set(self.robot_ids())
+        for r in self.attacker.robots or []:
+            if r not in ids:
+                errors.append(f"attacker.robots: unknown robot {r!r} (known: {sorted(ids)})")
+        if self.attacker.from_time > T:
+            errors.append(f"attacker.from_time: {self.attacker.from_time} is after the horizon {T}")
+        if errors:
+            raise ValueError("; ".join(errors))
+        return self
+
+    # --- construction -------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<dict>") -> Scenario:
+        """Validate a JSON-like mapping; raises :class:`ScenarioError` naming every bad field."""
+        if not isinstance(data, dict):
+            raise ScenarioError(
+                f"{source}: a scenario must be a mapping, got {type(data).__name__}"
+            )
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            lines = []
+            for err in exc.errors():
+                msg = err["msg"].removeprefix("Value error, ")
+                loc = _loc(err["loc"])
+                lines.append(msg if loc == "<root>" else f"{loc}: {msg}")
+            raise ScenarioError(f"{source}: invalid scenario:\n  " + "\n  ".join(lines)) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical JSON form (identifies the scenario a plan was made for)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    # --- derived quantities -------------------------------------------------------------------
+    @property
+    def step_length(self) -> float:
+        """Longest distance a robot covers in one step, ``v_max * dt``."""
+        return self.v_max * self.dt
+
+    @property
+    def goal_radius(self) -> float:
+        return self.d_max if self.security.goal_radius is None else self.security.goal_radius
+
+    def robot_ids(self) -> list[str]:
+        return [
+            robot_id(p, k)
+            for p, team in enumerate(self.teams, 1)
+            for k in range(1, team.robots + 1)
+        ]
+
+    def obstacle_polygons(self) -> list[ConvexPolygon]:
+        return [r.polygon() for r in self.obstacles]
+
+    def forbidden_polygons(self) -> list[ConvexPolygon]:
+        return [r.polygon() for r in self.forbidden]
+
+    def field_points(self) -> NDArray[np.float64]:
+        """``(N, 2)`` centres of the field grid cells covering the bounds."""
+        (x0, y0), (x1, y1) = self.bounds
+        h = self.field.spacing
+        xs = np.arange(x0 + h / 2, x1, h)
+        ys = np.arange(y0 + h / 2, y1, h)
+        gx, gy = np.meshgrid(xs, ys)
+        return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+    def attackable(self, robot: str) -> bool:
+        return self.attacker.robots is None or robot in self.attacker.robots
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate mapping keys (PyYAML silently keeps the last one)."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    loader.flatten_mapping(node)
+    out: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in out:
+            raise yaml.constructor.ConstructorError(
+                "while constructing a mapping",
+                node.start_mark,
+                f"found duplicate key {key!r}",
+                key_node.start_mark,
+            )
+        out[key] = loader.construct_object(value_node, deep=deep)
+    return out
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file strictly (duplicate keys rejected); errors carry line and column."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given, or a shipped scenario by name (``thesis_4_5_1``)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml", ".json") or p.exists():
+        return p
+    candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if candidate.exists():
+        return candidate
+    shipped = sorted(q.stem for q in SCENARIO_DIR.glob("*.yaml"))
+    raise ScenarioError(
+        f"no scenario file or shipped scenario named {str(name_or_path)!r} (shipped: {shipped})"
+    )
+
+
+def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
+    """Load and validate a scenario from a YAML file or a shipped scenario's name."""
+    path = resolve_scenario_path(name_or_path)
+    return Scenario.from_dict(load_yaml(path), source=str(path))
