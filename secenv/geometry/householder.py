@@ -69,8 +69,24 @@ def householder(nu_f: ArrayLike, nu_e: ArrayLike | None = None) -> Array:
     d = nu_f.shape[-1]
     nu_e = np.broadcast_to(_first_axis(d) if nu_e is None else np.asarray(nu_e, float), nu_f.shape)
     nu_e = nu_e / np.linalg.norm(nu_e, axis=-1, keepdims=True)
+    if d == 2:  # closed form: exact, and smooth through the antiparallel point
+        return _householder_2d(nu_f, nu_e)
     u, _ = _bisector(nu_f, nu_e)
     return 2.0 * u[..., :, None] * u[..., None, :] - np.eye(d)
+
+
+def _householder_2d(nu_f: Array, nu_e: Array) -> Array:
+    """2-D closed form ``H = nu_F nu_E^T + nu_E nu_F^T - (nu_F . nu_E) I``.
+
+    For unit vectors in the plane this equals ``2 u u^T - I`` (it is symmetric, maps ``nu_F`` to
+    ``nu_E``, has trace 0 and det -1) but needs no ``u``, so it avoids the cancellation in
+    ``nu_F + nu_E`` near the antiparallel point and is linear in ``nu_F``.
+    """
+    return (
+        nu_f[..., :, None] * nu_e[..., None, :]
+        + nu_e[..., :, None] * nu_f[..., None, :]
+        - np.sum(nu_f * nu_e, axis=-1)[..., None, None] * np.eye(2)
+    )
 
 
 def householder_differential(
@@ -80,8 +96,9 @@ def householder_differential(
 
     Direct form of Proposition 2: ``H' = 2 (u' u^T + u u'^T)``, ``u' = (I - u u^T) nu' / |u'|``,
     valid in any dimension. ``nu_dot`` is projected on the tangent space of the unit sphere at
-    ``nu_F`` (the ``(I - nu nu^T)`` factor of eq. 4.13). In 2-D the antiparallel point uses the
-    smooth closed form; in 3-D it raises ``ValueError`` (``H`` is discontinuous there).
+    ``nu_F`` (the ``(I - nu nu^T)`` factor of eq. 4.13). In 2-D the derivative of the linear
+    closed form is used (smooth everywhere, the antiparallel point included); in 3-D the
+    antiparallel point raises ``ValueError`` (``H`` is discontinuous there).
     """
     nu_f = np.asarray(nu_f, dtype=np.float64)
     nu_f = nu_f / np.linalg.norm(nu_f, axis=-1, keepdims=True)
@@ -90,34 +107,15 @@ def householder_differential(
     nu_e = nu_e / np.linalg.norm(nu_e, axis=-1, keepdims=True)
     nd = np.asarray(nu_dot, dtype=np.float64)
     nd = nd - np.sum(nd * nu_f, axis=-1, keepdims=True) * nu_f
+    if d == 2:  # derivative of the linear closed form
+        return _householder_2d(nd, nu_e)
     u, norm = _bisector(nu_f, nu_e)
-    anti = norm <= _ANTIPARALLEL_TOL
-    if np.any(anti) and d != 2:
+    if np.any(norm <= _ANTIPARALLEL_TOL):
         raise ValueError(
             "the Householder differential is undefined for antiparallel vectors in 3-D"
         )
-    safe = np.where(anti, 1.0, norm)
-    u_dot = (nd - np.sum(u * nd, axis=-1, keepdims=True) * u) / safe[..., None]
-    h_dot = 2.0 * (u_dot[..., :, None] * u[..., None, :] + u[..., :, None] * u_dot[..., None, :])
-    if d == 2 and np.any(anti):
-        # at u' = 0 use the closed form, which is smooth through the antiparallel point
-        h_anti = _householder_2d_linear_differential(nu_e, nd)
-        h_dot = np.where(anti[..., None, None], h_anti, h_dot)
-    return h_dot
-
-
-def _householder_2d_linear_differential(nu_e: Array, nd: Array) -> Array:
-    """Derivative of the 2-D closed form, which is linear in ``nu_F``.
-
-    For unit vectors in the plane ``H = nu_F nu_E^T + nu_E nu_F^T - (nu_F . nu_E) I`` (it maps
-    ``nu_F`` to ``nu_E``, is symmetric with trace 0 and det -1); differentiate term by term.
-    """
-    eye = np.eye(2)
-    return (
-        nd[..., :, None] * nu_e[..., None, :]
-        + nu_e[..., :, None] * nd[..., None, :]
-        - np.sum(nd * nu_e, axis=-1)[..., None, None] * eye
-    )
+    u_dot = (nd - np.sum(u * nd, axis=-1, keepdims=True) * u) / norm[..., None]
+    return 2.0 * (u_dot[..., :, None] * u[..., None, :] + u[..., :, None] * u_dot[..., None, :])
 
 
 def _cross_matrix(v: Array) -> Array:

@@ -1,0 +1,61 @@
+import json
+
+from secenv.cli import main
+from tests.conftest import ROOT
+
+NAIVE = str(ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml")
+
+
+def test_audit_reports_vulnerable_window_and_fails(capsys, tmp_path):
+    out = tmp_path / "r.json"
+    assert main(["audit", NAIVE, "--json", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert "VULNERABLE" in text and "NOT SECURE" in text
+    report = json.loads(out.read_text())
+    assert report["secure"] is False and any(w["vulnerable"] for w in report["windows"])
+    assert main(["audit", "thesis_4_5_1_naive"]) == 1  # shipped plan by name
+
+
+def test_audit_of_a_secure_plan_exits_zero(tmp_path, capsys):
+    # the Sec. 3.4 world without forbidden regions: nothing to attack
+    plan = {
+        "scenario": "thesis_3_4_free",
+        "trajectories": [
+            {"keyframes": [[0, 1, 0.5], [100, 1, 9.5]]},
+            {"keyframes": [[0, 5, 0.5], [100, 5, 9.5]]},
+            {"keyframes": [[0, 9, 0.5], [100, 9, 9.5]]},
+        ],
+    }
+    p = tmp_path / "free.json"
+    p.write_text(json.dumps(plan))
+    assert main(["audit", str(p)]) == 0
+    assert "plan is SECURE" in capsys.readouterr().out
+
+
+def test_show_scenario_and_plan(tmp_path):
+    assert main(["show", "thesis_4_5_1", "-o", str(tmp_path / "s.png")]) == 0
+    assert main(["show", NAIVE, "-o", str(tmp_path / "p.png")]) == 0
+    for name in ("s.png", "p.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_demo_writes_its_outputs(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert {p.name for p in tmp_path.iterdir()} == {"audit.txt", "audit.json", "audit.png"}
+    assert "VULNERABLE" in (tmp_path / "audit.txt").read_text()
+
+
+def test_errors_exit_2_with_a_message(tmp_path, capsys):
+    assert main(["audit", "no_such_thing"]) == 2
+    assert "error:" in capsys.readouterr().err
+    assert main(["audit", "thesis_4_5_1"]) == 2  # a scenario is not a plan
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "secenv.plan/1", "scen')
+    assert main(["audit", str(bad)]) == 2
+    assert "truncated" in capsys.readouterr().err
+
+
+def test_scenarios_lists_shipped(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "thesis_4_5_1" in out and "thesis_4_5_1_naive" in out
