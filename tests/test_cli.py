@@ -12,7 +12,7 @@ def test_audit_reports_vulnerable_window_and_fails(capsys, tmp_path):
     text = capsys.readouterr().out
     assert "VULNERABLE" in text and "NOT SECURE" in text
     report = json.loads(out.read_text())
-    assert report["secure"] is False and any(w["vulnerable"] for w in report["windows"])
+    assert report["secure"] is False and any(w["status"] == "vulnerable" for w in report["windows"])
     assert main(["audit", "thesis_4_5_1_naive"]) == 1  # shipped plan by name
 
 

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.distance import cdist
 
-from secenv.geometry import contains, halfspaces
+from secenv.geometry import contains, halfspaces, segment_hits
 from secenv.plan import Plan, RobotPlan, VerificationEvent, load_plan
 from secenv.scenario import Scenario
 from secenv.security import audit, regroup_table, window_margins
@@ -18,10 +18,12 @@ NAIVE = ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml"
 def window_plan(poly, c1, r1, c2, r2, steps, v_max=0.5, from_time=0):
     """A plan whose robot_1_1 window #1 has disks B(c1, r1) (a camera) and B(c2, r2) (robot_2_1).
 
-    Consistency checks are not needed by the audit and are skipped; the window runs from t=1
-    to t=1+steps.
+    Robot 1 starts at c1 early enough to reach any point of the camera disk, and its goal is c2
+    checked within r2, so the window is not constrained by its neighbours: the exact chain
+    answer equals the single-window answer. Raises ValueError when c1 or c2 lies in F.
     """
-    t1, t2 = 1, 1 + steps
+    lead = int(np.ceil(r1 / v_max)) + 1
+    t1, t2 = lead, lead + steps
     T = t2 + 1
     sc = Scenario.from_dict(
         {
@@ -32,7 +34,7 @@ def window_plan(poly, c1, r1, c2, r2, steps, v_max=0.5, from_time=0):
             "d_max": float(r2),
             "forbidden": [{"name": "F", "vertices": np.asarray(poly).tolist()}],
             "teams": [
-                {"start": [-19.0, -19.0], "goal": [-19.0, 19.0]},
+                {"start": np.asarray(c1).tolist(), "goal": np.asarray(c2).tolist()},
                 {"start": [19.0, -19.0], "goal": [19.0, 19.0]},
             ],
             "cameras": [
@@ -48,7 +50,8 @@ def window_plan(poly, c1, r1, c2, r2, steps, v_max=0.5, from_time=0):
         }
     )
     traj = np.zeros((2, T + 1, 2))
-    traj[0] = np.linspace(c1, c2, T + 1)
+    traj[0, : t1 + 1] = c1
+    traj[0, t1:] = np.linspace(c1, c2, T + 1 - t1)
     traj[1, t2] = c2
     events = (
         VerificationEvent(0, "start"),
@@ -75,16 +78,32 @@ def brute_force_min(poly, c1, r1, c2, r2, n=60):
     return float(np.min(to1 + to2))
 
 
-def check_attack(w, poly, v_max, dt=1.0):
+def check_attack(plan, w, poly, step):
+    """An attack is a speed-feasible route that passes every later check and enters F."""
     a = w.attack
-    assert a.times[0] == w.t1 and a.times[-1] == w.t2
+    # realized (per-step) routes are tightened by 1e-6 m; marginal ones are solver-accurate
+    tol = 1e-9 if a.realizable else 1e-6
+    assert a.times[0] <= w.t1 and a.times[-1] == plan.scenario.horizon
     assert np.all(np.diff(a.times) >= 0)
-    assert np.linalg.norm(a.points[0] - w.centre1) <= w.radius1 + 1e-9
-    assert np.linalg.norm(a.points[-1] - w.centre2) <= w.radius2 + 1e-9
     seg = np.linalg.norm(np.diff(a.points, axis=0), axis=1)
-    assert np.all(seg <= v_max * dt * np.diff(a.times) + 1e-9)  # speed-feasible
-    assert contains(poly, a.target, tol=1e-9)  # touches the forbidden region
-    assert np.allclose(a.position(a.times[1]), a.target)
+    assert np.all(seg <= step * np.diff(a.times) + tol)  # speed-feasible
+    assert np.linalg.norm(a.position(w.t1) - w.centre1) <= w.radius1 + tol
+    assert np.linalg.norm(a.position(w.t2) - w.centre2) <= w.radius2 + tol
+    for e in plan.robot(w.robot).events:  # every check after the compromise is passed
+        if e.t >= a.times[0]:
+            c, r = plan.disk(w.robot, e)
+            assert np.linalg.norm(a.position(e.t) - c) <= r + tol, e
+    assert contains(poly, a.target, tol=tol)  # touches the forbidden region
+    assert np.allclose(a.position(a.intrusion_time), a.target)
+    assert w.t1 <= a.intrusion_time <= w.t2
+    if a.realizable:  # a per-step path whose swept segment enters F
+        ts, ps = a.steps()
+        assert np.all(np.diff(ts) == 1)
+        assert np.all(np.linalg.norm(np.diff(ps, axis=0), axis=1) <= step + 1e-9)
+        k = int(np.floor(a.intrusion_time)) - ts[0]
+        k = min(k, len(ps) - 2)
+        hit, _ = segment_hits(poly, ps[k], ps[k + 1])
+        assert hit
 
 
 def test_audit_agrees_with_brute_force_on_random_windows():
@@ -108,6 +127,7 @@ def test_audit_agrees_with_brute_force_on_random_windows():
         except ValueError:  # degenerate random polygon
             continue
         w = audit(plan).windows[1]
+        assert w.attackable
         bf = brute_force_min(
             np.asarray(plan.scenario.forbidden[0].vertices),
             w.centre1,
@@ -123,8 +143,9 @@ def test_audit_agrees_with_brute_force_on_random_windows():
             continue
         assert w.vulnerable == (bf <= w.budget)
         counts["vulnerable" if w.vulnerable else "safe"] += 1
+        assert w.chain_margin is None or w.chain_margin == pytest.approx(w.margin, abs=1e-6)
         if w.vulnerable:
-            check_attack(w, np.asarray(plan.scenario.forbidden[0].vertices), 0.5)
+            check_attack(plan, w, np.asarray(plan.scenario.forbidden[0].vertices), 0.5)
     assert counts["vulnerable"] > 20 and counts["safe"] > 20, counts
 
 
@@ -133,12 +154,15 @@ def test_audit_agrees_with_brute_force_on_random_windows():
     convex_polygons(), point, st.floats(0.05, 1.5), point, st.floats(0.05, 1.5), st.integers(1, 20)
 )
 def test_attack_paths_are_valid(poly, c1, r1, c2, r2, steps):
-    plan = window_plan(poly, c1, r1, c2, r2, steps)
+    try:
+        plan = window_plan(poly, c1, r1, c2, r2, steps)
+    except ValueError:  # c1 or c2 inside F: not a valid scenario
+        return
     rep = audit(plan)
     w = rep.windows[1]
     vertices = np.asarray(plan.scenario.forbidden[0].vertices)
     if w.vulnerable:
-        check_attack(w, vertices, 0.5)
+        check_attack(plan, w, vertices, 0.5)
     # margin is the exact distance-sum minimum (cvxpy as an independent solver)
     a, b = halfspaces(vertices)
     p = cp.Variable(2)
@@ -153,14 +177,15 @@ def test_sensing_slack_matters():
     plan = window_plan(
         square, np.array([0.0, 0.9]), 1.0, np.array([4.0, 0.9]), 1.0, steps=8, v_max=0.55
     )
-    plan.trajectories[0, 1] = [0.0, 0.0]  # planned positions inside the disks
-    plan.trajectories[0, 9] = [4.0, 0.0]
+    t1 = plan.robot("robot_1_1").events[1].t
+    plan.trajectories[0, t1] = [0.0, 0.0]  # planned positions inside the disks
+    plan.trajectories[0, t1 + 8] = [4.0, 0.0]
     w = audit(plan).windows[1]
     assert w.budget == pytest.approx(4.4)
     assert w.thesis_margin == pytest.approx(2 * np.hypot(2.0, 1.2) - 4.4)  # > 0: "safe"
     assert w.thesis_margin > 0 and w.margin < 0 and w.vulnerable
     assert brute_force_min(square, w.centre1, 1.0, w.centre2, 1.0) <= w.budget
-    check_attack(w, square, 0.55)
+    check_attack(plan, w, square, 0.55)
 
 
 def test_compromise_time_inside_a_window():
@@ -179,7 +204,7 @@ def test_compromise_time_inside_a_window():
     # honest until t=5: the window starts at the exact planned position then
     assert w.t1 == 5 and w.radius1 == 0.0
     assert np.allclose(w.centre1, plan.positions("robot_1_1")[5])
-    assert w.budget == pytest.approx(0.55 * 4)
+    assert w.first.t == 3 and w.budget == pytest.approx(0.55 * (11 - 5))
     windows = audit(plan).windows
     assert not windows[0].attackable and not windows[0].vulnerable  # ends before the compromise
     assert windows[2].attackable and windows[2].t1 == windows[2].first.t
@@ -210,7 +235,7 @@ def test_shipped_example_plan_is_vulnerable_and_windows_are_complete():
     assert {(w.robot, w.first.t, w.second.t) for w in rep.vulnerable} >= {("robot_3_1", 0, 8)}
     for w in rep.vulnerable:
         poly = next(p for p in plan.scenario.forbidden_polygons() if p.name == w.region)
-        check_attack(w, poly.vertices, plan.scenario.v_max)
+        check_attack(plan, w, poly.vertices, plan.scenario.step_length)
     assert "NOT SECURE" in rep.table()
     assert rep.to_dict()["secure"] is False
 
@@ -253,3 +278,74 @@ def test_regroup_table_against_definition():
     assert (table >= 0).any() and (table == -1).any()
     with pytest.raises(ValueError, match="team 7 does not exist"):
         regroup_table(plan, 7)
+
+
+def test_chain_is_tighter_than_the_single_window():
+    """The attacker cannot be anywhere in D1: it had to get there from the start in time."""
+    square = np.array([[2.8, 0.9], [3.2, 0.9], [3.2, 1.3], [2.8, 1.3]])
+    sc = Scenario.from_dict(
+        {
+            "name": "lens",
+            "bounds": [[-5, -5], [5, 5]],
+            "horizon": 8,
+            "v_max": 0.5,
+            "d_max": 1.0,
+            "forbidden": [{"name": "F", "vertices": square.tolist()}],
+            "teams": [
+                {"start": [0.0, 0.0], "goal": [2.0, 0.0]},
+                {"start": [2.0, -2.0], "goal": [2.0, 0.0]},
+            ],
+            "security": {"goal_radius": 4.0},
+        }
+    )
+    traj = np.zeros((2, 9, 2))
+    traj[0, :5] = np.linspace([0.0, 0.0], [2.0, 0.0], 5)  # full speed: no slack before t=4
+    traj[0, 4:] = [2.0, 0.0]
+    traj[1, :5] = np.linspace([2.0, -2.0], [2.0, 0.0], 5)
+    traj[1, 4:] = [2.0, 0.0]
+    ev = (
+        VerificationEvent(0, "start"),
+        VerificationEvent(4, "coobs", "robot_2_1"),
+        VerificationEvent(6, "coobs", "robot_2_1"),
+        VerificationEvent(8, "goal"),
+    )
+    plan = Plan(
+        sc, traj, (RobotPlan("robot_1_1", 1, ev), RobotPlan("robot_2_1", 2, (ev[0], ev[3])))
+    )
+    assert plan.check() == []
+    w = audit(plan).windows[1]  # t=4 -> t=6, budget 1 m
+    assert w.margin < 0  # the single-window test cannot prove it safe...
+    assert w.chain_margin > 0 and w.status == "safe"  # ...the chain can
+    # brute force: points of D1 reachable from the start in 4 steps, then through F into D2
+    rng = np.random.default_rng(0)
+    y1 = np.array([2.0, 0.0]) + np.sqrt(rng.uniform(0, 1, 20000))[:, None] * np.stack(
+        [np.cos(a := rng.uniform(0, 2 * np.pi, 20000)), np.sin(a)], 1
+    )
+    y1 = y1[np.linalg.norm(y1, axis=1) <= 2.0]
+    f = dense_polygon_samples(square, n=40)
+    best = cdist(f, y1).min(axis=1) + np.maximum(np.linalg.norm(f - [2.0, 0.0], axis=1) - 1, 0)
+    assert best.min() > w.budget
+    assert best.min() - w.budget == pytest.approx(w.chain_margin, abs=0.02)
+
+
+def test_intrusion_between_two_steps_is_found():
+    """A thin region crossed in one long step: no position is ever inside it, the segment is."""
+    strip = np.array([[0.4, -1.0], [0.45, -1.0], [0.45, 1.0], [0.4, 1.0]])
+    sc = Scenario.from_dict(
+        {
+            "name": "strip",
+            "bounds": [[-2, -2], [2, 2]],
+            "horizon": 1,
+            "v_max": 1.0,
+            "d_max": 0.05,
+            "forbidden": [{"name": "F", "vertices": strip.tolist()}],
+            "teams": [{"start": [0.0, 0.0], "goal": [1.0, 0.0]}],
+        }
+    )
+    plan = Plan.from_simple(sc, [[[0.0, 0.0], [1.0, 0.0]]])
+    rep = audit(plan)
+    w = rep.windows[0]
+    assert w.status == "vulnerable" and w.attack.realizable
+    assert 0.0 < w.attack.intrusion_time < 1.0
+    check_attack(plan, w, strip, 1.0)
+    assert rep.plan_intrusions  # the nominal plan itself crosses the strip
