@@ -1,0 +1,50 @@
+"""Single-integrator dynamics with a speed limit, workspace bounds and blocking obstacles.
+
+A command is a normalized velocity ``u`` (``|u| <= 1`` after clipping: longer commands are
+scaled to unit norm, so the box ``[-1, 1]^2`` never buys a speed above ``v_max``). A step moves
+a robot by ``u v_max dt`` along a straight segment, clipped to the workspace; if that segment
+meets an obstacle the robot stops just before the first contact (obstacles block, they are
+never crossed). Non-finite commands are rejected before they reach the state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.geometry.polygon import ConvexPolygon
+
+#: How far (m) a blocked robot stops short of the obstacle it would hit.
+STOP_SHORT = 1e-6
+
+
+def clip_command(u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Scale commands longer than 1 to unit norm; raise on NaN or inf."""
+    u = np.asarray(u, dtype=np.float64)
+    if not np.all(np.isfinite(u)):
+        bad = np.argwhere(~np.isfinite(u))[0]
+        raise ValueError(f"non-finite velocity command at index {tuple(int(i) for i in bad)}")
+    norm = np.linalg.norm(u, axis=-1, keepdims=True)
+    return u / np.maximum(norm, 1.0)
+
+
+def move(
+    pos: NDArray[np.float64],
+    u: NDArray[np.float64],
+    step: float,
+    bounds: NDArray[np.float64],
+    obstacles: list[ConvexPolygon],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """New positions ``(..., 2)`` and which robots an obstacle blocked this step."""
+    target = np.clip(pos + clip_command(u) * step, bounds[0], bounds[1])
+    delta = target - pos
+    frac = np.ones(pos.shape[:-1])
+    for obs in obstacles:
+        hit, s_in = obs.segment_hits(pos, target)
+        frac = np.where(hit, np.minimum(frac, s_in), frac)
+    blocked = frac < 1.0
+    length = np.linalg.norm(delta, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        back = np.where(length > 0, STOP_SHORT / length, 0.0)
+    frac = np.where(blocked, np.maximum(frac - back, 0.0), frac)
+    return pos + frac[..., None] * delta, blocked
