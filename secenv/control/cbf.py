@@ -1,0 +1,235 @@
+"""CBF safety filter (Sec. 6.5): deadline and obstacle barriers, written for the discrete step.
+
+Deadline barrier (eq. 6.23, in metres): ``h = v_max dt (t_m - t) - |x - x_ref(t_m)|``, where
+``t_m`` is the robot's next verification event and ``x_ref(t_m)`` its planned position there
+(the thesis's choice of ``d_C``: meeting the own planned position meets the event whatever the
+other, honest, robot does). ``h >= 0`` means the deadline can still be met. The continuous-time
+condition ``h' + gamma(h) >= 0`` does not carry over to a step of finite length; we impose its
+discrete form with ``gamma = 1`` on the next position,
+
+    |x + L u - x_ref(t_m)| <= L (t_m - t - 1),   L = v_max dt,                       (D)
+
+which is exactly "the deadline can still be met after this step". If ``h >= 0`` now, driving
+straight at the target satisfies (D), so (D) is always feasible and, by induction, a robot that
+starts able to meet its deadline meets it under any nominal command (in free space). At the
+event the radius is 0: the robot is exactly on its plan, which makes the next deadline feasible
+too (the plan respects the speed limit).
+
+Obstacle barrier, per convex obstacle: a supporting line of the obstacle through its point
+``p`` with unit normal ``n`` pointing away from it, and
+
+    n . (x + L u - p) >= min((1 - gamma_o) n . (x - p), n . (x + L u_nom - p))        (O)
+
+The line separates the obstacle from the nominal step's segment when that segment is clear (so
+a clear nominal command passes untouched), else it is the one at the obstacle point nearest
+``x`` and the gap may shrink by the fraction ``gamma_o`` per step. Either way the next position
+and the whole segment to it stay strictly outside the obstacle. When these lines and (D) leave
+no command, the lines are rebuilt around the straight drive to the deadline target, which
+satisfies (D) whenever the deadline can still be met and that drive is clear.
+
+The filter solves ``min |u - u_nom|^2`` subject to ``|u| <= 1``, (D) and (O) in closed form
+(:mod:`secenv.control.qp2d`), vectorized over robots and batch entries. Infeasible (an obstacle
+stands between the robot and a deadline it can no longer meet around it): the documented
+fallback drops (D) and drives as close to the deadline target as the speed limit and (O) allow;
+``info.infeasible`` flags it. The output is never NaN and never the raw nominal command when a
+barrier binds. :func:`certify_cvxpy` is the same QP through cvxpy, kept as the test reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.control.qp2d import project
+from secenv.geometry.polygon import ConvexPolygon, closest_point, halfspaces
+from secenv.plan import Plan
+from secenv.sim.core import SimState
+
+Array = NDArray[np.float64]
+
+#: Default obstacle decay rate ``gamma_o`` in (O): the gap to an obstacle shrinks by at most
+#: this fraction per step.
+GAMMA_OBSTACLE = 0.5
+
+
+@dataclass
+class CBFInfo:
+    """Per robot: barrier value before the step (m), whether the filter changed the command,
+    and whether the fallback was used."""
+
+    h: Array
+    intervened: NDArray[np.bool_]
+    infeasible: NDArray[np.bool_]
+    #: 0: (O) lines around the nominal step, 1: around the direct drive, 2: fallback
+    stage: NDArray[np.int8]
+
+
+def _segment_polygon_gap(start: Array, end: Array, vertices: Array) -> tuple[Array, Array]:
+    """Closest pair ``(q on the segment, p on the polygon)`` for segments missing the polygon."""
+    cands_q = [start, end]
+    cands_p = [closest_point(vertices, start), closest_point(vertices, end)]
+    d = end - start
+    dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)
+    for v in vertices:  # a polygon vertex against the segment
+        s = np.clip(np.sum((v - start) * d, axis=-1) / dd, 0.0, 1.0)
+        cands_q.append(start + s[..., None] * d)
+        cands_p.append(np.broadcast_to(v, start.shape))
+    q, p = np.stack(cands_q, axis=-2), np.stack(cands_p, axis=-2)
+    k = np.argmin(np.linalg.norm(q - p, axis=-1), axis=-1)[..., None, None]
+    return np.take_along_axis(q, k, axis=-2)[..., 0, :], np.take_along_axis(p, k, axis=-2)[
+        ..., 0, :
+    ]
+
+
+def _obstacle_planes(
+    pos: Array, u_ref: Array, obstacles: list[ConvexPolygon], step: float, gamma: float
+) -> tuple[Array, Array]:
+    """(O) as rows ``a . u <= b`` of shape ``(..., K, 2)`` and ``(..., K)``.
+
+    The half-plane is the obstacle's supporting line that separates it from the segment of the
+    reference command ``u_ref`` when that segment is clear (so ``u_ref`` itself is admissible),
+    otherwise the supporting line at the obstacle point nearest the robot. Either way every
+    admissible next position, and the segment to it, lies strictly outside the obstacle.
+    """
+    end = pos + step * u_ref
+    rows_a, rows_b = [], []
+    for obs in obstacles:
+        hit, _ = obs.segment_hits(pos, end)
+        q, p_gap = _segment_polygon_gap(pos, end, obs.vertices)
+        p_near = closest_point(obs.vertices, pos)
+        p = np.where(hit[..., None], p_near, p_gap)
+        rel = np.where(hit[..., None], pos - p_near, q - p_gap)
+        gap = np.linalg.norm(rel, axis=-1)
+        normals, offsets = halfspaces(obs.vertices)
+        edge = normals[np.argmax(pos @ normals.T - offsets, axis=-1)]  # touching: edge normal
+        n = np.where((gap > 1e-12)[..., None], rel / np.maximum(gap, 1e-300)[..., None], edge)
+        now = np.sum(n * (pos - p), axis=-1)  # robot's distance to the line
+        rhs = (1.0 - gamma) * now
+        rhs = np.where(hit, rhs, np.minimum(rhs, np.sum(n * (end - p), axis=-1)))
+        rows_a.append(-n)
+        rows_b.append((now - rhs) / step)
+    if not rows_a:
+        return np.zeros((*pos.shape[:-1], 0, 2)), np.zeros((*pos.shape[:-1], 0))
+    return np.stack(rows_a, axis=-2), np.stack(rows_b, axis=-1)
+
+
+def certify_commands(
+    pos: Array,
+    u_nominal: Array,
+    target: Array,
+    budget: Array,
+    active: NDArray[np.bool_],
+    step: float,
+    obstacles: list[ConvexPolygon],
+    gamma_obstacle: float = GAMMA_OBSTACLE,
+) -> tuple[Array, CBFInfo]:
+    """Filter commands ``(..., 2)`` for positions ``pos``.
+
+    ``target``/``budget``/``active``: the deadline point ``x_ref(t_m)``, the distance allowed
+    after this step ``L (t_m - t - 1)`` and whether the robot has a deadline at all.
+    """
+    norm = np.linalg.norm(u_nominal, axis=-1, keepdims=True)
+    u0 = u_nominal / np.maximum(norm, 1.0)
+    want = (target - pos) / step
+    # (D) in u-space: |u - want| <= budget / step; inactive robots get a redundant disk
+    d_centre = np.where(active[..., None], want, 0.0)
+    d_radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
+    centres = np.stack([np.zeros_like(u0), d_centre], axis=-2)
+    radii = np.stack([np.ones(u0.shape[:-1]), d_radius], axis=-1)
+    a, b = _obstacle_planes(pos, u0, obstacles, step, gamma_obstacle)
+    u, ok = project(u0, centres, radii, a, b)
+    if not ok.all():  # lines that admit driving straight at the deadline target instead
+        u_direct = want / np.maximum(np.linalg.norm(want, axis=-1, keepdims=True), 1.0)
+        a, b = _obstacle_planes(pos, u_direct, obstacles, step, gamma_obstacle)
+        u2, ok2 = project(u0, centres, radii, a, b)
+        u = np.where(ok[..., None], u, u2)
+        if not ok2.all():  # fallback: closest to the deadline target that speed and (O) allow
+            fb, _ = project(want, centres[..., :1, :], radii[..., :1], a, b)
+            u = np.where((ok | ok2)[..., None], u, fb)
+        stage = np.where(ok, 0, np.where(ok2, 1, 2)).astype(np.int8)
+        ok = ok | ok2
+    else:
+        stage = np.zeros(ok.shape, dtype=np.int8)
+    h = np.where(active, budget + step - np.linalg.norm(pos - target, axis=-1), np.inf)
+    intervened = np.linalg.norm(u - u0, axis=-1) > 1e-9
+    return u, CBFInfo(h=h, intervened=intervened, infeasible=~ok, stage=stage)
+
+
+def certify_cvxpy(
+    pos: Array,
+    u_nominal: Array,
+    target: Array,
+    budget: float,
+    active: bool,
+    step: float,
+    obstacles: list[ConvexPolygon],
+    gamma_obstacle: float = GAMMA_OBSTACLE,
+    stage: int = 0,
+) -> Array | None:
+    """The same QP for one robot through cvxpy (test reference); ``None`` if infeasible.
+
+    ``stage`` picks the (O) lines as :func:`certify_commands` does: 0 around the nominal step,
+    1 around the direct drive to the deadline target.
+    """
+    import cvxpy as cp
+
+    u0 = u_nominal / max(float(np.linalg.norm(u_nominal)), 1.0)
+    want = (target - pos) / step
+    u_ref = u0 if stage == 0 else want / max(float(np.linalg.norm(want)), 1.0)
+    u = cp.Variable(2)
+    cons = [cp.norm(u) <= 1]
+    if active:
+        cons.append(cp.norm(pos + step * u - target) <= max(budget, 0.0))
+    a, b = _obstacle_planes(pos[None], u_ref[None], obstacles, step, gamma_obstacle)
+    if a.shape[1]:
+        cons.append(a[0] @ u <= b[0])
+    prob = cp.Problem(cp.Minimize(cp.norm(u - u0)), cons)  # same minimizer, better conditioned
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    ok = u.value is not None and prob.status in ("optimal", "optimal_inaccurate")
+    return u.value if ok else None
+
+
+class DeadlineFilter:
+    """The filter bound to a plan: each robot's next deadline comes from its event chain."""
+
+    def __init__(self, plan: Plan, gamma_obstacle: float = GAMMA_OBSTACLE) -> None:
+        sc = plan.scenario
+        self.step = sc.step_length
+        self.obstacles = sc.obstacle_polygons()
+        self.gamma_obstacle = gamma_obstacle
+        self.reference = np.stack([plan.positions(r) for r in plan.robot_ids])  # (N, T+1, 2)
+        T = sc.horizon
+        nxt = np.full((len(plan.robots), T + 1), -1, dtype=np.int64)
+        for i, r in enumerate(plan.robots):
+            times = sorted({e.t for e in r.events})
+            for t in range(T + 1):
+                later = [tm for tm in times if tm > t]
+                nxt[i, t] = later[0] if later else -1
+        #: ``next_event[i, t]``: robot i's first event after step t (-1: none)
+        self.next_event = nxt
+
+    def deadlines(self, t: NDArray[np.int64]) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """Targets ``(B, N, 2)``, budgets after the step ``(B, N)`` and activity ``(B, N)``."""
+        tm = self.next_event[:, t].T  # (B, N)
+        active = tm >= 0
+        idx = np.where(active, tm, 0)
+        n = np.arange(self.reference.shape[0])[None, :]
+        target = self.reference[n, idx]
+        budget = self.step * (tm - t[:, None] - 1)
+        return target, budget, active
+
+    def certify(self, state: SimState, u_nominal: Array) -> tuple[Array, CBFInfo]:
+        """Filtered commands ``(B, N, 2)`` for a simulator state (positions and steps)."""
+        target, budget, active = self.deadlines(state.t)
+        return certify_commands(
+            state.pos,
+            np.asarray(u_nominal, dtype=np.float64),
+            target,
+            budget,
+            active,
+            self.step,
+            self.obstacles,
+            self.gamma_obstacle,
+        )
