@@ -50,8 +50,17 @@ def _orthogonal_unit(v: Array) -> Array:
 
 
 def _bisector(nu_f: Array, nu_e: Array) -> tuple[Array, Array]:
-    """``u`` of eq. (4.3) and ``|u'|`` (zero in the antiparallel case, where ``u`` is chosen)."""
-    up = nu_f + nu_e
+    """``u`` of eq. (4.3) and ``|u'|`` (zero in the antiparallel case, where ``u`` is chosen).
+
+    ``u' = nu_F + nu_E`` is formed as ``(1 + c) nu_E + nu_perp`` with ``c = nu_F . nu_E`` and
+    ``1 + c = |nu_perp|^2 / (1 - c)`` for ``c < 0``, which avoids the cancellation of the plain
+    sum near the antiparallel point (both vectors are unit).
+    """
+    c = np.sum(nu_f * nu_e, axis=-1)
+    perp = nu_f - c[..., None] * nu_e
+    with np.errstate(divide="ignore", invalid="ignore"):
+        one_plus_c = np.where(c < 0, np.sum(perp * perp, axis=-1) / (1.0 - c), 1.0 + c)
+    up = one_plus_c[..., None] * nu_e + perp
     norm = np.linalg.norm(up, axis=-1)
     anti = norm <= _ANTIPARALLEL_TOL
     safe = np.where(anti, 1.0, norm)
