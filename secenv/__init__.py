@@ -4,6 +4,7 @@ Scenarios (:mod:`secenv.scenario`), plans (:mod:`secenv.plan`), the security aud
 (:mod:`secenv.security`) and the geometry they rest on (:mod:`secenv.geometry`).
 """
 
+from secenv.env import env, parallel_env
 from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
 from secenv.scenario import Scenario, ScenarioError, load_scenario
 from secenv.security import AuditReport, audit, regroup_table
@@ -16,7 +17,9 @@ __all__ = [
     "ScenarioError",
     "VerificationEvent",
     "audit",
+    "env",
     "load_plan",
     "load_scenario",
+    "parallel_env",
     "regroup_table",
 ]

@@ -1,0 +1,161 @@
+"""The attacker's views: a single-agent Gymnasium env and an SB3 ``VecEnv`` over the batch.
+
+Robots follow their plan (reference tracking through the CBF filter); the learner is the
+attacker, with the observation, action ``[vx, vy, engage]`` and reward of
+:mod:`secenv.env.batched`. Episodes always have a compromised robot: drawn per episode from the
+scenario's attacker settings (``compromised="scenario"``, default) or fixed by name.
+
+:class:`AttackerVecEnv` steps ``num_envs`` episodes in one :class:`BatchedEnv` (no subprocesses,
+no SuperSuit) and resets finished entries on its own, SB3-style: the returned observation of a
+finished entry is the first of its next episode and ``infos[i]["terminal_observation"]`` holds
+the last one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env import VecEnv
+
+from secenv.env.batched import BatchedEnv
+from secenv.plan import Plan
+from secenv.scenario import Scenario
+
+
+def _spaces(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
+    obs = spaces.Box(-np.inf, np.inf, (env.attacker_obs_dim,), np.float32)
+    act = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    return obs, act
+
+
+def _check_attacker(**options: Any) -> None:
+    if options.get("compromised", "scenario") is None:
+        raise ValueError("the attacker views need a compromised robot")
+
+
+class AttackerEnv(gym.Env):
+    """Single-agent Gymnasium env of the attacker (see the module docstring)."""
+
+    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+
+    def __init__(
+        self, scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
+    ) -> None:
+        _check_attacker(**options)
+        self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
+        self.observation_space, self.action_space = _spaces(self._env)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[NDArray[np.float32], dict]:
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(2**31))
+        out = self._env.reset([seed])
+        return out.attacker_obs[0], {"compromised": int(self._env.state.compromised[0])}
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
+        a = np.asarray(action, dtype=np.float64).reshape(1, 3)
+        out = self._env.step(None, a)
+        info = {"alarms": len(out.alarms), "intruded": bool(out.intruded[0].any())}
+        if out.done[0]:
+            info["undetected_intrusion"] = bool(
+                self._env.core.undetected_intrusion(self._env.state)[0]
+            )
+        return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
+
+
+class AttackerVecEnv(VecEnv):
+    """SB3 vector env of ``num_envs`` attacker episodes over one batched core."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: Scenario | str | None = None,
+        plan: Plan | str | None = None,
+        seed: int = 0,
+        **options: Any,
+    ) -> None:
+        _check_attacker(**options)
+        self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
+        obs, act = _spaces(self._env)
+        super().__init__(num_envs, obs, act)
+        self._seed_seq = np.random.SeedSequence(seed)
+        self._actions: NDArray[np.float64] | None = None
+        self._episode_return = np.zeros(num_envs)
+        self._episode_len = np.zeros(num_envs, dtype=np.int64)
+
+    def _next_seeds(self, k: int) -> list[int]:
+        return [int(s.generate_state(1)[0]) for s in self._seed_seq.spawn(k)]
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        self._seed_seq = np.random.SeedSequence(seed)
+        return [seed] * self.num_envs
+
+    def reset(self) -> NDArray[np.float32]:
+        out = self._env.reset(self._next_seeds(self.num_envs))
+        self._episode_return[:] = 0
+        self._episode_len[:] = 0
+        return out.attacker_obs.copy()
+
+    def step_async(self, actions: NDArray[Any]) -> None:
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
+
+    def step_wait(
+        self,
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
+        if self._actions is None:
+            raise RuntimeError("step_async() first")
+        out = self._env.step(None, self._actions)
+        self._actions = None
+        obs = out.attacker_obs.copy()
+        rew = out.attacker_reward.astype(np.float32)
+        dones = out.done.copy()
+        self._episode_return += rew
+        self._episode_len += 1
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            undetected = self._env.core.undetected_intrusion(self._env.state)
+            idx = np.flatnonzero(dones)
+            for i in idx:
+                infos[i] = {
+                    "terminal_observation": obs[i].copy(),
+                    "undetected_intrusion": bool(undetected[i]),
+                    "episode": {
+                        "r": float(self._episode_return[i]),
+                        "l": int(self._episode_len[i]),
+                    },
+                }
+            self._env.reset_entries(dones, self._next_seeds(len(idx)))
+            fresh = self._env._attacker_obs(self._env.state)
+            obs[idx] = fresh[idx]
+            self._episode_return[idx] = 0
+            self._episode_len[idx] = 0
+        return obs, rew, dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self._env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self._env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        return [getattr(self._env, method_name)(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)

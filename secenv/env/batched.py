@@ -1,0 +1,364 @@
+"""The environment logic once, batched: observations, actions, rewards over :class:`SimCore`.
+
+Every public view (the PettingZoo parallel env, its AEC conversion, the attacker's Gymnasium
+env and the SB3 vector env) is a thin wrapper around :class:`BatchedEnv`, so the rules exist
+once and a batch of one is exactly the single env.
+
+Agents: one per robot (``robot_<team>_<k>``) and ``attacker``.
+
+Actions (float32, clipped to ``[-1, 1]`` elementwise, then to unit norm by the dynamics; NaN or
+inf raise ``ValueError`` before anything moves):
+
+* robot: normalized velocity ``(2,)``; it passes the CBF safety filter (``cbf=True``). A robot
+  without an action tracks its reference trajectory.
+* attacker ``(3,)``: ``[vx, vy, engage]``. While ``engage > 0`` and ``t >= attacker.from_time``
+  the attacker drives the compromised robot with ``(vx, vy)``, unfiltered (physics still
+  applies); otherwise that robot behaves like any other. An attacker may thus wait, or never
+  attack.
+
+Observations (float32, fixed size; positions in metres, times as fractions of the horizon):
+
+* robot ``(9 + 2 N + 3 M,)``: ``t/T``; own position (2); own planned position now (2); steps to
+  the next verification event ``/T``; its planned position there (2); the deadline barrier
+  ``h / (v_max dt T)``; every robot's position (2 N, plan order); ``M = max_tasks`` task slots
+  ``(x, y, active)`` of the active online tasks, nearest first (zeros when empty).
+* attacker: ``t/T``; one-hot of the compromised robot (N, all zero without attacker);
+  ``engaged`` flag (has driven the robot at least once); every robot's position (2 N); for each
+  forbidden region the offset from the compromised robot to its nearest point (2 F); then the
+  plan as the attacker knows it: ``attacker_view="plan"`` (thesis assumption, full knowledge):
+  the compromised robot's planned positions at all ``T + 1`` steps and all its verification
+  events as ``(t/T, centre x, centre y, radius)`` rows padded to ``E`` events;
+  ``attacker_view=k`` (horizon-limited announcements, Wardega et al. 2023): only the next ``k``
+  events as such rows, and no trajectory.
+
+Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (no alarm at or
+after the first intrusion), ``-1`` when an alarm was raised after it started driving, else 0;
+optional shaping ``-attacker_shaping * d`` per step with ``d`` the compromised robot's distance
+to the nearest forbidden region. Robots: ``+1`` per online task served, ``-1`` per alarm naming
+the robot. (Information gathered joins the robot reward with the mapping objective.)
+
+Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.control.cbf import DeadlineFilter
+from secenv.plan import Plan, load_plan
+from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
+from secenv.sim.core import SimCore, SimState
+from secenv.sim.monitor import Alarm
+from secenv.sim.tasks import ACTIVE, TaskState
+
+Array = NDArray[np.float64]
+#: Plan used when none is given for the default scenario.
+DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_naive.yaml"
+
+
+def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:
+    """The plan to run: given, loaded from a path, or the default scenario's shipped plan."""
+    if isinstance(plan, Plan):
+        if scenario is not None:
+            sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+            if sc.digest() != plan.scenario.digest():
+                raise ValueError(
+                    f"the plan was made for scenario {plan.scenario.name!r}, not {sc.name!r}"
+                )
+        return plan
+    if plan is not None:
+        sc = (
+            None
+            if scenario is None
+            else (load_scenario(scenario) if isinstance(scenario, str) else scenario)
+        )
+        return load_plan(plan, scenario=sc)
+    sc = (
+        load_scenario(scenario or DEFAULT_SCENARIO)
+        if not isinstance(scenario, Scenario)
+        else scenario
+    )
+    if sc.name != DEFAULT_SCENARIO:
+        raise ValueError(f"scenario {sc.name!r} has no shipped plan: pass plan=...")
+    return load_plan(DEFAULT_PLAN, scenario=sc)
+
+
+@dataclass
+class StepOutput:
+    """Batched outputs of one step (or reset)."""
+
+    robot_obs: NDArray[np.float32]  # (B, N, Dr)
+    attacker_obs: NDArray[np.float32]  # (B, Da)
+    robot_reward: Array  # (B, N)
+    attacker_reward: Array  # (B,)
+    done: NDArray[np.bool_]  # (B,)
+    alarms: list[Alarm] = field(default_factory=list)
+    intruded: NDArray[np.bool_] | None = None  # (B, N)
+    served: NDArray[np.bool_] | None = None  # (B, M)
+    cbf_intervened: NDArray[np.bool_] | None = None  # (B, N)
+    cbf_infeasible: NDArray[np.bool_] | None = None  # (B, N)
+
+
+class BatchedEnv:
+    """``B`` environments of one plan stepped together (see the module docstring)."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str | None = None,
+        plan: Plan | str | None = None,
+        batch_size: int = 1,
+        attacker_view: Literal["plan"] | int = "plan",
+        compromised: str | None = "scenario",
+        cbf: bool = True,
+        team_watch: bool = False,
+        max_tasks: int = 4,
+        attacker_shaping: float = 0.0,
+    ) -> None:
+        self.plan = resolve(scenario, plan)
+        self.scenario = self.plan.scenario
+        self.core = SimCore(self.plan, team_watch=team_watch)
+        self.deadlines = DeadlineFilter(self.plan)  # next-event tables (and the filter)
+        self.cbf = bool(cbf)
+        self.batch_size = int(batch_size)
+        if self.batch_size < 1:
+            raise ValueError("batch_size must be at least 1")
+        if attacker_view != "plan" and not (isinstance(attacker_view, int) and attacker_view >= 1):
+            raise ValueError("attacker_view must be 'plan' or a number of events k >= 1")
+        self.attacker_view = attacker_view
+        ids = self.core.robot_ids
+        if compromised not in ("scenario", None) and compromised not in ids:
+            raise ValueError(f"compromised must be 'scenario', None or one of {ids}")
+        self.compromised_option = compromised
+        self.max_tasks = int(max_tasks)
+        self.attacker_shaping = float(attacker_shaping)
+        self.robot_ids = ids
+        self.n = len(ids)
+        self.T = self.scenario.horizon
+        self._events = self.core.events
+        self._forbidden = self.core.forbidden
+        self._event_rows = _event_rows(self.core)
+        e = self._events.time.shape[1]
+        plan_part = 2 * (self.T + 1) + 4 * e if attacker_view == "plan" else 4 * int(attacker_view)
+        self.robot_obs_dim = 9 + 2 * self.n + 3 * self.max_tasks
+        self.attacker_obs_dim = 2 + 3 * self.n + 2 * len(self._forbidden) + plan_part
+        self.state: SimState | None = None
+        self.engaged = np.zeros(self.batch_size, dtype=bool)
+
+    # --- episode control ----------------------------------------------------------------------
+    def _compromised_for(self, k: int) -> list[int] | None:
+        if self.compromised_option == "scenario":
+            return None
+        if self.compromised_option is None:
+            return [-1] * k
+        return [self.robot_ids.index(self.compromised_option)] * k
+
+    def reset(self, seeds: Sequence[int | None]) -> StepOutput:
+        if len(seeds) != self.batch_size:
+            raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
+        self.state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
+        self.engaged = np.zeros(self.batch_size, dtype=bool)
+        return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
+
+    def reset_entries(self, mask: NDArray[np.bool_], seeds: Sequence[int | None]) -> None:
+        """Start new episodes in the entries where ``mask`` is set (per-env reset)."""
+        idx = np.flatnonzero(mask)
+        if len(idx) != len(seeds):
+            raise ValueError("one seed per entry to reset")
+        if self.state is None:
+            raise RuntimeError("call reset() first")
+        fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
+        _scatter(self.state, idx, fresh)
+        self.engaged[idx] = False
+
+    # --- stepping -----------------------------------------------------------------------------
+    def step(self, robot_actions: Array | None, attacker_action: Array | None) -> StepOutput:
+        st = self.state
+        if st is None:
+            raise RuntimeError("call reset() first")
+        b = self.batch_size
+        nominal = self.core.reference_commands(st)
+        if robot_actions is not None:
+            ra = _check_action(robot_actions, (b, self.n, 2), "robot")
+            given = ~np.isnan(ra[..., 0]) if np.isnan(ra).any() else np.ones((b, self.n), bool)
+            nominal = np.where(given[..., None], ra, nominal)
+        if self.cbf:
+            u, info = self.deadlines.certify(st, nominal)
+            intervened, infeasible = info.intervened, info.infeasible
+        else:
+            u = nominal
+            intervened = infeasible = np.zeros((b, self.n), dtype=bool)
+        if attacker_action is not None:
+            aa = _check_action(attacker_action, (b, 3), "attacker")
+            drive = (aa[:, 2] > 0) & (st.compromised >= 0)
+            drive &= st.t >= self.scenario.attacker.from_time
+            rows = np.flatnonzero(drive)
+            u = u.copy()
+            u[rows, st.compromised[rows]] = aa[rows, :2]
+            self.engaged |= drive
+        res = self.core.step(st, u)
+        robot_r = np.zeros((b, self.n))
+        tasks = st.tasks
+        if res.served.any():
+            bi, mi = np.nonzero(res.served)
+            np.add.at(robot_r, (bi, tasks.served_by[bi, mi]), 1.0)
+        for a in res.alarms:
+            robot_r[a.batch, self.robot_ids.index(a.robot)] -= 1.0
+        att_r = np.zeros(b)
+        if self.attacker_shaping:
+            att_r -= self.attacker_shaping * self._forbidden_distance()
+        done = res.done
+        if done.any():
+            undetected = self.core.undetected_intrusion(st)
+            detected = self.engaged & (st.last_alarm >= 0)
+            att_r += np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
+        out = self._output(robot_r, att_r)
+        out.alarms, out.intruded, out.served = res.alarms, res.intruded, res.served
+        out.cbf_intervened, out.cbf_infeasible = intervened, infeasible
+        return out
+
+    # --- observations -------------------------------------------------------------------------
+    def _forbidden_distance(self) -> Array:
+        st = self.state
+        comp = np.maximum(st.compromised, 0)
+        p = st.pos[np.arange(self.batch_size), comp]
+        if not self._forbidden:
+            return np.zeros(self.batch_size)
+        d = np.stack([np.maximum(f.signed_distance(p), 0.0) for f in self._forbidden], axis=1)
+        return np.where(st.compromised >= 0, d.min(axis=1), 0.0)
+
+    def _output(self, robot_r: Array, att_r: Array) -> StepOutput:
+        st = self.state
+        return StepOutput(
+            self._robot_obs(st), self._attacker_obs(st), robot_r, att_r, st.t >= self.T
+        )
+
+    def _robot_obs(self, st: SimState) -> NDArray[np.float32]:
+        b, n, T = self.batch_size, self.n, self.T
+        L = self.core.step_length
+        t = st.t
+        ref = self.core.reference  # (N, T+1, 2)
+        now = ref[:, t].transpose(1, 0, 2)
+        target, _, active = self.deadlines.deadlines(t)
+        nxt = self.deadlines.next_event[:, t].T
+        togo = np.where(active, nxt - t[:, None], 0) / T
+        h = np.where(active, L * (nxt - t[:, None]) - np.linalg.norm(st.pos - target, axis=-1), 0)
+        parts = [
+            np.broadcast_to((t / T)[:, None, None], (b, n, 1)),
+            st.pos,
+            now,
+            togo[..., None],
+            np.where(active[..., None], target, 0.0),
+            (h / (L * T))[..., None],
+            np.broadcast_to(st.pos.reshape(b, 1, 2 * n), (b, n, 2 * n)),
+            _task_slots(st.tasks, st.pos, self.max_tasks),
+        ]
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
+        b, n, T = self.batch_size, self.n, self.T
+        has = st.compromised >= 0
+        comp = np.maximum(st.compromised, 0)
+        onehot = np.zeros((b, n))
+        onehot[np.flatnonzero(has), comp[has]] = 1.0
+        me = st.pos[np.arange(b), comp]
+        offs = [np.where(has[:, None], f.closest_point(me) - me, 0.0) for f in self._forbidden]
+        ev = self._events
+        mine = self._event_rows[comp]  # (B, E, 4)
+        if self.attacker_view == "plan":
+            plan_part = [self.core.reference[comp].reshape(b, -1), mine.reshape(b, -1)]
+        else:
+            k = int(self.attacker_view)
+            upcoming = ev.time[comp] > st.t[:, None]  # (B, E)
+            order = np.argsort(~upcoming, axis=1, kind="stable")[:, :k]
+            sel = np.take_along_axis(mine, order[..., None], axis=1)
+            sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
+            if sel.shape[1] < k:
+                sel = np.concatenate([sel, np.zeros((b, k - sel.shape[1], 4))], axis=1)
+            plan_part = [sel.reshape(b, -1)]
+        plan_part = [np.where(has[:, None], x, 0.0) for x in plan_part]  # nothing to know
+        parts = [
+            (st.t / T)[:, None],
+            onehot,
+            self.engaged[:, None].astype(float),
+            st.pos.reshape(b, -1),
+            *offs,
+            *plan_part,
+        ]
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def _event_rows(core: SimCore) -> Array:
+    """Every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``.
+
+    Centres are the planned ones (a co-observer at its planned position); padding rows are 0.
+    """
+    ev = core.events
+    pair = ev.verifier >= 0
+    planned = core.reference[np.where(pair, ev.verifier, 0), np.maximum(ev.time, 0)]
+    centre = np.where(pair[..., None], planned, ev.centre)
+    rows = np.concatenate([ev.time[..., None] / core.horizon, centre, ev.radius[..., None]], -1)
+    return np.where((ev.time >= 0)[..., None], rows, 0.0)
+
+
+def _task_slots(tasks: TaskState, pos: Array, m: int) -> Array:
+    """``(B, N, 3 m)``: the ``m`` nearest active tasks per robot as ``(x, y, 1)``."""
+    b, n = pos.shape[:2]
+    out = np.zeros((b, n, m, 3))
+    if tasks.position.shape[1] == 0 or m == 0:
+        return out.reshape(b, n, 3 * m)
+    active = tasks.status == ACTIVE  # (B, M)
+    d = np.linalg.norm(pos[:, :, None, :] - tasks.position[:, None, :, :], axis=-1)
+    d = np.where(active[:, None, :], d, np.inf)
+    order = np.argsort(d, axis=-1)[..., :m]
+    k = order.shape[-1]
+    sel_pos = np.take_along_axis(
+        np.broadcast_to(tasks.position[:, None], (b, n, *tasks.position.shape[1:])),
+        order[..., None],
+        axis=2,
+    )
+    sel_ok = np.isfinite(np.take_along_axis(d, order, axis=-1))
+    out[..., :k, :2] = np.where(sel_ok[..., None], sel_pos, 0.0)
+    out[..., :k, 2] = sel_ok
+    return out.reshape(b, n, 3 * m)
+
+
+def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
+    """Validate an action array: right shape; NaN only as "no action" for robots; clip."""
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.shape != shape:
+        raise ValueError(f"{who} actions must have shape {shape}, got {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if who == "robot":  # a whole-NaN row means "no action: track the reference"
+        row_nan = np.all(np.isnan(arr), axis=-1, keepdims=True)
+        bad &= ~row_nan
+    if bad.any():
+        raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
+    return np.clip(arr, -1.0, 1.0)
+
+
+def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
+    """Write the fresh episodes into rows ``idx`` of ``state`` (task arrays re-padded)."""
+    for name in ("pos", "t", "compromised", "first_intrusion", "first_alarm", "last_alarm"):
+        getattr(state, name)[idx] = getattr(fresh, name)
+    for i, k in enumerate(idx):
+        state.rngs[k] = fresh.rngs[i]
+    old, new = state.tasks, fresh.tasks
+    m = max(old.position.shape[1], new.position.shape[1])
+    for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):
+        a, f = getattr(old, name), getattr(new, name)
+        pad_val = {"status": -1, "served_by": -1, "served_at": -1}.get(name, 0)
+        a2 = _pad(a, m, pad_val)
+        a2[idx] = _pad(f, m, pad_val)
+        setattr(old, name, a2)
+
+
+def _pad(a: NDArray[Any], m: int, value: float) -> NDArray[Any]:
+    if a.shape[1] == m:
+        return a.copy()
+    widths = [(0, 0), (0, m - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+    return np.pad(a, widths, constant_values=value)

@@ -1,0 +1,211 @@
+"""PettingZoo parallel environment: a batch-of-one view of :class:`BatchedEnv`.
+
+``secenv.parallel_env(scenario=..., plan=..., **options)``; with no arguments it runs the default
+scenario with its shipped plan. Agents, actions, observations and rewards are documented in
+:mod:`secenv.env.batched`. ``infos[agent]`` holds the step ``t``; the attacker's info also holds
+every alarm (robot, event, kind, verifier, distance, allowed), every intrusion and the
+compromised robot; a robot's info holds the alarms naming it, whether it intruded, the tasks it
+served and whether the CBF filter changed its command (``cbf_intervened``) or had to fall back
+(``cbf_infeasible``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.plan import Plan
+from secenv.scenario import Scenario
+
+ATTACKER = "attacker"
+
+
+class SecEnvParallel(ParallelEnv):
+    """Robots and an attacker acting simultaneously on one plan."""
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "secenv_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 4,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: Scenario | str | None = None,
+        plan: Plan | str | None = None,
+        render_mode: str | None = None,
+        **options: Any,
+    ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
+        self.possible_agents = [*self._env.robot_ids, ATTACKER]
+        self.agents: list[str] = []
+        r_box = spaces.Box(-np.inf, np.inf, (self._env.robot_obs_dim,), np.float32)
+        a_box = spaces.Box(-np.inf, np.inf, (self._env.attacker_obs_dim,), np.float32)
+        self.observation_spaces = {a: r_box for a in self._env.robot_ids} | {ATTACKER: a_box}
+        self.action_spaces = {
+            a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in self._env.robot_ids
+        }
+        self.action_spaces[ATTACKER] = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self._renderer: Any = None
+        self._last: StepOutput | None = None
+
+    # PettingZoo API ---------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    @property
+    def plan(self) -> Plan:
+        return self._env.plan
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict]]:
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % (2**32))
+        out = self._env.reset([seed])
+        self.agents = list(self.possible_agents)
+        self._last = out
+        infos = {a: {"t": 0} for a in self.agents}
+        infos[ATTACKER]["compromised"] = self._compromised_id()
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(out), infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("the episode is over: call reset()")
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"unknown agents in actions: {sorted(unknown)}")
+        ra = np.full((1, self._env.n, 2), np.nan)
+        for i, rid in enumerate(self._env.robot_ids):
+            if rid in actions and actions[rid] is not None:
+                ra[0, i] = _finite(actions[rid], rid, 2)
+        att = actions.get(ATTACKER)
+        aa = None if att is None else _finite(att, ATTACKER, 3)[None]
+        out = self._env.step(ra, aa)
+        self._last = out
+        obs = self._obs(out)
+        rewards = {rid: float(out.robot_reward[0, i]) for i, rid in enumerate(self._env.robot_ids)}
+        rewards[ATTACKER] = float(out.attacker_reward[0])
+        done = bool(out.done[0])
+        terminations = {a: done for a in self.agents}
+        truncations = {a: False for a in self.agents}
+        infos = self._infos(out)
+        if done:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> NDArray[np.float32]:
+        """Global state: ``t/T``, every robot's position and the compromised robot's one-hot."""
+        st = self._env.state
+        onehot = np.zeros(self._env.n)
+        if st is not None and st.compromised[0] >= 0:
+            onehot[st.compromised[0]] = 1.0
+        t = 0.0 if st is None else st.t[0] / self._env.T
+        pos = np.zeros(2 * self._env.n) if st is None else st.pos[0].ravel()
+        return np.concatenate([[t], pos, onehot]).astype(np.float32)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            return None
+        from secenv.env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._env, human=self.render_mode == "human")
+        frame = self._renderer.draw(self._last)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; the copy draws anew
+        return state
+
+    # helpers ----------------------------------------------------------------------------------
+    def _compromised_id(self) -> str | None:
+        c = int(self._env.state.compromised[0])
+        return None if c < 0 else self._env.robot_ids[c]
+
+    def _obs(self, out: StepOutput) -> dict[str, NDArray[np.float32]]:
+        obs = {rid: out.robot_obs[0, i] for i, rid in enumerate(self._env.robot_ids)}
+        obs[ATTACKER] = out.attacker_obs[0]
+        return obs
+
+    def _infos(self, out: StepOutput) -> dict[str, dict]:
+        t = int(self._env.state.t[0])
+        ids = self._env.robot_ids
+        alarms = [
+            {
+                "robot": a.robot,
+                "event": a.event,
+                "kind": a.kind,
+                "verifier": a.verifier,
+                "distance": a.distance,
+                "allowed": a.allowed,
+            }
+            for a in out.alarms
+        ]
+        tasks = self._env.state.tasks
+        served = np.flatnonzero(out.served[0]) if out.served is not None else []
+        infos: dict[str, dict] = {}
+        for i, rid in enumerate(ids):
+            infos[rid] = {
+                "t": t,
+                "alarms": [a for a in alarms if a["robot"] == rid],
+                "intruded": bool(out.intruded[0, i]),
+                "tasks_served": [int(m) for m in served if tasks.served_by[0, m] == i],
+                "cbf_intervened": bool(out.cbf_intervened[0, i]),
+                "cbf_infeasible": bool(out.cbf_infeasible[0, i]),
+            }
+        infos[ATTACKER] = {
+            "t": t,
+            "alarms": alarms,
+            "compromised": self._compromised_id(),
+            "intrusions": [ids[i] for i in np.flatnonzero(out.intruded[0])],
+            "engaged": bool(self._env.engaged[0]),
+        }
+        return infos
+
+
+def _finite(a: Any, who: str, dim: int) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=np.float64).reshape(-1)
+    if arr.shape != (dim,):
+        raise ValueError(f"action of {who} must have {dim} numbers, got shape {np.shape(a)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action of {who} contains NaN or inf: {arr.tolist()}")
+    return arr
+
+
+def parallel_env(
+    scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
+) -> SecEnvParallel:
+    """The PettingZoo parallel env (see :mod:`secenv.env.batched` for the options)."""
+    return SecEnvParallel(scenario, plan, **options)
+
+
+def env(
+    scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
+) -> Any:
+    """The AEC version, through PettingZoo's ``parallel_to_aec`` conversion."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, plan, **options))
