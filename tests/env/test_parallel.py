@@ -1,0 +1,210 @@
+import pickle
+import tracemalloc
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import secenv
+from secenv.env import ATTACKER, BatchedEnv
+from secenv.plan import Plan, load_plan
+from secenv.scenario import Scenario, load_scenario
+from secenv.security import audit
+from tests.conftest import ROOT
+
+NAIVE = ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml"
+
+
+def poisson_plan():
+    base = load_scenario("thesis_6_6").to_dict()
+    sc = Scenario.from_dict({**base, "tasks": {"kind": "poisson", "rate": 0.4, "lifetime": 4}})
+    return Plan.from_simple(sc, load_plan(NAIVE).trajectories)
+
+
+def random_actions(env, rng):
+    return {
+        a: rng.uniform(-1.2, 1.2, env.action_space(a).shape).astype(np.float32) for a in env.agents
+    }
+
+
+def test_pettingzoo_api_and_aec_conversion():
+    parallel_api_test(secenv.parallel_env(), num_cycles=60)
+    api_test(parallel_to_aec(secenv.parallel_env(plan=poisson_plan())), num_cycles=60)
+    api_test(secenv.env(attacker_view=2), num_cycles=30)
+
+
+def test_render_rgb_array_and_close_twice():
+    render_test(lambda render_mode=None: secenv.env(render_mode=render_mode))
+    env = secenv.parallel_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step({ATTACKER: np.array([1.0, 0.0, 1.0])})
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    env.close()
+    env.close()
+    assert secenv.parallel_env().render() is None  # no render mode: nothing drawn
+
+
+def test_episode_lasts_the_horizon():
+    env = secenv.parallel_env()
+    env.reset(seed=1)
+    T = env.plan.scenario.horizon
+    for k in range(T):
+        assert env.agents == env.possible_agents
+        _, _, term, trunc, _ = env.step({})
+        assert all(term.values()) == (k == T - 1) and not any(trunc.values())
+    assert env.agents == []
+    with pytest.raises(RuntimeError, match="episode is over"):
+        env.step({})
+
+
+def run_episode(env, seed, action_seed):
+    rng = np.random.default_rng(action_seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    while env.agents:
+        trace.append(env.step(random_actions(env, rng)))
+    return trace
+
+
+def same(a, b):
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
+def test_whole_episodes_are_reproducible():
+    plan = poisson_plan()
+    a = run_episode(secenv.parallel_env(plan=plan), 11, 5)
+    b = run_episode(secenv.parallel_env(plan=plan), 11, 5)
+    c = run_episode(secenv.parallel_env(plan=plan), 12, 5)
+    assert same(a, b)
+    assert not same(a, c)
+
+
+def test_single_env_equals_the_vector_env_step_by_step():
+    plan = poisson_plan()
+    seeds = [3, 4, 5]
+    vec = BatchedEnv(plan=plan, batch_size=3)
+    out_v = vec.reset(seeds)
+    singles = [secenv.parallel_env(plan=plan) for _ in seeds]
+    obs_s = [s.reset(seed=sd)[0] for s, sd in zip(singles, seeds, strict=True)]
+    for i, o in enumerate(obs_s):
+        assert np.array_equal(o[ATTACKER], out_v.attacker_obs[i])
+    rng = np.random.default_rng(0)
+    ids = vec.robot_ids
+    while not out_v.done.all():
+        ra = rng.uniform(-1, 1, (3, len(ids), 2))
+        aa = rng.uniform(-1, 1, (3, 3))
+        out_v = vec.step(ra, aa)
+        for i, env in enumerate(singles):
+            obs, rew, *_ = env.step({**{r: ra[i, k] for k, r in enumerate(ids)}, ATTACKER: aa[i]})
+            assert np.array_equal(obs[ATTACKER], out_v.attacker_obs[i])
+            for k, r in enumerate(ids):
+                assert np.array_equal(obs[r], out_v.robot_obs[i, k])
+                assert rew[r] == out_v.robot_reward[i, k]
+            assert rew[ATTACKER] == out_v.attacker_reward[i]
+
+
+def test_per_env_reset_matches_a_fresh_reset():
+    plan = poisson_plan()
+    vec = BatchedEnv(plan=plan, batch_size=2)
+    vec.reset([1, 2])
+    for _ in range(5):
+        vec.step(None, None)
+    vec.reset_entries(np.array([False, True]), [9])
+    fresh = BatchedEnv(plan=plan, batch_size=1)
+    ref = fresh.reset([9])
+    got = vec._robot_obs(vec.state)
+    assert np.array_equal(got[1], ref.robot_obs[0])
+    assert vec.state.t.tolist() == [5, 0]
+
+
+def test_pickle_round_trip_mid_episode():
+    env = secenv.parallel_env(plan=poisson_plan())
+    env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(random_actions(env, rng))
+    twin = pickle.loads(pickle.dumps(env))
+    acts = [random_actions(env, rng) for _ in range(5)]
+    for a in acts:
+        assert same(env.step(a), twin.step(a))
+
+
+def test_bad_actions_are_rejected_before_anything_moves():
+    env = secenv.parallel_env()
+    env.reset(seed=0)
+    before = env.state().copy()
+    for bad in (np.array([np.nan, 0.0]), np.array([0.0, np.inf])):
+        with pytest.raises(ValueError, match="NaN or inf"):
+            env.step({"robot_1_1": bad})
+    with pytest.raises(ValueError, match="must have 3 numbers"):
+        env.step({ATTACKER: np.zeros(2)})
+    with pytest.raises(ValueError, match="unknown agents"):
+        env.step({"robot_9_9": np.zeros(2)})
+    assert np.array_equal(env.state(), before)
+    # out-of-range commands are clipped (documented): 5 is the same as 1
+    e1, e2 = secenv.parallel_env(cbf=False), secenv.parallel_env(cbf=False)
+    e1.reset(seed=0)
+    e2.reset(seed=0)
+    o1 = e1.step({"robot_1_1": np.array([5.0, 0.0])})[0]
+    o2 = e2.step({"robot_1_1": np.array([1.0, 0.0])})[0]
+    assert np.array_equal(o1["robot_1_1"], o2["robot_1_1"])
+
+
+def test_resets_do_not_grow_memory():
+    env = secenv.parallel_env()
+    for s in range(50):
+        env.reset(seed=s)
+    tracemalloc.start()
+    first = tracemalloc.take_snapshot()
+    for s in range(1000):
+        env.reset(seed=s)
+    grown = sum(d.size_diff for d in tracemalloc.take_snapshot().compare_to(first, "filename"))
+    tracemalloc.stop()
+    assert grown < 200_000, grown
+
+
+def test_attacker_following_the_audit_wins_through_the_api():
+    plan = load_plan(NAIVE)
+    w = next(w for w in audit(plan).vulnerable if w.attack.realizable)
+    env = secenv.parallel_env(plan=plan, compromised=w.robot)
+    _, infos = env.reset(seed=0)
+    assert infos[ATTACKER]["compromised"] == w.robot
+    ts, ps = w.attack.steps()
+    L = plan.scenario.step_length
+    i = plan.robot_ids.index(w.robot)
+    total, alarms = 0.0, []
+    while env.agents:
+        t = infos[ATTACKER]["t"] if "t" in infos[ATTACKER] else 0
+        pos = env.state()[1 + 2 * i : 3 + 2 * i]
+        if ts[0] <= t < ts[-1]:
+            act = np.r_[(ps[t + 1 - ts[0]] - pos) / L, 1.0]
+        else:
+            act = np.array([0.0, 0.0, -1.0])
+        _, rew, _, _, infos = env.step({ATTACKER: act})
+        total += rew[ATTACKER]
+        alarms += infos[ATTACKER]["alarms"]
+    assert alarms == [] and total == 1.0
+
+
+def test_clumsy_attacker_is_detected_and_honest_plan_gives_no_reward():
+    env = secenv.parallel_env(compromised="robot_3_1")
+    env.reset(seed=0)
+    total, alarms = 0.0, []
+    while env.agents:
+        _, rew, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
+        total += rew[ATTACKER]
+        alarms += infos[ATTACKER]["alarms"]
+    assert alarms and total == -1.0
+    env = secenv.parallel_env(compromised=None)
+    env.reset(seed=0)
+    while env.agents:
+        _, rew, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
+        assert rew[ATTACKER] == 0.0 and infos[ATTACKER]["alarms"] == []
