@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.qp2d import project
-from secenv.geometry.polygon import ConvexPolygon, closest_point, halfspaces
+from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.sim.core import SimState
 
@@ -66,13 +66,13 @@ class CBFInfo:
     stage: NDArray[np.int8]
 
 
-def _segment_polygon_gap(start: Array, end: Array, vertices: Array) -> tuple[Array, Array]:
+def _segment_polygon_gap(start: Array, end: Array, poly: ConvexPolygon) -> tuple[Array, Array]:
     """Closest pair ``(q on the segment, p on the polygon)`` for segments missing the polygon."""
     cands_q = [start, end]
-    cands_p = [closest_point(vertices, start), closest_point(vertices, end)]
+    cands_p = [poly.closest_point(start), poly.closest_point(end)]
     d = end - start
     dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)
-    for v in vertices:  # a polygon vertex against the segment
+    for v in poly.vertices:  # a polygon vertex against the segment
         s = np.clip(np.sum((v - start) * d, axis=-1) / dd, 0.0, 1.0)
         cands_q.append(start + s[..., None] * d)
         cands_p.append(np.broadcast_to(v, start.shape))
@@ -83,36 +83,45 @@ def _segment_polygon_gap(start: Array, end: Array, vertices: Array) -> tuple[Arr
     ]
 
 
+#: ``a . u <= b`` row that no command with ``|u| <= 1`` can violate (an obstacle out of reach).
+_FREE_ROW = (np.array([1.0, 0.0]), 10.0)
+
+
 def _obstacle_planes(
     pos: Array, u_ref: Array, obstacles: list[ConvexPolygon], step: float, gamma: float
 ) -> tuple[Array, Array]:
-    """(O) as rows ``a . u <= b`` of shape ``(..., K, 2)`` and ``(..., K)``.
+    """(O) as rows ``a . u <= b`` of shape ``(R, K, 2)`` and ``(R, K)`` for ``R`` robots.
 
     The half-plane is the obstacle's supporting line that separates it from the segment of the
     reference command ``u_ref`` when that segment is clear (so ``u_ref`` itself is admissible),
     otherwise the supporting line at the obstacle point nearest the robot. Either way every
     admissible next position, and the segment to it, lies strictly outside the obstacle.
+    Robots farther than one step from an obstacle get a row that never binds.
     """
-    end = pos + step * u_ref
-    rows_a, rows_b = [], []
-    for obs in obstacles:
-        hit, _ = obs.segment_hits(pos, end)
-        q, p_gap = _segment_polygon_gap(pos, end, obs.vertices)
-        p_near = closest_point(obs.vertices, pos)
-        p = np.where(hit[..., None], p_near, p_gap)
-        rel = np.where(hit[..., None], pos - p_near, q - p_gap)
+    r = pos.shape[0]
+    a = np.tile(_FREE_ROW[0], (r, len(obstacles), 1))
+    b = np.full((r, len(obstacles)), _FREE_ROW[1])
+    for k, obs in enumerate(obstacles):
+        # the largest half-space violation is a lower bound of the distance
+        near = np.flatnonzero(np.max(pos @ obs.normals.T - obs.offsets, axis=-1) <= step + 1e-9)
+        if not near.size:
+            continue
+        x = pos[near]
+        end = x + step * u_ref[near]
+        hit, _ = obs.segment_hits(x, end)
+        q, p_gap = _segment_polygon_gap(x, end, obs)
+        p_near = obs.closest_point(x)
+        p = np.where(hit[:, None], p_near, p_gap)
+        rel = np.where(hit[:, None], x - p_near, q - p_gap)
         gap = np.linalg.norm(rel, axis=-1)
-        normals, offsets = halfspaces(obs.vertices)
-        edge = normals[np.argmax(pos @ normals.T - offsets, axis=-1)]  # touching: edge normal
-        n = np.where((gap > 1e-12)[..., None], rel / np.maximum(gap, 1e-300)[..., None], edge)
-        now = np.sum(n * (pos - p), axis=-1)  # robot's distance to the line
+        edge = obs.normals[np.argmax(x @ obs.normals.T - obs.offsets, axis=-1)]  # touching
+        n = np.where((gap > 1e-12)[:, None], rel / np.maximum(gap, 1e-300)[:, None], edge)
+        now = np.sum(n * (x - p), axis=-1)  # robot's distance to the line
         rhs = (1.0 - gamma) * now
         rhs = np.where(hit, rhs, np.minimum(rhs, np.sum(n * (end - p), axis=-1)))
-        rows_a.append(-n)
-        rows_b.append((now - rhs) / step)
-    if not rows_a:
-        return np.zeros((*pos.shape[:-1], 0, 2)), np.zeros((*pos.shape[:-1], 0))
-    return np.stack(rows_a, axis=-2), np.stack(rows_b, axis=-1)
+        a[near, k] = -n
+        b[near, k] = (now - rhs) / step
+    return a, b
 
 
 def certify_commands(
@@ -130,31 +139,42 @@ def certify_commands(
     ``target``/``budget``/``active``: the deadline point ``x_ref(t_m)``, the distance allowed
     after this step ``L (t_m - t - 1)`` and whether the robot has a deadline at all.
     """
-    norm = np.linalg.norm(u_nominal, axis=-1, keepdims=True)
-    u0 = u_nominal / np.maximum(norm, 1.0)
+    lead = pos.shape[:-1]
+    pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
+    budget, active = np.reshape(budget, -1), np.reshape(active, -1)
+    u_nominal = np.reshape(u_nominal, (-1, 2))
+    u0 = u_nominal / np.maximum(np.linalg.norm(u_nominal, axis=-1, keepdims=True), 1.0)
     want = (target - pos) / step
     # (D) in u-space: |u - want| <= budget / step; inactive robots get a redundant disk
-    d_centre = np.where(active[..., None], want, 0.0)
+    d_centre = np.where(active[:, None], want, 0.0)
     d_radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
     centres = np.stack([np.zeros_like(u0), d_centre], axis=-2)
-    radii = np.stack([np.ones(u0.shape[:-1]), d_radius], axis=-1)
+    radii = np.stack([np.ones(len(u0)), d_radius], axis=-1)
     a, b = _obstacle_planes(pos, u0, obstacles, step, gamma_obstacle)
     u, ok = project(u0, centres, radii, a, b)
-    if not ok.all():  # lines that admit driving straight at the deadline target instead
-        u_direct = want / np.maximum(np.linalg.norm(want, axis=-1, keepdims=True), 1.0)
-        a, b = _obstacle_planes(pos, u_direct, obstacles, step, gamma_obstacle)
-        u2, ok2 = project(u0, centres, radii, a, b)
-        u = np.where(ok[..., None], u, u2)
-        if not ok2.all():  # fallback: closest to the deadline target that speed and (O) allow
-            fb, _ = project(want, centres[..., :1, :], radii[..., :1], a, b)
-            u = np.where((ok | ok2)[..., None], u, fb)
-        stage = np.where(ok, 0, np.where(ok2, 1, 2)).astype(np.int8)
-        ok = ok | ok2
-    else:
-        stage = np.zeros(ok.shape, dtype=np.int8)
+    stage = np.zeros(len(u0), dtype=np.int8)
+    bad = np.flatnonzero(~ok)
+    if bad.size:  # lines that admit driving straight at the deadline target instead
+        w = want[bad]
+        u_direct = w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1.0)
+        a2, b2 = _obstacle_planes(pos[bad], u_direct, obstacles, step, gamma_obstacle)
+        u2, ok2 = project(u0[bad], centres[bad], radii[bad], a2, b2)
+        u[bad] = u2
+        worse = np.flatnonzero(~ok2)
+        if worse.size:  # fallback: as close to the deadline target as speed and (O) allow
+            rows = bad[worse]
+            u[rows], _ = project(w[worse], centres[rows, :1], radii[rows, :1], a2[worse], b2[worse])
+        stage[bad] = np.where(ok2, 1, 2)
+        ok[bad] = ok2
     h = np.where(active, budget + step - np.linalg.norm(pos - target, axis=-1), np.inf)
     intervened = np.linalg.norm(u - u0, axis=-1) > 1e-9
-    return u, CBFInfo(h=h, intervened=intervened, infeasible=~ok, stage=stage)
+    info = CBFInfo(
+        h=h.reshape(lead),
+        intervened=intervened.reshape(lead),
+        infeasible=~ok.reshape(lead),
+        stage=stage.reshape(lead),
+    )
+    return u.reshape((*lead, 2)), info
 
 
 def certify_cvxpy(

@@ -80,9 +80,9 @@ def project(
             cands.append(_line_line(a[..., k, :], b[..., k], a[..., m, :], b[..., m])[..., None, :])
     c = np.concatenate(cands, axis=-2)  # (..., C, 2)
     ok = np.all(np.isfinite(c), axis=-1)
-    in_disks = np.linalg.norm(c[..., :, None, :] - centres[..., None, :, :], axis=-1) <= (
-        radii[..., None, :] + FEAS_TOL
-    )
+    rel_c = c[..., :, None, :] - centres[..., None, :, :]
+    in_disks = np.einsum("...k,...k->...", rel_c, rel_c) <= (radii[..., None, :] + FEAS_TOL) ** 2
+
     ok &= np.all(in_disks, axis=-1)
     if K:
         in_planes = np.einsum("...ck,...jk->...cj", c, a) <= b[..., None, :] + FEAS_TOL

@@ -1,13 +1,15 @@
 """Convex polygons as half-space intersections, vectorized over batches of query points.
 
 A polygon is a ``(m, 2)`` array of vertices in counter-clockwise order (see
-:func:`check_convex_polygon`, which validates and normalizes). Query arrays have shape
-``(..., 2)``; results broadcast over the leading axes.
+:func:`check_convex_polygon`, which validates and normalizes), or a :class:`ConvexPolygon`,
+which caches its edges and half-spaces for hot paths. Query arrays have shape ``(..., 2)``;
+results broadcast over the leading axes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -62,17 +64,24 @@ def halfspaces(vertices: ArrayLike) -> tuple[Array, Array]:
     return normals, np.einsum("ij,ij->i", normals, v)
 
 
+def _parts(poly: Any) -> tuple[Array, Array, Array, Array]:
+    """``(vertices, edges, normals, offsets)``, cached for a :class:`ConvexPolygon`."""
+    if isinstance(poly, ConvexPolygon):
+        return poly.vertices, poly.edges, poly.normals, poly.offsets
+    v = np.asarray(poly, dtype=np.float64)
+    a, b = halfspaces(v)
+    return v, np.roll(v, -1, axis=0) - v, a, b
+
+
 def contains(vertices: ArrayLike, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
     """Whether each point lies in the closed polygon (enlarged by ``tol`` metres)."""
-    a, b = halfspaces(vertices)
+    _, _, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
     return np.all(p @ a.T <= b + tol, axis=-1)
 
 
-def _closest_on_edges(vertices: Array, points: Array) -> tuple[Array, Array]:
+def _closest_on_edges(v0: Array, e: Array, points: Array) -> tuple[Array, Array]:
     """Closest point on each edge: returns ``(..., m, 2)`` points and ``(..., m)`` distances."""
-    v0 = vertices
-    e = np.roll(vertices, -1, axis=0) - v0
     rel = points[..., None, :] - v0
     s = np.clip(np.sum(rel * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
     q = v0 + s[..., None] * e
@@ -81,20 +90,20 @@ def _closest_on_edges(vertices: Array, points: Array) -> tuple[Array, Array]:
 
 def closest_point(vertices: ArrayLike, points: ArrayLike) -> Array:
     """Closest point of the closed polygon to each query point (the point itself if inside)."""
-    v = np.asarray(vertices, dtype=np.float64)
+    v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
-    q, d = _closest_on_edges(v, p)
+    q, d = _closest_on_edges(v, e, p)
     best = np.take_along_axis(q, np.argmin(d, axis=-1)[..., None, None], axis=-2)[..., 0, :]
-    return np.where(contains(v, p)[..., None], p, best)
+    inside = np.all(p @ a.T <= b, axis=-1)
+    return np.where(inside[..., None], p, best)
 
 
 def signed_distance(vertices: ArrayLike, points: ArrayLike) -> Array:
     """Signed distance to the polygon boundary: positive outside, negative inside."""
-    v = np.asarray(vertices, dtype=np.float64)
+    v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
-    a, b = halfspaces(v)
     inside_depth = np.max(p @ a.T - b, axis=-1)  # exact inside a convex polygon
-    _, d = _closest_on_edges(v, p)
+    _, d = _closest_on_edges(v, e, p)
     return np.where(inside_depth <= 0.0, inside_depth, np.min(d, axis=-1))
 
 
@@ -107,7 +116,7 @@ def segment_hits(
     ``[0, 1]`` is the fraction of the segment travelled at first contact (``nan`` when no hit),
     so a fast robot cannot jump over a thin region between two steps.
     """
-    a, b = halfspaces(vertices)
+    _, _, a, b = _parts(vertices)
     p0 = np.asarray(start, dtype=np.float64)
     d = np.asarray(end, dtype=np.float64) - p0
     num = b + tol - p0 @ a.T  # a.(p0 + s d) <= b  <=>  s (a.d) <= num
@@ -129,6 +138,17 @@ class ConvexPolygon:
 
     name: str
     vertices: Array
+    edges: Array = field(init=False, repr=False, compare=False)
+    normals: Array = field(init=False, repr=False, compare=False)
+    offsets: Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices, dtype=np.float64)
+        a, b = halfspaces(v)
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "edges", np.roll(v, -1, axis=0) - v)
+        object.__setattr__(self, "normals", a)
+        object.__setattr__(self, "offsets", b)
 
     @classmethod
     def from_vertices(cls, name: str, vertices: ArrayLike) -> ConvexPolygon:
@@ -139,15 +159,15 @@ class ConvexPolygon:
         return self.vertices.mean(axis=0)
 
     def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
-        return contains(self.vertices, points, tol)
+        return contains(self, points, tol)
 
     def signed_distance(self, points: ArrayLike) -> Array:
-        return signed_distance(self.vertices, points)
+        return signed_distance(self, points)
 
     def closest_point(self, points: ArrayLike) -> Array:
-        return closest_point(self.vertices, points)
+        return closest_point(self, points)
 
     def segment_hits(
         self, start: ArrayLike, end: ArrayLike, tol: float = 0.0
     ) -> tuple[NDArray[np.bool_], Array]:
-        return segment_hits(self.vertices, start, end, tol)
+        return segment_hits(self, start, end, tol)

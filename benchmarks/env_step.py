@@ -1,0 +1,106 @@
+"""Environment throughput: secenv vs PettingZoo MPE, our vector env, and the CBF filter vs cvxpy.
+
+All in one run on this machine, random actions, CBF on, 3 robots + attacker (the default
+scenario and plan):
+
+* single env: ``secenv.parallel_env()`` vs MPE ``simple_spread_v3`` (package ``mpe2``, install
+  with ``pip install -e '.[bench]'``) with the same number of agents (4);
+* vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
+* the CBF filter's cost per robot, batched closed form vs the same QP through cvxpy.
+
+    .venv/bin/python benchmarks/env_step.py [--steps 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import secenv
+from secenv.control import certify_commands, certify_cvxpy
+from secenv.env import BatchedEnv
+
+
+def time_parallel(env, steps: int, rng: np.random.Generator) -> float:
+    env.reset(seed=0)
+    spaces = {a: env.action_space(a) for a in env.possible_agents}
+    acts = [
+        {a: rng.uniform(spaces[a].low, spaces[a].high).astype(np.float32) for a in spaces}
+        for _ in range(64)
+    ]
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            env.reset(seed=k)
+        env.step({a: acts[k % 64][a] for a in env.agents})
+    return steps / (time.perf_counter() - t0)
+
+
+def time_batched(b: int, steps: int, rng: np.random.Generator) -> float:
+    env = BatchedEnv(batch_size=b)
+    env.reset(list(range(b)))
+    ra = rng.uniform(-1, 1, (8, b, env.n, 2))
+    aa = rng.uniform(-1, 1, (8, b, 3))
+    t0 = time.perf_counter()
+    for k in range(steps):
+        out = env.step(ra[k % 8], aa[k % 8])
+        if out.done.any():
+            env.reset_entries(out.done, [k * b + i for i in range(int(out.done.sum()))])
+    return b * steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+
+    ours = time_parallel(secenv.parallel_env(), args.steps, rng)
+    try:
+        from mpe2 import simple_spread_v3
+
+        mpe_env = simple_spread_v3.parallel_env(N=4, continuous_actions=True, max_cycles=25)
+        mpe = time_parallel(mpe_env, args.steps, rng)
+    except ImportError:
+        mpe = float("nan")
+        print("mpe2 not installed: pip install -e '.[bench]' for the MPE reference")
+    print(f"{'single env (4 agents)':<34} {'steps/s':>12}")
+    print(f"{'secenv parallel_env, CBF on':<34} {ours:>12,.0f}")
+    print(f"{'MPE simple_spread_v3 (N=4)':<34} {mpe:>12,.0f}")
+    print(f"ratio secenv / MPE: {ours / mpe:.2f}x\n")
+
+    print(f"{'vector env (BatchedEnv)':<34} {'env-steps/s':>12}")
+    for b in (1, 32, 1024):
+        steps = max(20, args.steps // max(1, b // 16))
+        print(f"{'B = ' + str(b):<34} {time_batched(b, steps, rng):>12,.0f}")
+
+    env = BatchedEnv(batch_size=1024)
+    env.reset(list(range(1024)))
+    pos = env.state.pos.reshape(-1, 2)
+    target, budget, active = env.deadlines.deadlines(env.state.t)
+    target, budget, active = target.reshape(-1, 2), budget.ravel(), active.ravel()
+    u_nom = rng.uniform(-1, 1, pos.shape)
+    obstacles, step = env.deadlines.obstacles, env.deadlines.step
+    certify_commands(pos, u_nom, target, budget, active, step, obstacles)
+    reps = 20
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        certify_commands(pos, u_nom, target, budget, active, step, obstacles)
+    t_ours = (time.perf_counter() - t0) / (reps * len(pos))
+    m = 50
+    t0 = time.perf_counter()
+    for i in range(m):
+        certify_cvxpy(
+            pos[i], u_nom[i], target[i], float(budget[i]), bool(active[i]), step, obstacles
+        )
+    t_cvx = (time.perf_counter() - t0) / m
+    print(f"\n{'CBF filter, per robot':<34} {'us':>12}")
+    print(f"{'secenv closed form (3072 robots)':<34} {t_ours * 1e6:>12.2f}")
+    print(f"{'cvxpy + Clarabel, one by one':<34} {t_cvx * 1e6:>12.1f}")
+    print(f"speed-up: {t_cvx / t_ours:,.0f}x")
+
+
+if __name__ == "__main__":
+    main()
