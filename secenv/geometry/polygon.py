@@ -121,7 +121,7 @@ def segment_hits(
     d = np.asarray(end, dtype=np.float64) - p0
     num = b + tol - p0 @ a.T  # a.(p0 + s d) <= b  <=>  s (a.d) <= num
     den = d @ a.T
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ratio = num / den
     entering = den < 0
     leaving = den > 0
