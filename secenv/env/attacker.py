@@ -28,7 +28,7 @@ from secenv.scenario import Scenario
 
 
 def _spaces(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
-    obs = spaces.Box(-np.inf, np.inf, (env.attacker_obs_dim,), np.float32)
+    obs = spaces.Box(-env.obs_bound, env.obs_bound, (env.attacker_obs_dim,), np.float32)
     act = spaces.Box(-1.0, 1.0, (3,), np.float32)
     return obs, act
 

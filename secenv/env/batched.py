@@ -107,6 +107,16 @@ class StepOutput:
 class BatchedEnv:
     """``B`` environments of one plan stepped together (see the module docstring)."""
 
+    render_mode = None  # frames come from the PettingZoo view
+
+    @property
+    def obs_bound(self) -> float:
+        """A bound on every observation entry's magnitude (metres and fractions)."""
+        (x0, y0), (x1, y1) = self.scenario.bounds
+        return float(
+            2.0 * (max(abs(x0), abs(y0), abs(x1), abs(y1)) + np.hypot(x1 - x0, y1 - y0)) + 1.0
+        )
+
     def __init__(
         self,
         scenario: Scenario | str | None = None,

@@ -48,8 +48,9 @@ class SecEnvParallel(ParallelEnv):
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.possible_agents = [*self._env.robot_ids, ATTACKER]
         self.agents: list[str] = []
-        r_box = spaces.Box(-np.inf, np.inf, (self._env.robot_obs_dim,), np.float32)
-        a_box = spaces.Box(-np.inf, np.inf, (self._env.attacker_obs_dim,), np.float32)
+        bound = self._env.obs_bound
+        r_box = spaces.Box(-bound, bound, (self._env.robot_obs_dim,), np.float32)
+        a_box = spaces.Box(-bound, bound, (self._env.attacker_obs_dim,), np.float32)
         self.observation_spaces = {a: r_box for a in self._env.robot_ids} | {ATTACKER: a_box}
         self.action_spaces = {
             a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in self._env.robot_ids
