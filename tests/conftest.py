@@ -1,6 +1,10 @@
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from secenv.plan import Plan
+from secenv.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -15,3 +19,22 @@ def write(tmp_path):
         return p
 
     return _write
+
+
+STRIP = np.array([[0.4, -1.0], [0.45, -1.0], [0.45, 1.0], [0.4, 1.0]])
+
+
+def strip_plan(d_max: float) -> Plan:
+    """One robot crossing a 5 cm forbidden strip in a single 1 m step (no position inside it)."""
+    sc = Scenario.from_dict(
+        {
+            "name": "strip",
+            "bounds": [[-2, -2], [2, 2]],
+            "horizon": 1,
+            "v_max": 1.0,
+            "d_max": d_max,
+            "forbidden": [{"name": "F", "vertices": STRIP.tolist()}],
+            "teams": [{"start": [0.0, 0.0], "goal": [1.0, 0.0]}],
+        }
+    )
+    return Plan.from_simple(sc, [[[0.0, 0.0], [1.0, 0.0]]])

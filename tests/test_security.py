@@ -9,7 +9,7 @@ from secenv.geometry import contains, halfspaces, segment_hits
 from secenv.plan import Plan, RobotPlan, VerificationEvent, load_plan
 from secenv.scenario import Scenario
 from secenv.security import audit, regroup_table, window_margins
-from tests.conftest import ROOT
+from tests.conftest import ROOT, STRIP, strip_plan
 from tests.strategies import convex_polygons, dense_polygon_samples, point
 
 NAIVE = ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml"
@@ -330,22 +330,10 @@ def test_chain_is_tighter_than_the_single_window():
 
 def test_intrusion_between_two_steps_is_found():
     """A thin region crossed in one long step: no position is ever inside it, the segment is."""
-    strip = np.array([[0.4, -1.0], [0.45, -1.0], [0.45, 1.0], [0.4, 1.0]])
-    sc = Scenario.from_dict(
-        {
-            "name": "strip",
-            "bounds": [[-2, -2], [2, 2]],
-            "horizon": 1,
-            "v_max": 1.0,
-            "d_max": 0.05,
-            "forbidden": [{"name": "F", "vertices": strip.tolist()}],
-            "teams": [{"start": [0.0, 0.0], "goal": [1.0, 0.0]}],
-        }
-    )
-    plan = Plan.from_simple(sc, [[[0.0, 0.0], [1.0, 0.0]]])
+    plan = strip_plan(0.05)
     rep = audit(plan)
     w = rep.windows[0]
     assert w.status == "vulnerable" and w.attack.realizable
     assert 0.0 < w.attack.intrusion_time < 1.0
-    check_attack(plan, w, strip, 1.0)
+    check_attack(plan, w, STRIP, 1.0)
     assert rep.plan_intrusions  # the nominal plan itself crosses the strip

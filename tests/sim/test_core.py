@@ -8,7 +8,7 @@ from secenv.scenario import Scenario, load_scenario
 from secenv.security import audit
 from secenv.sim import SimCore
 from secenv.sim.tasks import ACTIVE, EXPIRED, PENDING, SERVED
-from tests.conftest import ROOT
+from tests.conftest import ROOT, strip_plan
 from tests.test_security import window_plan
 
 NAIVE = ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml"
@@ -152,19 +152,7 @@ def test_intrusions_in_safe_windows_are_detected():
 
 
 def test_thin_forbidden_region_cannot_be_jumped():
-    strip = np.array([[0.4, -1.0], [0.45, -1.0], [0.45, 1.0], [0.4, 1.0]])
-    sc = Scenario.from_dict(
-        {
-            "name": "strip",
-            "bounds": [[-2, -2], [2, 2]],
-            "horizon": 1,
-            "v_max": 1.0,
-            "d_max": 0.2,
-            "forbidden": [{"name": "F", "vertices": strip.tolist()}],
-            "teams": [{"start": [0.0, 0.0], "goal": [1.0, 0.0]}],
-        }
-    )
-    core = SimCore(Plan.from_simple(sc, [[[0.0, 0.0], [1.0, 0.0]]]))
+    core = SimCore(strip_plan(0.2))
     state = core.reset([0], compromised=[-1])
     res = core.step(state, core.reference_commands(state))
     assert res.intruded[0, 0] and state.first_intrusion[0, 0] == 0
