@@ -254,6 +254,12 @@ class Scenario(_Model):
                     errors.append(
                         f"tasks.items[{i}].position: {task.position} is outside the bounds"
                     )
+        if isinstance(self.tasks, PoissonTasks) and self.tasks.area is not None:
+            (ax0, ay0), (ax1, ay1) = self.tasks.area
+            if not (ax1 > ax0 and ay1 > ay0):
+                errors.append("tasks.area: need [[xmin, ymin], [xmax, ymax]] with max > min")
+            if not (inside([ax0, ay0]) and inside([ax1, ay1])):
+                errors.append(f"tasks.area: {self.tasks.area} is not inside the bounds")
         ids = set(self.robot_ids())
         for r in self.attacker.robots or []:
             if r not in ids:

@@ -114,6 +114,10 @@ def _mutate(text_edit):
         ),
         (lambda d: d["cameras"][0].update(teams=[5]), "cameras[0].teams: team 5 does not exist"),
         (lambda d: d.update(tasks={"kind": "sometimes"}), "tasks"),
+        (
+            lambda d: d.update(tasks={"kind": "poisson", "rate": 1.0, "area": [[0, 0], [9, 9]]}),
+            "tasks.area: [[0.0, 0.0], [9.0, 9.0]] is not inside the bounds",
+        ),
         (lambda d: d.update(attacker={"robots": ["robot_9_1"]}), "attacker.robots: unknown robot"),
         (lambda d: d.pop("teams"), "teams: Field required"),
     ],
