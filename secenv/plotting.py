@@ -14,7 +14,7 @@ from matplotlib.patches import Circle, Polygon, Rectangle
 
 from secenv.geometry.ellipse import reach_boundary
 from secenv.plan import Plan
-from secenv.scenario import Scenario
+from secenv.scenario import Scenario, ScriptedTasks
 from secenv.security import AuditReport
 
 TEAM_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -63,6 +63,17 @@ def draw_scenario(ax: Axes, sc: Scenario) -> None:
         )
     for w in sc.waypoints:
         ax.plot(*w.position, "D", color="tab:purple", ms=6)
+    if isinstance(sc.tasks, ScriptedTasks):
+        for k, task in enumerate(sc.tasks.items, 1):
+            ax.plot(*task.position, "P", color="tab:purple", ms=8)
+            ax.annotate(
+                f"task {k} t={task.t}",
+                task.position,
+                xytext=(5, -9),
+                textcoords="offset points",
+                fontsize=7,
+                color="tab:purple",
+            )
     ax.set_xlim(x0 - 0.3, x1 + 0.3)
     ax.set_ylim(y0 - 0.3, y1 + 0.3)
     ax.set_aspect("equal")

@@ -34,8 +34,9 @@ field: {spacing: 1.0, sigma_c: 1.0, gain: 1.0, sensing_range: 3.0, process_noise
 tasks:
   kind: scripted
   items:
+    # listed in the thesis's numbering (task k is item k)
     - {t: 4, position: [1.0, 3.0], radius: 0.3, lifetime: 5}   # task 1
-    - {t: 4, position: [6.0, 3.0], radius: 0.3, lifetime: 5}   # task 4
     - {t: 15, position: [2.0, 6.5], radius: 0.3, lifetime: 5}  # task 2
     - {t: 15, position: [0.0, 6.0], radius: 0.3, lifetime: 5}  # task 3
+    - {t: 4, position: [6.0, 3.0], radius: 0.3, lifetime: 5}   # task 4
 attacker: {robots: null, from_time: 0}

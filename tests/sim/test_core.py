@@ -204,11 +204,11 @@ def test_scripted_tasks_arrive_are_served_and_expire():
     core = SimCore(plan)
     state = core.reset([0], compromised=[-1])
     tasks = state.tasks
-    assert tasks.appear[0].tolist() == [4, 4, 15, 15]
+    assert tasks.appear[0].tolist() == [4, 15, 15, 4]  # tasks 1-4 in the thesis's numbering
     assert (tasks.status[0] == PENDING).all()
     for _ in range(4):
         core.step(state, core.reference_commands(state))
-    assert (tasks.status[0, :2] == ACTIVE).all()
+    assert (tasks.status[0, [0, 3]] == ACTIVE).all()
     # send robot_1_2 to task 1 at (1, 3): it is served when the robot comes within 0.3 m
     for _ in range(5):
         u = core.reference_commands(state)
@@ -217,10 +217,10 @@ def test_scripted_tasks_arrive_are_served_and_expire():
     assert tasks.status[0, 0] == SERVED and tasks.served_by[0, 0] == 1
     assert 4 < tasks.served_at[0, 0] <= 9
     # task 4 at (6, 3) lies on robot_3_1's planned path: served in passing
-    assert tasks.status[0, 1] == SERVED and tasks.served_by[0, 1] == 4
+    assert tasks.status[0, 3] == SERVED and tasks.served_by[0, 3] == 4
     run(core, state, core.reference_commands)
     # task 3 at (0, 6), lifetime 5 from t=15: nobody goes there, it expires at the horizon
-    assert tasks.status[0, 3] == EXPIRED
+    assert tasks.status[0, 2] == EXPIRED
     assert not (tasks.status[0] == ACTIVE).any()
 
 
