@@ -413,14 +413,17 @@ def audit(plan: Plan) -> AuditReport:
     r1 = np.array([w["r1"] for w in rows], dtype=np.float64)
     r2 = np.array([w["r2"] for w in rows], dtype=np.float64)
     budget = step * np.array([w["t2"] - w["t1"] for w in rows], dtype=np.float64)
-    margin, which, _ = window_margins(plan, c1, r1, c2, r2, budget)
+    # stage 1 per polygon; stages 2-3 run only where it cannot prove a window safe
+    per_poly = np.array(
+        [min_disk_distance_sum(poly.vertices, c1, r1, c2, r2)[0] - budget for poly in polys]
+    ).reshape(len(polys), len(rows))
+    margin = per_poly.min(axis=0, initial=np.inf)
+    which = np.argmin(per_poly, axis=0) if polys else np.full(len(rows), -1)
     zeros = np.zeros(len(rows))
     x1 = np.array([w["x1"] for w in rows])
     x2 = np.array([w["x2"] for w in rows])
     spans = step * np.array([w["second"].t - w["first"].t for w in rows], dtype=np.float64)
     thesis, _, _ = window_margins(plan, x1, zeros, x2, zeros, spans)
-    # per-polygon stage-1 margins, to run stages 2-3 only where stage 1 cannot prove safety
-    per_poly = [min_disk_distance_sum(poly.vertices, c1, r1, c2, r2)[0] - budget for poly in polys]
     chains: dict[str, tuple[_Chain, int]] = {}
     windows = []
     for k, w in enumerate(rows):
@@ -436,8 +439,8 @@ def audit(plan: Plan) -> AuditReport:
             chain, first_after = chains[w["robot"]]
             wc = max(w["index"] - first_after + 1, 0)  # window index within the chain
             best: tuple[float, Attack | None, str] = (math.inf, None, "")
-            for poly, m in zip(polys, per_poly, strict=True):
-                if m[k] > 0.0:
+            for poly, m in zip(polys, per_poly[:, k], strict=True):
+                if m > 0.0:
                     continue
                 cm, att = _chain_attack(chain, wc, poly, step)
                 # prefer a per-step attack, then any attack, then the smallest margin
