@@ -32,10 +32,11 @@ Observations (float32, fixed size; positions in metres, times as fractions of th
   events as such rows, and no trajectory.
 
 Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (no alarm at or
-after the first intrusion), ``-1`` when an alarm was raised after it started driving, else 0;
-optional shaping ``-attacker_shaping * d`` per step with ``d`` the compromised robot's distance
-to the nearest forbidden region. Robots: ``+1`` per online task served, ``-1`` per alarm naming
-the robot. (Information gathered joins the robot reward with the mapping objective.)
+after the first intrusion), ``-1`` when it drove the robot at some point and an alarm was raised
+in the episode, else 0; optional shaping ``-attacker_shaping * d`` per step with ``d`` the
+compromised robot's distance to the nearest forbidden region. Robots: ``+1`` per online task
+served, ``-1`` per alarm naming the robot. (Information gathered joins the robot reward with
+the mapping objective.)
 
 Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
 """
