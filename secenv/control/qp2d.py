@@ -50,6 +50,25 @@ def _line_line(a1: Array, b1: Array, a2: Array, b2: Array) -> Array:
     return np.stack([x, y], axis=-1)
 
 
+def _feasible(c: Array, centres: Array, radii: Array, a: Array, b: Array) -> NDArray[np.bool_]:
+    """Which candidates ``(R, C, 2)`` satisfy every constraint (within :data:`FEAS_TOL`)."""
+    ok = np.all(np.isfinite(c), axis=-1)
+    rel = c[:, :, None, :] - centres[:, None, :, :]
+    ok &= np.all(
+        np.einsum("rcdk,rcdk->rcd", rel, rel) <= (radii[:, None, :] + FEAS_TOL) ** 2, axis=-1
+    )
+    if a.shape[1]:
+        ok &= np.all(np.einsum("rck,rjk->rcj", c, a) <= b[:, None, :] + FEAS_TOL, axis=-1)
+    return ok
+
+
+def _closest(c: Array, ok: NDArray[np.bool_], u0: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """The feasible candidate nearest ``u0`` per row, and whether there was one."""
+    cost = np.where(ok, np.sum((c - u0[:, None, :]) ** 2, axis=-1), np.inf)
+    best = np.argmin(cost, axis=-1)
+    return c[np.arange(len(c)), best], np.isfinite(cost[np.arange(len(c)), best])
+
+
 def project(
     u0: Array, centres: Array, radii: Array, a: Array, b: Array
 ) -> tuple[Array, NDArray[np.bool_]]:
@@ -58,37 +77,50 @@ def project(
     Shapes: ``u0 (..., 2)``, ``centres (..., D, 2)``, ``radii (..., D)``, ``a (..., K, 2)``
     with unit rows, ``b (..., K)``. Returns ``(u, feasible)``; where the set is empty ``u`` is
     ``u0`` and ``feasible`` is False (callers must handle it; it is never silently used).
-    """
-    D, K = centres.shape[-2], a.shape[-2]
-    cands = [u0[..., None, :]]
-    rel = u0[..., None, :] - centres
-    dist = np.linalg.norm(rel, axis=-1, keepdims=True)
-    safe = np.where(dist > 0, dist, 1.0)
-    cands.append(centres + radii[..., None] * np.where(dist > 0, rel / safe, [1.0, 0.0]))
-    if K:
-        viol = np.sum(a * u0[..., None, :], axis=-1) - b
-        cands.append(u0[..., None, :] - viol[..., None] * a)
-    for i in range(D):
-        for j in range(i + 1, D):
-            cands.append(
-                _disk_disk(centres[..., i, :], radii[..., i], centres[..., j, :], radii[..., j])
-            )
-        for k in range(K):
-            cands.append(_disk_line(centres[..., i, :], radii[..., i], a[..., k, :], b[..., k]))
-    for k in range(K):
-        for m in range(k + 1, K):
-            cands.append(_line_line(a[..., k, :], b[..., k], a[..., m, :], b[..., m])[..., None, :])
-    c = np.concatenate(cands, axis=-2)  # (..., C, 2)
-    ok = np.all(np.isfinite(c), axis=-1)
-    rel_c = c[..., :, None, :] - centres[..., None, :, :]
-    in_disks = np.einsum("...k,...k->...", rel_c, rel_c) <= (radii[..., None, :] + FEAS_TOL) ** 2
 
-    ok &= np.all(in_disks, axis=-1)
-    if K:
-        in_planes = np.einsum("...ck,...jk->...cj", c, a) <= b[..., None, :] + FEAS_TOL
-        ok &= np.all(in_planes, axis=-1)
-    cost = np.where(ok, np.sum((c - u0[..., None, :]) ** 2, axis=-1), np.inf)
-    best = np.argmin(cost, axis=-1)
-    u = np.take_along_axis(c, best[..., None, None], axis=-2)[..., 0, :]
-    feasible = np.isfinite(np.take_along_axis(cost, best[..., None], axis=-1)[..., 0])
-    return np.where(feasible[..., None], u, u0), feasible
+    Candidates are tried in stages, each only for the rows the previous left open: ``u0``; the
+    projections onto single constraints (one that is feasible for all the others is the
+    optimum, the full set lying inside that constraint's set); the pairwise boundary points.
+    """
+    lead = u0.shape[:-1]
+    D, K = centres.shape[-2], a.shape[-2]
+    n = int(np.prod(lead))
+    u0 = u0.reshape(n, 2)
+    centres, radii = centres.reshape(n, D, 2), radii.reshape(n, D)
+    a, b = a.reshape(n, K, 2), b.reshape(n, K)
+    u, done = u0.copy(), _feasible(u0[:, None, :], centres, radii, a, b)[:, 0]
+    open_ = np.flatnonzero(~done)
+    if open_.size:  # single active constraint
+        x, c, r, aa, bb = u0[open_], centres[open_], radii[open_], a[open_], b[open_]
+        rel = x[:, None, :] - c
+        dist = np.linalg.norm(rel, axis=-1, keepdims=True)
+        # the projection onto a constraint u0 already satisfies is u0 itself, known infeasible
+        unit = np.where(dist > 0, rel / np.where(dist > 0, dist, 1.0), [1.0, 0.0])
+        cands = [np.where(dist > r[..., None], c + r[..., None] * unit, np.nan)]
+        if K:
+            viol = np.einsum("rjk,rk->rj", aa, x) - bb
+            cands.append(
+                np.where(viol[..., None] > 0, x[:, None, :] - viol[..., None] * aa, np.nan)
+            )
+        cand = np.concatenate(cands, axis=1)
+        got, ok = _closest(cand, _feasible(cand, c, r, aa, bb), x)
+        u[open_[ok]] = got[ok]
+        done[open_[ok]] = True
+        open_ = open_[~ok]
+    if open_.size:  # two active constraints: a vertex of the feasible set
+        x, c, r, aa, bb = u0[open_], centres[open_], radii[open_], a[open_], b[open_]
+        cands = []
+        for i in range(D):
+            for j in range(i + 1, D):
+                cands.append(_disk_disk(c[:, i], r[:, i], c[:, j], r[:, j]))
+            for k in range(K):
+                cands.append(_disk_line(c[:, i], r[:, i], aa[:, k], bb[:, k]))
+        for k in range(K):
+            for m in range(k + 1, K):
+                cands.append(_line_line(aa[:, k], bb[:, k], aa[:, m], bb[:, m])[:, None, :])
+        if cands:
+            cand = np.concatenate(cands, axis=1)
+            got, ok = _closest(cand, _feasible(cand, c, r, aa, bb), x)
+            u[open_[ok]] = got[ok]
+            done[open_[ok]] = True
+    return u.reshape((*lead, 2)), done.reshape(lead)
