@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import minimize
 
 from secenv.control import DeadlineFilter, certify_commands, certify_cvxpy, project
+from secenv.control.cbf import _obstacle_planes
 from secenv.geometry import ConvexPolygon
 from secenv.plan import load_plan
 from secenv.sim import SimCore, move
@@ -57,6 +59,27 @@ def test_batched_projection_is_elementwise():
             assert ok1 == ok[i, j] and np.allclose(u1, u[i, j])
 
 
+def polish(start, u0, pos, target, budget, step, obstacles, stage):
+    """Refine a reference solution of the filter's QP with SLSQP (same constraints)."""
+    want = (target - pos) / step
+    u_ref = u0 if stage == 0 else want / max(1.0, np.linalg.norm(want))
+    a, b = _obstacle_planes(pos[None], u_ref[None], obstacles, step, 0.5)
+    cons = [
+        {"type": "ineq", "fun": lambda v: 1.0 - v @ v},
+        {"type": "ineq", "fun": lambda v: budget**2 - np.sum((pos + step * v - target) ** 2)},
+        {"type": "ineq", "fun": lambda v: b[0] - a[0] @ v},
+    ]
+    res = minimize(
+        lambda v: np.sum((v - u0) ** 2),
+        start,
+        jac=lambda v: 2 * (v - u0),
+        constraints=cons,
+        method="SLSQP",
+        options={"ftol": 1e-16, "maxiter": 200},
+    )
+    return res.x
+
+
 def test_filter_matches_cvxpy_reference_on_random_instances():
     rng = np.random.default_rng(2)
     wall = ConvexPolygon.from_vertices("w", [[1.0, -1.0], [1.5, -1.0], [1.5, 1.0], [1.0, 1.0]])
@@ -79,13 +102,14 @@ def test_filter_matches_cvxpy_reference_on_random_instances():
             pos, u_nom, target, budget, True, step, [wall], stage=int(info.stage[0])
         )
         assert ref is not None
-        # same optimum: equal cost, ours exactly feasible (cvxpy's answer is only feasible to
-        # ~1e-8, which on a curved boundary moves the point by up to ~1e-4 along it)
+        # cvxpy's answer is feasible only to ~1e-8, which on a curved boundary can move the point
+        # by ~1e-5 along it: polish it with SLSQP on the same QP, then compare to 1e-6
         u0 = u_nom / max(1.0, np.linalg.norm(u_nom))
+        polished = polish(ref, u0, pos, target, budget, step, [wall], int(info.stage[0]))
+        assert np.allclose(u[0], polished, atol=1e-6)
         assert np.linalg.norm(u[0] - u0) == pytest.approx(np.linalg.norm(ref - u0), abs=1e-6)
         assert np.linalg.norm(u[0]) <= 1 + 1e-9
         assert np.linalg.norm(pos + step * u[0] - target) <= budget + 1e-9
-        assert np.linalg.norm(u[0] - ref) < 1e-3
         compared += 1
     assert compared > 150
 
