@@ -6,6 +6,7 @@ scenario and plan):
 * single env: ``secenv.parallel_env()`` vs MPE ``simple_spread_v3`` (package ``mpe2``, install
   with ``pip install -e '.[bench]'``) with the same number of agents (4);
 * vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
+* the attacker's SB3 vector env (robots on their plan, random attacker) at B = 1, 32, 1024;
 * the CBF filter's cost per robot, batched closed form vs the same QP through cvxpy.
 
     .venv/bin/python benchmarks/env_step.py [--steps 2000]
@@ -51,6 +52,18 @@ def time_batched(b: int, steps: int, rng: np.random.Generator) -> float:
     return b * steps / (time.perf_counter() - t0)
 
 
+def time_attacker_vec(b: int, steps: int, rng: np.random.Generator) -> float:
+    from secenv.env.attacker import AttackerVecEnv
+
+    vec = AttackerVecEnv(b)
+    vec.reset()
+    acts = rng.uniform(-1, 1, (8, b, 3))
+    t0 = time.perf_counter()
+    for k in range(steps):
+        vec.step(acts[k % 8])
+    return b * steps / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
@@ -75,6 +88,11 @@ def main() -> None:
     for b in (1, 32, 1024):
         steps = max(20, args.steps // max(1, b // 16))
         print(f"{'B = ' + str(b):<34} {time_batched(b, steps, rng):>12,.0f}")
+
+    print(f"\n{'attacker VecEnv (robots on plan)':<34} {'env-steps/s':>12}")
+    for b in (1, 32, 1024):
+        steps = max(20, args.steps // max(1, b // 16))
+        print(f"{'B = ' + str(b):<34} {time_attacker_vec(b, steps, rng):>12,.0f}")
 
     env = BatchedEnv(batch_size=1024)
     env.reset(list(range(1024)))
