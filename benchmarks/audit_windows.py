@@ -17,6 +17,9 @@ import cvxpy as cp
 import numpy as np
 
 from secenv.geometry import halfspaces, min_disk_distance_sum
+from secenv.plan import load_plan
+from secenv.scenario import CONFIG_DIR
+from secenv.security import audit
 
 
 def main() -> None:
@@ -57,6 +60,15 @@ def main() -> None:
     print(f"{'secenv (numpy, batched)':<28} {t_ours * 1e6:>12.1f}")
     print(f"{'cvxpy + Clarabel':<28} {t_cvx * 1e6:>12.1f}")
     print(f"speed-up: {t_cvx / t_ours:.0f}x   max |difference|: {err:.2e} m")
+
+    # the whole audit of the shipped example plan (stages 2-3 solve SOCPs for flagged windows)
+    plan = load_plan(CONFIG_DIR / "plans" / "thesis_4_5_1_naive.yaml")
+    t0 = time.perf_counter()
+    report = audit(plan)
+    print(
+        f"full audit of thesis_4_5_1_naive: {time.perf_counter() - t0:.2f} s, "
+        f"{len(report.windows)} windows, {len(report.vulnerable)} not proven safe"
+    )
 
 
 if __name__ == "__main__":

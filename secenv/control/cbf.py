@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.control.qp2d import FEAS_TOL, project
+from secenv.control.qp2d import project
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.sim.core import SimState
@@ -151,15 +151,7 @@ def certify_commands(
     centres = np.stack([np.zeros_like(u0), d_centre], axis=-2)
     radii = np.stack([np.ones(len(u0)), d_radius], axis=-1)
     a, b = _obstacle_planes(pos, u0, obstacles, step, gamma_obstacle)
-    # most nominal commands already satisfy every barrier: solve only for the others
-    gap = u0 - d_centre
-    fine = np.einsum("ij,ij->i", gap, gap) <= (d_radius + FEAS_TOL) ** 2
-    if a.shape[1]:
-        fine &= np.all(np.einsum("ikj,ij->ik", a, u0) <= b + FEAS_TOL, axis=-1)
-    u, ok = u0.copy(), np.ones(len(u0), dtype=bool)
-    todo = np.flatnonzero(~fine)
-    if todo.size:
-        u[todo], ok[todo] = project(u0[todo], centres[todo], radii[todo], a[todo], b[todo])
+    u, ok = project(u0, centres, radii, a, b)  # rows already satisfied return at once
     stage = np.zeros(len(u0), dtype=np.int8)
     bad = np.flatnonzero(~ok)
     if bad.size:  # lines that admit driving straight at the deadline target instead

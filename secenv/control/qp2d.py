@@ -3,8 +3,9 @@
 ``min |u - u0|^2  s.t.  |u - c_i| <= r_i,  a_j . u <= b_j`` is a convex QP in two variables.
 Its solution is ``u0`` itself, or the projection of ``u0`` onto a single constraint, or a point
 where two constraint boundaries meet (at most two constraints are active at a vertex in 2-D).
-:func:`project` enumerates exactly these candidates for every problem of a batch at once, keeps
-the feasible ones and returns the closest: a closed-form active-set solve with no iterations.
+:func:`project` tries these candidates in that order, each stage only on the rows the previous
+ones left open, keeps the feasible ones and returns the closest: a closed-form active-set solve
+with no iterations.
 """
 
 from __future__ import annotations
