@@ -1,0 +1,1 @@
+"""Analytic planners: ADMM trajectory optimizer (Ch. 3-4)."""

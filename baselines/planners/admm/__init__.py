@@ -1,0 +1,11 @@
+"""ADMM trajectory planner with co-observation and reachability constraints (thesis Ch. 3-4)."""
+
+from baselines.planners.admm.planner import (
+    ADMMError,
+    ADMMSettings,
+    Margins,
+    plan_admm,
+    straight_lines,
+)
+
+__all__ = ["ADMMError", "ADMMSettings", "Margins", "plan_admm", "straight_lines"]

@@ -1,0 +1,247 @@
+"""``plan_admm``: scenario (+ co-observation schedule) -> Plan, by the ADMM of Ch. 3-4.
+
+Constraints (each a class in :mod:`.constraints`): fixed start and goal (removed from the
+variables, Sec. 3.3.2), velocity, workspace bounds, obstacles and forbidden regions at the
+waypoints (enlarged so the segments stay out too), waypoints with time windows and camera checks
+(en route), co-observations of the schedule and, for ``secured=True``, reachability of every
+window between consecutive verification events against every forbidden region.
+
+Reachability uses the audit's sensing-radius slack: an event verified by a disk ``B(c, r)``
+(co-observation: the verifier's planned position and ``d_max``; camera: its position and range;
+goal: ``goal_radius``; start: radius 0) lets the robot be anywhere in the disk, and the set of
+points with ``dist(p, B1) + dist(p, B2) <= v_max dt (t2 - t1)`` lies inside the ellipse with foci
+``c1, c2`` and ``2a = v_max dt (t2 - t1) + r1 + r2``. Keeping that ellipse (plus a margin) off
+the forbidden regions therefore makes every window safe for :func:`secenv.security.audit`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from baselines.planners.admm.check import violations
+from baselines.planners.admm.constraints import (
+    Constraint,
+    CoObservation,
+    Focus,
+    Linearization,
+    Reachability,
+    RegionAvoidance,
+    Velocity,
+    WaypointWindow,
+    flat_index,
+)
+from baselines.planners.admm.solver import ADMMError, ADMMResult, ADMMSettings, solve
+from secenv.mapping import DEFAULT_BETA, InformationField
+from secenv.plan import Plan
+from secenv.scenario import Scenario
+
+Array = NDArray[np.float64]
+
+FEASIBILITY_TOL = 1e-6
+"""Largest violation (metres) of a true constraint a returned plan may have."""
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Safety margins built into the constraints (the true ones are checked without them)."""
+
+    velocity: float = 1e-3  # fraction of v_max dt taken off the speed limit
+    coobservation: float = 0.02  # fraction of d_max taken off the co-observation distance
+    waypoint: float = 0.02  # fraction of a waypoint's (or camera's) radius taken off
+    region: float = 0.02  # metres added to v_max dt / 2 around obstacles and forbidden regions
+    reach: float = 0.02  # metres added to every window ellipse's semi-major axis
+    bounds: float = 0.01  # metres kept from the workspace boundary
+
+
+class Bounds(Constraint):
+    """Waypoints inside the workspace box (shrunk by ``margin``): ``D = q``, ``Pi`` = clip."""
+
+    kind = "bounds"
+
+    def __init__(self, scenario: Scenario, times: range, margin: float) -> None:
+        T1 = scenario.horizon + 1
+        (x0, y0), (x1, y1) = scenario.bounds
+        self.lo = np.array([x0 + margin, y0 + margin])
+        self.hi = np.array([x1 - margin, y1 - margin])
+        p, t = np.meshgrid(np.arange(len(scenario.teams)), np.asarray(times), indexing="ij")
+        self._pt = (p.ravel(), t.ravel())
+        i = flat_index(T1, *self._pt)
+        self._idx = np.stack([i, i + 1], axis=1)
+        self.size = len(i)
+        self._jac = np.broadcast_to(np.eye(2), (self.size, 2, 2))
+
+    def evaluate(self, X: Array) -> Linearization:
+        return Linearization(X[self._pt], self._idx, self._jac)
+
+    def project(self, v: Array) -> Array:
+        return np.clip(v, self.lo, self.hi)
+
+
+def _schedule(
+    scenario: Scenario, schedule: Iterable[Mapping[str, Any]] | None
+) -> list[dict[str, Any]]:
+    if schedule is None:
+        return [{"teams": list(c.teams), "t": c.t} for c in scenario.schedule]
+    items = [{"teams": list(c["teams"]), "t": int(c["t"])} for c in schedule]
+    n, T = len(scenario.teams), scenario.horizon
+    for i, c in enumerate(items):
+        a, b = c["teams"]
+        if not (1 <= a <= n and 1 <= b <= n and a != b):
+            raise ValueError(f"schedule[{i}]: teams {c['teams']} invalid for {n} teams")
+        if not 0 <= c["t"] <= T:
+            raise ValueError(f"schedule[{i}]: t = {c['t']} outside 0..{T}")
+    return items
+
+
+def straight_lines(scenario: Scenario) -> Array:
+    """Initialization of Sec. 3.4: start to goal in straight lines at uniform speed."""
+    T = scenario.horizon
+    s = np.array([t.start for t in scenario.teams], dtype=np.float64)
+    g = np.array([t.goal for t in scenario.teams], dtype=np.float64)
+    lam = np.linspace(0.0, 1.0, T + 1)[None, :, None]
+    return s[:, None, :] + lam * (g - s)[:, None, :]
+
+
+def reachability_windows(
+    scenario: Scenario, schedule: list[dict[str, Any]], margin: float
+) -> list[tuple[Focus, Focus, float]]:
+    """Every team's windows as ``(focus1, focus2, a)`` with the audit's slack (module doc).
+
+    Windows whose two foci are both fixed cannot be changed by the planner and are skipped.
+    """
+    template = Plan.from_simple(scenario, straight_lines(scenario), schedule)
+    team_of = {r.id: r.team for r in template.robots}
+    out = []
+    for p in range(1, len(scenario.teams) + 1):
+        robot = next(r for r in template.robots if r.team == p)
+        foci = []
+        for e in robot.events:
+            centre, radius = template.disk(robot.id, e)
+            if e.kind in ("coobs", "regroup"):
+                foci.append((Focus(team=team_of[e.verifier] - 1, t=e.t), radius, e.t))
+            else:
+                foci.append((Focus(point=(float(centre[0]), float(centre[1]))), radius, e.t))
+        for (f1, r1, t1), (f2, r2, t2) in itertools.pairwise(foci):
+            if f1.team < 0 and f2.team < 0:
+                continue
+            a = 0.5 * (scenario.step_length * (t2 - t1) + r1 + r2) + margin
+            out.append((f1, f2, a))
+    return out
+
+
+def build_constraints(
+    scenario: Scenario,
+    schedule: list[dict[str, Any]],
+    secured: bool,
+    margins: Margins | None = None,
+) -> list[Constraint]:
+    """All constraint families of the problem (module docstring)."""
+    margins = margins or Margins()
+    T, P = scenario.horizon, len(scenario.teams)
+    inner = range(1, T)
+    step = scenario.step_length
+    cons: list[Constraint] = [
+        Velocity(P, T, step * (1.0 - margins.velocity)),
+        Bounds(scenario, inner, margins.bounds),
+    ]
+    for poly in scenario.obstacle_polygons() + scenario.forbidden_polygons():
+        cons.append(RegionAvoidance(poly, T, P, inner, 0.5 * step + margins.region))
+    visits = [
+        (w.team - 1, tuple(w.position), w.window[0], w.window[1], w.radius * (1 - margins.waypoint))
+        for w in scenario.waypoints
+    ]
+    for cam in scenario.cameras:
+        visits += [
+            (team - 1, tuple(cam.position), t, t, cam.range * (1 - margins.waypoint))
+            for team in cam.teams
+            for t in cam.times
+        ]
+    if visits:
+        cons.append(WaypointWindow(T, visits))
+    if schedule:
+        pairs = [(c["teams"][0] - 1, c["teams"][1] - 1, c["t"]) for c in schedule]
+        cons.append(CoObservation(T, pairs, scenario.d_max * (1 - margins.coobservation)))
+    if secured:
+        windows = reachability_windows(scenario, schedule, margins.reach)
+        if windows:
+            for poly in scenario.forbidden_polygons():
+                cons.append(Reachability(poly, T, windows))
+    return cons
+
+
+def plan_admm(
+    scenario: Scenario,
+    schedule: Iterable[Mapping[str, Any]] | None = None,
+    init: Plan | ArrayLike | None = None,
+    secured: bool = True,
+    settings: ADMMSettings | None = None,
+    beta: float = DEFAULT_BETA,
+    margins: Margins | None = None,
+    progress: Callable[[dict[str, float]], None] | None = None,
+) -> Plan:
+    """Plan trajectories maximizing the smooth-min map information under the constraints.
+
+    ``schedule`` defaults to the scenario's co-observation schedule; ``init`` is a plan or
+    trajectories ``(P, T+1, 2)`` (default: :func:`straight_lines`). Raises :class:`ADMMError`
+    (with the last iterate attached) when the solver does not reach a feasible point.
+    """
+    settings = settings or ADMMSettings()
+    margins = margins or Margins()
+    items = _schedule(scenario, schedule)
+    T, P = scenario.horizon, len(scenario.teams)
+    if init is None:
+        X0 = straight_lines(scenario)
+    else:
+        X0 = np.array(init.trajectories if isinstance(init, Plan) else init, dtype=np.float64)
+        if X0.shape != (P, T + 1, 2):
+            raise ValueError(f"init trajectories have shape {X0.shape}, need {(P, T + 1, 2)}")
+        X0[:, 0] = [t.start for t in scenario.teams]
+        X0[:, -1] = [t.goal for t in scenario.teams]
+    field = InformationField.from_scenario(scenario, beta=beta)
+    cons = build_constraints(scenario, items, secured, margins)
+    free = np.zeros_like(X0, dtype=bool)
+    free[:, 1:T] = True
+
+    def feasible(X: Array) -> bool:
+        return max(violations(scenario, X, items, secured).values()) <= FEASIBILITY_TOL
+
+    result = solve(field.value_and_gradient, cons, X0, free, feasible, settings, progress)
+    return _as_plan(scenario, items, result, field, secured, settings, beta, margins)
+
+
+def _as_plan(
+    scenario: Scenario,
+    items: list[dict[str, Any]],
+    result: ADMMResult,
+    field: InformationField,
+    secured: bool,
+    settings: ADMMSettings,
+    beta: float,
+    margins: Margins,
+) -> Plan:
+    y = field.final_information(result.X)
+    meta = {
+        "planner": "admm" if secured else "admm-unsecured",
+        "objective": result.objective,
+        "objective_name": f"softmin_beta(diag(Y_T)), beta = {beta}",
+        "info_min": float(y.min()),
+        "info_max": float(y.max()),
+        "iterations": result.iterations,
+        "primal_residual": result.primal_residual,
+        "dual_residual": result.dual_residual,
+        "rho": result.rho,
+        "solve_time_s": result.solve_time,
+        "max_violation": violations(scenario, result.X, items, secured),
+        "settings": asdict(settings),
+        "margins": asdict(margins),
+    }
+    return Plan.from_simple(scenario, result.X, items, metadata=meta).validate()
+
+
+__all__ = ["ADMMError", "ADMMSettings", "Margins", "plan_admm", "straight_lines"]

@@ -1,0 +1,193 @@
+"""Generalized ADMM with an adaptive penalty (Sec. 3.2, eqs. 3.3-3.8, Algorithm 1).
+
+Problem: maximize ``Phi(q)`` subject to ``D_l(q) in zeta_l`` for every constraint ``l``. With
+``z`` replicating ``D(q)`` and the scaled dual ``u``:
+
+    q+ = argmin_q  -Phi(q) + rho/2 |D(q) - z + u|^2          (3.4a; quasi-Newton, L-BFGS-B)
+    z+ = Pi_zeta(D(q+) + u)                                   (3.4b)
+    u+ = u + D(q+) - z+                                       (3.4c)
+
+Primal residual ``r = D(q+) - z+`` (3.5), dual residual ``s = rho (z+ - z)`` (3.6; the sign does
+not matter for its norm). Penalty update (3.7): we follow Boyd et al. (2011, Sec. 3.4.1) --
+``rho *= tau`` when ``|r| > mu |s|`` and ``rho /= tau`` when ``|s| > mu |r|``, with the scaled dual
+rescaled by the inverse factor. Eq. (3.7) as printed has the two conditions swapped, which would
+*lower* the penalty while the constraints are violated. (3.4a) as printed evaluates ``Phi`` at
+``q^k``, which would drop the objective from the ``q``-update; we minimize over ``Phi(q)``.
+
+The solver stops when the caller's feasibility test passes, the primal residual is below its
+tolerance and either the dual residual is too or the objective has stopped moving (relative
+change below ``tol_objective`` over ``window`` iterations). NaN or inf anywhere raises
+:class:`ADMMError`; so does reaching ``max_iter`` without convergence (the last iterate is
+attached to the error, nothing is lost).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from baselines.planners.admm.constraints import Constraint, Linearization
+
+Array = NDArray[np.float64]
+Objective = Callable[[Array], tuple[float, Array]]
+
+
+class ADMMError(RuntimeError):
+    """The ADMM iteration diverged, produced NaN, or did not converge in time."""
+
+    def __init__(self, message: str, result: ADMMResult | None = None) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class ADMMResult:
+    """Final iterate and the iteration log (one dict per outer iteration)."""
+
+    X: Array
+    objective: float
+    iterations: int
+    converged: bool
+    primal_residual: float
+    dual_residual: float
+    rho: float
+    solve_time: float
+    log: list[dict[str, float]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ADMMSettings:
+    """Tuning of the outer loop; defaults are the thesis's ``mu = 2``, ``tau = 1.4``."""
+
+    rho: float = 1.0
+    mu: float = 2.0
+    tau: float = 1.4
+    rho_max: float = 1e6
+    max_iter: int = 400
+    inner_iter: int = 40
+    tol_primal: float = 1e-2
+    tol_dual: float = 1e-3
+    tol_objective: float = 1e-4  # relative objective change over `window` iterations
+    window: int = 10
+
+
+def _evaluate(constraints: Sequence[Constraint], X: Array) -> list[Linearization]:
+    return [c.evaluate(X) for c in constraints]
+
+
+def solve(
+    objective: Objective,
+    constraints: Sequence[Constraint],
+    X0: Array,
+    free: NDArray[np.bool_],
+    feasible: Callable[[Array], bool],
+    settings: ADMMSettings | None = None,
+    progress: Callable[[dict[str, float]], None] | None = None,
+) -> ADMMResult:
+    """Run ADMM from ``X0``; only coordinates with ``free`` (same shape as ``X0``) move.
+
+    ``objective(X) -> (Phi, dPhi/dX)`` is maximized. ``feasible(X)`` is the caller's
+    independent check of the true constraints, required for convergence.
+    """
+    settings = settings or ADMMSettings()
+    start = time.perf_counter()
+    X = np.array(X0, dtype=np.float64)
+    if not np.all(np.isfinite(X)):
+        raise ADMMError("initial trajectories contain NaN or inf")
+    mask = free.ravel()
+    size = X.size
+    lins = _evaluate(constraints, X)
+    z = [c.project(lin.value) for c, lin in zip(constraints, lins, strict=True)]
+    u = [np.zeros_like(zi) for zi in z]
+    rho = settings.rho
+    log: list[dict[str, float]] = []
+
+    def augmented(x: Array) -> tuple[float, Array]:
+        Xk = X.copy().ravel()
+        Xk[mask] = x
+        Xk = Xk.reshape(X.shape)
+        phi, dphi = objective(Xk)
+        val = -phi
+        grad = -dphi.ravel().copy()
+        for c, zi, ui in zip(constraints, z, u, strict=True):
+            lin = c.evaluate(Xk)
+            res = lin.value - zi + ui
+            val += 0.5 * rho * float(np.sum(res * res))
+            grad += rho * lin.vjp(res, size)
+        return val, grad[mask]
+
+    r_norm = s_norm = np.inf
+    for k in range(1, settings.max_iter + 1):
+        opt = minimize(
+            augmented,
+            X.ravel()[mask],
+            jac=True,
+            method="L-BFGS-B",
+            options={"maxiter": settings.inner_iter},
+        )
+        flat = X.ravel().copy()
+        flat[mask] = opt.x
+        X = flat.reshape(X.shape)
+        if not np.all(np.isfinite(X)):
+            raise ADMMError(f"iteration {k}: NaN/inf in the trajectories (rho = {rho:g})")
+        lins = _evaluate(constraints, X)
+        r2 = s2 = 0.0
+        for i, (c, lin) in enumerate(zip(constraints, lins, strict=True)):
+            v = lin.value + u[i]
+            zn = c.project(v)
+            r2 += float(np.sum((lin.value - zn) ** 2))
+            s2 += float(np.sum((zn - z[i]) ** 2))
+            u[i] = v - zn
+            z[i] = zn
+        r_norm, s_norm = float(np.sqrt(r2)), float(rho * np.sqrt(s2))
+        phi = objective(X)[0]
+        ok = feasible(X)
+        entry = {
+            "iter": k,
+            "objective": phi,
+            "primal": r_norm,
+            "dual": s_norm,
+            "rho": rho,
+            "feasible": float(ok),
+        }
+        log.append(entry)
+        if progress is not None:
+            progress(entry)
+        if not np.isfinite(r_norm + s_norm + phi):
+            raise ADMMError(f"iteration {k}: residuals or objective not finite")
+        stalled = k > settings.window and abs(phi - log[-1 - settings.window]["objective"]) <= (
+            settings.tol_objective * max(1.0, abs(phi))
+        )
+        if ok and r_norm <= settings.tol_primal and (s_norm <= settings.tol_dual or stalled):
+            return ADMMResult(
+                X, phi, k, True, r_norm, s_norm, rho, time.perf_counter() - start, log
+            )
+        factor = 1.0
+        if r_norm > settings.mu * s_norm and rho * settings.tau <= settings.rho_max:
+            factor = settings.tau
+        elif s_norm > settings.mu * r_norm:
+            factor = 1.0 / settings.tau
+        if factor != 1.0:
+            rho *= factor
+            u = [ui / factor for ui in u]
+    result = ADMMResult(
+        X,
+        objective(X)[0],
+        settings.max_iter,
+        False,
+        r_norm,
+        s_norm,
+        rho,
+        time.perf_counter() - start,
+        log,
+    )
+    raise ADMMError(
+        f"no convergence in {settings.max_iter} iterations (primal residual {r_norm:.3g}, "
+        f"dual residual {s_norm:.3g}, rho {rho:.3g}, feasible {feasible(X)})",
+        result,
+    )
