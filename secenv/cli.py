@@ -1,4 +1,8 @@
-"""``secenv`` command line: show, audit, scenarios, demo."""
+"""``secenv`` command line: show, audit, plan, scenarios, demo.
+
+``secenv plan`` runs the analytic planners of ``baselines.planners`` (imported when the command
+runs; the library itself never depends on them).
+"""
 
 from __future__ import annotations
 
@@ -64,6 +68,58 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     return 0 if report.secure else 1
 
 
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from baselines.planners.admm import ADMMError, ADMMSettings, plan_admm
+    from secenv.security import audit
+
+    target = load_any(args.target)
+    scenario = target.scenario if isinstance(target, Plan) else target
+    init = target if isinstance(target, Plan) else None
+    if args.init:
+        init = load_plan(args.init, scenario=scenario)
+    secured = args.planner == "admm"
+    settings = ADMMSettings(max_iter=args.max_iter)
+    bar = tqdm(total=settings.max_iter, desc=f"{args.planner} {scenario.name}", unit="it")
+
+    def progress(entry: dict[str, float]) -> None:
+        bar.update(1)
+        bar.set_postfix(
+            obj=f"{entry['objective']:.3f}",
+            r=f"{entry['primal']:.1e}",
+            rho=f"{entry['rho']:.2g}",
+            ok=bool(entry["feasible"]),
+        )
+
+    try:
+        plan = plan_admm(scenario, init=init, secured=secured, settings=settings, progress=progress)
+    except ADMMError as exc:
+        bar.close()
+        print(f"error: {exc}", file=sys.stderr)
+        if exc.result is not None and args.output:
+            failed = Path(args.output).with_suffix(".failed.json")
+            Plan.from_simple(
+                scenario, exc.result.X, metadata={"planner": args.planner, "failed": str(exc)}
+            ).save(failed)
+            print(f"last iterate written to {failed}", file=sys.stderr)
+        return 3
+    bar.close()
+    m = plan.metadata
+    print(
+        f"{m['planner']}: objective {m['objective']:.4f}, diag(Y_T) min {m['info_min']:.3f} "
+        f"max {m['info_max']:.3f}, {m['iterations']} iterations, {m['solve_time_s']:.1f} s"
+    )
+    print(
+        "max violation per constraint: "
+        + ", ".join(f"{k} {v:.2e}" for k, v in m["max_violation"].items())
+    )
+    report = audit(plan)
+    print(f"audit: {len(report.vulnerable)} vulnerable windows of {len(report.windows)}")
+    print(f"wrote {plan.save(args.output)}")
+    return 0
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     for p in sorted(SCENARIO_DIR.glob("*.yaml")):
         sc = load_scenario(p)
@@ -106,6 +162,18 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("plan", help="plan file, or the name of a shipped plan")
     a.add_argument("--json", help="also write the full report as JSON here")
     a.set_defaults(func=_cmd_audit)
+    p = sub.add_parser("plan", help="plan trajectories for a scenario (ADMM, Ch. 3-4)")
+    p.add_argument("target", help="scenario (or a plan: its scenario, used as initialization)")
+    p.add_argument(
+        "--planner",
+        choices=["admm", "admm-unsecured"],
+        default="admm",
+        help="admm: with reachability constraints (secured); admm-unsecured: without",
+    )
+    p.add_argument("--init", help="plan file to initialize from (default: straight lines)")
+    p.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
+    p.add_argument("-o", "--output", default="plan.json", help="plan file to write")
+    p.set_defaults(func=_cmd_plan)
     c = sub.add_parser("scenarios", help="list shipped scenarios and plans")
     c.set_defaults(func=_cmd_scenarios)
     d = sub.add_parser("demo", help="the main job (for now: audit of the shipped example plan)")

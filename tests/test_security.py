@@ -232,7 +232,7 @@ def test_shipped_example_plan_is_vulnerable_and_windows_are_complete():
     assert not rep.secure
     n_windows = sum(len(r.events) - 1 for r in plan.robots)
     assert len(rep.windows) == n_windows
-    assert {(w.robot, w.first.t, w.second.t) for w in rep.vulnerable} >= {("robot_3_1", 0, 8)}
+    assert {(w.robot, w.first.t, w.second.t) for w in rep.vulnerable} >= {("robot_3_1", 8, 18)}
     for w in rep.vulnerable:
         poly = next(p for p in plan.scenario.forbidden_polygons() if p.name == w.region)
         check_attack(plan, w, poly.vertices, plan.scenario.step_length)

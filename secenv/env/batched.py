@@ -58,8 +58,9 @@ from secenv.sim.monitor import Alarm
 from secenv.sim.tasks import ACTIVE, TaskState
 
 Array = NDArray[np.float64]
-#: Plan used when none is given for the default scenario.
-DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_naive.yaml"
+#: Plan used when none is given for the default scenario: the secured ADMM plan (0 vulnerable
+#: windows; regenerate with ``secenv plan thesis_4_5_1 --planner admm -o ...``).
+DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"
 
 
 def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:

@@ -8,8 +8,8 @@ budget). Every map here takes batches ``f1, f2 (n, 2)``, ``a (n,)`` and returns 
 - :func:`point_ellipse`: a point ``p`` outside the ellipse (eqs. 4.23-4.33). ``D`` is the
   displacement from ``p`` to its nearest point on the ellipse when ``p`` is inside, else 0. The
   nearest point solves ``x_p = (I + sQ)^{-1} x`` with ``F(s) = 0`` (eqs. 4.29-4.31, after Eberly
-  2013), found by bisection; the differential follows from the implicit function theorem on
-  ``F`` (our derivation of Prop. 3, checked against finite differences in the tests).
+  2013), found by a monotone Newton iteration; the differential follows from the implicit
+  function theorem on ``F`` (our derivation of Prop. 3, checked against finite differences).
 - :func:`line_ellipse`: a line ``n.p = d`` not meeting the ellipse, through the *tangent
   interpolation point* ``p_L`` (Def. 4, eqs. 4.46-4.53): ``D = R (p_t - p_L)`` where ``p_t`` is
   the tangent point on ``p_L``'s side. (Eq. 4.53 adds ``o``; a displacement must not, so we drop
@@ -43,7 +43,7 @@ Array = NDArray[np.float64]
 B_FLOOR = 1e-6
 """Smallest semi-minor axis, relative to ``a``, used when the foci are too far apart."""
 
-_BISECTIONS = 110
+_NEWTON = 100
 _BASIS = np.eye(4)
 
 
@@ -124,17 +124,19 @@ def _nearest_on_canonical(
     sg = np.where(x < 0, -1.0, 1.0)
     a2, b2 = a**2, b**2
     c2 = np.maximum(a2 - b2, 0.0)  # a^2 + s == c^2 + t, kept exact for tiny t
-    # Root of F(s) = a^2 x1^2/(a^2+s)^2 + b^2 x2^2/(b^2+s)^2 - 1 on (-b^2, 0): t = s + b^2.
-    lo = np.zeros_like(a)
-    hi = b2.copy()
-    for _ in range(_BISECTIONS):
-        t = 0.5 * (lo + hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
+    # Root of F(s) = a^2 x1^2/(a^2+s)^2 + b^2 x2^2/(b^2+s)^2 - 1 on (-b^2, 0), in t = s + b^2:
+    # F is convex and decreasing in t, and t0 = max(b x2, a x1 - c^2) <= root has F(t0) >= 0,
+    # so Newton from t0 increases monotonically to the root (quadratically near it).
+    t = np.maximum(b * x2, a * x1 - c2)
+    live = t > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(_NEWTON):
             f = a2 * x1**2 / (c2 + t) ** 2 + b2 * x2**2 / t**2 - 1.0
-        pos = f > 0
-        lo = np.where(pos, t, lo)
-        hi = np.where(pos, hi, t)
-    t = 0.5 * (lo + hi)
+            df = -2 * a2 * x1**2 / (c2 + t) ** 3 - 2 * b2 * x2**2 / t**3
+            step = np.where(live & (f > 0), -f / df, 0.0)
+            t = np.minimum(t + step, b2)
+            if not np.any(step > 1e-17 * np.maximum(t, 1e-300)):
+                break
     s = t - b2
     # Off-axis branch (Eberly): x2 == 0 and |x1| < c^2/a has no interior root; s = -b^2.
     # (The centre of a circle, x = 0 and c = 0, takes this branch too: any boundary point is

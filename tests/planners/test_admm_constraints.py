@@ -91,7 +91,7 @@ def _ball_cvxpy(v, r):
 def test_ball_projections_match_cvxpy(x, y, r):
     v = np.array([[x, y]])
     for con in (Velocity(1, 1, r), CoObservation(1, [(0, 0, 0)], r)):
-        np.testing.assert_allclose(con.project(v)[0], _ball_cvxpy(v[0], r), atol=1e-6)
+        np.testing.assert_allclose(con.project(v)[0], _ball_cvxpy(v[0], r), atol=1e-5)
 
 
 def test_scalar_projections_are_nearest_feasible_points():

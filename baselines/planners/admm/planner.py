@@ -211,7 +211,14 @@ def plan_admm(
     def feasible(X: Array) -> bool:
         return max(violations(scenario, X, items, secured).values()) <= FEASIBILITY_TOL
 
-    result = solve(field.value_and_gradient, cons, X0, free, feasible, settings, progress)
+    try:
+        result = solve(field.value_and_gradient, cons, X0, free, feasible, settings, progress)
+    except ADMMError as exc:
+        if exc.result is None:
+            raise
+        worst = violations(scenario, exc.result.X, items, secured)
+        detail = ", ".join(f"{k} {v:.2e}" for k, v in worst.items())
+        raise ADMMError(f"{exc}; largest violations: {detail}", exc.result) from None
     return _as_plan(scenario, items, result, field, secured, settings, beta, margins)
 
 
