@@ -1,0 +1,92 @@
+"""plan_admm end to end: feasibility checked independently, security by the audit."""
+
+import json
+
+import numpy as np
+import pytest
+
+from baselines.planners.admm import ADMMError, ADMMSettings, plan_admm, straight_lines
+from baselines.planners.admm.check import violations
+from secenv.plan import load_plan
+from secenv.scenario import Scenario, load_scenario
+from secenv.security import audit
+from tests.conftest import ROOT
+
+PLANS = ROOT / "configs" / "plans"
+
+SMALL = {
+    "name": "small",
+    "bounds": [[0, 0], [5, 4]],
+    "horizon": 16,
+    "v_max": 0.5,
+    "d_max": 0.4,
+    "forbidden": [{"name": "F", "vertices": [[2.2, 3.1], [2.8, 3.1], [2.8, 3.7], [2.2, 3.7]]}],
+    "teams": [{"start": [0.5, 1.5], "goal": [4.5, 1.5]}, {"start": [0.5, 2.5], "goal": [4.5, 2.5]}],
+    "schedule": [{"teams": [1, 2], "t": 4}, {"teams": [1, 2], "t": 8}, {"teams": [1, 2], "t": 12}],
+}
+
+
+@pytest.fixture(scope="module")
+def small_plans():
+    sc = Scenario.from_dict(SMALL)
+    return sc, plan_admm(sc, secured=False), plan_admm(sc, secured=True)
+
+
+def test_plans_satisfy_every_constraint_to_1e_6(small_plans):
+    sc, unsecured, secured = small_plans
+    for plan in (unsecured, secured):
+        assert plan.check() == []
+        v = violations(sc, plan.trajectories, secured=True)
+        assert max(x for k, x in v.items() if k != "reachability") <= 1e-6, v
+        json.dumps(plan.to_dict())  # metadata is plain JSON
+        m = plan.metadata
+        assert m["info_min"] <= m["info_max"] and m["iterations"] > 0
+        assert set(m["max_violation"]) >= {"velocity", "region", "coobservation"}
+
+
+def test_secured_plan_has_no_vulnerable_window_and_unsecured_has(small_plans):
+    _, unsecured, secured = small_plans
+    assert audit(secured).secure
+    assert len(audit(unsecured).vulnerable) > 0
+    # security costs information, but not much here
+    assert secured.metadata["objective"] <= unsecured.metadata["objective"] + 1e-3
+
+
+def test_planner_improves_on_its_straight_line_initialization(small_plans):
+    sc, unsecured, _ = small_plans
+    from secenv.mapping import InformationField
+
+    f = InformationField.from_scenario(sc)
+    assert f.objective(unsecured.trajectories) > f.objective(straight_lines(sc)) + 0.1
+
+
+def test_infeasible_problem_raises_with_the_last_iterate():
+    d = dict(SMALL, horizon=5, schedule=[])  # 4 m in 5 steps of 0.5 m: impossible
+    sc = Scenario.from_dict(d)
+    with pytest.raises(ADMMError, match="velocity") as info:
+        plan_admm(sc, secured=False, settings=ADMMSettings(max_iter=15))
+    assert info.value.result is not None and np.isfinite(info.value.result.X).all()
+
+
+def test_bad_requests_are_rejected_clearly():
+    sc = Scenario.from_dict(SMALL)
+    with pytest.raises(ValueError, match="cannot|invalid"):
+        plan_admm(sc, schedule=[{"teams": [1, 1], "t": 3}])
+    with pytest.raises(ValueError, match="outside"):
+        plan_admm(sc, schedule=[{"teams": [1, 2], "t": 99}])
+    with pytest.raises(ValueError, match="shape"):
+        plan_admm(sc, init=np.zeros((2, 3, 2)))
+    with pytest.raises(ADMMError, match="NaN"):
+        plan_admm(sc, init=np.full((2, 17, 2), np.nan))
+
+
+def test_shipped_admm_plans_audit_as_claimed():
+    sc = load_scenario("thesis_4_5_1")
+    secured = load_plan(PLANS / "thesis_4_5_1_admm.json", scenario=sc)
+    unsecured = load_plan(PLANS / "thesis_4_5_1_admm_unsecured.json", scenario=sc)
+    assert secured.metadata["planner"] == "admm" and audit(secured).secure
+    assert unsecured.metadata["planner"] == "admm-unsecured"
+    assert not audit(unsecured).secure
+    for plan in (secured, unsecured):
+        v = violations(sc, plan.trajectories, secured=False)
+        assert max(v.values()) <= 1e-6, v
