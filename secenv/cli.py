@@ -23,7 +23,11 @@ from secenv.scenario import (
 )
 
 PLAN_DIR = CONFIG_DIR / "plans"
-DEMO_PLAN = PLAN_DIR / "thesis_4_5_1_naive.yaml"
+DEMO_PLANS = [
+    PLAN_DIR / "thesis_4_5_1_admm.json",
+    PLAN_DIR / "thesis_4_5_1_admm_unsecured.json",
+    PLAN_DIR / "thesis_4_5_1_naive.yaml",
+]
 
 
 def load_any(name_or_path: str) -> Scenario | Plan:
@@ -97,12 +101,17 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     except ADMMError as exc:
         bar.close()
         print(f"error: {exc}", file=sys.stderr)
-        if exc.result is not None and args.output:
+        if exc.result is not None:  # keep the last iterate and the log (not a valid plan)
             failed = Path(args.output).with_suffix(".failed.json")
-            Plan.from_simple(
-                scenario, exc.result.X, metadata={"planner": args.planner, "failed": str(exc)}
-            ).save(failed)
-            print(f"last iterate written to {failed}", file=sys.stderr)
+            dump = {
+                "error": str(exc),
+                "scenario": scenario.to_dict(),
+                "planner": args.planner,
+                "trajectories": exc.result.X.tolist(),
+                "log": exc.result.log,
+            }
+            atomic_write_text(failed, json.dumps(dump))
+            print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
         return 3
     bar.close()
     m = plan.metadata
@@ -130,23 +139,30 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """Until the planner-vs-attacker job lands: audit the shipped example plan, draw it."""
+    """Until the planner-vs-attacker job lands: audit the shipped plans and draw them."""
     from secenv.plotting import figure
     from secenv.security import audit
 
     out = Path(args.out)
-    plan = load_plan(DEMO_PLAN)
-    print(
-        f"[1/3] loaded {DEMO_PLAN.relative_to(CONFIG_DIR.parent)} "
-        f"(scenario {plan.scenario.name}, {len(plan.robots)} robots)"
-    )
-    report = audit(plan)
-    print("[2/3] audit:")
-    print(report.table())
-    atomic_write_text(out / "audit.txt", report.table() + "\n")
-    atomic_write_text(out / "audit.json", json.dumps(report.to_dict(), indent=1))
-    fig = figure(plan, out / "audit.png", report)
-    print(f"[3/3] wrote {out / 'audit.txt'}, {out / 'audit.json'} and {fig}")
+    rows = []
+    for i, path in enumerate(DEMO_PLANS, 1):
+        plan = load_plan(path)
+        report = audit(plan)
+        name = path.name.split(".")[0]
+        print(f"[{i}/{len(DEMO_PLANS)}] {path.relative_to(CONFIG_DIR.parent)}:")
+        print(report.table())
+        atomic_write_text(out / f"{name}.audit.txt", report.table() + "\n")
+        atomic_write_text(out / f"{name}.audit.json", json.dumps(report.to_dict(), indent=1))
+        figure(plan, out / f"{name}.png", report, information=True)
+        planner = plan.metadata.get("planner", "hand-written")
+        rows.append(
+            f"{name:<32} {planner:<16} {len(report.vulnerable):>3} of "
+            f"{len(report.windows)} windows vulnerable"
+        )
+    summary = "\n".join(rows)
+    atomic_write_text(out / "summary.txt", summary + "\n")
+    print(summary)
+    print(f"wrote audits, figures and summary.txt under {out}")
     return 0
 
 
@@ -176,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
     c = sub.add_parser("scenarios", help="list shipped scenarios and plans")
     c.set_defaults(func=_cmd_scenarios)
-    d = sub.add_parser("demo", help="the main job (for now: audit of the shipped example plan)")
+    d = sub.add_parser("demo", help="the main job (for now: audits of the shipped plans)")
     d.add_argument("--out", default="runs/demo", help="output folder")
     d.set_defaults(func=_cmd_demo)
     return ap

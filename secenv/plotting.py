@@ -130,15 +130,33 @@ def draw_plan(ax: Axes, plan: Plan, report: AuditReport | None = None) -> None:
         ax.plot(*w.attack.target, "x", color="red", ms=9, mew=2)
 
 
+def draw_information(ax: Axes, plan: Plan) -> None:
+    """Filled contour of the final map information ``diag(Y_T)`` (Sec. 2.4) under the plan."""
+    from secenv.mapping import InformationField
+
+    sc = plan.scenario
+    field = InformationField.from_scenario(sc)
+    y = field.final_information(plan.trajectories)
+    pts = field.points
+    xs, ys = np.unique(pts[:, 0]), np.unique(pts[:, 1])
+    grid = np.full((len(ys), len(xs)), np.nan)
+    grid[np.searchsorted(ys, pts[:, 1]), np.searchsorted(xs, pts[:, 0])] = y
+    cs = ax.contourf(xs, ys, grid, levels=12, cmap="Greens", alpha=0.55, zorder=0)
+    ax.figure.colorbar(cs, ax=ax, shrink=0.7, label="information diag(Y_T)")
+
+
 def figure(
     obj: Scenario | Plan,
     path: str | Path,
     report: AuditReport | None = None,
     title: str | None = None,
+    information: bool = False,
 ) -> Path:
-    """Draw a scenario or a plan (with its audit) and save it as an image."""
-    fig, ax = plt.subplots(figsize=(7, 7))
+    """Draw a scenario or a plan (with its audit, optionally the map information) and save it."""
+    fig, ax = plt.subplots(figsize=(7.5, 7) if information else (7, 7))
     sc = obj if isinstance(obj, Scenario) else obj.scenario
+    if information and isinstance(obj, Plan):
+        draw_information(ax, obj)
     draw_scenario(ax, sc)
     if isinstance(obj, Plan):
         draw_plan(ax, obj, report)

@@ -41,8 +41,40 @@ def test_show_scenario_and_plan(tmp_path):
 
 def test_demo_writes_its_outputs(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
-    assert {p.name for p in tmp_path.iterdir()} == {"audit.txt", "audit.json", "audit.png"}
-    assert "VULNERABLE" in (tmp_path / "audit.txt").read_text()
+    names = {p.name for p in tmp_path.iterdir()}
+    for plan in ("thesis_4_5_1_admm", "thesis_4_5_1_admm_unsecured", "thesis_4_5_1_naive"):
+        assert {f"{plan}.audit.txt", f"{plan}.audit.json", f"{plan}.png"} <= names
+    assert "VULNERABLE" not in (tmp_path / "thesis_4_5_1_admm.audit.txt").read_text()
+    assert "VULNERABLE" in (tmp_path / "thesis_4_5_1_admm_unsecured.audit.txt").read_text()
+    assert "0 of 10 windows vulnerable" in (tmp_path / "summary.txt").read_text()
+
+
+TINY = """
+name: tiny
+bounds: [[0, 0], [4, 3]]
+horizon: {T}
+v_max: 0.5
+d_max: 0.4
+forbidden:
+  - {{name: F, vertices: [[1.8, 2.4], [2.2, 2.4], [2.2, 2.9], [1.8, 2.9]]}}
+teams:
+  - {{start: [0.5, 1.0], goal: [3.5, 1.0]}}
+  - {{start: [0.5, 2.0], goal: [3.5, 2.0]}}
+schedule:
+  - {{teams: [1, 2], t: {t}}}
+"""
+
+
+def test_plan_command_writes_a_secured_plan_and_reports_failure(tmp_path, write, capsys):
+    sc = write("tiny.yaml", TINY.format(T=10, t=5))
+    out = tmp_path / "p.json"
+    assert main(["plan", str(sc), "--planner", "admm", "-o", str(out)]) == 0
+    assert "0 vulnerable windows" in capsys.readouterr().out
+    assert main(["audit", str(out)]) == 0
+    bad = write("bad.yaml", TINY.format(T=4, t=2))  # 3 m in 4 steps of 0.5 m: infeasible
+    assert main(["plan", str(bad), "--max-iter", "12", "-o", str(tmp_path / "b.json")]) == 3
+    assert "velocity" in capsys.readouterr().err
+    assert (tmp_path / "b.failed.json").exists() and not (tmp_path / "b.json").exists()
 
 
 def test_errors_exit_2_with_a_message(tmp_path, capsys):

@@ -70,7 +70,7 @@ def test_infeasible_problem_raises_with_the_last_iterate():
 
 def test_bad_requests_are_rejected_clearly():
     sc = Scenario.from_dict(SMALL)
-    with pytest.raises(ValueError, match="cannot|invalid"):
+    with pytest.raises(ValueError, match="invalid"):
         plan_admm(sc, schedule=[{"teams": [1, 1], "t": 3}])
     with pytest.raises(ValueError, match="outside"):
         plan_admm(sc, schedule=[{"teams": [1, 2], "t": 99}])

@@ -12,9 +12,10 @@ not matter for its norm). Penalty update (3.7): we follow Boyd et al. (2011, Sec
 ``rho *= tau`` when ``|r| > mu |s|`` and ``rho /= tau`` when ``|s| > mu |r|``, with the scaled dual
 rescaled by the inverse factor. Two additions keep the iterates from stalling just outside the
 feasible set: the penalty is lowered only while the caller's feasibility test passes, and it is
-raised every ``window`` iterations while that test fails. Eq. (3.7) as printed has the two conditions swapped, which would
-*lower* the penalty while the constraints are violated. (3.4a) as printed evaluates ``Phi`` at
-``q^k``, which would drop the objective from the ``q``-update; we minimize over ``Phi(q)``.
+raised every ``window`` iterations while that test fails. Eq. (3.7) as printed has the two
+conditions swapped, which would *lower* the penalty while the constraints are violated.
+(3.4a) as printed evaluates ``Phi`` at ``q^k``, which would drop the objective from the
+``q``-update; we minimize over ``Phi(q)``.
 
 The solver stops when the caller's feasibility test passes, the primal residual is below its
 tolerance and either the dual residual is too or the objective has stopped moving (relative
