@@ -79,8 +79,9 @@ class InformationField:
 
         Returns ``(g, dg)`` with ``dI/dx = dg[..., None] * (x - c)`` per point.
         """
-        d = x[..., None, :] - self.points  # (..., L, 2)
-        r2 = np.einsum("...k,...k->...", d, d)
+        c = self.points
+        r2 = np.einsum("...k,...k->...", x, x)[..., None] + np.einsum("lk,lk->l", c, c)
+        r2 = np.maximum(r2 - 2.0 * (x @ c.T), 0.0)  # |x - c|^2 by one matrix product
         s2 = self.sigma**2
         inside = r2 < self.sensing_range**2
         e = np.exp(-r2 / (2 * s2))
@@ -95,14 +96,19 @@ class InformationField:
         return g.sum(axis=1)
 
     # --- eq. (2.2) ----------------------------------------------------------------------------
-    def information(self, trajectories: ArrayLike) -> Array:
-        """Diagonal of ``Y_j`` for ``j = 0..T`` (``(T+1, L)``); ``Y_0 = 0`` (no prior)."""
-        meas = self.measurements(trajectories)
-        y = np.zeros_like(meas)
+    def _recursion(self, meas: Array) -> Array:
         q = self.process_noise
+        if q == 0.0:  # no process noise: information just adds up
+            y = np.cumsum(meas, axis=0)
+            return y - meas[0]
+        y = np.zeros_like(meas)
         for j in range(1, len(meas)):
             y[j] = y[j - 1] / (1.0 + q * y[j - 1]) + meas[j]
         return y
+
+    def information(self, trajectories: ArrayLike) -> Array:
+        """Diagonal of ``Y_j`` for ``j = 0..T`` (``(T+1, L)``); ``Y_0 = 0`` (no prior)."""
+        return self._recursion(self.measurements(trajectories))
 
     def final_information(self, trajectories: ArrayLike) -> Array:
         """``diag(Y_T)``: the information of every field point at the end of the mission."""
@@ -119,14 +125,18 @@ class InformationField:
         ``dPhi/dq_ij = sum_l lam_jl dI_jl/dq_ij`` for ``j >= 1`` (``q_i0`` is never measured).
         """
         x = np.asarray(trajectories, dtype=np.float64)
-        y = self.information(x)
-        lam = np.empty_like(y)
-        lam[-1] = softmin_weights(y[-1], self.beta)
-        q = self.process_noise
-        for j in range(len(y) - 1, 0, -1):
-            lam[j - 1] = lam[j] / (1.0 + q * y[j - 1]) ** 2
         xt = np.swapaxes(x, 0, 1)  # (T+1, P, 2)
-        _, dg = self._kernel(xt)  # (T+1, P, L)
+        g, dg = self._kernel(xt)  # (T+1, P, L)
+        y = self._recursion(g.sum(axis=1))
+        q = self.process_noise
+        w_T = softmin_weights(y[-1], self.beta)
+        if q == 0.0:
+            lam = np.broadcast_to(w_T, y.shape)
+        else:
+            lam = np.empty_like(y)
+            lam[-1] = w_T
+            for j in range(len(y) - 1, 0, -1):
+                lam[j - 1] = lam[j] / (1.0 + q * y[j - 1]) ** 2
         w = dg * lam[:, None, :]  # (T+1, P, L)
         # sum_l w_l (x - c_l) = x sum_l w_l - sum_l w_l c_l
         grad = xt * w.sum(axis=-1)[..., None] - w @ self.points

@@ -12,7 +12,8 @@ not matter for its norm). Penalty update (3.7): we follow Boyd et al. (2011, Sec
 ``rho *= tau`` when ``|r| > mu |s|`` and ``rho /= tau`` when ``|s| > mu |r|``, with the scaled dual
 rescaled by the inverse factor. Two additions keep the iterates from stalling just outside the
 feasible set: the penalty is lowered only while the caller's feasibility test passes, and it is
-raised every ``window`` iterations while that test fails. Eq. (3.7) as printed has the two
+raised every ``window`` iterations while that test fails and the primal residual has not fallen
+by 10% over the window. Eq. (3.7) as printed has the two
 conditions swapped, which would *lower* the penalty while the constraints are violated.
 (3.4a) as printed evaluates ``Phi`` at ``q^k``, which would drop the objective from the
 ``q``-update; we minimize over ``Phi(q)``.
@@ -171,7 +172,12 @@ def solve(
                 X, phi, k, True, r_norm, s_norm, rho, time.perf_counter() - start, log
             )
         factor = 1.0
-        if r_norm > settings.mu * s_norm or (not ok and k % settings.window == 0):
+        stuck = (
+            not ok
+            and k % settings.window == 0
+            and r_norm > 0.9 * log[-settings.window]["primal"]
+        )
+        if r_norm > settings.mu * s_norm or stuck:
             factor = settings.tau if rho * settings.tau <= settings.rho_max else 1.0
         elif s_norm > settings.mu * r_norm and ok:
             factor = 1.0 / settings.tau
