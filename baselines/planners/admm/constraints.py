@@ -130,10 +130,17 @@ class CoObservation(Constraint):
 class RegionAvoidance(Constraint):
     """Waypoints outside a convex region enlarged by ``margin`` (eqs. 3.12-3.16).
 
-    ``D = min(max_k (n_k . q - m_k) - margin, 0)`` per waypoint: zero outside, the (negative)
-    least-violated half-plane distance inside; ``Pi = 0``. With ``margin >= v_max dt / 2`` the
+    ``D = min(n_k . q - m_k - margin, 0)`` per waypoint: zero outside, the (negative) distance
+    to one of the region's half-planes inside; ``Pi = 0``. With ``margin >= v_max dt / 2`` the
     segments between waypoints stay out as well: a segment of length ``l`` crossing the region
     has an end point within ``l/2`` of it.
+
+    Which half-plane: eq. (3.13) takes, per waypoint, the least-violated one. A path crossing the
+    region then gets *torn*: the waypoints near the entry are pushed back out of the entry side
+    and those near the exit out of the exit side, and the middle ones stay stuck (a local minimum
+    we hit on the Sec. 3.4 experiment). We choose one half-plane per *run* of consecutive inside
+    waypoints of a team, the one with the least total violation over the run, so the whole run
+    leaves on the same side.
     """
 
     kind = "region"
@@ -145,6 +152,7 @@ class RegionAvoidance(Constraint):
         self.margin = float(margin)
         T1 = horizon + 1
         p, t = np.meshgrid(np.arange(teams), np.asarray(times), indexing="ij")
+        self._shape = p.shape
         self._pt = (p.ravel(), t.ravel())
         i = flat_index(T1, *self._pt)
         self._idx = np.stack([i, i + 1], axis=1)
@@ -152,10 +160,17 @@ class RegionAvoidance(Constraint):
 
     def evaluate(self, X: Array) -> Linearization:
         q = X[self._pt]
-        dist = q @ self.polygon.normals.T - self.polygon.offsets - self.margin
-        k = np.argmax(dist, axis=1)
+        dist = q @ self.polygon.normals.T - self.polygon.offsets - self.margin  # (n, m)
+        inside = dist.max(axis=1) < 0
+        # label runs of consecutive inside waypoints per team (items are team-major)
+        ins = inside.reshape(self._shape)
+        starts = ins & ~np.pad(ins, ((0, 0), (1, 0)))[:, :-1]
+        run = (np.cumsum(starts.ravel()) - 1) * inside
+        n_runs = int(starts.sum())
+        total = np.zeros((max(n_runs, 1), dist.shape[1]))
+        np.add.at(total, run[inside], dist[inside])
+        k = np.where(inside, np.argmax(total, axis=1)[np.maximum(run, 0)], 0)
         worst = dist[np.arange(len(q)), k]
-        inside = worst < 0
         val = np.where(inside, worst, 0.0)[:, None]
         jac = np.where(inside[:, None], self.polygon.normals[k], 0.0)[:, None, :]
         return Linearization(val, self._idx, jac)

@@ -51,7 +51,7 @@ FEASIBILITY_TOL = 1e-6
 class Margins:
     """Safety margins built into the constraints (the true ones are checked without them)."""
 
-    velocity: float = 1e-3  # fraction of v_max dt taken off the speed limit
+    velocity: float = 1e-2  # fraction of v_max dt taken off the speed limit
     coobservation: float = 0.02  # fraction of d_max taken off the co-observation distance
     waypoint: float = 0.02  # fraction of a waypoint's (or camera's) radius taken off
     region: float = 0.02  # metres added to v_max dt / 2 around obstacles and forbidden regions

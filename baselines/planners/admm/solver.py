@@ -78,6 +78,7 @@ class ADMMSettings:
     tol_dual: float = 1e-3
     tol_objective: float = 1e-4  # relative objective change over `window` iterations
     window: int = 10
+    stall_raise: float = 0.9  # raise rho when infeasible and r > stall_raise * r a window ago
 
 
 def _evaluate(constraints: Sequence[Constraint], X: Array) -> list[Linearization]:
@@ -175,7 +176,7 @@ def solve(
         stuck = (
             not ok
             and k % settings.window == 0
-            and r_norm > 0.9 * log[-settings.window]["primal"]
+            and r_norm > settings.stall_raise * log[-settings.window]["primal"]
         )
         if r_norm > settings.mu * s_norm or stuck:
             factor = settings.tau if rho * settings.tau <= settings.rho_max else 1.0
