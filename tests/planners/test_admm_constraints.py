@@ -129,3 +129,24 @@ def test_reachability_windows_use_the_audit_slack():
     kinds = {c.kind for c in build_constraints(sc, items, secured=True)}
     assert kinds == {"velocity", "bounds", "region", "waypoint", "coobservation", "reachability"}
     assert "reachability" not in {c.kind for c in build_constraints(sc, items, secured=False)}
+
+
+def test_region_map_moves_a_crossing_run_and_linked_meetings_to_one_side():
+    """One half-plane per run of inside waypoints; co-observing runs share it."""
+    rect = ConvexPolygon.from_vertices("r", [[2.0, 3.0], [4.0, 3.0], [4.0, 4.0], [2.0, 4.0]])
+    X = np.zeros((2, 8, 2))
+    X[0, :, 0] = np.linspace(0.5, 5.5, 8)  # team 0 crosses the region horizontally
+    X[0, :, 1] = 3.45
+    X[1] = X[0] + [0.0, 0.1]
+    X[1, :, 0] = X[0, ::-1, 0]  # team 1 crosses the other way
+    inner = range(1, 7)
+    alone = RegionAvoidance(rect, 7, 2, inner, 0.0).evaluate(X)
+    inside = alone.value[:, 0] < 0
+    n0 = alone.jac[:6, 0][inside[:6]]
+    assert len(n0) >= 2 and np.allclose(n0, n0[0])  # team 0's run leaves on one side
+    n1 = alone.jac[6:, 0][inside[6:]]
+    assert not np.allclose(n0[0], n1[0])  # the two teams choose different sides (down / up)
+    t_meet = int(np.flatnonzero(inside[:6])[0]) + 1
+    linked = RegionAvoidance(rect, 7, 2, inner, 0.0, links=[(0, 1, t_meet)]).evaluate(X)
+    normals = linked.jac[:, 0][linked.value[:, 0] < 0]
+    assert np.allclose(normals, normals[0])  # merged: both teams leave on the same side

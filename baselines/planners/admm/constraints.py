@@ -140,19 +140,31 @@ class RegionAvoidance(Constraint):
     and those near the exit out of the exit side, and the middle ones stay stuck (a local minimum
     we hit on the Sec. 3.4 experiment). We choose one half-plane per *run* of consecutive inside
     waypoints of a team, the one with the least total violation over the run, so the whole run
-    leaves on the same side.
+    leaves on the same side. Runs of two teams that must co-observe inside the region (``links``:
+    ``(team_a, team_b, t)``, 0-based) are merged, so the two robots leave on the same side and
+    can still meet (otherwise each is pushed out of its own nearest side while the
+    co-observation pulls them together).
     """
 
     kind = "region"
 
     def __init__(
-        self, polygon: ConvexPolygon, horizon: int, teams: int, times: range, margin: float
+        self,
+        polygon: ConvexPolygon,
+        horizon: int,
+        teams: int,
+        times: range,
+        margin: float,
+        links: list[tuple[int, int, int]] = (),
     ) -> None:
         self.polygon = polygon
         self.margin = float(margin)
         T1 = horizon + 1
         p, t = np.meshgrid(np.arange(teams), np.asarray(times), indexing="ij")
         self._shape = p.shape
+        pos = {int(tt): j for j, tt in enumerate(times)}
+        n_t = len(pos)
+        self._links = [(a * n_t + pos[tl], b * n_t + pos[tl]) for a, b, tl in links if tl in pos]
         self._pt = (p.ravel(), t.ravel())
         i = flat_index(T1, *self._pt)
         self._idx = np.stack([i, i + 1], axis=1)
@@ -167,6 +179,8 @@ class RegionAvoidance(Constraint):
         starts = ins & ~np.pad(ins, ((0, 0), (1, 0)))[:, :-1]
         run = (np.cumsum(starts.ravel()) - 1) * inside
         n_runs = int(starts.sum())
+        if self._links:
+            run = self._merge(run, inside, n_runs)
         total = np.zeros((max(n_runs, 1), dist.shape[1]))
         np.add.at(total, run[inside], dist[inside])
         k = np.where(inside, np.argmax(total, axis=1)[np.maximum(run, 0)], 0)
@@ -174,6 +188,21 @@ class RegionAvoidance(Constraint):
         val = np.where(inside, worst, 0.0)[:, None]
         jac = np.where(inside[:, None], self.polygon.normals[k], 0.0)[:, None, :]
         return Linearization(val, self._idx, jac)
+
+    def _merge(self, run: Index, inside: NDArray[np.bool_], n_runs: int) -> Index:
+        """Relabel runs joined by co-observation links (union-find on run labels)."""
+        parent = list(range(n_runs))
+
+        def root(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        for i, j in self._links:
+            if inside[i] and inside[j]:
+                parent[root(int(run[i]))] = root(int(run[j]))
+        return np.where(inside, np.array([root(i) for i in range(n_runs)] or [0])[run], 0)
 
     def project(self, v: Array) -> Array:
         return np.zeros_like(v)

@@ -150,8 +150,9 @@ def build_constraints(
         Velocity(P, T, step * (1.0 - margins.velocity)),
         Bounds(scenario, inner, margins.bounds),
     ]
+    links = [(c["teams"][0] - 1, c["teams"][1] - 1, c["t"]) for c in schedule]
     for poly in scenario.obstacle_polygons() + scenario.forbidden_polygons():
-        cons.append(RegionAvoidance(poly, T, P, inner, 0.5 * step + margins.region))
+        cons.append(RegionAvoidance(poly, T, P, inner, 0.5 * step + margins.region, links))
     visits = [
         (w.team - 1, tuple(w.position), w.window[0], w.window[1], w.radius * (1 - margins.waypoint))
         for w in scenario.waypoints
