@@ -89,6 +89,10 @@ class InformationField:
         dg = np.where(inside, -self.gain * e / s2, 0.0)
         return g, dg
 
+    def measure(self, positions: ArrayLike) -> Array:
+        """Information ``(..., L)`` each position ``(..., 2)`` gives every field point (2.4)."""
+        return self._kernel(np.asarray(positions, dtype=np.float64))[0]
+
     def measurements(self, trajectories: ArrayLike) -> Array:
         """``I_j`` for ``j = 0..T``: ``(T+1, L)``, summed over the robots (eq. 2.4)."""
         x = np.asarray(trajectories, dtype=np.float64)

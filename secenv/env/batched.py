@@ -35,8 +35,10 @@ Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion
 after the first intrusion), ``-1`` when it drove the robot at some point and an alarm was raised
 in the episode, else 0; optional shaping ``-attacker_shaping * d`` per step with ``d`` the
 compromised robot's distance to the nearest forbidden region. Robots: ``+1`` per online task
-served, ``-1`` per alarm naming the robot. (Information gathered joins the robot reward with
-the mapping objective.)
+served, ``-1`` per alarm naming the robot, and ``info_reward`` times the information it gathered
+this step: the mean over the field points of its measurement information at its new position
+(eq. 2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no
+field evaluation, fastest stepping).
 
 Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
 """
@@ -51,6 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.cbf import DeadlineFilter
+from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
 from secenv.sim.core import SimCore, SimState
@@ -130,6 +133,7 @@ class BatchedEnv:
         team_watch: bool = False,
         max_tasks: int = 4,
         attacker_shaping: float = 0.0,
+        info_reward: float = 0.0,
     ) -> None:
         self.plan = resolve(scenario, plan)
         self.scenario = self.plan.scenario
@@ -148,6 +152,10 @@ class BatchedEnv:
         self.compromised_option = compromised
         self.max_tasks = int(max_tasks)
         self.attacker_shaping = float(attacker_shaping)
+        if not np.isfinite(info_reward) or info_reward < 0:
+            raise ValueError("info_reward must be a finite weight >= 0")
+        self.info_reward = float(info_reward)
+        self._field = InformationField.from_scenario(self.scenario) if info_reward else None
         self.robot_ids = ids
         self.n = len(ids)
         self.T = self.scenario.horizon
@@ -220,6 +228,8 @@ class BatchedEnv:
             np.add.at(robot_r, (bi, tasks.served_by[bi, mi]), 1.0)
         for a in res.alarms:
             robot_r[a.batch, self.robot_ids.index(a.robot)] -= 1.0
+        if self._field is not None:
+            robot_r += self.info_reward * self._field.measure(st.pos).mean(axis=-1)
         att_r = np.zeros(b)
         if self.attacker_shaping:
             att_r -= self.attacker_shaping * self._forbidden_distance()

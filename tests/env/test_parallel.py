@@ -208,3 +208,21 @@ def test_clumsy_attacker_is_detected_and_honest_plan_gives_no_reward():
     while env.agents:
         _, rew, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
         assert rew[ATTACKER] == 0.0 and infos[ATTACKER]["alarms"] == []
+
+
+def test_information_reward_is_the_mean_measurement_at_the_new_position():
+    from secenv.mapping import InformationField
+
+    env = BatchedEnv(compromised=None, info_reward=2.0)
+    plain = BatchedEnv(compromised=None)
+    env.reset([0])
+    plain.reset([0])
+    field = InformationField.from_scenario(env.scenario)
+    for _ in range(5):
+        out = env.step(None, None)
+        base = plain.step(None, None)
+        expect = 2.0 * field.measure(env.state.pos).mean(axis=-1)
+        np.testing.assert_allclose(out.robot_reward - base.robot_reward, expect, atol=1e-12)
+        assert np.all(expect > 0)
+    with pytest.raises(ValueError, match="info_reward"):
+        BatchedEnv(info_reward=-1.0)
