@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
             out / f"{name}.png",
             rep,
             information=True,
-            title=f"{name}: {scen} ({m['planner']}), diag(Y_T) max {m['info_max']:.2f} "
+            title=f"{name}: {scen} ({m['planner']})\ndiag(Y_T) max {m['info_max']:.2f} "
             f"min {m['info_min']:.2f}, {len(rep.vulnerable)} vulnerable windows",
         )
         th = f"{thesis[0]} / {thesis[1]}" if thesis else "-"

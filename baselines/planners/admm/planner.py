@@ -190,7 +190,8 @@ def plan_admm(
 
     ``schedule`` defaults to the scenario's co-observation schedule; ``init`` is a plan or
     trajectories ``(P, T+1, 2)`` (default: :func:`straight_lines`). Raises :class:`ADMMError`
-    (with the last iterate attached) when the solver does not reach a feasible point.
+    (with the last iterate attached) when the solver does not reach a feasible point; a feasible
+    point at the iteration limit is returned with ``metadata["converged"] = False``.
     """
     settings = settings or ADMMSettings()
     margins = margins or Margins()
@@ -241,6 +242,7 @@ def _as_plan(
         "info_min": float(y.min()),
         "info_max": float(y.max()),
         "iterations": result.iterations,
+        "converged": result.converged,
         "primal_residual": result.primal_residual,
         "dual_residual": result.dual_residual,
         "rho": result.rho,

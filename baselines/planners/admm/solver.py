@@ -21,8 +21,9 @@ conditions swapped, which would *lower* the penalty while the constraints are vi
 The solver stops when the caller's feasibility test passes, the primal residual is below its
 tolerance and either the dual residual is too or the objective has stopped moving (relative
 change below ``tol_objective`` over ``window`` iterations). NaN or inf anywhere raises
-:class:`ADMMError`; so does reaching ``max_iter`` without convergence (the last iterate is
-attached to the error, nothing is lost).
+:class:`ADMMError`; so does reaching ``max_iter`` at an infeasible iterate (the last iterate is
+attached to the error, nothing is lost). A feasible iterate at ``max_iter`` is returned with
+``converged = False``.
 """
 
 from __future__ import annotations
@@ -196,6 +197,8 @@ def solve(
         time.perf_counter() - start,
         log,
     )
+    if feasible(X):  # feasible but still moving: usable, reported as not converged
+        return result
     raise ADMMError(
         f"no convergence in {settings.max_iter} iterations (primal residual {r_norm:.3g}, "
         f"dual residual {s_norm:.3g}, rho {rho:.3g}, feasible {feasible(X)})",
