@@ -84,7 +84,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.init:
         init = load_plan(args.init, scenario=scenario)
     secured = args.planner == "admm"
-    settings = ADMMSettings(max_iter=args.max_iter)
+    settings = ADMMSettings(max_iter=args.max_iter, rho=args.rho)
     bar = tqdm(total=settings.max_iter, desc=f"{args.planner} {scenario.name}", unit="it")
 
     def progress(entry: dict[str, float]) -> None:
@@ -188,6 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--init", help="plan file to initialize from (default: straight lines)")
     p.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
+    p.add_argument(
+        "--rho",
+        type=float,
+        default=1.0,
+        help="initial ADMM penalty (smaller: the first iterations favour the objective)",
+    )
     p.add_argument("-o", "--output", default="plan.json", help="plan file to write")
     p.set_defaults(func=_cmd_plan)
     c = sub.add_parser("scenarios", help="list shipped scenarios and plans")
