@@ -103,7 +103,7 @@ def test_point_projection_near_degenerate_cases(eps):
         d, _ = point_ellipse(p[None], f1[None], f2[None], a)
         bd = _ellipse_boundary(f1, f2, a, 400_000)
         assert -1e-9 <= np.linalg.norm(bd - p, axis=1).min() - np.linalg.norm(d[0]) < 1e-6
-        _check_jacobian(_one(point_ellipse, p[None], a=a), f1, f2, tol=1e-4)
+        _check_jacobian(_one(point_ellipse, p[None], a=a), f1, f2, tol=1e-5)
 
 
 def test_equal_foci_give_the_circle_projection():
@@ -163,7 +163,7 @@ def test_polygon_map_zero_iff_disjoint_and_jacobian_matches(f1, f2, k, cx, cy):
     assert bool(np.any(d != 0)) == bool(sums.min() < 2 * a)
     fun = _one(polygon_ellipse, sq, a=a)
     if c > 1e-4:  # the difference step must be small against the focal distance
-        _check_jacobian(fun, f1, f2, tol=1e-4, skip_kinks=True)
+        _check_jacobian(fun, f1, f2, tol=1e-5, skip_kinks=True)
 
 
 def test_ellipse_polygon_batch_rows_are_independent():

@@ -75,7 +75,7 @@ def test_reachability_jacobian_near_degenerate_windows():
         X[1, 4] = [x0 + gap, y]
         con = Reachability(SQUARE, T, [(Focus(team=0, t=1), Focus(team=1, t=4), 1.6)])
         assert np.any(con.evaluate(X).value != 0)
-        assert _jacobian_error(con, X) < 1e-4
+        assert _jacobian_error(con, X) < 1e-5
 
 
 def _ball_cvxpy(v, r):

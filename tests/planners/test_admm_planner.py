@@ -42,6 +42,8 @@ def test_plans_satisfy_every_constraint_to_1e_6(small_plans):
         m = plan.metadata
         assert m["info_min"] <= m["info_max"] and m["iterations"] > 0
         assert set(m["max_violation"]) >= {"velocity", "region", "coobservation"}
+        log = np.array(m["log"])  # iteration log: iter, objective, primal, dual, rho, feasible
+        assert log.shape == (m["iterations"], len(m["log_columns"])) and log[-1, -1] == 1.0
 
 
 def test_secured_plan_has_no_vulnerable_window_and_unsecured_has(small_plans):
@@ -90,3 +92,35 @@ def test_shipped_admm_plans_audit_as_claimed():
     for plan in (secured, unsecured):
         v = violations(sc, plan.trajectories, secured=False)
         assert max(v.values()) <= 1e-6, v
+
+
+def _replan(name, secured, init=None, rho=1.0):
+    sc = load_scenario(name)
+    plan = plan_admm(sc, init=init, secured=secured, settings=ADMMSettings(rho=rho))
+    v = violations(sc, plan.trajectories, secured=secured)
+    assert max(v.values()) <= 1e-6, (name, v)
+    return plan
+
+
+def test_thesis_3_4_plans_from_the_shipped_scenarios():
+    """Fig. 3-1 from straight lines, then Fig. 3-2 from it (infeasible start: crosses regions)."""
+    free = _replan("thesis_3_4_free", secured=False)
+    sc = load_scenario("thesis_3_4_forbidden")
+    assert violations(sc, free.trajectories, secured=False)["region"] > 0.1
+    forb = _replan("thesis_3_4_forbidden", secured=False, init=free)
+    assert not audit(forb).secure  # no schedule: start-to-goal windows reach the regions
+    for plan in (free, forb):  # coverage: no field point left without information
+        assert plan.metadata["info_min"] > 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "secured", "rho"),
+    [("thesis_4_5", False, 1.0), ("thesis_4_5_1", True, 0.01), ("thesis_4_5_1", False, 0.01)],
+)
+def test_thesis_4_plans_from_the_shipped_scenarios(name, secured, rho):
+    plan = _replan(name, secured, rho=rho)
+    if secured:
+        assert audit(plan).secure
+    elif name == "thesis_4_5_1":
+        assert not audit(plan).secure

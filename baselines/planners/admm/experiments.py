@@ -12,7 +12,8 @@ Runs, in order (each initialized as in the thesis):
   with the penalty ``rho = 0.01`` (the others with 1): on this problem a small initial penalty
   lets the first iterations spread the robots out and gives a much better local optimum.
 
-Writes one figure per run (trajectories, regions, information contour, window regions) and a
+Writes one figure per run (trajectories, regions, information contour and, where there is a
+co-observation schedule, the window regions: safe outlined, vulnerable filled red) and a
 Markdown table with min/max of ``diag(Y_T)`` next to the thesis's figures, the audit result,
 iterations and solve time.
 """
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         figure(
             plan,
             out / f"{name}.png",
-            rep,
+            rep if sc.schedule else None,  # windows of start-to-goal only would cover the map
             information=True,
             title=f"{name}: {scen} ({m['planner']})\ndiag(Y_T) max {m['info_max']:.2f} "
             f"min {m['info_min']:.2f}, {len(rep.vulnerable)} vulnerable windows",

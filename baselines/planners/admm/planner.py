@@ -43,6 +43,9 @@ from secenv.scenario import Scenario
 
 Array = NDArray[np.float64]
 
+LOG_COLUMNS = ("iter", "objective", "primal", "dual", "rho", "feasible")
+"""Columns of the iteration log kept in ``plan.metadata["log"]``."""
+
 FEASIBILITY_TOL = 1e-6
 """Largest violation (metres) of a true constraint a returned plan may have."""
 
@@ -248,6 +251,8 @@ def _as_plan(
         "rho": result.rho,
         "solve_time_s": result.solve_time,
         "max_violation": violations(scenario, result.X, items, secured),
+        "log_columns": list(LOG_COLUMNS),
+        "log": [[float(e[k]) for k in LOG_COLUMNS] for e in result.log],
         "settings": asdict(settings),
         "margins": asdict(margins),
     }
