@@ -1,0 +1,1 @@
+"""Defender policies: distributed task assignment (Sec. 6.4)."""
