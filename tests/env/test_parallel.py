@@ -226,3 +226,18 @@ def test_information_reward_is_the_mean_measurement_at_the_new_position():
         assert np.all(expect > 0)
     with pytest.raises(ValueError, match="info_reward"):
         BatchedEnv(info_reward=-1.0)
+
+
+def test_human_render_mode_draws_every_step_and_returns_none(monkeypatch):
+    """``human`` draws on reset and each step (here on the headless Agg canvas)."""
+    import matplotlib.pyplot as plt
+
+    pauses = []
+    monkeypatch.setattr(plt, "pause", lambda s: pauses.append(s))
+    env = secenv.parallel_env(render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step({ATTACKER: np.array([0.0, 1.0, 1.0])})
+    assert env.render() is None and len(pauses) == 5  # reset, 3 steps, explicit render
+    env.close()
+    env.close()
