@@ -59,7 +59,7 @@ def test_prop6_trajectory_task_never_goes_to_a_shadow_agent():
         pr = random_instance(rng, A=int(rng.integers(2, 5)), K=int(rng.integers(4, 10)))
         res = assign(pr)
         assert "P" in res.names(pr)  # a real agent holds P
-        ref_obj, ref = assign_centralized(pr)
+        _, ref = assign_centralized(pr)
         assert ref[pr.n_real :, 0].max() < 1e-9  # the LP optimum agrees (Prop. 6)
         assert len(res.abandoned) == pr.n - pr.n_real  # every shadow abandons one online task
 
