@@ -1,7 +1,7 @@
-"""``secenv`` command line: show, audit, plan, scenarios, demo.
+"""``secenv`` command line: show, audit, plan, evaluate, scenarios, demo.
 
-``secenv plan`` runs the analytic planners of ``baselines.planners`` (imported when the command
-runs; the library itself never depends on them).
+``secenv plan`` and ``secenv evaluate`` use ``baselines.planners`` and ``baselines.attackers``
+(imported when the command runs; the library itself never depends on them).
 """
 
 from __future__ import annotations
@@ -138,18 +138,74 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+ATTACKERS = ("oracle", "bold", "random", "honest")
+
+
+def _attacker_factories(names: Sequence[str]) -> dict:
+    from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker, RandomAttacker
+
+    known = {
+        "oracle": OracleAttacker,
+        "bold": BoldAttacker,
+        "random": RandomAttacker,
+        "honest": HonestAttacker,
+    }
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise ValueError(f"unknown attackers {bad}; known: {sorted(known)}")
+    return {n: known[n] for n in names}
+
+
+def _run_matrix(
+    plans: dict[str, Plan], names: Sequence[str], episodes: int, seed: int, out: Path
+) -> None:
+    from tqdm import tqdm
+
+    from secenv.evaluate import evaluate, markdown, write_report
+
+    factories = _attacker_factories(names)
+    bar = tqdm(total=len(plans) * len(factories), desc="evaluate", unit="cell")
+
+    def progress(cell) -> None:
+        bar.update(1)
+        bar.set_postfix(plan=cell.plan, attacker=cell.attacker)
+
+    cells = evaluate(plans, factories, episodes=episodes, seed=seed, progress=progress)
+    bar.close()
+    print(markdown(cells))
+    print("wrote " + ", ".join(str(p) for p in write_report(cells, out)))
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    plans = {}
+    for target in args.plans:
+        obj = load_any(target)
+        if not isinstance(obj, Plan):
+            raise PlanError(f"{target!r} is a scenario, not a plan")
+        plans[Path(target).name.split(".")[0]] = obj
+    try:
+        names = [n.strip() for n in args.attackers.split(",") if n.strip()]
+        _run_matrix(plans, names, args.episodes, args.seed, Path(args.out))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """Until the planner-vs-attacker job lands: audit the shipped plans and draw them."""
+    """Audit the shipped plans, then evaluate them against the scripted attackers."""
     from secenv.plotting import figure
     from secenv.security import audit
 
     out = Path(args.out)
     rows = []
+    plans = {}
     for i, path in enumerate(DEMO_PLANS, 1):
         plan = load_plan(path)
         report = audit(plan)
         name = path.name.split(".")[0]
-        print(f"[{i}/{len(DEMO_PLANS)}] {path.relative_to(CONFIG_DIR.parent)}:")
+        plans[name] = plan
+        print(f"[{i}/{len(DEMO_PLANS) + 1}] audit of {path.relative_to(CONFIG_DIR.parent)}:")
         print(report.table())
         atomic_write_text(out / f"{name}.audit.txt", report.table() + "\n")
         atomic_write_text(out / f"{name}.audit.json", json.dumps(report.to_dict(), indent=1))
@@ -162,7 +218,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     summary = "\n".join(rows)
     atomic_write_text(out / "summary.txt", summary + "\n")
     print(summary)
-    print(f"wrote audits, figures and summary.txt under {out}")
+    print(
+        f"[{len(DEMO_PLANS) + 1}/{len(DEMO_PLANS) + 1}] plans x attackers, "
+        f"{args.episodes} episodes per cell:"
+    )
+    _run_matrix(plans, ATTACKERS, args.episodes, 0, out)
     return 0
 
 
@@ -198,8 +258,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
     c = sub.add_parser("scenarios", help="list shipped scenarios and plans")
     c.set_defaults(func=_cmd_scenarios)
-    d = sub.add_parser("demo", help="the main job (for now: audits of the shipped plans)")
+    e = sub.add_parser("evaluate", help="plans x attackers matrix over seeded episodes")
+    e.add_argument("plans", nargs="+", help="plan files or names of shipped plans")
+    e.add_argument(
+        "--attackers",
+        default=",".join(ATTACKERS),
+        help=f"comma-separated, from {', '.join(ATTACKERS)}",
+    )
+    e.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
+    e.add_argument("--seed", type=int, default=0, help="first episode seed")
+    e.add_argument("--out", default="runs/evaluate", help="output folder")
+    e.set_defaults(func=_cmd_evaluate)
+    d = sub.add_parser("demo", help="the main job: audits and the plans x attackers matrix")
     d.add_argument("--out", default="runs/demo", help="output folder")
+    d.add_argument("--episodes", type=int, default=1000, help="episodes per matrix cell")
     d.set_defaults(func=_cmd_demo)
     return ap
 

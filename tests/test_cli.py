@@ -40,13 +40,15 @@ def test_show_scenario_and_plan(tmp_path):
 
 
 def test_demo_writes_its_outputs(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--out", str(tmp_path), "--episodes", "40"]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     for plan in ("thesis_4_5_1_admm", "thesis_4_5_1_admm_unsecured", "thesis_4_5_1_naive"):
         assert {f"{plan}.audit.txt", f"{plan}.audit.json", f"{plan}.png"} <= names
     assert "VULNERABLE" not in (tmp_path / "thesis_4_5_1_admm.audit.txt").read_text()
     assert "VULNERABLE" in (tmp_path / "thesis_4_5_1_admm_unsecured.audit.txt").read_text()
     assert "0 of 10 windows vulnerable" in (tmp_path / "summary.txt").read_text()
+    assert {"matrix.md", "matrix.csv", "matrix.png"} <= names
+    assert "| thesis_4_5_1_admm | oracle | 40 | 0.0%" in (tmp_path / "matrix.md").read_text()
 
 
 TINY = """
