@@ -105,7 +105,8 @@ class Field_(_Model):
 
     Field points are the centres of a regular grid of cells of side ``spacing`` covering the
     bounds. ``sigma_c`` and ``gain`` (``K``) shape the Gaussian information of eq. (2.4);
-    points farther than ``sensing_range`` from a robot receive no information from it;
+    points farther than ``sensing_range`` from a robot receive no information from it (the
+    Gaussian is shifted to reach 0 there continuously, see :mod:`secenv.mapping`);
     ``process_noise`` is the diagonal of ``Q`` in eq. (2.2).
     """
 

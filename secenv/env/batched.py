@@ -62,7 +62,7 @@ from secenv.sim.tasks import ACTIVE, TaskState
 
 Array = NDArray[np.float64]
 #: Plan used when none is given for the default scenario: the secured ADMM plan (0 vulnerable
-#: windows; regenerate with ``secenv plan thesis_4_5_1 --planner admm -o ...``).
+#: windows; regenerate with ``secenv plan thesis_4_5_1 --planner admm --rho 0.01 -o ...``).
 DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"
 
 

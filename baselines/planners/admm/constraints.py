@@ -281,7 +281,6 @@ class Reachability(Constraint):
         idx = np.zeros((self.size, 4), dtype=np.int64)
         self._mask = np.zeros((self.size, 4))
         self._fixed = np.zeros((self.size, 2, 2))
-        self._refs = []
         for i, (f1, f2, _) in enumerate(windows):
             for j, f in enumerate((f1, f2)):
                 if f.team >= 0:
@@ -290,7 +289,6 @@ class Reachability(Constraint):
                     self._mask[i, 2 * j : 2 * j + 2] = 1.0
                 else:
                     self._fixed[i, j] = f.point
-            self._refs.append((f1, f2))
         self._idx = idx
 
     def foci(self, X: Array) -> tuple[Array, Array]:
