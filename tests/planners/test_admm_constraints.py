@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from baselines.planners.admm.constraints import (
+    Bounds,
     CoObservation,
     Focus,
     Reachability,
@@ -14,7 +15,7 @@ from baselines.planners.admm.constraints import (
     Velocity,
     WaypointWindow,
 )
-from baselines.planners.admm.planner import Bounds, build_constraints, reachability_windows
+from baselines.planners.admm.planner import build_constraints, reachability_windows
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.scenario import load_scenario
 
@@ -97,8 +98,7 @@ def test_ball_projections_match_cvxpy(x, y, r):
 def test_scalar_projections_are_nearest_feasible_points():
     wp = WaypointWindow(T, [(0, (0.0, 0.0), 0, 2, 0.5), (0, (0.0, 0.0), 0, 2, 0.5)])
     np.testing.assert_array_equal(wp.project(np.array([[0.7], [0.2]])), [[0.5], [0.2]])
-    sc = load_scenario("thesis_4_5_1")
-    b = Bounds(sc, range(1, 3), 0.01)
+    b = Bounds(3, 4, range(1, 3), [0.01, 0.01], [7.99, 7.99])
     v = np.array([[-1.0, 4.0], [9.0, 9.0], [3.0, 3.0]])
     # nearest point of a box = clip; compare with dense sampling of the box
     g = np.linspace(0.01, 7.99, 799)

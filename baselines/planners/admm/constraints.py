@@ -103,6 +103,27 @@ class Velocity(Constraint):
         return _ball(v, self.limit)
 
 
+class Bounds(Constraint):
+    """Waypoints at ``times`` inside the box ``[lo, hi]``: ``D = q``, ``Pi`` = clip."""
+
+    kind = "bounds"
+
+    def __init__(self, teams: int, horizon: int, times: range, lo: NDArray, hi: NDArray) -> None:
+        self.lo, self.hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        p, t = np.meshgrid(np.arange(teams), np.asarray(times), indexing="ij")
+        self._pt = (p.ravel(), t.ravel())
+        i = flat_index(horizon + 1, *self._pt)
+        self._idx = np.stack([i, i + 1], axis=1)
+        self.size = len(i)
+        self._jac = np.broadcast_to(np.eye(2), (self.size, 2, 2))
+
+    def evaluate(self, X: Array) -> Linearization:
+        return Linearization(X[self._pt], self._idx, self._jac)
+
+    def project(self, v: Array) -> Array:
+        return np.clip(v, self.lo, self.hi)
+
+
 class CoObservation(Constraint):
     """``D = q_a(t) - q_b(t)`` in the ball of radius ``distance`` (eqs. 4.17-4.19)."""
 

@@ -26,15 +26,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from baselines.planners.admm.check import violations
 from baselines.planners.admm.constraints import (
+    Bounds,
     Constraint,
     CoObservation,
     Focus,
-    Linearization,
     Reachability,
     RegionAvoidance,
     Velocity,
     WaypointWindow,
-    flat_index,
 )
 from baselines.planners.admm.solver import ADMMError, ADMMResult, ADMMSettings, solve
 from secenv.mapping import DEFAULT_BETA, InformationField
@@ -60,30 +59,6 @@ class Margins:
     region: float = 0.02  # metres added to v_max dt / 2 around obstacles and forbidden regions
     reach: float = 0.02  # metres added to every window ellipse's semi-major axis
     bounds: float = 0.01  # metres kept from the workspace boundary
-
-
-class Bounds(Constraint):
-    """Waypoints inside the workspace box (shrunk by ``margin``): ``D = q``, ``Pi`` = clip."""
-
-    kind = "bounds"
-
-    def __init__(self, scenario: Scenario, times: range, margin: float) -> None:
-        T1 = scenario.horizon + 1
-        (x0, y0), (x1, y1) = scenario.bounds
-        self.lo = np.array([x0 + margin, y0 + margin])
-        self.hi = np.array([x1 - margin, y1 - margin])
-        p, t = np.meshgrid(np.arange(len(scenario.teams)), np.asarray(times), indexing="ij")
-        self._pt = (p.ravel(), t.ravel())
-        i = flat_index(T1, *self._pt)
-        self._idx = np.stack([i, i + 1], axis=1)
-        self.size = len(i)
-        self._jac = np.broadcast_to(np.eye(2), (self.size, 2, 2))
-
-    def evaluate(self, X: Array) -> Linearization:
-        return Linearization(X[self._pt], self._idx, self._jac)
-
-    def project(self, v: Array) -> Array:
-        return np.clip(v, self.lo, self.hi)
 
 
 def _schedule(
@@ -151,7 +126,13 @@ def build_constraints(
     step = scenario.step_length
     cons: list[Constraint] = [
         Velocity(P, T, step * (1.0 - margins.velocity)),
-        Bounds(scenario, inner, margins.bounds),
+        Bounds(
+            P,
+            T,
+            inner,
+            np.add(scenario.bounds[0], margins.bounds),
+            np.subtract(scenario.bounds[1], margins.bounds),
+        ),
     ]
     links = [(c["teams"][0] - 1, c["teams"][1] - 1, c["t"]) for c in schedule]
     for poly in scenario.obstacle_polygons() + scenario.forbidden_polygons():
