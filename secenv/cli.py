@@ -157,13 +157,12 @@ def _attacker_factories(names: Sequence[str]) -> dict:
 
 
 def _run_matrix(
-    plans: dict[str, Plan], names: Sequence[str], episodes: int, seed: int, out: Path
+    plans: dict[str, Plan], factories: dict, episodes: int, seed: int, out: Path
 ) -> None:
     from tqdm import tqdm
 
     from secenv.evaluate import evaluate, markdown, write_report
 
-    factories = _attacker_factories(names)
     bar = tqdm(total=len(plans) * len(factories), desc="evaluate", unit="cell")
 
     def progress(cell) -> None:
@@ -185,10 +184,23 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         plans[Path(target).name.split(".")[0]] = obj
     try:
         names = [n.strip() for n in args.attackers.split(",") if n.strip()]
-        _run_matrix(plans, names, args.episodes, args.seed, Path(args.out))
+        _run_matrix(plans, _attacker_factories(names), args.episodes, args.seed, Path(args.out))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from baselines.attackers.ppo import TrainingConfig, train
+
+    cfg = TrainingConfig.load(args.config)
+    if args.timesteps:
+        cfg = replace(cfg, timesteps=args.timesteps)
+    path = train(cfg, args.out, resume=args.resume)
+    print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {Path(args.out)})")
     return 0
 
 
@@ -218,12 +230,32 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     summary = "\n".join(rows)
     atomic_write_text(out / "summary.txt", summary + "\n")
     print(summary)
+    factories = _attacker_factories(ATTACKERS)
+    if args.ppo_steps > 0:
+        factories["ppo"] = _demo_ppo(plans, args.ppo_steps, out / "ppo")
     print(
         f"[{len(DEMO_PLANS) + 1}/{len(DEMO_PLANS) + 1}] plans x attackers, "
         f"{args.episodes} episodes per cell:"
     )
-    _run_matrix(plans, ATTACKERS, args.episodes, 0, out)
+    _run_matrix(plans, factories, args.episodes, 0, out)
     return 0
+
+
+def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
+    """Train one PPO attacker per plan briefly; a factory handing each plan its own model."""
+    from dataclasses import replace
+
+    from baselines.attackers.ppo import TrainingConfig, load_policy, train
+
+    base = TrainingConfig.load("default")
+    models = {}
+    for name, plan in plans.items():
+        plan_file = out / f"{name}.plan.json"
+        plan.save(plan_file)
+        print(f"training a PPO attacker on {name} ({steps} steps)")
+        cfg = replace(base, plan=str(plan_file.resolve()), timesteps=steps)
+        models[plan.digest()] = train(cfg, out / name)
+    return lambda plan: load_policy(models[plan.digest()], plan)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,9 +301,21 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="first episode seed")
     e.add_argument("--out", default="runs/evaluate", help="output folder")
     e.set_defaults(func=_cmd_evaluate)
+    tr = sub.add_parser("train", help="train a PPO attacker (stable-baselines3)")
+    tr.add_argument("--config", default="default", help="configs/training/NAME.yaml or a path")
+    tr.add_argument("--timesteps", type=int, help="override the config's total timesteps")
+    tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    tr.add_argument("--out", default="runs/ppo", help="output folder (model, checkpoints, tb)")
+    tr.set_defaults(func=_cmd_train)
     d = sub.add_parser("demo", help="the main job: audits and the plans x attackers matrix")
     d.add_argument("--out", default="runs/demo", help="output folder")
     d.add_argument("--episodes", type=int, default=1000, help="episodes per matrix cell")
+    d.add_argument(
+        "--ppo-steps",
+        type=int,
+        default=50_000,
+        help="PPO training steps per plan (0: no PPO column)",
+    )
     d.set_defaults(func=_cmd_demo)
     return ap
 

@@ -40,7 +40,7 @@ def test_show_scenario_and_plan(tmp_path):
 
 
 def test_demo_writes_its_outputs(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--episodes", "40"]) == 0
+    assert main(["demo", "--out", str(tmp_path), "--episodes", "40", "--ppo-steps", "1024"]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     for plan in ("thesis_4_5_1_admm", "thesis_4_5_1_admm_unsecured", "thesis_4_5_1_naive"):
         assert {f"{plan}.audit.txt", f"{plan}.audit.json", f"{plan}.png"} <= names
@@ -48,7 +48,9 @@ def test_demo_writes_its_outputs(tmp_path, capsys):
     assert "VULNERABLE" in (tmp_path / "thesis_4_5_1_admm_unsecured.audit.txt").read_text()
     assert "0 of 10 windows vulnerable" in (tmp_path / "summary.txt").read_text()
     assert {"matrix.md", "matrix.csv", "matrix.png"} <= names
-    assert "| thesis_4_5_1_admm | oracle | 40 | 0.0%" in (tmp_path / "matrix.md").read_text()
+    matrix = (tmp_path / "matrix.md").read_text()
+    assert "| thesis_4_5_1_admm | oracle | 40 | 0.0%" in matrix
+    assert "| thesis_4_5_1_admm | ppo | 40 | 0.0%" in matrix  # nothing gets through
 
 
 TINY = """

@@ -1,0 +1,198 @@
+"""PPO attackers (stable-baselines3) trained on the attacker view over the batched core.
+
+A training run is configured by a YAML file (``configs/training/*.yaml``, :class:`TrainingConfig`)
+and writes into its output folder:
+
+- ``model.zip`` (SB3) and ``model.json``: scenario name and digest, plan digest, secenv version
+  and the config. :func:`load_policy` refuses a model whose plan digest differs from the plan
+  it is asked to attack (a policy learned on one plan means nothing on another);
+- ``checkpoints/ppo_<steps>_steps.zip`` every ``checkpoint_every`` steps; ``resume=True``
+  continues from the newest one up to ``timesteps``;
+- ``tb/``: TensorBoard logs (when the ``tensorboard`` package is installed).
+
+Torch runs on ``torch_threads`` threads (default 1: faster for these small networks on small
+machines). The policy returned by :func:`load_policy` maps attacker observations ``(B, D)`` to
+actions ``(B, 3)`` deterministically, like the scripted attackers.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from importlib.util import find_spec
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+from secenv.env.attacker import AttackerVecEnv
+from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.scenario import CONFIG_DIR
+
+TRAINING_DIR = CONFIG_DIR / "training"
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """PPO settings; see ``configs/training/default.yaml`` for the meaning of each."""
+
+    plan: str = "configs/plans/thesis_4_5_1_admm_unsecured.json"
+    timesteps: int = 200_000
+    n_envs: int = 64
+    seed: int = 0
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    learning_rate: float = 3e-4
+    n_steps: int = 64
+    batch_size: int = 1024
+    n_epochs: int = 5
+    gamma: float = 0.99
+    ent_coef: float = 0.0
+    attacker_shaping: float = 0.0
+    checkpoint_every: int = 50_000
+    torch_threads: int = 1
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> TrainingConfig:
+        p = Path(name_or_path)
+        if not p.exists():
+            p = TRAINING_DIR / f"{name_or_path}.yaml"
+        data = yaml.safe_load(p.read_text()) or {}
+        unknown = set(data) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"{p}: unknown training settings {sorted(unknown)}")
+        cfg = cls(**data)
+        for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+            if int(getattr(cfg, k)) < 1:
+                raise ValueError(f"{p}: {k} must be >= 1")
+        return cfg
+
+
+class _Progress(BaseCallback):
+    """A tqdm bar over the total timesteps."""
+
+    def __init__(self, total: int, start: int) -> None:
+        super().__init__()
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, initial=start, desc="PPO attacker", unit="step")
+        self.last = start
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.num_timesteps - self.last)
+        self.last = self.num_timesteps
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+def _resolve_plan(path: str) -> Plan:
+    p = Path(path)
+    return load_plan(p if p.is_absolute() or p.exists() else CONFIG_DIR.parent / p)
+
+
+def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
+    best = None
+    for f in folder.glob("ppo_*_steps.zip"):
+        m = re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name)
+        if m and (best is None or int(m.group(1)) > best[1]):
+            best = (f, int(m.group(1)))
+    return best
+
+
+def train(
+    config: TrainingConfig, out: str | Path, resume: bool = False, progress: bool = True
+) -> Path:
+    """Train (or resume) a PPO attacker; returns the path of ``model.zip``."""
+    import torch
+
+    torch.set_num_threads(config.torch_threads)
+    out = Path(out)
+    plan = _resolve_plan(config.plan)
+    env = AttackerVecEnv(
+        config.n_envs, plan=plan, seed=config.seed, attacker_shaping=config.attacker_shaping
+    )
+    ckpt_dir = out / "checkpoints"
+    tb = str(out / "tb") if find_spec("tensorboard") else None
+    start = 0
+    latest = _latest_checkpoint(ckpt_dir) if resume else None
+    if latest is not None:
+        model = PPO.load(latest[0], env=env, tensorboard_log=tb)
+        start = latest[1]
+    else:
+        model = PPO(
+            "MlpPolicy",
+            env,
+            learning_rate=config.learning_rate,
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            n_epochs=config.n_epochs,
+            gamma=config.gamma,
+            ent_coef=config.ent_coef,
+            policy_kwargs={"net_arch": list(config.net_arch)},
+            tensorboard_log=tb,
+            seed=config.seed,
+            device="cpu",
+            verbose=0,
+        )
+    callbacks: list[BaseCallback] = [
+        CheckpointCallback(max(1, config.checkpoint_every // config.n_envs), str(ckpt_dir), "ppo")
+    ]
+    if progress:
+        callbacks.append(_Progress(config.timesteps, start))
+    remaining = max(0, config.timesteps - start)
+    if remaining:
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
+    model.save(out / "model.zip")
+    meta = {
+        "scenario": plan.scenario.name,
+        "scenario_digest": plan.scenario.digest(),
+        "plan_digest": plan.digest(),
+        "secenv_version": _version(),
+        "timesteps": int(model.num_timesteps),
+        "config": asdict(config),
+    }
+    atomic_write_text(out / "model.json", json.dumps(meta, indent=1))
+    return out / "model.zip"
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("secenv")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
+def load_policy(
+    model_path: str | Path, plan: Plan
+) -> Callable[[NDArray[np.float32]], NDArray[np.float64]]:
+    """A deterministic policy ``obs (B, D) -> actions (B, 3)`` for ``plan``.
+
+    Raises ``ValueError`` when the model was trained for another plan or scenario.
+    """
+    model_path = Path(model_path)
+    meta_path = model_path.with_suffix(".json")
+    if not meta_path.exists():
+        raise ValueError(f"{model_path}: no {meta_path.name} next to it (scenario, plan digest)")
+    meta: dict[str, Any] = json.loads(meta_path.read_text())
+    if meta["plan_digest"] != plan.digest():
+        raise ValueError(
+            f"{model_path} was trained on plan {meta['plan_digest'][:12]} of scenario "
+            f"{meta['scenario']!r}, not on this plan ({plan.digest()[:12]} of "
+            f"{plan.scenario.name!r})"
+        )
+    model = PPO.load(model_path, device="cpu")
+
+    def policy(obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        act, _ = model.predict(np.atleast_2d(obs), deterministic=True)
+        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
+
+    return policy

@@ -1,0 +1,48 @@
+"""PPO attacker training: runs, checkpoints, resumes, records its plan and refuses others."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from baselines.attackers.ppo import TrainingConfig, load_policy, train
+from secenv.env import BatchedEnv
+from secenv.plan import load_plan
+from tests.conftest import ROOT
+
+PLANS = ROOT / "configs" / "plans"
+
+
+def test_train_resume_and_load(tmp_path):
+    cfg = replace(
+        TrainingConfig.load("default"),
+        timesteps=1024,
+        n_envs=16,
+        n_steps=32,
+        batch_size=256,
+        n_epochs=1,
+        checkpoint_every=512,
+    )
+    path = train(cfg, tmp_path, progress=False)
+    assert path.exists() and path.with_suffix(".json").exists()
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
+    resumed = train(replace(cfg, timesteps=2048), tmp_path, resume=True, progress=False)
+    assert json.loads(resumed.with_suffix(".json").read_text())["timesteps"] >= 2048
+    plan = load_plan(PLANS / "thesis_4_5_1_admm_unsecured.json")
+    policy = load_policy(resumed, plan)
+    obs = BatchedEnv(plan=plan, batch_size=3).reset([0, 1, 2]).attacker_obs
+    act = policy(obs)
+    assert act.shape == (3, 3) and np.all(np.abs(act) <= 1.0)
+    with pytest.raises(ValueError, match="trained on plan"):
+        load_policy(resumed, load_plan(PLANS / "thesis_4_5_1_admm.json"))
+
+
+def test_config_errors_are_clear(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("timesteps: 10\nlearning_rat: 0.1\n")
+    with pytest.raises(ValueError, match="unknown training settings"):
+        TrainingConfig.load(bad)
+    bad.write_text("timesteps: 0\n")
+    with pytest.raises(ValueError, match="timesteps must be"):
+        TrainingConfig.load(bad)
