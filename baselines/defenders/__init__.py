@@ -1,1 +1,1 @@
-"""Defender policies: distributed task assignment (Sec. 6.4)."""
+"""Defender policies: online-task eligibility (Sec. 6.3), distributed task assignment (6.4)."""

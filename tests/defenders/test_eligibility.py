@@ -1,0 +1,78 @@
+"""Eligibility of online tasks (Sec. 6.3) against brute force and the Sec. 6.6 scenario."""
+
+import numpy as np
+import pytest
+
+from baselines.defenders.eligibility import eligibility
+from baselines.planners.admm import plan_admm
+from secenv.plan import Plan
+from secenv.scenario import Scenario, load_scenario
+from secenv.security import regroup_table
+
+
+def line_plan(forbidden=None, obstacles=None, robots=2, T=10):
+    sc = Scenario.from_dict(
+        {
+            "name": "line",
+            "bounds": [[0, 0], [10, 6]],
+            "horizon": T,
+            "v_max": 0.5,
+            "d_max": 0.3,
+            "forbidden": forbidden or [],
+            "obstacles": obstacles or [],
+            "teams": [{"start": [1.0, 1.0], "goal": [6.0, 1.0], "robots": robots}],
+        }
+    )
+    traj = np.linspace([1.0, 1.0], [6.0, 1.0], T + 1)[None]
+    return Plan.from_simple(sc, traj)
+
+
+def test_reach_and_return_matches_brute_force():
+    plan = line_plan()
+    rng = np.random.default_rng(0)
+    table = regroup_table(plan, 1)
+    for _ in range(60):
+        task, radius, t = rng.uniform([0, 0], [8, 4]), rng.uniform(0, 0.5), int(rng.integers(0, 9))
+        e = eligibility(plan, 1, t, task, radius, table=table)
+        t_r = int(table[t])
+        q = plan.trajectories[0]
+        ang, rad = rng.uniform(0, 2 * np.pi, 20000), radius * np.sqrt(rng.uniform(0, 1, 20000))
+        pts = task + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+        best = (np.linalg.norm(pts - q[t], axis=1) + np.linalg.norm(pts - q[t_r], axis=1)).min()
+        # both over-estimate the true minimum: the inscribed 64-gon and the sampled points
+        assert abs(e.detour - best) < 0.01
+        budget = 0.5 * (t_r - t)
+        if abs(best - budget) > 0.02:
+            assert e.eligible == (best <= budget), (e, best, budget)
+
+
+def test_declines_without_spare_robot_safe_regroup_or_clear_path():
+    assert "spare" in eligibility(line_plan(robots=1), 1, 0, [2, 1]).reason
+    near = [{"name": "F", "vertices": [[2.0, 1.6], [4.0, 1.6], [4.0, 2.0], [2.0, 2.0]]}]
+    plan = line_plan(forbidden=near)
+    table = regroup_table(plan, 1)
+    assert (table == -1).any()
+    t = int(np.flatnonzero(table == -1)[0])
+    assert "regroup" in eligibility(plan, 1, t, [2, 1]).reason
+    wall = [{"name": "W", "vertices": [[2.0, 1.3], [4.0, 1.3], [4.0, 1.5], [2.0, 1.5]]}]
+    e = eligibility(line_plan(obstacles=wall, T=12), 1, 0, [3.0, 1.8])
+    assert not e.eligible and "obstacle W" in e.reason
+    with pytest.raises(ValueError, match="team"):
+        eligibility(plan, 3, 0, [0, 0])
+
+
+def test_sec_6_6_two_of_four_tasks_eligible_and_task_4_never():
+    sc = load_scenario("thesis_6_6")
+    plan = plan_admm(sc, secured=False)
+    tables = {team: regroup_table(plan, team) for team in (1, 2, 3)}
+    ok = []
+    for k, task in enumerate(sc.tasks.items, 1):
+        lifetime = task.lifetime or 1
+        for t in range(task.t, min(task.t + lifetime, sc.horizon + 1)):
+            if any(
+                eligibility(plan, m, t, task.position, task.radius, tables[m]).eligible
+                for m in (1, 2, 3)
+            ):
+                ok.append(k)
+                break
+    assert ok == [1, 2]  # the thesis: tasks 1 and 2 served, task 4 never eligible
