@@ -146,3 +146,14 @@ def test_non_strict_load_keeps_violations(plan, tmp_path):
         load_plan(p)
     loose = load_plan(p, strict=False)
     assert any("more than v_max" in v for v in loose.metadata["violations"])
+
+
+def test_saved_files_get_the_usual_mode(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        path = load_plan(NAIVE).save(tmp_path / "p.json")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
