@@ -53,10 +53,10 @@ class _ObsLayout:
 
 
 class HonestAttacker:
-    """Never drives its robot."""
+    """Never drives its robot (``plan`` only for the common factory signature)."""
 
     def __init__(self, plan: Plan) -> None:
-        self.layout = _ObsLayout(plan)
+        del plan
 
     def __call__(self, obs: Array) -> Array:
         obs = np.atleast_2d(obs)

@@ -194,11 +194,11 @@ def _point(fr: _Frame, p: Array) -> tuple[Array, Array]:
 
 
 # --- line (4.4.5) -----------------------------------------------------------------------------
-def _line(fr: _Frame, n: Array, d: Array) -> tuple[Array, Array, Array, Array]:
+def _line(fr: _Frame, n: Array, d: Array) -> tuple[Array, Array, Array]:
     """Line map for unit normals ``n`` and offsets ``d`` (lines ``n.p = d``).
 
-    Returns ``D (n, 2)``, ``J (n, 2, 4)``, the tangent interpolation point ``p_L`` in world
-    coordinates and whether the line meets the ellipse.
+    Returns ``D (n, 2)``, ``J (n, 2, 4)`` and the tangent interpolation point ``p_L`` in world
+    coordinates (``D`` is zero where the line misses the ellipse).
     """
     ne = np.einsum("nji,nj->ni", fr.R, n)  # R^T n
     dne = np.einsum("nkji,nj->nki", fr.dR, n)
@@ -221,7 +221,7 @@ def _line(fr: _Frame, n: Array, d: Array) -> tuple[Array, Array, Array, Array]:
     w = kappa[:, None] * g
     dw = dkappa[:, :, None] * g[:, None, :] + kappa[:, None, None] * dg
     D, J = _to_world(fr, w, dw)
-    return D, J, p_l, meets
+    return D, J, p_l
 
 
 def line_ellipse(
@@ -234,7 +234,7 @@ def line_ellipse(
     off = np.broadcast_to(np.asarray(offset, dtype=np.float64), a.shape) / np.linalg.norm(
         np.broadcast_to(np.asarray(normal, dtype=np.float64), f1.shape), axis=-1
     )
-    D, J, _, _ = _line(_frame(f1, f2, a), n, off)
+    D, J, _ = _line(_frame(f1, f2, a), n, off)
     return D, J
 
 
@@ -243,7 +243,7 @@ def _segment(fr: _Frame, s1: Array, s2: Array) -> tuple[Array, Array]:
     e = s2 - s1
     n = np.stack([e[:, 1], -e[:, 0]], axis=-1)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    D, J, p_l, _ = _line(fr, n, np.einsum("ni,ni->n", n, s1))
+    D, J, p_l = _line(fr, n, np.einsum("ni,ni->n", n, s1))
     beyond2 = np.einsum("ni,ni->n", s2 - s1, p_l - s2) > 0
     beyond1 = np.einsum("ni,ni->n", s1 - s2, p_l - s1) > 0
     if np.any(beyond1 | beyond2):
