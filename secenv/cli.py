@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -73,9 +74,11 @@ def _cmd_audit(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    if args.planner == "flow":
+        return _cmd_plan_flow(args)
     from tqdm import tqdm
 
-    from baselines.planners.admm import ADMMError, ADMMSettings, plan_admm
+    from baselines.planners.admm import ADMMError, ADMMSettings, Margins, plan_admm
     from secenv.security import audit
 
     target = load_any(args.target)
@@ -84,6 +87,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.init:
         init = load_plan(args.init, scenario=scenario)
     secured = args.planner == "admm"
+    margins = Margins()
+    if getattr(args, "clearance", None) is not None:
+        margins = Margins(region=args.clearance)
     settings = ADMMSettings(max_iter=args.max_iter, rho=args.rho)
     bar = tqdm(total=settings.max_iter, desc=f"{args.planner} {scenario.name}", unit="it")
 
@@ -97,7 +103,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         )
 
     try:
-        plan = plan_admm(scenario, init=init, secured=secured, settings=settings, progress=progress)
+        plan = plan_admm(
+            scenario,
+            init=init,
+            secured=secured,
+            settings=settings,
+            margins=margins,
+            progress=progress,
+        )
     except ADMMError as exc:
         bar.close()
         print(f"error: {exc}", file=sys.stderr)
@@ -122,6 +135,51 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     print(
         "max violation per constraint: "
         + ", ".join(f"{k} {v:.2e}" for k, v in m["max_violation"].items())
+    )
+    report = audit(plan)
+    print(f"audit: {len(report.vulnerable)} vulnerable windows of {len(report.windows)}")
+    print(f"wrote {plan.save(args.output)}")
+    return 0
+
+
+def _cmd_plan_flow(args: argparse.Namespace) -> int:
+    """``plan --planner flow``: secure a plan (or a scenario, planned unsecured first)."""
+    from baselines.planners.flow import FlowPlanError, FlowSettings, RRTSettings, plan_flow
+    from baselines.planners.flow.checkpoints import CheckpointError
+    from secenv.security import audit
+
+    target = load_any(args.target)
+    if isinstance(target, Plan):
+        base = target
+    else:
+        # the unsecured input keeps d_max + v_max dt / 2 + 0.1 m from every region: closer
+        # waypoints cannot be secured by any checkpoint spacing (baselines.planners.flow)
+        with tempfile.TemporaryDirectory() as tmp:
+            first = argparse.Namespace(**vars(args))
+            first.planner, first.output = "admm-unsecured", str(Path(tmp) / "unsecured.json")
+            first.clearance = target.d_max + 0.1
+            if _cmd_plan(first):
+                return 3
+            base = load_plan(first.output)
+    settings = FlowSettings(
+        w_t=args.w_t,
+        w_c=args.w_c,
+        rho=args.flow_rho,
+        method=args.method,
+        rrt=RRTSettings(iterations=args.rrt_iterations, seed=args.seed),
+    )
+    try:
+        plan = plan_flow(base, settings, progress=lambda msg: print(msg, flush=True))
+    except (FlowPlanError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    m = plan.metadata
+    for row in m["sequence"]:
+        obj = "infeasible" if row["objective"] is None else f"{row['objective']:.4f}"
+        print(f"K = {row['K']}: objective {obj}, {row['flows']} non-empty flows")
+    print(
+        f"flow: {m['flows']} cross-trajectory robots, {m['cross_edges_covered']} cross edges "
+        f"covered, objective {m['objective']:.4f}, {m['solve_time_s']:.1f} s"
     )
     report = audit(plan)
     print(f"audit: {len(report.vulnerable)} vulnerable windows of {len(report.windows)}")
@@ -270,13 +328,20 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("plan", help="plan file, or the name of a shipped plan")
     a.add_argument("--json", help="also write the full report as JSON here")
     a.set_defaults(func=_cmd_audit)
-    p = sub.add_parser("plan", help="plan trajectories for a scenario (ADMM, Ch. 3-4)")
-    p.add_argument("target", help="scenario (or a plan: its scenario, used as initialization)")
+    p = sub.add_parser(
+        "plan", help="plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
+    )
+    p.add_argument(
+        "target",
+        help="scenario (or a plan: admm uses it as initialization, flow secures it)",
+    )
     p.add_argument(
         "--planner",
-        choices=["admm", "admm-unsecured"],
+        choices=["admm", "admm-unsecured", "flow"],
         default="admm",
-        help="admm: with reachability constraints (secured); admm-unsecured: without",
+        help="admm: with reachability constraints (secured); admm-unsecured: without; "
+        "flow: cross-trajectory robots secure an unsecured plan (a scenario is planned "
+        "admm-unsecured first)",
     )
     p.add_argument("--init", help="plan file to initialize from (default: straight lines)")
     p.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
@@ -286,6 +351,23 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="initial ADMM penalty (smaller: the first iterations favour the objective)",
     )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=None,
+        help="admm: metres kept from regions beyond v_max dt / 2 (default 0.02)",
+    )
+    p.add_argument("--w-t", type=float, default=1.0, help="flow: trajectory-edge weight (5.1)")
+    p.add_argument("--w-c", type=float, default=10.0, help="flow: cross-edge weight (5.1)")
+    p.add_argument("--flow-rho", type=float, default=0.01, help="flow: rho of (5.2a)")
+    p.add_argument(
+        "--method",
+        choices=["mcf", "ip"],
+        default="mcf",
+        help="flow: min-cost flow (default, faster) or the K-commodity integer program",
+    )
+    p.add_argument("--rrt-iterations", type=int, default=400, help="flow: RRT* samples per tree")
+    p.add_argument("--seed", type=int, default=0, help="flow: RRT* seed")
     p.add_argument("-o", "--output", default="plan.json", help="plan file to write")
     p.set_defaults(func=_cmd_plan)
     c = sub.add_parser("scenarios", help="list shipped scenarios and plans")

@@ -124,19 +124,28 @@ class Plan:
         r = self.robot(rid)
         return r.route if r.route is not None else self.trajectories[r.team - 1]
 
+    def end_team(self, rid: str) -> int:
+        """The team whose goal a robot ends at: its own, or its flow's last leg's team."""
+        for f in self.flows:
+            if f.robot == rid and f.legs:
+                return f.legs[-1].team
+        return self.robot(rid).team
+
     def disk(self, rid: str, event: VerificationEvent) -> tuple[NDArray[np.float64], float]:
         """Verification disk ``(centre, radius)``: where the check accepts the robot at ``t``.
 
         Co-observation / regroup: within ``d_max`` of the verifier's planned position. Camera:
         within the camera's range of the camera. Start: exactly the team's start (the CE
-        deployed it). Goal: within ``goal_radius`` of the team's goal.
+        deployed it). Goal: within ``goal_radius`` of the goal of the team it ends with
+        (:meth:`end_team`; a cross-trajectory robot may end on another team's trajectory).
         """
         sc = self.scenario
         team = sc.teams[self.robot(rid).team - 1]
         if event.kind == "start":
             return np.asarray(team.start, dtype=np.float64), 0.0
         if event.kind == "goal":
-            return np.asarray(team.goal, dtype=np.float64), sc.goal_radius
+            goal = sc.teams[self.end_team(rid) - 1].goal
+            return np.asarray(goal, dtype=np.float64), sc.goal_radius
         if event.kind == "camera":
             cam = next(c for c in sc.cameras if c.name == event.verifier)
             return np.asarray(cam.position, dtype=np.float64), cam.range
@@ -239,9 +248,19 @@ class Plan:
         for f in self.flows:
             if f.robot not in ids:
                 errs.append(f"flow of {f.robot!r}: no such robot")
+            elif f.legs and f.legs[0].team != self.robot(f.robot).team:
+                errs.append(f"flow of {f.robot!r}: its first leg is not on its own team")
             for leg in f.legs:
                 if not (1 <= leg.team <= len(sc.teams) and 0 <= leg.t_from <= leg.t_to <= T):
                     errs.append(f"flow of {f.robot!r}: bad leg {leg}")
+                elif f.robot in ids:
+                    span = slice(leg.t_from, leg.t_to + 1)
+                    off = np.abs(self.positions(f.robot)[span] - traj[leg.team - 1][span])
+                    if off.size and off.max() > TOL:
+                        errs.append(
+                            f"flow of {f.robot!r}: the route leaves team {leg.team}'s "
+                            f"trajectory during its leg [{leg.t_from}, {leg.t_to}]"
+                        )
         for team, table in self.regroup.items():
             if not 1 <= team <= len(sc.teams) or np.shape(table) != (T + 1,):
                 errs.append(

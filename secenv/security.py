@@ -222,11 +222,18 @@ def window_margins(
     Returns ``(margin, region_index, target)``: the smallest margin over regions, which region
     attains it (-1 without regions) and the minimizing point. ``margin = +inf`` without regions.
     """
+    return region_margins(plan.scenario.forbidden_polygons(), c1, r1, c2, r2, budget)
+
+
+def region_margins(
+    regions: list[ConvexPolygon], c1: Array, r1: Array, c2: Array, r2: Array, budget: Array
+) -> tuple[Array, NDArray[np.int64], Array]:
+    """:func:`window_margins` against an explicit list of forbidden polygons."""
     n = len(budget)
     best = np.full(n, np.inf)
     which = np.full(n, -1, dtype=np.int64)
     target = np.full((n, 2), np.nan)
-    for k, poly in enumerate(plan.scenario.forbidden_polygons()):
+    for k, poly in enumerate(regions):
         g, p = min_disk_distance_sum(poly.vertices, c1, r1, c2, r2)
         m = g - budget
         better = m < best
