@@ -95,3 +95,20 @@ def test_scenarios_lists_shipped(capsys):
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out
     assert "thesis_4_5_1" in out and "thesis_4_5_1_naive" in out
+
+
+def test_plan_command_flow_secures_a_plan(tmp_path, capsys):
+    from tests.planners.test_flow_planner import lanes_scenario
+
+    src = lanes_scenario([2.0, 4.5], [2.7, 3.8, 3.0, 5.0], horizon=30).save(tmp_path / "in.json")
+    assert main(["audit", str(src)]) == 1  # the input is attackable
+    out = tmp_path / "flow.json"
+    args = ["plan", str(src), "--planner", "flow", "--rrt-iterations", "60", "-o", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "0 vulnerable windows" in text and "cross-trajectory robots" in text
+    assert main(["audit", str(out)]) == 0
+    grazing = lanes_scenario([2.0, 4.5], [2.3, 3.8, 3.0, 5.0]).save(tmp_path / "graze.json")
+    assert main(["plan", str(grazing), "--planner", "flow", "-o", str(tmp_path / "g.json")]) == 3
+    assert "too close" in capsys.readouterr().err
+    assert not (tmp_path / "g.json").exists()

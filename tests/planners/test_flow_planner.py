@@ -36,9 +36,20 @@ from tests.strategies import dense_polygon_samples
 FAST_RRT = RRTSettings(iterations=150)
 
 
-def lanes_scenario(xs: list[float], box: list[float], horizon: int = 40, d_max: float = 0.25):
-    """Teams on vertical lanes at ``xs`` (y 0.5 -> 9.5), one forbidden box ``[x0, x1, y0, y1]``."""
+def _rect(name: str, box: list[float]) -> dict:
     x0, x1, y0, y1 = box
+    return {"name": name, "vertices": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]}
+
+
+def lanes_scenario(
+    xs: list[float],
+    box: list[float],
+    horizon: int = 40,
+    d_max: float = 0.25,
+    obstacle: list[float] | None = None,
+):
+    """Teams on vertical lanes at ``xs`` (y 0.5 -> 9.5), one forbidden box ``[x0, x1, y0, y1]``
+    and optionally one obstacle box."""
     sc = Scenario.from_dict(
         {
             "name": "lanes",
@@ -46,7 +57,8 @@ def lanes_scenario(xs: list[float], box: list[float], horizon: int = 40, d_max: 
             "horizon": horizon,
             "v_max": 0.5,
             "d_max": d_max,
-            "forbidden": [{"name": "F", "vertices": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]}],
+            "forbidden": [_rect("F", box)],
+            "obstacles": [_rect("O", obstacle)] if obstacle else [],
             "teams": [{"start": [x, 0.5], "goal": [x, 9.5]} for x in xs],
         }
     )
@@ -289,7 +301,8 @@ def test_flow_plan_runs_in_the_env_without_alarms_or_undetected_intrusions(lanes
 def test_flow_plans_on_random_lanes_audit_clean(n, shift, height, horizon, seed):
     xs = [1.5 + 3.0 * k + 0.3 * shift for k in range(n)]
     gap = xs[0] + 0.65, xs[1] - 0.65  # the box sits between the first two lanes
-    plan = lanes_scenario(xs, [gap[0], gap[1], 2.0, 2.0 + height], horizon)
+    wall = [xs[-2] + 0.3, xs[-1] - 0.3, 7.2, 8.8]  # an obstacle between the last two: detours
+    plan = lanes_scenario(xs, [gap[0], gap[1], 2.0, 2.0 + height], horizon, obstacle=wall)
     out = plan_flow(plan, FlowSettings(rrt=RRTSettings(iterations=60, seed=seed)))
     rep = audit(out)
     assert rep.secure and not rep.vulnerable
