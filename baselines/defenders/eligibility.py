@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from secenv.geometry.ellipse import min_disk_distance_sum
 from secenv.plan import Plan
 from secenv.security import regroup_table
 
@@ -43,18 +42,35 @@ class Eligibility:
     budget: float = float("nan")  # v_max dt (t_r - t_d)
 
 
+#: Boundary samples of a task disk in :func:`_shortest_visit`.
+_RING = np.stack(
+    [
+        np.cos(np.linspace(0, 2 * np.pi, 256, endpoint=False)),
+        np.sin(np.linspace(0, 2 * np.pi, 256, endpoint=False)),
+    ],
+    axis=1,
+)
+
+
 def _shortest_visit(start: Array, task: Array, radius: float, back: Array) -> tuple[float, Array]:
     """``min over p in B(task, radius) of |start - p| + |p - back|`` and the minimizing ``p``.
 
-    The disk is replaced by an inscribed 64-gon (exact minimization over a convex polygon), so
-    the length is never underestimated and the test stays conservative.
+    Exact when the segment ``start -> back`` passes through the disk (then the straight path
+    is the shortest). Otherwise the minimum lies on the circle, and 256 points on it are
+    tried: each is a real visiting point, so the length is never underestimated (the test
+    stays conservative) and is off by at most ``radius (pi/256)^2``-order terms.
     """
+    d = back - start
+    s = float(np.clip(np.dot(task - start, d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0))
+    foot = start + s * d
+    if np.linalg.norm(foot - task) <= radius:
+        return float(np.linalg.norm(d)), foot
     if radius <= 0:
         return float(np.linalg.norm(start - task) + np.linalg.norm(task - back)), task
-    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    poly = task + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    length, p = min_disk_distance_sum(poly, start[None], 0.0, back[None], 0.0)
-    return float(length[0]), p[0]
+    ring = task + radius * _RING
+    length = np.linalg.norm(ring - start, axis=1) + np.linalg.norm(ring - back, axis=1)
+    k = int(np.argmin(length))
+    return float(length[k]), ring[k]
 
 
 def eligibility(

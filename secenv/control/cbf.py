@@ -230,9 +230,18 @@ class DeadlineFilter:
         #: ``next_event[i, t]``: robot i's first event after step t (-1: none)
         self.next_event = nxt
 
-    def deadlines(self, t: NDArray[np.int64]) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """Targets ``(B, N, 2)``, budgets after the step ``(B, N)`` and activity ``(B, N)``."""
+    def deadlines(
+        self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None = None
+    ) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """Targets ``(B, N, 2)``, budgets after the step ``(B, N)`` and activity ``(B, N)``.
+
+        ``regroup_at`` ``(B, N)``: a robot deviating for an online task (``>= 0``) has its
+        regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
+        deadline is the regroup on the reference).
+        """
         tm = self.next_event[:, t].T  # (B, N)
+        if regroup_at is not None:
+            tm = np.where(regroup_at >= 0, regroup_at, tm)
         active = tm >= 0
         idx = np.where(active, tm, 0)
         n = np.arange(self.reference.shape[0])[None, :]
@@ -242,7 +251,7 @@ class DeadlineFilter:
 
     def certify(self, state: SimState, u_nominal: Array) -> tuple[Array, CBFInfo]:
         """Filtered commands ``(B, N, 2)`` for a simulator state (positions and steps)."""
-        target, budget, active = self.deadlines(state.t)
+        target, budget, active = self.deadlines(state.t, state.regroup_at)
         return certify_commands(
             state.pos,
             np.asarray(u_nominal, dtype=np.float64),

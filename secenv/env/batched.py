@@ -10,7 +10,10 @@ Actions (float32, clipped to ``[-1, 1]`` elementwise, then to unit norm by the d
 inf raise ``ValueError`` before anything moves):
 
 * robot: normalized velocity ``(2,)``; it passes the CBF safety filter (``cbf=True``). A robot
-  without an action tracks its reference trajectory.
+  without an action follows the defender policy (option ``defender``): ``"assign"`` (default,
+  the Ch. 6 baseline of :mod:`baselines.defenders.policy`: robots of teams with spare robots
+  leave for eligible online tasks under a regroup deadline the monitor checks, the others track
+  their reference) or ``"track"`` (every robot tracks its reference).
 * attacker ``(3,)``: ``[vx, vy, engage]``. While ``engage > 0`` and ``t >= attacker.from_time``
   the attacker drives the compromised robot with ``(vx, vy)``, unfiltered (physics still
   applies); otherwise that robot behaves like any other. An attacker may thus wait, or never
@@ -134,6 +137,7 @@ class BatchedEnv:
         max_tasks: int = 4,
         attacker_shaping: float = 0.0,
         info_reward: float = 0.0,
+        defender: str | Any = "assign",
     ) -> None:
         self.plan = resolve(scenario, plan)
         self.scenario = self.plan.scenario
@@ -155,6 +159,7 @@ class BatchedEnv:
         if not np.isfinite(info_reward) or info_reward < 0:
             raise ValueError("info_reward must be a finite weight >= 0")
         self.info_reward = float(info_reward)
+        self.defender = _defender(defender, self.plan)
         self._field = InformationField.from_scenario(self.scenario) if info_reward else None
         self.robot_ids = ids
         self.n = len(ids)
@@ -202,6 +207,8 @@ class BatchedEnv:
             raise RuntimeError("call reset() first")
         b = self.batch_size
         nominal = self.core.reference_commands(st)
+        if self.defender is not None:
+            nominal = self.defender.commands(self.core, st, nominal)
         if robot_actions is not None:
             ra = _check_action(robot_actions, (b, self.n, 2), "robot")
             given = ~np.isnan(ra[..., 0]) if np.isnan(ra).any() else np.ones((b, self.n), bool)
@@ -265,8 +272,9 @@ class BatchedEnv:
         t = st.t
         ref = self.core.reference  # (N, T+1, 2)
         now = ref[:, t].transpose(1, 0, 2)
-        target, _, active = self.deadlines.deadlines(t)
+        target, _, active = self.deadlines.deadlines(t, st.regroup_at)
         nxt = self.deadlines.next_event[:, t].T
+        nxt = np.where(st.regroup_at >= 0, st.regroup_at, nxt)
         togo = np.where(active, nxt - t[:, None], 0) / T
         h = np.where(active, L * (nxt - t[:, None]) - np.linalg.norm(st.pos - target, axis=-1), 0)
         parts = [
@@ -363,9 +371,35 @@ def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
     return np.clip(arr, -1.0, 1.0)
 
 
+def _defender(option: str | Any, plan: Plan) -> Any:
+    """The robots' nominal policy: ``"track"`` (``None``: follow the plan), ``"assign"`` (the
+    Ch. 6 baseline, :class:`baselines.defenders.policy.AssignmentDefender`, imported here
+    lazily: the library does not depend on the baselines otherwise) or an object with
+    ``commands(core, state, nominal) -> nominal``."""
+    if option == "track":
+        return None
+    if option == "assign":
+        from baselines.defenders.policy import AssignmentDefender
+
+        return AssignmentDefender(plan)
+    if hasattr(option, "commands"):
+        return option
+    raise ValueError(f"defender must be 'track', 'assign' or a policy object, got {option!r}")
+
+
 def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
     """Write the fresh episodes into rows ``idx`` of ``state`` (task arrays re-padded)."""
-    for name in ("pos", "t", "compromised", "first_intrusion", "first_alarm", "last_alarm"):
+    for name in (
+        "pos",
+        "t",
+        "compromised",
+        "first_intrusion",
+        "first_alarm",
+        "last_alarm",
+        "depart_at",
+        "regroup_at",
+        "regroup_with",
+    ):
         getattr(state, name)[idx] = getattr(fresh, name)
     for i, k in enumerate(idx):
         state.rngs[k] = fresh.rngs[i]

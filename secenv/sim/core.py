@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from secenv.plan import Plan
 from secenv.sim.dynamics import move
-from secenv.sim.monitor import Alarm, EventTable, alarms_from, check_events
+from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, alarms_from, check_events
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
 
@@ -36,6 +36,11 @@ class SimState:
     first_alarm: NDArray[np.int64]  # (B,) step, or -1
     last_alarm: NDArray[np.int64]  # (B,) step, or -1
     tasks: TaskState
+    #: deviations for online tasks (Sec. 6.3): departure step, regroup step and the team-mate
+    #: who checks the regroup, per robot; -1 when the robot is on its plan
+    depart_at: NDArray[np.int64]  # (B, N)
+    regroup_at: NDArray[np.int64]  # (B, N)
+    regroup_with: NDArray[np.int64]  # (B, N)
     rngs: list[np.random.Generator] = field(repr=False, default_factory=list)
 
     @property
@@ -73,6 +78,13 @@ class SimCore:
         #: planned positions ``(N, T+1, 2)``
         self.reference = np.stack([plan.positions(r) for r in self.robot_ids])
         self.attackable = np.array([sc.attackable(r) for r in self.robot_ids])
+        self.team = np.array([r.team for r in plan.robots], dtype=np.int64)
+        #: ``verifies[i, t]``: robot i checks another robot's event at step t (it must be there)
+        self.verifies = np.zeros((self.n_robots, self.horizon + 1), dtype=bool)
+        for r in plan.robots:
+            for e in r.events:
+                if e.kind in ("coobs", "regroup"):
+                    self.verifies[self.robot_ids.index(e.verifier), e.t] = True
 
     # --- reset --------------------------------------------------------------------------------
     def reset(self, seeds: list[int | None], compromised: list[int] | None = None) -> SimState:
@@ -98,6 +110,9 @@ class SimCore:
             first_alarm=np.full(b, -1, dtype=np.int64),
             last_alarm=np.full(b, -1, dtype=np.int64),
             tasks=sample_tasks(self.scenario, rngs),
+            depart_at=np.full((b, self.n_robots), -1, dtype=np.int64),
+            regroup_at=np.full((b, self.n_robots), -1, dtype=np.int64),
+            regroup_with=np.full((b, self.n_robots), -1, dtype=np.int64),
             rngs=rngs,
         )
         self._monitor(state)  # the start events at t = 0
@@ -128,18 +143,91 @@ class SimCore:
             alarms, intruded, blocked & live[:, None], served, state.t >= self.horizon
         )
 
+    # --- deviations for online tasks ----------------------------------------------------------
+    def deviate(self, state: SimState, entry: int, robot: int, regroup: int, verifier: int) -> None:
+        """Let ``robot`` of batch entry ``entry`` leave its plan now until step ``regroup``.
+
+        The CE grants a deviation (Sec. 6.3) that the monitor then enforces: the robot's own
+        events strictly between now and ``regroup`` are suspended, and at ``regroup`` the
+        team-mate ``verifier`` checks it is back within ``d_max`` (a ``regroup`` alarm
+        otherwise). The caller (a defender policy) is responsible for ``regroup`` being a safe
+        regroup step (:func:`secenv.security.regroup_table`); the core refuses what would break
+        the monitor's own rules: a verifier from another team or itself deviating, a robot that
+        is not with its verifier now (the departure check), or one that must verify another
+        robot before it is back.
+        """
+        t = int(state.t[entry])
+        if state.regroup_at[entry, robot] >= 0:
+            raise ValueError(f"{self.robot_ids[robot]} is already deviating")
+        if not t < regroup <= self.horizon:
+            raise ValueError(f"regroup step {regroup} must lie in ({t}, {self.horizon}]")
+        if verifier == robot or self.team[verifier] != self.team[robot]:
+            raise ValueError("the regroup verifier must be another robot of the same team")
+        if state.regroup_at[entry, verifier] >= 0:
+            raise ValueError(f"verifier {self.robot_ids[verifier]} is itself deviating")
+        gap = float(np.linalg.norm(state.pos[entry, robot] - state.pos[entry, verifier]))
+        if gap > self.scenario.d_max + CHECK_TOL:
+            raise ValueError(
+                f"departure check failed: {self.robot_ids[robot]} is {gap:.3g} m from "
+                f"{self.robot_ids[verifier]} (d_max {self.scenario.d_max:g})"
+            )
+        if self.verifies[robot, t + 1 : regroup].any():
+            raise ValueError(
+                f"{self.robot_ids[robot]} verifies another robot before step {regroup}"
+            )
+        state.depart_at[entry, robot] = t
+        state.regroup_at[entry, robot] = regroup
+        state.regroup_with[entry, robot] = verifier
+
     def _monitor(self, state: SimState, live: NDArray[np.bool_] | None = None) -> list[Alarm]:
         failed, dist = check_events(
             self.events, state.pos, state.t, state.compromised, self.scenario.d_max, self.team_watch
         )
+        away = state.regroup_at >= 0  # (B, N)
+        regroup_alarms: list[Alarm] = []
+        if away.any():
+            e = self.events.time.shape[1]
+            times = self.events.time[None]
+            suspended = (
+                away[..., None]
+                & (times > state.depart_at[..., None])
+                & (times < state.regroup_at[..., None])
+            )
+            failed[..., :e] &= ~suspended
+            if self.team_watch:
+                failed[..., e] &= ~away
+            due = away & (state.regroup_at == state.t[:, None])
+            if live is not None:
+                due &= live[:, None]
+            for bi, ri in zip(*np.nonzero(due), strict=True):
+                vi = int(state.regroup_with[bi, ri])
+                gap = float(np.linalg.norm(state.pos[bi, ri] - state.pos[bi, vi]))
+                honest_verifier = vi != state.compromised[bi]
+                if honest_verifier and gap > self.scenario.d_max + CHECK_TOL:
+                    regroup_alarms.append(
+                        Alarm(
+                            int(bi),
+                            int(state.t[bi]),
+                            self.robot_ids[ri],
+                            -1,
+                            "regroup",
+                            self.robot_ids[vi],
+                            gap,
+                            self.scenario.d_max,
+                        )
+                    )
+                state.depart_at[bi, ri] = state.regroup_at[bi, ri] = -1
+                state.regroup_with[bi, ri] = -1
         if live is not None:
             failed &= live[:, None, None]
-        if not failed.any():
-            return []
         raised = failed.any(axis=(1, 2))
+        for a in regroup_alarms:
+            raised[a.batch] = True
+        if not raised.any():
+            return []
         state.first_alarm = np.where(raised & (state.first_alarm < 0), state.t, state.first_alarm)
         state.last_alarm = np.where(raised, state.t, state.last_alarm)
-        return alarms_from(self.events, failed, dist, state.t, self.scenario.d_max)
+        return alarms_from(self.events, failed, dist, state.t, self.scenario.d_max) + regroup_alarms
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod

@@ -1,0 +1,175 @@
+"""The defenders' baseline policy: serve online tasks without giving up security (Ch. 6).
+
+Every step, for every batch entry and every team with more than one robot:
+
+1. robots already away (deviating) head for their task until it is served or gone, then track
+   the reference again; their deadline is the regroup (the CBF filter of the environment keeps
+   it: (D) with the regroup as ``t_m``, :class:`secenv.control.cbf.DeadlineFilter`);
+2. the active online tasks nobody serves yet are tested for eligibility (Sec. 6.3,
+   :func:`~baselines.defenders.eligibility.eligibility`: a safe regroup step exists for leaving
+   now, and the task can be reached and left in time);
+3. if some are eligible, the team's robots still on the trajectory assign the trajectory task
+   ``P`` and those tasks by the distributed ADMM of Sec. 6.4 (:func:`assign`, agents linked in a
+   complete graph: a sub-team travels together);
+4. a robot given an online task leaves: the core records a deviation (departure now, regroup at
+   the table's step, checked by the robot that holds ``P``), which the monitor enforces like any
+   other check, so an attacker posing as a task-serving robot is caught like any other.
+
+Robots that must verify another robot before they could be back (the designated co-observers of
+the plan, and a team-mate that checks another's regroup) never leave: their online-task weights
+are made negative like a shadow agent's (Sec. 6.4.3), so the assignment gives them ``P``
+whenever it can; if it still gives them an online task, that task waits for the next step.
+
+This is (6.24) with the rounded assignment: ``alpha_i`` is one-hot, so (6.24a) is the assigned
+task's cost (track the reference, or go to the task) and (6.24b) its deadline barrier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from baselines.defenders.assignment import assign, square_problem
+from baselines.defenders.eligibility import eligibility
+from secenv.plan import Plan
+from secenv.security import regroup_table
+from secenv.sim.core import SimCore, SimState
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Decision:
+    """One assignment made by the policy (kept for reports and figures)."""
+
+    entry: int
+    t: int
+    team: int
+    robot: str
+    task: int  # task index in the entry's task arrays
+    regroup: int
+    verifier: str
+    iterations: int
+
+
+@dataclass
+class AssignmentDefender:
+    """Sec. 6.2-6.5 defender for a plan; call :meth:`commands` once per step."""
+
+    plan: Plan
+    rho: float = 1.0
+    inner: int = 5
+    decisions: list[Decision] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        sc = self.plan.scenario
+        self.teams = [p for p, t in enumerate(sc.teams, 1) if t.robots >= 2]
+        self.tables = {p: regroup_table(self.plan, p) for p in self.teams}
+        ids = self.plan.robot_ids
+        self.members = {
+            p: np.array([i for i, r in enumerate(self.plan.robots) if r.team == p])
+            for p in self.teams
+        }
+        self.ids = ids
+        #: (entry, robot) -> task index being served
+        self.serving: dict[tuple[int, int], int] = {}
+
+    def commands(self, core: SimCore, state: SimState, nominal: Array) -> Array:
+        """Nominal commands ``(B, N, 2)`` (tracking by default), deviations declared in ``core``."""
+        if not self.teams:
+            return nominal
+        u = nominal.copy()
+        tasks = state.tasks
+        L = core.step_length
+        for key in [k for k in self.serving if state.regroup_at[k] < 0]:
+            del self.serving[key]  # back on the plan (or a fresh episode in that entry)
+        for (b, i), m in self.serving.items():
+            if tasks.status[b, m] == 1:  # still active: go to the task
+                d = tasks.position[b, m] - state.pos[b, i]
+                u[b, i] = d / max(L, float(np.linalg.norm(d)))
+        active = tasks.status == 1
+        if not active.any():
+            return u
+        taken = {(b, m) for (b, _), m in self.serving.items()}
+        for b in np.flatnonzero(active.any(axis=1)):
+            t = int(state.t[b])
+            if t >= core.horizon:
+                continue
+            for p in self.teams:
+                self._team_step(core, state, int(b), t, p, taken, u)
+        return u
+
+    def _team_step(
+        self,
+        core: SimCore,
+        state: SimState,
+        b: int,
+        t: int,
+        p: int,
+        taken: set[tuple[int, int]],
+        u: Array,
+    ) -> None:
+        tasks = state.tasks
+        open_ = [
+            int(m)
+            for m in np.flatnonzero(tasks.status[b] == 1)
+            if (b, int(m)) not in taken
+            and eligibility(
+                self.plan,
+                p,
+                t,
+                tasks.position[b, m],
+                float(tasks.radius[b, m]),
+                self.tables[p],
+            ).eligible
+        ]
+        if not open_:
+            return
+        mem = self.members[p]
+        free = mem[state.regroup_at[b, mem] < 0]  # on the trajectory now
+        if len(free) < 2:
+            return
+        t_r = int(self.tables[p][t])
+        q = self.plan.trajectories[p - 1]
+        prob = square_problem(
+            state.pos[b, free],
+            q[min(t + 1, core.horizon)],
+            tasks.position[b, open_],
+            np.ones((len(free), len(free)), dtype=bool),
+        )
+        # must stay: designated co-observers, and team-mates that check a regroup
+        stay = core.verifies[free][:, t + 1 : t_r].any(axis=1) | np.isin(
+            free, state.regroup_with[b]
+        )
+        if stay.all():
+            return
+        W = prob.W.copy()
+        rows = np.flatnonzero(np.isin(prob.owner, np.flatnonzero(stay)))
+        W[np.ix_(rows, np.arange(1, 1 + len(open_)))] = -np.abs(
+            W[np.ix_(rows, np.arange(1, 1 + len(open_)))]
+        )
+        prob = type(prob)(W, prob.adjacency, prob.owner, prob.n_real, prob.n_online)
+        res = assign(prob, rho=self.rho, inner=self.inner)
+        holder = free[int(np.flatnonzero(res.task_of == 0)[0])]
+        for k, j in enumerate(res.task_of):
+            i = int(free[k])
+            if not 1 <= j <= len(open_) or stay[k]:
+                continue
+            m = open_[int(j) - 1]
+            try:
+                core.deviate(state, b, i, t_r, int(holder))
+            except ValueError:
+                continue  # e.g. not with its team-mate now: the task waits
+            self.serving[(b, i)] = m
+            taken.add((b, m))
+            d = tasks.position[b, m] - state.pos[b, i]
+            u[b, i] = d / max(core.step_length, float(np.linalg.norm(d)))
+            self.decisions.append(
+                Decision(b, t, p, self.ids[i], m, t_r, self.ids[int(holder)], res.iterations)
+            )
+
+    def reset(self) -> None:
+        self.serving.clear()
+        self.decisions.clear()

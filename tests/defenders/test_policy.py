@@ -1,0 +1,212 @@
+"""Deviations for online tasks (monitor, CBF deadline) and the assignment defender (Ch. 6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.defenders.policy import AssignmentDefender
+from secenv.env import BatchedEnv
+from secenv.geometry.ellipse import min_disk_distance_sum
+from secenv.plan import Plan, load_plan
+from secenv.scenario import Scenario, load_scenario
+from secenv.security import audit, regroup_table
+from tests.conftest import ROOT
+
+
+def with_spares(plan: Plan, team: int, robots: int, tasks: dict) -> Plan:
+    """The same trajectories and schedule with ``robots`` robots in ``team`` and online tasks."""
+    d = plan.scenario.to_dict()
+    d["teams"][team - 1]["robots"] = robots
+    d["tasks"] = tasks
+    sc = Scenario.from_dict(d)
+    co = [{"teams": list(c.teams), "t": c.t} for c in sc.schedule]
+    return Plan.from_simple(sc, plan.trajectories, co).validate()
+
+
+@pytest.fixture(scope="module")
+def secured_with_tasks() -> Plan:
+    """The shipped secured thesis_4_5_1 plan, team 1 of three robots, Poisson online tasks."""
+    base = load_plan(ROOT / "configs/plans/thesis_4_5_1_admm.json")
+    tasks = {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 6}
+    plan = with_spares(base, 1, 3, tasks)
+    assert audit(plan).secure
+    return plan
+
+
+@pytest.fixture(scope="module")
+def plan_6_6() -> Plan:
+    from baselines.planners.admm import plan_admm
+
+    return plan_admm(load_scenario("thesis_6_6"), secured=False)
+
+
+def test_deviate_refuses_what_breaks_the_monitor(plan_6_6):
+    env = BatchedEnv(plan=plan_6_6, defender="track")
+    env.reset([0])
+    core, st = env.core, env.state
+    ids = core.robot_ids
+    r11, r12, r13, r21 = (
+        ids.index(x) for x in ("robot_1_1", "robot_1_2", "robot_1_3", "robot_2_1")
+    )
+    with pytest.raises(ValueError, match="same team"):
+        core.deviate(st, 0, r12, 10, r21)
+    with pytest.raises(ValueError, match="regroup step"):
+        core.deviate(st, 0, r12, 0, r11)
+    with pytest.raises(ValueError, match="verifies another robot"):
+        core.deviate(st, 0, r11, 10, r12)  # robot_1_1 is team 2's co-observer at t = 8
+    st.pos[0, r13] += 5.0
+    with pytest.raises(ValueError, match="departure check"):
+        core.deviate(st, 0, r13, 10, r11)
+    core.deviate(st, 0, r12, 10, r11)
+    with pytest.raises(ValueError, match="already deviating"):
+        core.deviate(st, 0, r12, 12, r11)
+    with pytest.raises(ValueError, match="itself deviating"):
+        core.deviate(st, 0, r11, 12, r12)
+
+
+def test_the_monitor_suspends_events_while_away_and_checks_the_regroup(plan_6_6):
+    env = BatchedEnv(plan=plan_6_6, defender="track", batch_size=2, cbf=False)  # no return
+    env.reset([0, 1])
+    core, st = env.core, env.state
+    i = core.robot_ids.index("robot_1_2")
+    v = core.robot_ids.index("robot_1_1")
+    for b in (0, 1):
+        core.deviate(st, b, i, 12, v)
+    away = np.array([[0.0, 1.0], [0.0, 1.0]])
+    alarms = []
+    for t in range(12):
+        acts = np.full((2, env.n, 2), np.nan)
+        if t < 6:  # both entries leave; entry 1 comes back, entry 0 stays away
+            acts[:, i] = away
+        elif t >= 6:
+            acts[1, i] = np.nan
+            acts[0, i] = [0.0, 0.0]
+        out = env.step(acts, None)
+        alarms += out.alarms
+    # the co-observation of robot_1_2 at t = 8 was suspended; the regroup at 12 failed in entry 0
+    assert [(a.batch, a.t, a.kind, a.robot, a.verifier) for a in alarms] == [
+        (0, 12, "regroup", "robot_1_2", "robot_1_1")
+    ]
+    assert (st.regroup_at == -1).all()
+
+
+def test_cbf_brings_a_deviating_robot_back_under_any_command(plan_6_6):
+    rng = np.random.default_rng(0)
+    env = BatchedEnv(plan=plan_6_6, defender="track", batch_size=64)
+    env.reset(list(range(64)))
+    core, st = env.core, env.state
+    i, v = core.robot_ids.index("robot_1_2"), core.robot_ids.index("robot_1_1")
+    for _ in range(3):
+        env.step(None, None)
+    table = regroup_table(plan_6_6, 1)
+    t_r = int(table[3])
+    assert t_r > 3
+    for b in range(64):
+        core.deviate(st, b, i, t_r, v)
+    alarms = []
+    while not env.state.t[0] >= plan_6_6.scenario.horizon:
+        acts = np.full((64, env.n, 2), np.nan)
+        acts[:, i] = rng.uniform(-1, 1, (64, 2))  # any command, through the filter
+        alarms += env.step(acts, None).alarms
+    assert alarms == []
+
+
+def test_sec_6_6_tasks_1_and_2_served_by_spare_robots(plan_6_6):
+    env = BatchedEnv(plan=plan_6_6, batch_size=1)
+    env.reset([0])
+    alarms = []
+    out = None
+    while out is None or not out.done.all():
+        out = env.step(None, None)
+        alarms += out.alarms
+    assert alarms == []
+    dec = [(d.t, d.robot, d.task, d.regroup, d.verifier) for d in env.defender.decisions]
+    t1 = int(regroup_table(plan_6_6, 1)[4])
+    t2 = int(regroup_table(plan_6_6, 1)[15])
+    assert dec == [(4, "robot_1_2", 0, t1, "robot_1_1"), (15, "robot_1_3", 1, t2, "robot_1_1")]
+    tasks = env.state.tasks
+    ids = env.robot_ids
+    assert ids[tasks.served_by[0, 0]] == "robot_1_2" and ids[tasks.served_by[0, 1]] == "robot_1_3"
+    assert tasks.served_by[0, 2] == -1  # task 3: no robot left for it
+
+
+def _window_attack(core, st, b: int, i: int) -> np.ndarray | None:
+    """Brute force over the forbidden regions: the best point a deviating robot could visit
+    and still pass its regroup check, or None when the rest of the window is safe."""
+    t, t_r = int(st.t[b]), int(st.regroup_at[b, i])
+    c_r = core.reference[int(st.regroup_with[b, i]), t_r]
+    budget = core.step_length * (t_r - t)
+    best, point = np.inf, None
+    for poly in core.forbidden:
+        g, p = min_disk_distance_sum(poly.vertices, st.pos[b, i], 0.0, c_r, core.scenario.d_max)
+        if g[0] - budget < best:
+            best, point = g[0] - budget, p[0]
+    return point if best <= 0 else None
+
+
+def _deviation_oracle(env: BatchedEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Attacker actions ``(B, 3)``: drive the compromised robot, once it deviates, into the
+    best forbidden point of its deviation window if one is reachable, then to its regroup."""
+    core, st = env.core, env.state
+    act = np.zeros((env.batch_size, 3))
+    act[:, 2] = -1.0
+    went = np.zeros(env.batch_size, dtype=bool)
+    for b in range(env.batch_size):
+        i = int(st.compromised[b])
+        if i < 0 or st.regroup_at[b, i] < 0:
+            continue
+        p = _window_attack(core, st, b, i)
+        if p is None:
+            continue
+        d = p - st.pos[b, i]
+        act[b] = [*(d / max(core.step_length, float(np.linalg.norm(d)))), 1.0]
+        went[b] = True
+    return act, went
+
+
+def test_security_under_deviations(secured_with_tasks):
+    """With online tasks served, an attacker on any robot (deviating ones included) gets no
+    undetected intrusion, and no honest robot misses a regroup or co-observation."""
+    plan = secured_with_tasks
+    n = 300
+    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
+    env.reset(list(range(n)))
+    alarms, tried = [], np.zeros(n, dtype=bool)
+    out = None
+    while out is None or not out.done.all():
+        act, went = _deviation_oracle(env)
+        tried |= went
+        out = env.step(None, act)
+        alarms += out.alarms
+    assert len(env.defender.decisions) > n // 4  # tasks are served, robot_1_2 deviates often
+    assert not tried.any()  # the regroup table leaves no reachable forbidden point
+    assert not env.core.undetected_intrusion(env.state).any()
+    assert alarms == []
+
+
+def test_security_check_fails_with_a_wrong_regroup_table(secured_with_tasks):
+    """The same attacker wins when the defender trusts regroup steps that are not safe."""
+    plan = secured_with_tasks
+    n = 100
+    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
+    T = plan.scenario.horizon
+    env.defender.tables[1] = np.full(T + 1, T)  # everyone may stay away until the end
+    env.reset(list(range(n)))
+    out = None
+    while out is None or not out.done.all():
+        act, _ = _deviation_oracle(env)
+        out = env.step(None, act)
+    assert env.core.undetected_intrusion(env.state).any()
+
+
+def test_track_option_never_deviates(secured_with_tasks):
+    env = BatchedEnv(plan=secured_with_tasks, batch_size=20, defender="track")
+    env.reset(list(range(20)))
+    out = None
+    while out is None or not out.done.all():
+        out = env.step(None, None)
+        assert (env.state.regroup_at < 0).all()
+    with pytest.raises(ValueError, match="defender"):
+        BatchedEnv(plan=secured_with_tasks, defender="greedy")
+    assert isinstance(BatchedEnv(plan=secured_with_tasks).defender, AssignmentDefender)
