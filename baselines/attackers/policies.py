@@ -8,9 +8,14 @@ Every policy maps a batch of attacker observations ``(B, D)`` (the layout docume
   optimal attack on its robot's most vulnerable window: honest until the window opens, then the
   attack's per-step route (through the forbidden point and every later check on time), honest
   again after it. Where its robot has no vulnerable window it stays honest throughout
-  ("cautious"). Obstacles: the audit's route is straight-line; a window whose per-step route
-  crosses an obstacle is skipped (no detour planning yet), so every oracle success is a
-  vulnerable window but, with obstacles, not every vulnerable window is used.
+  ("cautious"). Obstacles: the audit ignores them, so where a step of its straight route
+  crosses one the oracle detours along shortest paths around the obstacles
+  (:mod:`baselines.attackers.paths`): first with the audit's own points, then through another
+  forbidden point between the window's checks, then from the planned position at the window's
+  start back to the planned position at its end. It uses a route only after checking it
+  independently (speed limit, workspace, no step touching an obstacle, every check on time, a
+  swept intrusion), so every oracle success is a vulnerable window; a window no detour fits
+  in time is left alone (cautious again).
 - :class:`BoldAttacker`: drives straight at the nearest forbidden region from the start,
   ignoring detection. :class:`RandomAttacker`: uniform random commands, always engaged.
   :class:`HonestAttacker`: never engages.
@@ -21,8 +26,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from baselines.attackers.paths import VisibilityGraph, inflate_polygon
+from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
-from secenv.security import audit
+from secenv.security import AuditReport, WindowAudit, audit
 
 Array = NDArray[np.float64]
 
@@ -96,30 +103,151 @@ class BoldAttacker:
 
 
 class OracleAttacker:
-    """The audit's optimal attack, executed step by step (see the module docstring)."""
+    """The audit's optimal attack, executed step by step, around obstacles (module docstring).
 
-    def __init__(self, plan: Plan) -> None:
+    ``inflate``: clearances detours keep from obstacles, as fractions of a step, tried in
+    order (a small one fits narrow passages; a larger one lets steps cut the corners of the
+    path, which saves time). ``routes[i]`` is robot ``i``'s chosen attack as ``(first step,
+    positions per step)``, ``None`` where it has none; ``kinds[i]`` says whether it is the
+    audit's ``"straight"`` route or a ``"detour"``. ``report``: the plan's audit, when the
+    caller has it already.
+    """
+
+    def __init__(
+        self,
+        plan: Plan,
+        inflate: tuple[float, ...] = (0.002, 0.1, 0.25),
+        report: AuditReport | None = None,
+    ) -> None:
         self.layout = _ObsLayout(plan)
-        self.step_length = plan.scenario.step_length
-        obstacles = plan.scenario.obstacle_polygons()
+        sc = plan.scenario
+        self.plan = plan
+        self.step_length = sc.step_length
+        obstacles = sc.obstacle_polygons()
+        self.graphs = (
+            [VisibilityGraph(obstacles, sc.bounds, f * sc.step_length) for f in inflate]
+            if obstacles
+            else []
+        )
+        self.forbidden = sc.forbidden_polygons()
         ids = plan.robot_ids
-        #: per robot: (first step, per-step route) of the chosen attack, or None
         self.routes: list[tuple[int, Array] | None] = [None] * len(ids)
-        best = [np.inf] * len(ids)
-        for w in audit(plan).vulnerable:
-            if w.attack is None or not w.attack.realizable:
-                continue
-            ts, ps = w.attack.steps()
-            if any(poly.segment_hits(ps[:-1], ps[1:])[0].any() for poly in obstacles):
-                continue  # the straight route is blocked: not used (no detours yet)
+        self.kinds: list[str | None] = [None] * len(ids)
+        report = audit(plan) if report is None else report
+        windows = [w for w in report.vulnerable if w.attack and w.attack.realizable]
+        for w in sorted(windows, key=lambda w: w.margin):  # stable: ties keep audit order
             i = ids.index(w.robot)
-            if w.margin < best[i]:
-                best[i] = w.margin
-                self.routes[i] = (int(ts[0]), ps)
+            if self.routes[i] is None:
+                found = self._plan_attack(w)
+                if found is not None:
+                    self.routes[i], self.kinds[i] = (found[0], found[1]), found[2]
 
     def target_windows(self) -> dict[int, tuple[int, int]]:
         """Robots the oracle would attack with, and the step span of each attack."""
         return {i: (r[0], r[0] + len(r[1]) - 1) for i, r in enumerate(self.routes) if r}
+
+    # --- attack planning ----------------------------------------------------------------------
+    def _plan_attack(self, w: WindowAudit) -> tuple[int, Array, str] | None:
+        """A checked per-step route for window ``w``: the audit's, else a detour, else None.
+
+        In order: the audit's straight per-step route; the audit's route with every blocked
+        leg replaced by a shortest path; the audit's checks before and after the window with a
+        new forbidden point reached around the obstacles inside it; honest until the window,
+        then from the planned position through a forbidden point back to the planned position
+        at its end, honest after.
+        """
+        att = w.attack
+        assert att is not None
+        ts, ps = att.steps()
+        t0 = int(ts[0])
+        if self._valid(w.robot, t0, ps):
+            return t0, ps, "straight"
+        times = np.rint(att.times).astype(np.int64)
+        before, after = times <= w.t1, times >= w.t2
+        planned = self.plan.positions(w.robot)
+        for option in range(3):
+            for g in self.graphs:
+                if option == 0:
+                    start, route = t0, self._legs(g, times, att.points)
+                elif option == 1:
+                    start = t0
+                    head = self._legs(g, times[before], att.points[before])
+                    tail = self._legs(g, times[after], att.points[after])
+                    a, b = att.position(w.t1), att.position(w.t2)
+                    mid = self._via_forbidden(g, a, b, w.t2 - w.t1)
+                    ok = head is not None and tail is not None and mid is not None
+                    route = np.concatenate([head, mid[1:], tail[1:]]) if ok else None
+                else:
+                    start = w.t1
+                    route = self._via_forbidden(g, planned[w.t1], planned[w.t2], w.t2 - w.t1)
+                if route is not None and self._valid(w.robot, start, route):
+                    return start, route, "detour"
+        return None
+
+    def _legs(self, g: VisibilityGraph, times: NDArray[np.int64], points: Array) -> Array | None:
+        """Per-step positions through timed points (integer steps), detouring blocked legs."""
+        out = [points[:1]]
+        for k in range(len(times) - 1):
+            n = int(times[k + 1] - times[k])
+            a, b = points[k], points[k + 1]
+            if n <= 0:
+                continue
+            line = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
+            if g.clear(line[:-1], line[1:]).all():
+                out.append(line[1:])
+                continue
+            _, path = g.shortest_path(a, b)
+            if path is None:
+                return None
+            leg = g.per_step(path, self.step_length)
+            if len(leg) - 1 > n:
+                return None
+            out.append(_wait(leg, n)[1:])
+        return np.concatenate(out)
+
+    def _via_forbidden(self, g: VisibilityGraph, a: Array, b: Array, n: int) -> Array | None:
+        """``n + 1`` per-step positions from ``a`` through a forbidden point to ``b``, around
+        the obstacles, or None. Forbidden points: each region's outline shrunk by 0.1 mm,
+        sampled every eighth of a step; the shortest total detours are tried first, and the
+        forbidden point is always reached at a step (a step cutting that corner could miss
+        the region)."""
+        cands = np.concatenate([_outline_samples(f, self.step_length / 8) for f in self.forbidden])
+        if len(cands) == 0:
+            return None
+        d1, to = g.shortest_paths(a, cands)
+        d2, back = g.shortest_paths(b, cands)
+        total = d1 + d2
+        budget = n * self.step_length * (1 + 1e-9)
+        for j in np.argsort(total, kind="stable")[:64]:
+            if not total[j] <= budget:
+                break
+            first = g.per_step(to[j], self.step_length)
+            second = g.per_step(back[j][::-1], self.step_length)
+            if len(first) + len(second) - 2 <= n:
+                return _wait(np.concatenate([first, second[1:]]), n)
+        return None
+
+    def _valid(self, rid: str, t0: int, route: Array) -> bool:
+        """Independent check of a route from step ``t0``: speed limit, workspace, obstacles,
+        every check of the robot during the route on time, and a swept intrusion."""
+        plan, sc = self.plan, self.plan.scenario
+        if t0 < sc.attacker.from_time or t0 + len(route) - 1 > sc.horizon:
+            return False
+        moves = np.linalg.norm(np.diff(route, axis=0), axis=1)
+        if np.any(moves > self.step_length * (1 + 1e-9) + 1e-12):
+            return False
+        lo, hi = np.asarray(sc.bounds, dtype=np.float64)
+        if np.any(route < lo) or np.any(route > hi):
+            return False
+        for obstacle in self.graphs[0].obstacles if self.graphs else []:
+            if obstacle.segment_hits(route[:-1], route[1:])[0].any():
+                return False
+        for e in plan.robot(rid).events:
+            if t0 < e.t < t0 + len(route):
+                centre, radius = plan.disk(rid, e)
+                if np.linalg.norm(route[e.t - t0] - centre) > radius:
+                    return False
+        return any(f.segment_hits(route[:-1], route[1:])[0].any() for f in self.forbidden)
 
     def __call__(self, obs: Array) -> Array:
         obs = np.atleast_2d(obs)
@@ -138,3 +266,20 @@ class OracleAttacker:
                 u = (ps[k + 1] - pos[e]) / self.step_length
                 act[e] = [*(u / max(1.0, float(np.linalg.norm(u)))), 1.0]
         return act
+
+
+def _wait(steps: Array, n: int) -> Array:
+    """``steps`` extended to ``n + 1`` positions by waiting at the last one."""
+    return np.concatenate([steps, np.repeat(steps[-1:], n + 1 - len(steps), axis=0)])
+
+
+def _outline_samples(poly: ConvexPolygon, spacing: float, inset: float = 1e-4) -> Array:
+    """Points just inside a polygon's outline: its corners and every ``spacing`` metres."""
+    v = inflate_polygon(poly.vertices, -inset)
+    if not np.all(poly.contains(v, tol=-0.5 * inset)):
+        return np.zeros((0, 2))  # thinner than the inset
+    out = [v]
+    for a, b in zip(v, np.roll(v, -1, axis=0), strict=True):
+        k = min(64, max(1, int(np.ceil(np.linalg.norm(b - a) / spacing))))
+        out.append(a + ((np.arange(k) + 0.5) / k)[:, None] * (b - a))
+    return np.concatenate(out)

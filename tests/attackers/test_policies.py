@@ -5,6 +5,7 @@ import pytest
 
 from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker, RandomAttacker
 from secenv.env import BatchedEnv
+from secenv.evaluate import evaluate_cell
 from secenv.plan import Plan, load_plan
 from secenv.scenario import Scenario
 from secenv.security import audit
@@ -93,3 +94,83 @@ def test_oracle_agrees_with_the_audit_on_random_free_space_windows():
         assert reward[0] == (1.0 if expect else 0.0)
         wins += int(undetected[0])
     assert tried >= 25 and 0 < wins < tried, (tried, wins)
+
+
+def rect(x0, y0, x1, y1):
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+def with_obstacles(plan, obstacles):
+    """``plan`` in its scenario with obstacles added, or None where the plan meets one."""
+    d = plan.scenario.to_dict()
+    d["obstacles"] = [{"name": f"wall{k}", "vertices": list(o)} for k, o in enumerate(obstacles)]
+    try:
+        out = Plan(Scenario.from_dict(d), plan.trajectories, plan.robots)
+    except ValueError:  # a base or a camera inside the obstacle
+        return None
+    return out if out.check() == [] else None
+
+
+def straight_route_blocked(plan, w):
+    _, ps = w.attack.steps()
+    return any(o.segment_hits(ps[:-1], ps[1:])[0].any() for o in plan.scenario.obstacle_polygons())
+
+
+#: robot_1_1 checked by a camera at (0, 0), then 10 steps later by robot_2_1 at (4, 0); the
+#: forbidden square above is in reach (the audit: vulnerable); a wall lies in between
+WALL_F = np.array(rect(1.4, 1.6, 2.6, 2.8))
+
+
+@pytest.mark.parametrize(
+    ("wall", "detour"), [(rect(1, 0.9, 3, 1.1), True), (rect(-3, 0.9, 7, 1.1), False)]
+)
+def test_oracle_detours_around_a_blocking_obstacle_when_it_has_time(wall, detour):
+    plan = with_obstacles(feasible_window_plan(WALL_F, (0.0, 0.0), (4.0, 0.0), 10), [wall])
+    (w,) = audit(plan).vulnerable
+    assert w.robot == "robot_1_1" and w.attack.realizable and straight_route_blocked(plan, w)
+    oracle = OracleAttacker(plan)
+    cell = evaluate_cell(plan, "wall", "oracle", oracle, episodes=6)  # robot_1_1 compromised
+    assert cell.false_alarm == 0.0 and cell.detected == 0.0
+    if detour:  # around the wall's end: in, and back to robot_2_1 on time
+        assert oracle.kinds[0] == "detour"
+        _, route = oracle.routes[0]
+        wall_poly = plan.scenario.obstacle_polygons()[0]
+        assert not wall_poly.segment_hits(route[:-1], route[1:])[0].any()
+        assert cell.undetected == 1.0 and cell.attempt == 1.0
+    else:  # the way round the long wall is too long: cautious, honest throughout
+        assert oracle.target_windows() == {}
+        assert cell.undetected == 0.0 and cell.attempt == 0.0
+
+
+def test_with_obstacles_every_oracle_attack_is_an_undetected_intrusion_in_a_vulnerable_window():
+    rng = np.random.default_rng(3)
+    seen = {"straight": 0, "detour": 0}
+    for _ in range(40):
+        c1, c2 = rng.uniform(-2.5, 2.5, 2), rng.uniform(-2.5, 2.5, 2)
+        square = rng.uniform(-3, 3, 2) + 0.6 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+        try:
+            base = feasible_window_plan(square, c1, c2, int(rng.integers(4, 14)))
+        except ValueError:
+            continue
+        # a random rectangle between the robot's way and the region (often in the attack's way)
+        ang = rng.uniform(0, np.pi)
+        rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * rng.uniform(0.1, 0.6, 2)
+        at = rng.uniform(0.3, 0.7)
+        wall = (1 - at) * (c1 + c2) / 2 + at * square.mean(axis=0) + corners @ rot.T
+        plan = None if base is None else with_obstacles(base, [wall.tolist()])
+        if plan is None:
+            continue
+        report = audit(plan)
+        mine = [w for w in report.vulnerable if w.robot == "robot_1_1"]
+        oracle = OracleAttacker(plan, report=report)
+        reward, undetected, alarmed, _ = episodes(plan, oracle, 1, compromised="robot_1_1")
+        attacks = oracle.routes[0] is not None
+        assert bool(undetected[0]) == attacks and not alarmed.any()  # every attack works
+        assert reward[0] == (1.0 if attacks else 0.0)
+        if undetected[0]:
+            assert any(w.attack.realizable for w in mine)  # ... in a vulnerable window
+        blocked = any(w.attack.realizable and straight_route_blocked(plan, w) for w in mine)
+        kind = oracle.kinds[0] if attacks else ("blocked" if blocked else "none")
+        seen[kind] = seen.get(kind, 0) + 1
+    assert seen["straight"] >= 1 and seen["detour"] >= 5, seen
