@@ -5,23 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from baselines.attackers.deviation import DeviationAttacker
+from baselines.defenders.experiments import with_spares
 from baselines.defenders.policy import AssignmentDefender
 from secenv.env import BatchedEnv
-from secenv.geometry.ellipse import min_disk_distance_sum
 from secenv.plan import Plan, load_plan
-from secenv.scenario import Scenario, load_scenario
+from secenv.scenario import load_scenario
 from secenv.security import audit, regroup_table
 from tests.conftest import ROOT
-
-
-def with_spares(plan: Plan, team: int, robots: int, tasks: dict) -> Plan:
-    """The same trajectories and schedule with ``robots`` robots in ``team`` and online tasks."""
-    d = plan.scenario.to_dict()
-    d["teams"][team - 1]["robots"] = robots
-    d["tasks"] = tasks
-    sc = Scenario.from_dict(d)
-    co = [{"teams": list(c.teams), "t": c.t} for c in sc.schedule]
-    return Plan.from_simple(sc, plan.trajectories, co).validate()
 
 
 @pytest.fixture(scope="module")
@@ -131,40 +122,6 @@ def test_sec_6_6_tasks_1_and_2_served_by_spare_robots(plan_6_6):
     assert tasks.served_by[0, 2] == -1  # task 3: no robot left for it
 
 
-def _window_attack(core, st, b: int, i: int) -> np.ndarray | None:
-    """Brute force over the forbidden regions: the best point a deviating robot could visit
-    and still pass its regroup check, or None when the rest of the window is safe."""
-    t, t_r = int(st.t[b]), int(st.regroup_at[b, i])
-    c_r = core.reference[int(st.regroup_with[b, i]), t_r]
-    budget = core.step_length * (t_r - t)
-    best, point = np.inf, None
-    for poly in core.forbidden:
-        g, p = min_disk_distance_sum(poly.vertices, st.pos[b, i], 0.0, c_r, core.scenario.d_max)
-        if g[0] - budget < best:
-            best, point = g[0] - budget, p[0]
-    return point if best <= 0 else None
-
-
-def _deviation_oracle(env: BatchedEnv) -> tuple[np.ndarray, np.ndarray]:
-    """Attacker actions ``(B, 3)``: drive the compromised robot, once it deviates, into the
-    best forbidden point of its deviation window if one is reachable, then to its regroup."""
-    core, st = env.core, env.state
-    act = np.zeros((env.batch_size, 3))
-    act[:, 2] = -1.0
-    went = np.zeros(env.batch_size, dtype=bool)
-    for b in range(env.batch_size):
-        i = int(st.compromised[b])
-        if i < 0 or st.regroup_at[b, i] < 0:
-            continue
-        p = _window_attack(core, st, b, i)
-        if p is None:
-            continue
-        d = p - st.pos[b, i]
-        act[b] = [*(d / max(core.step_length, float(np.linalg.norm(d)))), 1.0]
-        went[b] = True
-    return act, went
-
-
 def test_security_under_deviations(secured_with_tasks):
     """With online tasks served, an attacker on any robot (deviating ones included) gets no
     undetected intrusion, and no honest robot misses a regroup or co-observation."""
@@ -172,11 +129,12 @@ def test_security_under_deviations(secured_with_tasks):
     n = 300
     env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
     env.reset(list(range(n)))
+    attacker = DeviationAttacker(env)
     alarms, tried = [], np.zeros(n, dtype=bool)
     out = None
     while out is None or not out.done.all():
-        act, went = _deviation_oracle(env)
-        tried |= went
+        act = attacker()
+        tried |= act[:, 2] > 0
         out = env.step(None, act)
         alarms += out.alarms
     assert len(env.defender.decisions) > n // 4  # tasks are served, robot_1_2 deviates often
@@ -193,10 +151,10 @@ def test_security_check_fails_with_a_wrong_regroup_table(secured_with_tasks):
     T = plan.scenario.horizon
     env.defender.tables[1] = np.full(T + 1, T)  # everyone may stay away until the end
     env.reset(list(range(n)))
+    attacker = DeviationAttacker(env)
     out = None
     while out is None or not out.done.all():
-        act, _ = _deviation_oracle(env)
-        out = env.step(None, act)
+        out = env.step(None, attacker())
     assert env.core.undetected_intrusion(env.state).any()
 
 
@@ -210,3 +168,22 @@ def test_track_option_never_deviates(secured_with_tasks):
     with pytest.raises(ValueError, match="defender"):
         BatchedEnv(plan=secured_with_tasks, defender="greedy")
     assert isinstance(BatchedEnv(plan=secured_with_tasks).defender, AssignmentDefender)
+
+
+def test_a_bold_attacker_posing_as_a_task_serving_robot_is_caught(secured_with_tasks):
+    n = 150
+    env = BatchedEnv(plan=secured_with_tasks, batch_size=n, compromised="robot_1_2")
+    env.reset(list(range(n)))
+    attacker = DeviationAttacker(env, bold=True)
+    tried, alarmed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    out = None
+    while out is None or not out.done.all():
+        act = attacker()
+        tried |= act[:, 2] > 0
+        out = env.step(None, act)
+        for a in out.alarms:
+            alarmed[a.batch] = True
+    intruded = (env.state.first_intrusion >= 0).any(axis=1)
+    assert intruded.sum() > 10
+    assert np.array_equal(alarmed, tried)  # every attack is caught, nothing else alarms
+    assert not env.core.undetected_intrusion(env.state).any()
