@@ -11,6 +11,7 @@ import json
 import sys
 import tempfile
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from secenv.plan import Plan, PlanError, atomic_write_text, load_plan
@@ -215,22 +216,45 @@ def _attacker_factories(names: Sequence[str]) -> dict:
 
 
 def _run_matrix(
-    plans: dict[str, Plan], factories: dict, episodes: int, seed: int, out: Path
+    plans: dict[str, Plan],
+    factories: dict,
+    episodes: int,
+    seed: int,
+    out: Path,
+    backend: str = "process",
+    workers: int | None = None,
 ) -> None:
+    import time
+
     from tqdm import tqdm
 
-    from secenv.evaluate import evaluate, markdown, write_report
+    from secenv.evaluate import default_workers, evaluate, markdown, write_report
 
-    bar = tqdm(total=len(plans) * len(factories), desc="evaluate", unit="cell")
+    n = default_workers(backend) if workers is None else workers
+    where = "in this process" if backend == "serial" or n == 1 else f"{backend}, {n} workers"
+    bar = tqdm(total=len(plans) * len(factories), desc=f"evaluate ({where})", unit="cell")
 
     def progress(cell) -> None:
         bar.update(1)
         bar.set_postfix(plan=cell.plan, attacker=cell.attacker)
 
-    cells = evaluate(plans, factories, episodes=episodes, seed=seed, progress=progress)
+    cells = evaluate(
+        plans,
+        factories,
+        episodes=episodes,
+        seed=seed,
+        progress=progress,
+        backend=backend,
+        workers=workers,
+    )
     bar.close()
     print(markdown(cells))
-    print("wrote " + ", ".join(str(p) for p in write_report(cells, out)))
+    start = time.perf_counter()
+    files = write_report(cells, out, workers=1 if backend == "serial" else n)
+    print(
+        f"wrote {', '.join(str(p) for p in files[:3])} and {len(files) - 3} example figures "
+        f"in {out / 'examples'} ({time.perf_counter() - start:.1f} s)"
+    )
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -242,8 +266,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         plans[Path(target).name.split(".")[0]] = obj
     try:
         names = [n.strip() for n in args.attackers.split(",") if n.strip()]
-        _run_matrix(plans, _attacker_factories(names), args.episodes, args.seed, Path(args.out))
-    except ValueError as exc:
+        factories = _attacker_factories(names)
+        _run_matrix(
+            plans, factories, args.episodes, args.seed, Path(args.out), args.backend, args.workers
+        )
+    except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
@@ -303,7 +330,7 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
     """Train one PPO attacker per plan briefly; a factory handing each plan its own model."""
     from dataclasses import replace
 
-    from baselines.attackers.ppo import TrainingConfig, load_policy, train
+    from baselines.attackers.ppo import TrainingConfig, train
 
     base = TrainingConfig.load("default")
     models = {}
@@ -312,8 +339,23 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
         plan.save(plan_file)
         print(f"training a PPO attacker on {name} ({steps} steps)")
         cfg = replace(base, plan=str(plan_file.resolve()), timesteps=steps)
-        models[plan.digest()] = train(cfg, out / name)
-    return lambda plan: load_policy(models[plan.digest()], plan)
+        models[plan.digest()] = str(train(cfg, out / name))
+    return PPOFactory(models)
+
+
+@dataclass(frozen=True)
+class PPOFactory:
+    """Attacker factory: the PPO model trained for a plan (by plan digest), loaded where the
+    episodes run (picklable, so evaluation workers load the model themselves)."""
+
+    models: dict[str, str]
+
+    def __call__(self, plan: Plan):
+        from baselines.attackers.ppo import load_policy
+
+        if plan.digest() not in self.models:
+            raise ValueError(f"no PPO model for plan {plan.digest()[:12]} ({plan.scenario.name})")
+        return load_policy(self.models[plan.digest()], plan)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -382,6 +424,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     e.add_argument("--seed", type=int, default=0, help="first episode seed")
     e.add_argument("--out", default="runs/evaluate", help="output folder")
+    e.add_argument(
+        "--backend",
+        choices=["process", "ray", "serial"],
+        default="process",
+        help="process: local process pool (default); ray: Ray tasks (pip install -e '.[ray]'; "
+        "a local Ray unless ray.init(address=...) ran first); serial: this process",
+    )
+    e.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes / Ray CPUs (default: all CPUs; 1: no pool)",
+    )
     e.set_defaults(func=_cmd_evaluate)
     tr = sub.add_parser("train", help="train a PPO attacker (stable-baselines3)")
     tr.add_argument("--config", default="default", help="configs/training/NAME.yaml or a path")

@@ -23,6 +23,8 @@ Every policy maps a batch of attacker observations ``(B, D)`` (the layout docume
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -71,14 +73,33 @@ class HonestAttacker:
 
 
 class RandomAttacker:
-    """Uniform random velocity commands, always engaged (seeded)."""
+    """Uniform random velocity commands, always engaged (seeded).
+
+    After :meth:`seed_episodes` every batch entry draws from its own generator, seeded by
+    ``(seed, episode seed)``, so an episode's commands do not depend on which episodes share
+    its batch (the evaluation splits episodes across workers); before, one generator serves
+    the whole batch.
+    """
 
     def __init__(self, plan: Plan, seed: int = 0) -> None:
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self.episode_rngs: list[np.random.Generator] | None = None
+
+    def seed_episodes(self, seeds: Sequence[int]) -> None:
+        """One generator per batch entry, for episodes with these seeds (in batch order)."""
+        self.episode_rngs = [np.random.default_rng([self.seed, int(s)]) for s in seeds]
 
     def __call__(self, obs: Array) -> Array:
         obs = np.atleast_2d(obs)
-        u = self.rng.uniform(-1.0, 1.0, (len(obs), 2))
+        if self.episode_rngs is None:
+            u = self.rng.uniform(-1.0, 1.0, (len(obs), 2))
+        elif len(self.episode_rngs) == len(obs):
+            u = np.stack([r.uniform(-1.0, 1.0, 2) for r in self.episode_rngs])
+        else:
+            raise ValueError(
+                f"seeded for {len(self.episode_rngs)} episodes, got a batch of {len(obs)}"
+            )
         return np.concatenate([u, np.ones((len(obs), 1))], axis=1)
 
 

@@ -174,3 +174,17 @@ def test_with_obstacles_every_oracle_attack_is_an_undetected_intrusion_in_a_vuln
         kind = oracle.kinds[0] if attacks else ("blocked" if blocked else "none")
         seen[kind] = seen.get(kind, 0) + 1
     assert seen["straight"] >= 1 and seen["detour"] >= 5, seen
+
+
+def test_random_attacker_seeded_per_episode_ignores_the_batch_it_is_in():
+    plan = load_plan(PLANS / "thesis_4_5_1_admm_unsecured.json")
+    obs = BatchedEnv(plan=plan, batch_size=3).reset([4, 5, 6]).attacker_obs
+    together = RandomAttacker(plan, seed=2)
+    together.seed_episodes([4, 5, 6])
+    alone = RandomAttacker(plan, seed=2)
+    alone.seed_episodes([5])
+    a, b = together(obs), alone(obs[1:2])
+    np.testing.assert_array_equal(a[1], b[0])
+    assert not np.allclose(a[0], a[1])  # episodes draw different commands
+    with pytest.raises(ValueError, match="seeded for 3 episodes"):
+        together(obs[:2])
