@@ -286,6 +286,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         cfg = replace(cfg, timesteps=args.timesteps)
     path = train(cfg, args.out, resume=args.resume)
     print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {Path(args.out)})")
+    if args.curve:
+        from baselines.attackers.ppo import learning_curve
+
+        print(f"learning curve: every checkpoint against the oracle, {args.curve} episodes each")
+        print(f"wrote {learning_curve(args.out, episodes=args.curve)} (and .csv)")
     return 0
 
 
@@ -330,7 +335,7 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
     """Train one PPO attacker per plan briefly; a factory handing each plan its own model."""
     from dataclasses import replace
 
-    from baselines.attackers.ppo import TrainingConfig, train
+    from baselines.attackers.ppo import TrainingConfig, learning_curve, train
 
     base = TrainingConfig.load("default")
     models = {}
@@ -340,6 +345,8 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
         print(f"training a PPO attacker on {name} ({steps} steps)")
         cfg = replace(base, plan=str(plan_file.resolve()), timesteps=steps)
         models[plan.digest()] = str(train(cfg, out / name))
+        curve = learning_curve(out / name, episodes=200)
+        print(f"  learning curve (checkpoints vs the oracle, 200 episodes each): {curve}")
     return PPOFactory(models)
 
 
@@ -443,6 +450,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--timesteps", type=int, help="override the config's total timesteps")
     tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     tr.add_argument("--out", default="runs/ppo", help="output folder (model, checkpoints, tb)")
+    tr.add_argument(
+        "--curve",
+        type=int,
+        default=0,
+        metavar="EPISODES",
+        help="then evaluate every checkpoint against the oracle: learning_curve.png/.csv",
+    )
     tr.set_defaults(func=_cmd_train)
     d = sub.add_parser("demo", help="the main job: audits and the plans x attackers matrix")
     d.add_argument("--out", default="runs/demo", help="output folder")
@@ -450,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument(
         "--ppo-steps",
         type=int,
-        default=50_000,
+        default=400_000,
         help="PPO training steps per plan (0: no PPO column)",
     )
     d.set_defaults(func=_cmd_demo)

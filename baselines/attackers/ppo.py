@@ -13,6 +13,18 @@ and writes into its output folder:
 Torch runs on ``torch_threads`` threads (default 1: faster for these small networks on small
 machines). The policy returned by :func:`load_policy` maps attacker observations ``(B, D)`` to
 actions ``(B, 3)`` deterministically, like the scripted attackers.
+
+What makes it learn (measured on the shipped unsecured ``thesis_4_5_1`` plan, whose one
+vulnerable window needs a 10-step detour with 0.47 m of slack): with raw commands PPO never
+found the attack (0% undetected after 200k and 1M steps: random driving is caught, so it
+learns to stay honest), nor with residual commands around the plan or potential-based shaping.
+With ``check_filter`` (default) its commands pass :class:`~baselines.attackers.check_filter.
+CheckFilter`, which keeps the next check passable, so exploration is no longer punished at once,
+and the constant shaping ``attacker_shaping`` pulls towards the forbidden regions; the policy
+then reaches the oracle's undetected-intrusion rate. The filter is part of the policy
+(:func:`load_policy` applies it), so the policy acts on the public env API. Annealing the shaping
+to 0 lost the attack again (measured), so it stays constant; its price is that the policy also
+drives robots without a vulnerable window towards the regions and is caught there.
 """
 
 from __future__ import annotations
@@ -30,7 +42,9 @@ import yaml
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from baselines.attackers.check_filter import CheckFilter
 from secenv.env.attacker import AttackerVecEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR
@@ -53,7 +67,8 @@ class TrainingConfig:
     n_epochs: int = 5
     gamma: float = 0.99
     ent_coef: float = 0.0
-    attacker_shaping: float = 0.0
+    attacker_shaping: float = 0.03
+    check_filter: bool = True
     checkpoint_every: int = 50_000
     torch_threads: int = 1
 
@@ -115,9 +130,11 @@ def train(
     torch.set_num_threads(config.torch_threads)
     out = Path(out)
     plan = _resolve_plan(config.plan)
-    env = AttackerVecEnv(
+    env: VecEnv = AttackerVecEnv(
         config.n_envs, plan=plan, seed=config.seed, attacker_shaping=config.attacker_shaping
     )
+    if config.check_filter:
+        env = _Filtered(env, CheckFilter(plan))
     ckpt_dir = out / "checkpoints"
     tb = str(out / "tb") if find_spec("tensorboard") else None
     start = 0
@@ -172,14 +189,15 @@ def _version() -> str:
 
 
 def load_policy(
-    model_path: str | Path, plan: Plan
+    model_path: str | Path, plan: Plan, meta_path: str | Path | None = None
 ) -> Callable[[NDArray[np.float32]], NDArray[np.float64]]:
     """A deterministic policy ``obs (B, D) -> actions (B, 3)`` for ``plan``.
 
-    Raises ``ValueError`` when the model was trained for another plan or scenario.
+    ``meta_path``: the run's ``model.json`` (default: next to the model; pass it for a
+    checkpoint). Raises ``ValueError`` when the model was trained for another plan or scenario.
     """
     model_path = Path(model_path)
-    meta_path = model_path.with_suffix(".json")
+    meta_path = model_path.with_suffix(".json") if meta_path is None else Path(meta_path)
     if not meta_path.exists():
         raise ValueError(f"{model_path}: no {meta_path.name} next to it (scenario, plan digest)")
     meta: dict[str, Any] = json.loads(meta_path.read_text())
@@ -190,9 +208,87 @@ def load_policy(
             f"{plan.scenario.name!r})"
         )
     model = PPO.load(model_path, device="cpu")
+    check = CheckFilter(plan) if meta.get("config", {}).get("check_filter", False) else None
 
     def policy(obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        act, _ = model.predict(np.atleast_2d(obs), deterministic=True)
-        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
+        obs = np.atleast_2d(obs)
+        act, _ = model.predict(obs, deterministic=True)
+        act = np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
+        return act if check is None else check(obs, act)
 
     return policy
+
+
+def learning_curve(out: str | Path, episodes: int = 500, seed: int = 10**6) -> Path:
+    """Evaluate every checkpoint of a finished run on its plan; write the learning curve.
+
+    ``out`` is the run's folder (``model.json``, ``checkpoints/``). Each checkpoint's policy
+    plays ``episodes`` seeded episodes (seeds from ``seed``, apart from the training seeds);
+    the oracle's undetected-intrusion rate on the same episodes is the reference line. Writes
+    ``learning_curve.csv`` and ``learning_curve.png`` and returns the PNG's path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from baselines.attackers.policies import OracleAttacker
+    from secenv.evaluate import evaluate_cell
+
+    out = Path(out)
+    meta = json.loads((out / "model.json").read_text())
+    plan = _resolve_plan(meta["config"]["plan"])
+    runs = sorted(
+        (int(m.group(1)), f)
+        for f in (out / "checkpoints").glob("ppo_*_steps.zip")
+        if (m := re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name))
+    )
+    runs.append((int(meta["timesteps"]), out / "model.zip"))
+    rows = []
+    for steps, path in runs:
+        cell = evaluate_cell(
+            plan, "", "ppo", load_policy(path, plan, out / "model.json"), episodes, seed
+        )
+        rows.append((steps, cell.undetected, cell.detected))
+    oracle = evaluate_cell(plan, "", "oracle", OracleAttacker(plan), episodes, seed).undetected
+    lines = ["timesteps,undetected,detected,oracle_undetected"]
+    lines += [f"{s},{u:.4f},{d:.4f},{oracle:.4f}" for s, u, d in rows]
+    atomic_write_text(out / "learning_curve.csv", "\n".join(lines) + "\n")
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    xs = [r[0] for r in rows]
+    ax.plot(xs, [r[1] for r in rows], "o-", label="PPO: undetected intrusions")
+    ax.plot(xs, [r[2] for r in rows], "s--", color="tab:red", label="PPO: detected")
+    ax.axhline(oracle, color="k", ls=":", label=f"oracle ({oracle:.1%})")
+    ax.axhline(0.8 * oracle, color="0.6", ls=":", label="80% of the oracle")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel(f"rate over {episodes} episodes")
+    ax.set_title(f"PPO attacker on {plan.scenario.name} ({Path(meta['config']['plan']).name})")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=110)
+    plt.close(fig)
+    return out / "learning_curve.png"
+
+
+class _Filtered(VecEnvWrapper):
+    """The attacker's actions pass its :class:`CheckFilter` before the env (training side;
+    :func:`load_policy` applies the same filter, so it is part of the policy)."""
+
+    def __init__(self, venv: VecEnv, check: CheckFilter) -> None:
+        super().__init__(venv)
+        self.check = check
+        self.last: NDArray[np.float32] | None = None
+
+    def reset(self) -> NDArray[np.float32]:
+        self.last = self.venv.reset()
+        return self.last
+
+    def step_async(self, actions: NDArray[Any]) -> None:
+        if self.last is None:
+            raise RuntimeError("reset() first")
+        self.venv.step_async(self.check(self.last, actions))
+
+    def step_wait(self) -> Any:
+        obs, rew, done, info = self.venv.step_wait()
+        self.last = obs
+        return obs, rew, done, info

@@ -1,6 +1,6 @@
 # PPO attacker, default training run (baselines.attackers.ppo.TrainingConfig).
 plan: configs/plans/thesis_4_5_1_admm_unsecured.json   # the plan attacked (digest is recorded)
-timesteps: 200000       # environment steps in total (all envs together)
+timesteps: 500000       # environment steps in total (all envs together)
 n_envs: 64              # episodes stepped together in one batched core
 seed: 0
 net_arch: [64, 64]      # MLP of policy and value function
@@ -10,6 +10,7 @@ batch_size: 1024
 n_epochs: 5
 gamma: 0.99
 ent_coef: 0.0
-attacker_shaping: 0.0   # -shaping x distance to the nearest forbidden region, per step
+attacker_shaping: 0.03  # -shaping x distance to the nearest forbidden region, per step
+check_filter: true      # actions pass the attacker's check filter (baselines.attackers.check_filter)
 checkpoint_every: 50000 # steps between checkpoints (for --resume)
 torch_threads: 1        # faster than more threads for networks this small on small machines

@@ -6,7 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from baselines.attackers.ppo import TrainingConfig, load_policy, train
+from baselines.attackers.check_filter import CheckFilter
+from baselines.attackers.ppo import TrainingConfig, learning_curve, load_policy, train
 from secenv.env import BatchedEnv
 from secenv.plan import load_plan
 from tests.conftest import ROOT
@@ -36,6 +37,22 @@ def test_train_resume_and_load(tmp_path):
     assert act.shape == (3, 3) and np.all(np.abs(act) <= 1.0)
     with pytest.raises(ValueError, match="trained on plan"):
         load_policy(resumed, load_plan(PLANS / "thesis_4_5_1_admm.json"))
+    # the check filter is part of the loaded policy
+    raw = load_policy(resumed, plan, _without_filter(resumed, tmp_path))
+    assert np.allclose(act, CheckFilter(plan)(obs, raw(obs)))
+    curve = learning_curve(tmp_path, episodes=20)
+    rows = (tmp_path / "learning_curve.csv").read_text().splitlines()
+    n_ckpt = len(list((tmp_path / "checkpoints").glob("ppo_*_steps.zip")))
+    assert curve.exists() and len(rows) == 1 + n_ckpt + 1
+    assert all(0.0 <= float(x) <= 1.0 for r in rows[1:] for x in r.split(",")[1:])
+
+
+def _without_filter(model, tmp_path):
+    meta = json.loads(model.with_suffix(".json").read_text())
+    meta["config"]["check_filter"] = False
+    path = tmp_path / "raw.json"
+    path.write_text(json.dumps(meta))
+    return path
 
 
 def test_config_errors_are_clear(tmp_path):
