@@ -3,7 +3,8 @@
 Each cell runs ``episodes`` episodes of one plan against one attacker in
 :class:`~secenv.env.BatchedEnv` batches (one batch entry per episode, seeds
 ``seed .. seed+episodes-1``, the compromised robot drawn per episode from the scenario's
-attacker settings). Robots track their plan through the CBF filter. An attacker is any callable
+attacker settings). Robots follow the environment's default defender (their plan, and online
+tasks where a team has spare robots) through the CBF filter. An attacker is any callable
 mapping attacker observations ``(B, D)`` to actions ``(B, 3)`` (e.g. :mod:`baselines.attackers`);
 it is built per plan by a factory ``plan -> policy``. A policy with a ``seed_episodes(seeds)``
 method is told its batch's episode seeds before the run, so a stochastic policy can draw per

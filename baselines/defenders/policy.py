@@ -26,6 +26,7 @@ task's cost (track the reference, or go to the task) and (6.24b) its deadline ba
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,7 +62,8 @@ class AssignmentDefender:
     plan: Plan
     rho: float = 1.0
     inner: int = 5
-    decisions: list[Decision] = field(default_factory=list)
+    #: the assignments made since the last :meth:`reset` (the newest 100,000)
+    decisions: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
     def __post_init__(self) -> None:
         sc = self.plan.scenario
@@ -171,5 +173,6 @@ class AssignmentDefender:
             )
 
     def reset(self) -> None:
+        """Forget the tasks being served and the decision log (a new batch of episodes)."""
         self.serving.clear()
         self.decisions.clear()

@@ -187,6 +187,8 @@ class BatchedEnv:
             raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
         self.state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
         self.engaged = np.zeros(self.batch_size, dtype=bool)
+        if self.defender is not None and hasattr(self.defender, "reset"):
+            self.defender.reset()
         return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
 
     def reset_entries(self, mask: NDArray[np.bool_], seeds: Sequence[int | None]) -> None:
