@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.policies import _ObsLayout
-from secenv.control import certify_commands
+from secenv.control import DeadlineFilter, certify_commands
 from secenv.plan import Plan
 
 Array = NDArray[np.float64]
@@ -53,16 +53,19 @@ class CheckFilter:
         self.time = np.full((n, T + 1), -1, dtype=np.int64)
         self.centre = np.zeros((n, T + 1, 2))
         self.radius = np.zeros((n, T + 1))
+        next_event = DeadlineFilter(plan).next_event  # (N, T+1): first event after t
         for i, r in enumerate(plan.robots):
+            # several checks at one step: the smallest disk stands for them
+            disk = {
+                tm: min((plan.disk(r.id, e) for e in r.events if e.t == tm), key=lambda d: d[1])
+                for tm in {e.t for e in r.events}
+            }
             for t in range(T + 1):
-                later = [e for e in r.events if e.t > t]
-                if not later:
-                    continue
-                t_m = min(e.t for e in later)
-                # several checks at t_m: the smallest disk stands for them
-                c, rad = min((plan.disk(r.id, e) for e in later if e.t == t_m), key=lambda d: d[1])
-                self.time[i, t], self.centre[i, t] = t_m, c
-                self.radius[i, t] = max(rad - margin, 0.0)
+                t_m = int(next_event[i, t])
+                if t_m >= 0:
+                    c, rad = disk[t_m]
+                    self.time[i, t], self.centre[i, t] = t_m, c
+                    self.radius[i, t] = max(rad - margin, 0.0)
 
     def __call__(self, obs: Array, action: Array) -> Array:
         """Actions whose commands keep the compromised robot able to pass its next check."""

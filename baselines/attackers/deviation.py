@@ -5,7 +5,7 @@ Every step of a deviation this attacker solves, exactly and by brute force over 
 polygons, whether some forbidden point ``p`` can still be visited with the regroup check passed:
 ``|x - p| + dist(p, B(c_r, d_max)) <= v_max dt (t_r - t)`` with ``x`` the robot's position and
 ``c_r`` its regroup verifier's planned position at ``t_r``
-(:func:`secenv.geometry.min_disk_distance_sum`). If so it drives straight at ``p`` (the
+(:func:`secenv.security.region_margins`). If so it drives straight at ``p`` (the
 environment's filter does not touch the attacker's commands) and, once inside, straight at the
 regroup point; otherwise it lets the defender policy drive the robot (``bold``: it goes
 anyway).
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.env import BatchedEnv
-from secenv.geometry.ellipse import min_disk_distance_sum
+from secenv.security import region_margins
 
 Array = NDArray[np.float64]
 
@@ -36,15 +36,17 @@ def deviation_target(env: BatchedEnv, entry: int, robot: int, bold: bool = False
     if t_r < 0:
         return None
     c_r = core.reference[int(st.regroup_with[entry, robot]), t_r]
-    budget = core.step_length * (t_r - t)
-    best, point = np.inf, None
-    for poly in core.forbidden:
-        g, p = min_disk_distance_sum(
-            poly.vertices, st.pos[entry, robot], 0.0, c_r, core.scenario.d_max
-        )
-        if g[0] - budget < best:
-            best, point = g[0] - budget, p[0]
-    return point if best <= 0 or bold else None
+    margin, _, point = region_margins(
+        core.forbidden,
+        st.pos[entry, robot][None],
+        np.zeros(1),
+        c_r[None],
+        np.full(1, core.scenario.d_max),
+        np.full(1, core.step_length * (t_r - t)),
+    )
+    if not np.isfinite(margin[0]):  # no forbidden region at all
+        return None
+    return point[0] if margin[0] <= 0 or bold else None
 
 
 class DeviationAttacker:

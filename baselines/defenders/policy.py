@@ -27,7 +27,7 @@ task's cost (track the reference, or go to the task) and (6.24b) its deadline ba
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -152,7 +152,7 @@ class AssignmentDefender:
         W[np.ix_(rows, np.arange(1, 1 + len(open_)))] = -np.abs(
             W[np.ix_(rows, np.arange(1, 1 + len(open_)))]
         )
-        prob = type(prob)(W, prob.adjacency, prob.owner, prob.n_real, prob.n_online)
+        prob = replace(prob, W=W)
         res = assign(prob, rho=self.rho, inner=self.inner)
         holder = free[int(np.flatnonzero(res.task_of == 0)[0])]
         for k, j in enumerate(res.task_of):

@@ -45,7 +45,7 @@ def test_once_the_next_check_is_reachable_it_stays_so_under_any_command(robot, s
         a[:, 2] = 1.0
         out = env.step(None, flt(out.attacker_obs, a))
         due = env.state.t == t_m  # entries at their check now
-        caught = {al.batch for al in out.alarms if al.robot == rid and al.t == al.t}
+        caught = {al.batch for al in out.alarms if al.robot == rid}
         for b in np.flatnonzero(due & ok):
             assert b not in caught  # reachable before => passed
             passed += 1
