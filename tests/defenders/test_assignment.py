@@ -104,8 +104,10 @@ def test_laplacian_rounds_keep_column_sums_and_converge_to_the_projection():
 def test_simplex_projection_matches_cvxpy(v):
     v = np.array(v)
     x = cp.Variable(len(v))
+    # tight tolerances: at vertices of the simplex (e.g. v = [0, 1]) Clarabel's defaults stop
+    # 3e-5 short of the exact projection
     cp.Problem(cp.Minimize(cp.sum_squares(x - v)), [x >= 0, cp.sum(x) == 1]).solve(
-        solver=cp.CLARABEL
+        solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
     )
     np.testing.assert_allclose(project_simplex(v)[0], x.value, atol=1e-6)
 
