@@ -37,13 +37,15 @@ barrier binds. :func:`certify_cvxpy` is the same QP through cvxpy, kept as the t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.control.qp2d import project
+from secenv.control.qp2d import project, project_lens
 from secenv.geometry.polygon import ConvexPolygon
+from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
 from secenv.sim.core import SimState
 
@@ -66,29 +68,42 @@ class CBFInfo:
     stage: NDArray[np.int8]
 
 
-def _segment_polygon_gap(start: Array, end: Array, poly: ConvexPolygon) -> tuple[Array, Array]:
-    """Closest pair ``(q on the segment, p on the polygon)`` for segments missing the polygon."""
-    cands_q = [start, end]
-    cands_p = [poly.closest_point(start), poly.closest_point(end)]
-    d = end - start
-    dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)
-    for v in poly.vertices:  # a polygon vertex against the segment
-        s = np.clip(np.sum((v - start) * d, axis=-1) / dd, 0.0, 1.0)
-        cands_q.append(start + s[..., None] * d)
-        cands_p.append(np.broadcast_to(v, start.shape))
-    q, p = np.stack(cands_q, axis=-2), np.stack(cands_p, axis=-2)
-    k = np.argmin(np.linalg.norm(q - p, axis=-1), axis=-1)[..., None, None]
-    return np.take_along_axis(q, k, axis=-2)[..., 0, :], np.take_along_axis(p, k, axis=-2)[
-        ..., 0, :
-    ]
-
-
 #: ``a . u <= b`` row that no command with ``|u| <= 1`` can violate (an obstacle out of reach).
 _FREE_ROW = (np.array([1.0, 0.0]), 10.0)
 
 
+def _segment_polygon_gap(start: Array, end: Array, obstacles: PolygonSet) -> tuple[Array, Array]:
+    """Closest pair ``(q on the segment, p on the polygon)``, each ``(R, P, 2)``, for segments
+    ``(R, 2)`` missing the polygons: an end point against the polygon, or a polygon vertex
+    against the segment."""
+    d = end - start
+    dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)[:, None]
+    verts = obstacles.starts  # (P m, 2): every vertex starts an edge
+    s = np.clip(np.sum((verts - start[:, None]) * d[:, None], axis=-1) / dd, 0.0, 1.0)
+    q_vert = start[:, None] + s[..., None] * d[:, None]  # (R, P m, 2)
+    g = q_vert - verts
+    shape = (len(start), len(obstacles), obstacles.width)
+    k = np.argmin(np.sum(g * g, axis=-1).reshape(shape), axis=-1)[..., None, None]
+    q_vert = np.take_along_axis(q_vert.reshape(*shape, 2), k, axis=-2)[..., 0, :]
+    v = np.take_along_axis(verts.reshape(1, *shape[1:], 2), k, axis=-2)[..., 0, :]
+    q = np.stack(
+        [np.broadcast_to(start[:, None], v.shape), np.broadcast_to(end[:, None], v.shape), q_vert],
+        -2,
+    )
+    p = np.stack([obstacles.closest_points(start), obstacles.closest_points(end), v], -2)
+    g = q - p
+    best = np.argmin(np.sum(g * g, axis=-1), axis=-1)[..., None, None]  # first on ties
+    return np.take_along_axis(q, best, axis=-2)[..., 0, :], np.take_along_axis(p, best, axis=-2)[
+        ..., 0, :
+    ]
+
+
 def _obstacle_planes(
-    pos: Array, u_ref: Array, obstacles: list[ConvexPolygon], step: float, gamma: float
+    pos: Array,
+    u_ref: Array,
+    obstacles: Sequence[ConvexPolygon] | PolygonSet,
+    step: float,
+    gamma: float,
 ) -> tuple[Array, Array]:
     """(O) as rows ``a . u <= b`` of shape ``(R, K, 2)`` and ``(R, K)`` for ``R`` robots.
 
@@ -96,31 +111,35 @@ def _obstacle_planes(
     reference command ``u_ref`` when that segment is clear (so ``u_ref`` itself is admissible),
     otherwise the supporting line at the obstacle point nearest the robot. Either way every
     admissible next position, and the segment to it, lies strictly outside the obstacle.
-    Robots farther than one step from an obstacle get a row that never binds.
+    Robots farther than one step from an obstacle get a row that never binds. All obstacles
+    are handled at once through their :class:`PolygonSet` tables.
     """
-    r = pos.shape[0]
-    a = np.tile(_FREE_ROW[0], (r, len(obstacles), 1))
-    b = np.full((r, len(obstacles)), _FREE_ROW[1])
-    for k, obs in enumerate(obstacles):
-        # the largest half-space violation is a lower bound of the distance
-        near = np.flatnonzero(np.max(pos @ obs.normals.T - obs.offsets, axis=-1) <= step + 1e-9)
-        if not near.size:
-            continue
-        x = pos[near]
-        end = x + step * u_ref[near]
-        hit, _ = obs.segment_hits(x, end)
-        q, p_gap = _segment_polygon_gap(x, end, obs)
-        p_near = obs.closest_point(x)
-        p = np.where(hit[:, None], p_near, p_gap)
-        rel = np.where(hit[:, None], x - p_near, q - p_gap)
-        gap = np.linalg.norm(rel, axis=-1)
-        edge = obs.normals[np.argmax(x @ obs.normals.T - obs.offsets, axis=-1)]  # touching
-        n = np.where((gap > 1e-12)[:, None], rel / np.maximum(gap, 1e-300)[:, None], edge)
-        now = np.sum(n * (x - p), axis=-1)  # robot's distance to the line
-        rhs = (1.0 - gamma) * now
-        rhs = np.where(hit, rhs, np.minimum(rhs, np.sum(n * (end - p), axis=-1)))
-        a[near, k] = -n
-        b[near, k] = (now - rhs) / step
+    obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
+    r, k = len(pos), len(obs)
+    if not k:
+        return np.zeros((r, 0, 2)), np.zeros((r, 0))
+    shape = (r, k, obs.width)
+    violation = (pos @ obs.normals_t - obs.offsets).reshape(shape)
+    # the largest half-space violation is a lower bound of the distance
+    near = violation.max(axis=-1) <= step + 1e-9  # (R, K)
+    end = pos + step * u_ref
+    hit, _ = obs.segment_hits(pos, end)
+    q, p_gap = _segment_polygon_gap(pos, end, obs)
+    x = pos[:, None]
+    p_near = obs.closest_points(pos)
+    hit2 = hit[..., None]
+    p = np.where(hit2, p_near, p_gap)
+    rel = np.where(hit2, x - p_near, q - p_gap)
+    gap = np.sqrt(np.sum(rel * rel, axis=-1))
+    normals = obs.normals_t.T.reshape(1, k, obs.width, 2)
+    touching = np.argmax(violation, axis=-1)[..., None, None]
+    edge = np.take_along_axis(normals, touching, axis=-2)[..., 0, :]  # (R, K, 2)
+    n = np.where((gap > 1e-12)[..., None], rel / np.maximum(gap, 1e-300)[..., None], edge)
+    now = np.sum(n * (x - p), axis=-1)  # robot's distance to the line
+    rhs = (1.0 - gamma) * now
+    rhs = np.where(hit, rhs, np.minimum(rhs, np.sum(n * (end[:, None] - p), axis=-1)))
+    a = np.where(near[..., None], -n, _FREE_ROW[0])
+    b = np.where(near, (now - rhs) / step, _FREE_ROW[1])
     return a, b
 
 
@@ -131,23 +150,80 @@ def certify_commands(
     budget: Array,
     active: NDArray[np.bool_],
     step: float,
-    obstacles: list[ConvexPolygon],
+    obstacles: Sequence[ConvexPolygon] | PolygonSet,
     gamma_obstacle: float = GAMMA_OBSTACLE,
 ) -> tuple[Array, CBFInfo]:
     """Filter commands ``(..., 2)`` for positions ``pos``.
 
     ``target``/``budget``/``active``: the deadline point ``x_ref(t_m)``, the distance allowed
     after this step ``L (t_m - t - 1)`` and whether the robot has a deadline at all.
+
+    Robots more than one step from every obstacle (the common case) are solved as the
+    intersection of two disks in closed form (:func:`~secenv.control.qp2d.project_lens`); only
+    the others build the (O) lines and go through the general :func:`project`.
     """
     lead = pos.shape[:-1]
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
     budget, active = np.reshape(budget, -1), np.reshape(active, -1)
     u_nominal = np.reshape(u_nominal, (-1, 2))
-    u0 = u_nominal / np.maximum(np.linalg.norm(u_nominal, axis=-1, keepdims=True), 1.0)
+    norm = np.sqrt(np.sum(u_nominal * u_nominal, axis=-1))
+    u0 = u_nominal / np.maximum(norm, 1.0)[:, None]
     want = (target - pos) / step
     # (D) in u-space: |u - want| <= budget / step; inactive robots get a redundant disk
     d_centre = np.where(active[:, None], want, 0.0)
     d_radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
+    u, ok = project_lens(u0, d_centre, d_radius)
+    stage = np.zeros(len(u0), dtype=np.int8)
+    obstacle_set = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
+    near = np.zeros(len(u0), dtype=bool)
+    if len(obstacle_set):
+        # the largest half-space violation is a lower bound of the distance
+        near = np.any(obstacle_set.depth(pos) <= step + 1e-9, axis=-1)
+        rows = np.flatnonzero(near)
+        if rows.size:
+            u[rows], ok[rows], stage[rows] = _certify_near_obstacles(
+                pos[rows],
+                u0[rows],
+                want[rows],
+                d_centre[rows],
+                d_radius[rows],
+                step,
+                obstacle_set,
+                gamma_obstacle,
+            )
+    far_bad = np.flatnonzero(~ok & ~near)
+    if far_bad.size:  # fallback: as close to the deadline target as the speed limit allows
+        w = want[far_bad]
+        u[far_bad] = w / np.maximum(np.sqrt(np.sum(w * w, axis=-1)), 1.0)[:, None]
+        stage[far_bad] = 2
+    gap = pos - target
+    h = np.where(active, budget + step - np.sqrt(np.sum(gap * gap, axis=-1)), np.inf)
+    change = u - u0
+    intervened = np.sum(change * change, axis=-1) > 1e-18
+    info = CBFInfo(
+        h=h.reshape(lead),
+        intervened=intervened.reshape(lead),
+        infeasible=~ok.reshape(lead),
+        stage=stage.reshape(lead),
+    )
+    return u.reshape((*lead, 2)), info
+
+
+def _certify_near_obstacles(
+    pos: Array,
+    u0: Array,
+    want: Array,
+    d_centre: Array,
+    d_radius: Array,
+    step: float,
+    obstacles: PolygonSet,
+    gamma_obstacle: float,
+) -> tuple[Array, NDArray[np.bool_], NDArray[np.int8]]:
+    """The filter for robots within a step of an obstacle: (O) lines and the general QP.
+
+    Stage 0: lines around the nominal step; stage 1 (if that leaves no command): lines around
+    the direct drive to the deadline target; stage 2: the fallback without (D).
+    """
     centres = np.stack([np.zeros_like(u0), d_centre], axis=-2)
     radii = np.stack([np.ones(len(u0)), d_radius], axis=-1)
     a, b = _obstacle_planes(pos, u0, obstacles, step, gamma_obstacle)
@@ -166,15 +242,7 @@ def certify_commands(
             u[rows], _ = project(w[worse], centres[rows, :1], radii[rows, :1], a2[worse], b2[worse])
         stage[bad] = np.where(ok2, 1, 2)
         ok[bad] = ok2
-    h = np.where(active, budget + step - np.linalg.norm(pos - target, axis=-1), np.inf)
-    intervened = np.linalg.norm(u - u0, axis=-1) > 1e-9
-    info = CBFInfo(
-        h=h.reshape(lead),
-        intervened=intervened.reshape(lead),
-        infeasible=~ok.reshape(lead),
-        stage=stage.reshape(lead),
-    )
-    return u.reshape((*lead, 2)), info
+    return u, ok, stage
 
 
 def certify_cvxpy(
@@ -218,6 +286,7 @@ class DeadlineFilter:
         sc = plan.scenario
         self.step = sc.step_length
         self.obstacles = sc.obstacle_polygons()
+        self.obstacle_set = PolygonSet(self.obstacles)
         self.gamma_obstacle = gamma_obstacle
         self.reference = np.stack([plan.positions(r) for r in plan.robot_ids])  # (N, T+1, 2)
         T = sc.horizon
@@ -259,6 +328,6 @@ class DeadlineFilter:
             budget,
             active,
             self.step,
-            self.obstacles,
+            self.obstacle_set,
             self.gamma_obstacle,
         )

@@ -3,9 +3,11 @@
 ``min |u - u0|^2  s.t.  |u - c_i| <= r_i,  a_j . u <= b_j`` is a convex QP in two variables.
 Its solution is ``u0`` itself, or the projection of ``u0`` onto a single constraint, or a point
 where two constraint boundaries meet (at most two constraints are active at a vertex in 2-D).
-:func:`project` tries these candidates in that order, each stage only on the rows the previous
-ones left open, keeps the feasible ones and returns the closest: a closed-form active-set solve
-with no iterations.
+:func:`project` builds every such candidate at once, keeps the feasible ones and returns the
+closest (the projection onto a convex set is unique, so the closest feasible candidate is it):
+a closed-form active-set solve with no iterations and a fixed, small number of numpy calls,
+which is what matters for the few robots of a single env. :func:`project_lens` is the common
+two-disk case in even fewer calls.
 """
 
 from __future__ import annotations
@@ -19,55 +21,82 @@ Array = NDArray[np.float64]
 FEAS_TOL = 1e-9
 
 
-def _disk_disk(c1: Array, r1: Array, c2: Array, r2: Array) -> Array:
-    """The two intersection points of two circles, ``(..., 2, 2)`` (``nan`` when none)."""
-    d_vec = c2 - c1
-    d = np.linalg.norm(d_vec, axis=-1)
+def _circle_pairs(cx: Array, cy: Array, r: Array, i: Array, j: Array) -> tuple[Array, Array]:
+    """Intersection points of circles ``i`` and ``j`` (index arrays over the last axis):
+    ``(R, 2 P)`` coordinates, ``nan`` where the circles do not meet."""
+    x1, y1, r1 = cx[:, i], cy[:, i], r[:, i]
+    dx, dy = cx[:, j] - x1, cy[:, j] - y1
+    d = np.sqrt(dx * dx + dy * dy)
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = (r1**2 - r2**2 + d**2) / (2 * d)
-        h = np.sqrt(np.maximum(r1**2 - a**2, 0.0))  # tangent circles: one point
-        e = d_vec / d[..., None]
-    mid = c1 + a[..., None] * e
-    perp = np.stack([-e[..., 1], e[..., 0]], axis=-1)
-    return np.stack([mid + h[..., None] * perp, mid - h[..., None] * perp], axis=-2)
-
-
-def _disk_line(c: Array, r: Array, a: Array, b: Array) -> Array:
-    """Intersections of a circle with the line ``a . u = b`` (``a`` unit), ``(..., 2, 2)``."""
-    foot = c + (b - np.sum(a * c, axis=-1))[..., None] * a
-    off = np.linalg.norm(foot - c, axis=-1)
-    with np.errstate(invalid="ignore"):
-        h = np.sqrt(np.maximum(r**2 - off**2, 0.0))
-    along = np.stack([-a[..., 1], a[..., 0]], axis=-1)
-    return np.stack([foot + h[..., None] * along, foot - h[..., None] * along], axis=-2)
-
-
-def _line_line(a1: Array, b1: Array, a2: Array, b2: Array) -> Array:
-    """Intersection of two lines, ``(..., 2)`` (``nan`` when parallel)."""
-    det = a1[..., 0] * a2[..., 1] - a1[..., 1] * a2[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = (b1 * a2[..., 1] - b2 * a1[..., 1]) / det
-        y = (a1[..., 0] * b2 - a2[..., 0] * b1) / det
-    return np.stack([x, y], axis=-1)
-
-
-def _feasible(c: Array, centres: Array, radii: Array, a: Array, b: Array) -> NDArray[np.bool_]:
-    """Which candidates ``(R, C, 2)`` satisfy every constraint (within :data:`FEAS_TOL`)."""
-    ok = np.all(np.isfinite(c), axis=-1)
-    rel = c[:, :, None, :] - centres[:, None, :, :]
-    ok &= np.all(
-        np.einsum("rcdk,rcdk->rcd", rel, rel) <= (radii[:, None, :] + FEAS_TOL) ** 2, axis=-1
+        a = (r1 * r1 - r[:, j] ** 2 + d * d) / (2 * d)
+        h2 = r1 * r1 - a * a
+        h = np.sqrt(np.where(h2 >= -FEAS_TOL, np.maximum(h2, 0.0), np.nan))  # tangent: one
+        ex, ey = dx / d, dy / d
+    mx, my = x1 + a * ex, y1 + a * ey
+    return np.concatenate([mx - h * ey, mx + h * ey], 1), np.concatenate(
+        [my + h * ex, my - h * ex], 1
     )
-    if a.shape[1]:
-        ok &= np.all(np.einsum("rck,rjk->rcj", c, a) <= b[:, None, :] + FEAS_TOL, axis=-1)
-    return ok
 
 
-def _closest(c: Array, ok: NDArray[np.bool_], u0: Array) -> tuple[Array, NDArray[np.bool_]]:
-    """The feasible candidate nearest ``u0`` per row, and whether there was one."""
-    cost = np.where(ok, np.sum((c - u0[:, None, :]) ** 2, axis=-1), np.inf)
-    best = np.argmin(cost, axis=-1)
-    return c[np.arange(len(c)), best], np.isfinite(cost[np.arange(len(c)), best])
+def _circle_lines(
+    cx: Array, cy: Array, r: Array, ax: Array, ay: Array, b: Array
+) -> tuple[Array, Array]:
+    """Intersections of every circle with every line ``a . u = b`` (``a`` unit): ``(R, 2 D K)``
+    coordinates, ``nan`` where they do not meet."""
+    cx, cy, r = cx[:, :, None], cy[:, :, None], r[:, :, None]
+    ax, ay, b = ax[:, None, :], ay[:, None, :], b[:, None, :]
+    off = b - (ax * cx + ay * cy)  # signed distance of the line from the centre
+    fx, fy = cx + off * ax, cy + off * ay
+    h2 = r * r - off * off
+    with np.errstate(invalid="ignore"):
+        h = np.sqrt(np.where(h2 >= -FEAS_TOL, np.maximum(h2, 0.0), np.nan))
+    n = len(cx)
+    xs = np.concatenate([(fx - h * ay).reshape(n, -1), (fx + h * ay).reshape(n, -1)], 1)
+    ys = np.concatenate([(fy + h * ax).reshape(n, -1), (fy - h * ax).reshape(n, -1)], 1)
+    return xs, ys
+
+
+def _line_pairs(ax: Array, ay: Array, b: Array, i: Array, j: Array) -> tuple[Array, Array]:
+    """Intersections of lines ``i`` and ``j``: ``(R, P)``, ``nan`` when parallel."""
+    det = ax[:, i] * ay[:, j] - ay[:, i] * ax[:, j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (b[:, i] * ay[:, j] - b[:, j] * ay[:, i]) / det
+        y = (ax[:, i] * b[:, j] - ax[:, j] * b[:, i]) / det
+    return x, y
+
+
+def project_lens(u0: Array, centre: Array, radius: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """Closest point to ``u0`` in the unit disk intersected with ``|u - centre| <= radius``.
+
+    The filter's common case (no obstacle within reach), in closed form for rows ``(R, 2)``
+    whose ``u0`` already lies in the unit disk: ``u0`` if it is in the second disk; else its
+    projection onto the second disk if that lies in the unit disk; else, both constraints being
+    active, the nearer of the two circles' intersection points (the lens corners). Empty lens:
+    ``(u0, False)``. Same answers as :func:`project` with those two disks (tested).
+    """
+    ux, uy = u0[:, 0], u0[:, 1]
+    cx, cy = centre[:, 0], centre[:, 1]
+    rx, ry = ux - cx, uy - cy
+    d = np.sqrt(rx * rx + ry * ry)
+    inside = d <= radius + FEAS_TOL
+    scale = radius / np.where(d > 0, d, 1.0)
+    px, py = cx + scale * rx, cy + scale * ry
+    proj_ok = ~inside & (px * px + py * py <= (1.0 + FEAS_TOL) ** 2)
+    # corners: the points at distance 1 from 0 and ``radius`` from ``centre``
+    dc = np.sqrt(cx * cx + cy * cy)
+    safe = np.where(dc > 0, dc, 1.0)
+    along = (1.0 - radius * radius + dc * dc) / (2.0 * safe)
+    half = np.sqrt(np.maximum(1.0 - along * along, 0.0))
+    ex, ey = cx / safe, cy / safe
+    mx, my = along * ex, along * ey
+    # the corner on u0's side of the centre line is the nearer one
+    side = np.where((ux - mx) * -ey + (uy - my) * ex >= 0, half, -half)
+    vx, vy = mx - side * ey, my + side * ex
+    meets = (dc > 0) & (dc <= 1.0 + radius + FEAS_TOL)
+    corner = ~inside & ~proj_ok & meets
+    x = np.where(inside, ux, np.where(proj_ok, px, np.where(corner, vx, ux)))
+    y = np.where(inside, uy, np.where(proj_ok, py, np.where(corner, vy, uy)))
+    return np.stack([x, y], axis=-1), inside | proj_ok | corner
 
 
 def project(
@@ -79,49 +108,55 @@ def project(
     with unit rows, ``b (..., K)``. Returns ``(u, feasible)``; where the set is empty ``u`` is
     ``u0`` and ``feasible`` is False (callers must handle it; it is never silently used).
 
-    Candidates are tried in stages, each only for the rows the previous left open: ``u0``; the
-    projections onto single constraints (one that is feasible for all the others is the
-    optimum, the full set lying inside that constraint's set); the pairwise boundary points.
+    Candidates: ``u0``; its projections onto each constraint; the pairwise boundary points
+    (circle-circle, circle-line, line-line). The closest one that satisfies every constraint
+    (within :data:`FEAS_TOL`) is the answer.
     """
     lead = u0.shape[:-1]
     D, K = centres.shape[-2], a.shape[-2]
     n = int(np.prod(lead))
     u0 = u0.reshape(n, 2)
-    centres, radii = centres.reshape(n, D, 2), radii.reshape(n, D)
-    a, b = a.reshape(n, K, 2), b.reshape(n, K)
-    u, done = u0.copy(), _feasible(u0[:, None, :], centres, radii, a, b)[:, 0]
-    open_ = np.flatnonzero(~done)
-    if open_.size:  # single active constraint
-        x, c, r, aa, bb = u0[open_], centres[open_], radii[open_], a[open_], b[open_]
-        rel = x[:, None, :] - c
-        dist = np.linalg.norm(rel, axis=-1, keepdims=True)
-        # the projection onto a constraint u0 already satisfies is u0 itself, known infeasible
-        unit = np.where(dist > 0, rel / np.where(dist > 0, dist, 1.0), [1.0, 0.0])
-        cands = [np.where(dist > r[..., None], c + r[..., None] * unit, np.nan)]
+    ux, uy = u0[:, :1], u0[:, 1:]
+    cx, cy = centres[..., 0].reshape(n, D), centres[..., 1].reshape(n, D)
+    r = radii.reshape(n, D)
+    ax, ay, bb = a[..., 0].reshape(n, K), a[..., 1].reshape(n, K), b.reshape(n, K)
+    xs, ys = [ux], [uy]
+    if D:  # projections onto the disks
+        rx, ry = ux - cx, uy - cy
+        d = np.sqrt(rx * rx + ry * ry)
+        s = r / np.where(d > 0, d, 1.0)
+        xs.append(np.where(d > 0, cx + s * rx, cx + r))
+        ys.append(np.where(d > 0, cy + s * ry, cy))
+    if K:  # projections onto the lines
+        viol = np.maximum(ax * ux + ay * uy - bb, 0.0)
+        xs.append(ux - viol * ax)
+        ys.append(uy - viol * ay)
+    if D > 1:
+        i, j = np.triu_indices(D, 1)
+        x, y = _circle_pairs(cx, cy, r, i, j)
+        xs.append(x)
+        ys.append(y)
+    if D and K:
+        x, y = _circle_lines(cx, cy, r, ax, ay, bb)
+        xs.append(x)
+        ys.append(y)
+    if K > 1:
+        i, j = np.triu_indices(K, 1)
+        x, y = _line_pairs(ax, ay, bb, i, j)
+        xs.append(x)
+        ys.append(y)
+    X, Y = np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)  # (n, C)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(X) & np.isfinite(Y)
+        if D:
+            gx, gy = X[:, :, None] - cx[:, None, :], Y[:, :, None] - cy[:, None, :]
+            ok &= np.all(gx * gx + gy * gy <= ((r + FEAS_TOL) ** 2)[:, None, :], axis=-1)
         if K:
-            viol = np.einsum("rjk,rk->rj", aa, x) - bb
-            cands.append(
-                np.where(viol[..., None] > 0, x[:, None, :] - viol[..., None] * aa, np.nan)
-            )
-        cand = np.concatenate(cands, axis=1)
-        got, ok = _closest(cand, _feasible(cand, c, r, aa, bb), x)
-        u[open_[ok]] = got[ok]
-        done[open_[ok]] = True
-        open_ = open_[~ok]
-    if open_.size:  # two active constraints: a vertex of the feasible set
-        x, c, r, aa, bb = u0[open_], centres[open_], radii[open_], a[open_], b[open_]
-        cands = []
-        for i in range(D):
-            for j in range(i + 1, D):
-                cands.append(_disk_disk(c[:, i], r[:, i], c[:, j], r[:, j]))
-            for k in range(K):
-                cands.append(_disk_line(c[:, i], r[:, i], aa[:, k], bb[:, k]))
-        for k in range(K):
-            for m in range(k + 1, K):
-                cands.append(_line_line(aa[:, k], bb[:, k], aa[:, m], bb[:, m])[:, None, :])
-        if cands:
-            cand = np.concatenate(cands, axis=1)
-            got, ok = _closest(cand, _feasible(cand, c, r, aa, bb), x)
-            u[open_[ok]] = got[ok]
-            done[open_[ok]] = True
-    return u.reshape((*lead, 2)), done.reshape(lead)
+            lhs = X[:, :, None] * ax[:, None, :] + Y[:, :, None] * ay[:, None, :]
+            ok &= np.all(lhs <= (bb + FEAS_TOL)[:, None, :], axis=-1)
+    cost = np.where(ok, (X - ux) ** 2 + (Y - uy) ** 2, np.inf)
+    best = np.argmin(cost, axis=1)
+    rows = np.arange(n)
+    found = ok[rows, best]
+    u = np.where(found[:, None], np.stack([X[rows, best], Y[rows, best]], axis=-1), u0)
+    return u.reshape((*lead, 2)), found.reshape(lead)

@@ -49,7 +49,7 @@ Episodes end at the horizon ``T`` (terminations, the mission is over; no truncat
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -59,7 +59,7 @@ from secenv.control.cbf import DeadlineFilter
 from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
-from secenv.sim.core import SimCore, SimState
+from secenv.sim.core import SimCore, SimState, StepResult
 from secenv.sim.monitor import Alarm
 from secenv.sim.tasks import ACTIVE, TaskState
 
@@ -105,11 +105,16 @@ class StepOutput:
     robot_reward: Array  # (B, N)
     attacker_reward: Array  # (B,)
     done: NDArray[np.bool_]  # (B,)
-    alarms: list[Alarm] = field(default_factory=list)
+    result: StepResult | None = None  # the core's step (None after a reset)
     intruded: NDArray[np.bool_] | None = None  # (B, N)
     served: NDArray[np.bool_] | None = None  # (B, M)
     cbf_intervened: NDArray[np.bool_] | None = None  # (B, N)
     cbf_infeasible: NDArray[np.bool_] | None = None  # (B, N)
+
+    @property
+    def alarms(self) -> list[Alarm]:
+        """Every alarm of the step (readable objects, made on first access)."""
+        return [] if self.result is None else self.result.alarms
 
 
 class BatchedEnv:
@@ -235,8 +240,8 @@ class BatchedEnv:
         if res.served.any():
             bi, mi = np.nonzero(res.served)
             np.add.at(robot_r, (bi, tasks.served_by[bi, mi]), 1.0)
-        for a in res.alarms:
-            robot_r[a.batch, self.robot_ids.index(a.robot)] -= 1.0
+        if len(res.failures) or res.regroup_alarms:
+            robot_r -= res.alarm_counts(self.n)
         if self._field is not None:
             robot_r += self.info_reward * self._field.measure(st.pos).mean(axis=-1)
         att_r = np.zeros(b)
@@ -248,7 +253,7 @@ class BatchedEnv:
             detected = self.engaged & (st.last_alarm >= 0)
             att_r += np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
         out = self._output(robot_r, att_r)
-        out.alarms, out.intruded, out.served = res.alarms, res.intruded, res.served
+        out.result, out.intruded, out.served = res, res.intruded, res.served
         out.cbf_intervened, out.cbf_infeasible = intervened, infeasible
         return out
 

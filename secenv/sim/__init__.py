@@ -2,12 +2,13 @@
 
 from secenv.sim.core import SimCore, SimState, StepResult
 from secenv.sim.dynamics import clip_command, move
-from secenv.sim.monitor import Alarm, EventTable, check_events
+from secenv.sim.monitor import Alarm, EventTable, Failures, check_events
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
 __all__ = [
     "Alarm",
     "EventTable",
+    "Failures",
     "SimCore",
     "SimState",
     "StepResult",

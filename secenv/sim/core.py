@@ -15,13 +15,15 @@ step of the first intrusion, up to the end of the episode.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
 from secenv.sim.dynamics import move
-from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, alarms_from, check_events
+from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, Failures, check_events
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
 
@@ -52,11 +54,25 @@ class SimState:
 class StepResult:
     """What happened in one step, per batch entry."""
 
-    alarms: list[Alarm]
+    failures: Failures  # failed planned checks (and team checks), as arrays
+    regroup_alarms: list[Alarm]  # failed regroup checks of deviations (Sec. 6.3)
     intruded: NDArray[np.bool_]  # (B, N) swept segment entered a forbidden region this step
     blocked: NDArray[np.bool_]  # (B, N) an obstacle stopped the robot
     served: NDArray[np.bool_]  # (B, M) tasks served this step
     done: NDArray[np.bool_]  # (B,) horizon reached
+
+    @cached_property
+    def alarms(self) -> list[Alarm]:
+        """Every alarm of the step, readable (made on first access)."""
+        return self.failures.alarms() + self.regroup_alarms
+
+    def alarm_counts(self, n_robots: int) -> NDArray[np.float64]:
+        """``(B, N)``: how many alarms name each robot."""
+        counts = np.zeros((len(self.done), n_robots))
+        np.add.at(counts, (self.failures.batch, self.failures.robot), 1.0)
+        for a in self.regroup_alarms:
+            counts[a.batch, self.failures.table.robots.index(a.robot)] += 1.0
+        return counts
 
 
 class SimCore:
@@ -73,6 +89,8 @@ class SimCore:
         self.bounds = np.asarray(sc.bounds, dtype=np.float64)
         self.obstacles = sc.obstacle_polygons()
         self.forbidden = sc.forbidden_polygons()
+        self.obstacle_set = PolygonSet(self.obstacles)
+        self.forbidden_set = PolygonSet(self.forbidden)
         self.events = EventTable.from_plan(plan)
         self.team_watch = team_watch
         #: planned positions ``(N, T+1, 2)``
@@ -126,21 +144,26 @@ class SimCore:
         if u.shape != state.pos.shape:
             raise ValueError(f"commands must have shape {state.pos.shape}, got {u.shape}")
         live = state.t < self.horizon
-        new_pos, blocked = move(state.pos, u, self.step_length, self.bounds, self.obstacles)
-        new_pos = np.where(live[:, None, None], new_pos, state.pos)
-        intruded = np.zeros(state.pos.shape[:2], dtype=bool)
-        for poly in self.forbidden:
-            hit, _ = poly.segment_hits(state.pos, new_pos)
-            intruded |= hit
-        intruded &= live[:, None]
+        new_pos, blocked = move(state.pos, u, self.step_length, self.bounds, self.obstacle_set)
+        all_live = live.all()
+        if not all_live:
+            new_pos = np.where(live[:, None, None], new_pos, state.pos)
+            blocked = blocked & live[:, None]
+        hits, _ = self.forbidden_set.segment_hits(state.pos, new_pos)  # (B, N, F)
+        intruded = hits.any(axis=-1)
+        if not all_live:
+            intruded &= live[:, None]
         first = (state.first_intrusion < 0) & intruded
-        state.first_intrusion[first] = np.broadcast_to(state.t[:, None], first.shape)[first]
+        if first.any():
+            state.first_intrusion[first] = np.broadcast_to(state.t[:, None], first.shape)[first]
         state.pos = new_pos
         state.t = state.t + live
-        alarms = self._monitor(state, live)
-        served = update_tasks(state.tasks, state.pos, state.t) & live[:, None]
+        failures, regroup_alarms = self._monitor(state, None if all_live else live)
+        served = update_tasks(state.tasks, state.pos, state.t)
+        if not all_live:
+            served &= live[:, None]
         return StepResult(
-            alarms, intruded, blocked & live[:, None], served, state.t >= self.horizon
+            failures, regroup_alarms, intruded, blocked, served, state.t >= self.horizon
         )
 
     # --- deviations for online tasks ----------------------------------------------------------
@@ -179,23 +202,21 @@ class SimCore:
         state.regroup_at[entry, robot] = regroup
         state.regroup_with[entry, robot] = verifier
 
-    def _monitor(self, state: SimState, live: NDArray[np.bool_] | None = None) -> list[Alarm]:
-        failed, dist = check_events(
+    def _monitor(
+        self, state: SimState, live: NDArray[np.bool_] | None = None
+    ) -> tuple[Failures, list[Alarm]]:
+        """Check the events due now (``live``: only these entries moved); record alarms."""
+        fails = check_events(
             self.events, state.pos, state.t, state.compromised, self.scenario.d_max, self.team_watch
         )
         away = state.regroup_at >= 0  # (B, N)
         regroup_alarms: list[Alarm] = []
         if away.any():
-            e = self.events.time.shape[1]
-            times = self.events.time[None]
-            suspended = (
-                away[..., None]
-                & (times > state.depart_at[..., None])
-                & (times < state.regroup_at[..., None])
-            )
-            failed[..., :e] &= ~suspended
-            if self.team_watch:
-                failed[..., e] &= ~away
+            if len(fails):  # a deviating robot's own checks wait for its regroup
+                b, r, e = fails.batch, fails.robot, fails.event
+                times = self.events.time[r, np.maximum(e, 0)]
+                window = (times > state.depart_at[b, r]) & (times < state.regroup_at[b, r])
+                fails = fails.select(~(away[b, r] & ((e < 0) | window)))
             due = away & (state.regroup_at == state.t[:, None])
             if live is not None:
                 due &= live[:, None]
@@ -218,16 +239,17 @@ class SimCore:
                     )
                 state.depart_at[bi, ri] = state.regroup_at[bi, ri] = -1
                 state.regroup_with[bi, ri] = -1
-        if live is not None:
-            failed &= live[:, None, None]
-        raised = failed.any(axis=(1, 2))
+        if live is not None and len(fails):
+            fails = fails.select(live[fails.batch])
+        if not len(fails) and not regroup_alarms:
+            return fails, regroup_alarms
+        raised = np.zeros(state.batch_size, dtype=bool)
+        raised[fails.batch] = True
         for a in regroup_alarms:
             raised[a.batch] = True
-        if not raised.any():
-            return []
         state.first_alarm = np.where(raised & (state.first_alarm < 0), state.t, state.first_alarm)
         state.last_alarm = np.where(raised, state.t, state.last_alarm)
-        return alarms_from(self.events, failed, dist, state.t, self.scenario.d_max) + regroup_alarms
+        return fails, regroup_alarms
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod

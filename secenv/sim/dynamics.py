@@ -9,10 +9,13 @@ never crossed). Non-finite commands are rejected before they reach the state.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
 from secenv.geometry.polygon import ConvexPolygon
+from secenv.geometry.polygon_set import PolygonSet
 
 #: How far (m) a blocked robot stops short of the obstacle it would hit.
 STOP_SHORT = 1e-6
@@ -21,10 +24,10 @@ STOP_SHORT = 1e-6
 def clip_command(u: NDArray[np.float64]) -> NDArray[np.float64]:
     """Scale commands longer than 1 to unit norm; raise on NaN or inf."""
     u = np.asarray(u, dtype=np.float64)
-    if not np.all(np.isfinite(u)):
+    if not np.isfinite(u).all():
         bad = np.argwhere(~np.isfinite(u))[0]
         raise ValueError(f"non-finite velocity command at index {tuple(int(i) for i in bad)}")
-    norm = np.linalg.norm(u, axis=-1, keepdims=True)
+    norm = np.sqrt(np.sum(u * u, axis=-1, keepdims=True))
     return u / np.maximum(norm, 1.0)
 
 
@@ -33,17 +36,20 @@ def move(
     u: NDArray[np.float64],
     step: float,
     bounds: NDArray[np.float64],
-    obstacles: list[ConvexPolygon],
+    obstacles: Sequence[ConvexPolygon] | PolygonSet,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """New positions ``(..., 2)`` and which robots an obstacle blocked this step."""
     target = np.clip(pos + clip_command(u) * step, bounds[0], bounds[1])
-    delta = target - pos
-    frac = np.ones(pos.shape[:-1])
-    for obs in obstacles:
-        hit, s_in = obs.segment_hits(pos, target)
-        frac = np.where(hit, np.minimum(frac, s_in), frac)
+    obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
+    if not len(obs):
+        return target, np.zeros(pos.shape[:-1], dtype=bool)
+    hit, s_in = obs.segment_hits(pos, target)  # (..., P)
+    if not hit.any():
+        return target, np.zeros(pos.shape[:-1], dtype=bool)
+    frac = np.minimum(np.min(np.where(hit, s_in, 1.0), axis=-1), 1.0)
     blocked = frac < 1.0
-    length = np.linalg.norm(delta, axis=-1)
+    delta = target - pos
+    length = np.sqrt(np.sum(delta * delta, axis=-1))
     with np.errstate(divide="ignore", invalid="ignore"):
         back = np.where(length > 0, STOP_SHORT / length, 0.0)
     frac = np.where(blocked, np.maximum(frac - back, 0.0), frac)

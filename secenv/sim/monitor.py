@@ -82,6 +82,69 @@ class EventTable:
         )
 
 
+@dataclass(frozen=True)
+class Failures:
+    """The failed checks of one step, one entry per failure (flat arrays).
+
+    ``event`` is the event's index in the robot's chain, or ``-1`` for the per-step team
+    check. Readable :class:`Alarm` objects are made only on demand (:meth:`alarms`): a batch
+    of a thousand envs can fail hundreds of checks per step, and most callers only count them.
+    """
+
+    table: EventTable
+    d_max: float
+    batch: NDArray[np.int64]
+    robot: NDArray[np.int64]
+    event: NDArray[np.int64]
+    t: NDArray[np.int64]
+    distance: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.batch)
+
+    def select(self, keep: NDArray[np.bool_]) -> Failures:
+        """The failures where ``keep`` is set."""
+        return Failures(
+            self.table,
+            self.d_max,
+            self.batch[keep],
+            self.robot[keep],
+            self.event[keep],
+            self.t[keep],
+            self.distance[keep],
+        )
+
+    def alarms(self) -> list[Alarm]:
+        """Readable alarms, ordered by batch entry, robot, then event (team check last)."""
+        tab, e = self.table, self.table.time.shape[1]
+        order = np.lexsort((np.where(self.event < 0, e, self.event), self.robot, self.batch))
+        out = []
+        for k in order.tolist():
+            b, r, ev = int(self.batch[k]), int(self.robot[k]), int(self.event[k])
+            t, dist = int(self.t[k]), float(self.distance[k])
+            if ev < 0:
+                out.append(Alarm(b, t, tab.robots[r], -1, "team_watch", "team", dist, self.d_max))
+            else:
+                out.append(
+                    Alarm(
+                        b,
+                        t,
+                        tab.robots[r],
+                        ev,
+                        str(tab.kind[r, ev]),
+                        str(tab.verifier_name[r, ev]),
+                        dist,
+                        float(tab.radius[r, ev]),
+                    )
+                )
+        return out
+
+
+def _no_failures(table: EventTable, d_max: float) -> Failures:
+    empty = np.zeros(0, dtype=np.int64)
+    return Failures(table, d_max, empty, empty, empty, empty, np.zeros(0))
+
+
 def check_events(
     table: EventTable,
     pos: NDArray[np.float64],
@@ -89,71 +152,46 @@ def check_events(
     compromised: NDArray[np.int64],
     d_max: float,
     team_watch: bool = False,
-) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+) -> Failures:
     """Failed checks at the current steps.
 
     ``pos`` ``(B, N, 2)`` actual positions, ``t`` ``(B,)`` current step of each entry,
-    ``compromised`` ``(B,)`` robot index or -1. Returns ``failed`` ``(B, N, E)`` and the
-    distances ``(B, N, E)``; with ``team_watch`` a column ``E`` is appended for the per-step
-    team check (distance to the nearest honest team-mate, ``inf`` without team-mates).
+    ``compromised`` ``(B,)`` robot index or -1. Only the events due now are measured. With
+    ``team_watch`` every robot with honest team-mates also fails when its nearest honest
+    team-mate is farther than ``d_max`` (event ``-1``).
     """
     due = table.time[None] == t[:, None, None]  # (B, N, E)
-    is_pair = table.verifier >= 0
-    vidx = np.where(is_pair, table.verifier, 0)
-    centre = np.where(is_pair[None, ..., None], pos[:, vidx], table.centre[None])  # (B, N, E, 2)
-    dist = np.linalg.norm(pos[:, :, None, :] - centre, axis=-1)
-    honest_verifier = ~is_pair[None] | (vidx[None] != compromised[:, None, None])
-    failed = due & honest_verifier & (dist > table.radius[None] + CHECK_TOL)
+    out = _no_failures(table, d_max)
+    if due.any():
+        bi, ri, ei = np.nonzero(due)
+        vi = table.verifier[ri, ei]
+        pair = vi >= 0
+        centre = np.where(pair[:, None], pos[bi, np.maximum(vi, 0)], table.centre[ri, ei])
+        gap = pos[bi, ri] - centre
+        dist = np.sqrt(np.sum(gap * gap, axis=-1))
+        honest_verifier = ~pair | (vi != compromised[bi])
+        failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
+        if failed.any():
+            b = bi[failed]
+            out = Failures(table, d_max, b, ri[failed], ei[failed], t[b], dist[failed])
     if not team_watch:
-        return failed, dist
+        return out
     n = pos.shape[1]
-    pair = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)  # (B, N, N)
+    pair_d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)  # (B, N, N)
     same = (table.team[:, None] == table.team[None, :]) & ~np.eye(n, dtype=bool)
     honest = np.arange(n)[None, :] != compromised[:, None]  # (B, N) as observers
     mates = same[None] & honest[:, None, :]
-    nearest = np.where(mates, pair, np.inf).min(axis=-1)  # (B, N)
+    nearest = np.where(mates, pair_d, np.inf).min(axis=-1)  # (B, N)
     watch_fail = np.isfinite(nearest) & (nearest > d_max + CHECK_TOL)
-    return (
-        np.concatenate([failed, watch_fail[..., None]], axis=-1),
-        np.concatenate([dist, nearest[..., None]], axis=-1),
+    if not watch_fail.any():
+        return out
+    wb, wr = np.nonzero(watch_fail)
+    return Failures(
+        table,
+        d_max,
+        np.concatenate([out.batch, wb]),
+        np.concatenate([out.robot, wr]),
+        np.concatenate([out.event, np.full(len(wb), -1, dtype=np.int64)]),
+        np.concatenate([out.t, t[wb]]),
+        np.concatenate([out.distance, nearest[wb, wr]]),
     )
-
-
-def alarms_from(
-    table: EventTable,
-    failed: NDArray[np.bool_],
-    dist: NDArray[np.float64],
-    t: NDArray[np.int64],
-    d_max: float,
-) -> list[Alarm]:
-    """Readable alarms for the failed checks of one step."""
-    out = []
-    e = table.time.shape[1]
-    for bi, ri, ei in zip(*np.nonzero(failed), strict=True):
-        if ei == e:  # team watch column
-            out.append(
-                Alarm(
-                    int(bi),
-                    int(t[bi]),
-                    table.robots[ri],
-                    -1,
-                    "team_watch",
-                    "team",
-                    float(dist[bi, ri, ei]),
-                    d_max,
-                )
-            )
-        else:
-            out.append(
-                Alarm(
-                    int(bi),
-                    int(t[bi]),
-                    table.robots[ri],
-                    int(ei),
-                    str(table.kind[ri, ei]),
-                    str(table.verifier_name[ri, ei]),
-                    float(dist[bi, ri, ei]),
-                    float(table.radius[ri, ei]),
-                )
-            )
-    return out

@@ -80,6 +80,8 @@ def update_tasks(
 
     Arrivals first, then service, then expiry. Returns the mask ``(B, M)`` of tasks served now.
     """
+    if not st.status.shape[1]:
+        return np.zeros(st.status.shape, dtype=bool)
     tt = t[:, None]
     st.status[(st.status == PENDING) & (st.appear <= tt)] = ACTIVE
     active = st.status == ACTIVE

@@ -1,0 +1,71 @@
+"""PolygonSet answers exactly what the per-polygon functions answer, for every polygon at once."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from secenv.geometry import ConvexPolygon
+from secenv.geometry.polygon_set import PolygonSet
+
+
+def _random_polygon(rng: np.random.Generator, name: str) -> ConvexPolygon:
+    """A random convex polygon: points on a circle at sorted angles (3 to 7 vertices)."""
+    k = int(rng.integers(3, 8))
+    ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+    while np.min(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) < 0.2:
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+    centre, radius = rng.uniform(-3, 3, 2), rng.uniform(0.3, 2.0)
+    return ConvexPolygon.from_vertices(name, centre + radius * np.c_[np.cos(ang), np.sin(ang)])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_polygon_set_equals_per_polygon_queries(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    polys = [_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))]
+    ps = PolygonSet(polys)
+    start = rng.uniform(-5, 5, (7, 3, 2))
+    end = start + rng.uniform(-2, 2, (7, 3, 2))
+    end[0, 0] = start[0, 0]  # a zero-length segment
+    hit, s_in = ps.segment_hits(start, end)
+    closest = ps.closest_points(start)
+    dist = ps.distances(start)
+    depth = ps.depth(start)
+    assert hit.shape == s_in.shape == dist.shape == depth.shape == (7, 3, len(polys))
+    for k, p in enumerate(polys):
+        h, s = p.segment_hits(start, end)
+        np.testing.assert_array_equal(hit[..., k], h)
+        np.testing.assert_allclose(s_in[..., k], s, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(closest[..., k, :], p.closest_point(start), atol=1e-12)
+        np.testing.assert_allclose(
+            dist[..., k], np.maximum(p.signed_distance(start), 0.0), atol=1e-12
+        )
+        assert np.all(depth[..., k] <= np.maximum(p.signed_distance(start), 0.0) + 1e-12)
+        np.testing.assert_array_equal(depth[..., k] <= 0, p.contains(start))
+
+
+def test_polygon_set_dense_sampling_of_segments() -> None:
+    """Independent reference: a segment hits a polygon iff some of 2,001 points on it is inside."""
+    rng = np.random.default_rng(3)
+    polys = [_random_polygon(rng, "a"), _random_polygon(rng, "b")]
+    ps = PolygonSet(polys)
+    start = rng.uniform(-5, 5, (300, 2))
+    end = start + rng.uniform(-3, 3, (300, 2))
+    hit, s_in = ps.segment_hits(start, end)
+    s = np.linspace(0, 1, 2001)
+    pts = start[:, None] + s[None, :, None] * (end - start)[:, None]  # (300, 2001, 2)
+    for k, p in enumerate(polys):
+        inside = p.contains(pts, tol=1e-9)
+        sampled = inside.any(axis=1)
+        assert np.all(sampled <= hit[:, k])  # every sampled hit is found
+        first = np.where(sampled, s[np.argmax(inside, axis=1)], np.nan)
+        close = sampled & hit[:, k]
+        assert np.all(np.abs(first[close] - s_in[close, k]) <= 1e-3 + 1e-9)
+
+
+def test_empty_polygon_set() -> None:
+    ps = PolygonSet([])
+    hit, s_in = ps.segment_hits(np.zeros((4, 2)), np.ones((4, 2)))
+    assert hit.shape == s_in.shape == (4, 0)
+    assert ps.closest_points(np.zeros((4, 2))).shape == (4, 0, 2)
+    assert ps.distances(np.zeros((4, 2))).shape == ps.depth(np.zeros((4, 2))).shape == (4, 0)
