@@ -43,9 +43,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.control.qp2d import project, project_lens
+from secenv.control.qp2d import project_lens, project_xy
 from secenv.geometry.polygon import ConvexPolygon
-from secenv.geometry.polygon_set import PolygonSet
+from secenv.geometry.polygon_set import PolygonSet, first_min
 from secenv.plan import Plan
 from secenv.sim.core import SimState
 
@@ -72,30 +72,68 @@ class CBFInfo:
 _FREE_ROW = (np.array([1.0, 0.0]), 10.0)
 
 
-def _segment_polygon_gap(start: Array, end: Array, obstacles: PolygonSet) -> tuple[Array, Array]:
-    """Closest pair ``(q on the segment, p on the polygon)``, each ``(R, P, 2)``, for segments
-    ``(R, 2)`` missing the polygons: an end point against the polygon, or a polygon vertex
-    against the segment."""
-    d = end - start
-    dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)[:, None]
-    verts = obstacles.starts  # (P m, 2): every vertex starts an edge
-    s = np.clip(np.sum((verts - start[:, None]) * d[:, None], axis=-1) / dd, 0.0, 1.0)
-    q_vert = start[:, None] + s[..., None] * d[:, None]  # (R, P m, 2)
-    g = q_vert - verts
-    shape = (len(start), len(obstacles), obstacles.width)
-    k = np.argmin(np.sum(g * g, axis=-1).reshape(shape), axis=-1)[..., None, None]
-    q_vert = np.take_along_axis(q_vert.reshape(*shape, 2), k, axis=-2)[..., 0, :]
-    v = np.take_along_axis(verts.reshape(1, *shape[1:], 2), k, axis=-2)[..., 0, :]
-    q = np.stack(
-        [np.broadcast_to(start[:, None], v.shape), np.broadcast_to(end[:, None], v.shape), q_vert],
-        -2,
+def _segment_gap_xy(
+    obs: PolygonSet, x0: Array, y0: Array, x1: Array, y1: Array
+) -> tuple[Array, Array, Array, Array]:
+    """Closest pair ``(q on the segment, p on the polygon)`` as ``(qx, qy, px, py)``, each
+    ``(P, R)``, for segments missing the polygons: an end point against the polygon, or a
+    polygon vertex against the segment (the first of these on ties)."""
+    dx, dy = x1 - x0, y1 - y0
+    dd = np.maximum(dx * dx + dy * dy, 1e-300)
+    s = np.clip(((obs.sx - x0) * dx + (obs.sy - y0) * dy) / dd, 0.0, 1.0)  # (P m, R)
+    qx, qy = x0 + s * dx, y0 + s * dy
+    g2 = (qx - obs.sx) ** 2 + (qy - obs.sy) ** 2
+    shape = (len(obs), obs.width, len(x0))
+    vx, vy = np.broadcast_to(obs.sx, qx.shape), np.broadcast_to(obs.sy, qx.shape)
+    dv, qvx, qvy, vx, vy = first_min(
+        g2.reshape(shape),
+        qx.reshape(shape),
+        qy.reshape(shape),
+        vx.reshape(shape),
+        vy.reshape(shape),
     )
-    p = np.stack([obstacles.closest_points(start), obstacles.closest_points(end), v], -2)
-    g = q - p
-    best = np.argmin(np.sum(g * g, axis=-1), axis=-1)[..., None, None]  # first on ties
-    return np.take_along_axis(q, best, axis=-2)[..., 0, :], np.take_along_axis(p, best, axis=-2)[
-        ..., 0, :
-    ]
+    c0x, c0y = obs.closest_xy(x0, y0)
+    c1x, c1y = obs.closest_xy(x1, y1)
+    d0 = (x0 - c0x) ** 2 + (y0 - c0y) ** 2
+    d1 = (x1 - c1x) ** 2 + (y1 - c1y) ** 2
+    start = d0 <= np.minimum(d1, dv)
+    end = ~start & (d1 <= dv)
+    qx = np.where(start, x0, np.where(end, x1, qvx))
+    qy = np.where(start, y0, np.where(end, y1, qvy))
+    px = np.where(start, c0x, np.where(end, c1x, vx))
+    py = np.where(start, c0y, np.where(end, c1y, vy))
+    return qx, qy, px, py
+
+
+def _obstacle_lines_xy(
+    obs: PolygonSet, x: Array, y: Array, ux: Array, uy: Array, step: float, gamma: float
+) -> tuple[Array, Array, Array]:
+    """(O) as lines ``ax ux + ay uy <= b``, each ``(K, R)`` (see :func:`_obstacle_planes`)."""
+    viol = obs.violations_xy(x, y)  # (K, m, R)
+    # the largest half-space violation is a lower bound of the distance
+    near = viol.max(axis=1) <= step + 1e-9
+    x1, y1 = x + step * ux, y + step * uy
+    hit, _ = obs.segment_hits_xy(x, y, x1, y1)
+    qx, qy, pgx, pgy = _segment_gap_xy(obs, x, y, x1, y1)
+    pnx, pny = obs.closest_xy(x, y)
+    px, py = np.where(hit, pnx, pgx), np.where(hit, pny, pgy)
+    rx, ry = np.where(hit, x - pnx, qx - pgx), np.where(hit, y - pny, qy - pgy)
+    gap = np.sqrt(rx * rx + ry * ry)
+    touching = np.argmax(viol, axis=1)  # (K, R): the edge whose line the robot is on
+    k = np.arange(len(obs))[:, None] * obs.width + touching
+    apart = gap > 1e-12
+    safe = np.where(apart, gap, 1.0)
+    nx = np.where(apart, rx / safe, obs.nx[k, 0])
+    ny = np.where(apart, ry / safe, obs.ny[k, 0])
+    now = nx * (x - px) + ny * (y - py)  # robot's distance to the line
+    rhs = (1.0 - gamma) * now
+    rhs = np.where(hit, rhs, np.minimum(rhs, nx * (x1 - px) + ny * (y1 - py)))
+    free_a, free_b = _FREE_ROW
+    return (
+        np.where(near, -nx, free_a[0]),
+        np.where(near, -ny, free_a[1]),
+        np.where(near, (now - rhs) / step, free_b),
+    )
 
 
 def _obstacle_planes(
@@ -111,36 +149,11 @@ def _obstacle_planes(
     reference command ``u_ref`` when that segment is clear (so ``u_ref`` itself is admissible),
     otherwise the supporting line at the obstacle point nearest the robot. Either way every
     admissible next position, and the segment to it, lies strictly outside the obstacle.
-    Robots farther than one step from an obstacle get a row that never binds. All obstacles
-    are handled at once through their :class:`PolygonSet` tables.
+    Robots farther than one step from an obstacle get a row that never binds.
     """
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
-    r, k = len(pos), len(obs)
-    if not k:
-        return np.zeros((r, 0, 2)), np.zeros((r, 0))
-    shape = (r, k, obs.width)
-    violation = (pos @ obs.normals_t - obs.offsets).reshape(shape)
-    # the largest half-space violation is a lower bound of the distance
-    near = violation.max(axis=-1) <= step + 1e-9  # (R, K)
-    end = pos + step * u_ref
-    hit, _ = obs.segment_hits(pos, end)
-    q, p_gap = _segment_polygon_gap(pos, end, obs)
-    x = pos[:, None]
-    p_near = obs.closest_points(pos)
-    hit2 = hit[..., None]
-    p = np.where(hit2, p_near, p_gap)
-    rel = np.where(hit2, x - p_near, q - p_gap)
-    gap = np.sqrt(np.sum(rel * rel, axis=-1))
-    normals = obs.normals_t.T.reshape(1, k, obs.width, 2)
-    touching = np.argmax(violation, axis=-1)[..., None, None]
-    edge = np.take_along_axis(normals, touching, axis=-2)[..., 0, :]  # (R, K, 2)
-    n = np.where((gap > 1e-12)[..., None], rel / np.maximum(gap, 1e-300)[..., None], edge)
-    now = np.sum(n * (x - p), axis=-1)  # robot's distance to the line
-    rhs = (1.0 - gamma) * now
-    rhs = np.where(hit, rhs, np.minimum(rhs, np.sum(n * (end[:, None] - p), axis=-1)))
-    a = np.where(near[..., None], -n, _FREE_ROW[0])
-    b = np.where(near, (now - rhs) / step, _FREE_ROW[1])
-    return a, b
+    ax, ay, b = _obstacle_lines_xy(obs, pos[:, 0], pos[:, 1], u_ref[:, 0], u_ref[:, 1], step, gamma)
+    return np.stack([ax.T, ay.T], axis=-1), b.T
 
 
 def certify_commands(
@@ -160,46 +173,53 @@ def certify_commands(
 
     Robots more than one step from every obstacle (the common case) are solved as the
     intersection of two disks in closed form (:func:`~secenv.control.qp2d.project_lens`); only
-    the others build the (O) lines and go through the general :func:`project`.
+    the others build the (O) lines and go through the general QP (:func:`project_xy`).
     """
     lead = pos.shape[:-1]
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
     budget, active = np.reshape(budget, -1), np.reshape(active, -1)
     u_nominal = np.reshape(u_nominal, (-1, 2))
-    norm = np.sqrt(np.sum(u_nominal * u_nominal, axis=-1))
-    u0 = u_nominal / np.maximum(norm, 1.0)[:, None]
-    want = (target - pos) / step
+    x, y = pos[:, 0], pos[:, 1]
+    ux, uy = u_nominal[:, 0], u_nominal[:, 1]
+    scale = 1.0 / np.maximum(np.sqrt(ux * ux + uy * uy), 1.0)
+    ux, uy = ux * scale, uy * scale
     # (D) in u-space: |u - want| <= budget / step; inactive robots get a redundant disk
-    d_centre = np.where(active[:, None], want, 0.0)
-    d_radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
-    u, ok = project_lens(u0, d_centre, d_radius)
-    stage = np.zeros(len(u0), dtype=np.int8)
-    obstacle_set = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
-    near = np.zeros(len(u0), dtype=bool)
-    if len(obstacle_set):
-        # the largest half-space violation is a lower bound of the distance
-        near = np.any(obstacle_set.depth(pos) <= step + 1e-9, axis=-1)
+    wx, wy = (target[:, 0] - x) / step, (target[:, 1] - y) / step
+    cx, cy = np.where(active, wx, 0.0), np.where(active, wy, 0.0)
+    radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
+    u, ok = project_lens(np.stack([ux, uy], axis=-1), np.stack([cx, cy], axis=-1), radius)
+    stage = np.zeros(len(ux), dtype=np.int8)
+    obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
+    near = np.zeros(len(ux), dtype=bool)
+    if len(obs):
+        near = np.any(obs.depth_xy(x, y) <= step + 1e-9, axis=0)
         rows = np.flatnonzero(near)
         if rows.size:
-            u[rows], ok[rows], stage[rows] = _certify_near_obstacles(
-                pos[rows],
-                u0[rows],
-                want[rows],
-                d_centre[rows],
-                d_radius[rows],
+            nx_, ny_, ok[rows], stage[rows] = _certify_near_obstacles(
+                obs,
+                x[rows],
+                y[rows],
+                ux[rows],
+                uy[rows],
+                wx[rows],
+                wy[rows],
+                cx[rows],
+                cy[rows],
+                radius[rows],
                 step,
-                obstacle_set,
                 gamma_obstacle,
             )
+            u[rows, 0], u[rows, 1] = nx_, ny_
     far_bad = np.flatnonzero(~ok & ~near)
     if far_bad.size:  # fallback: as close to the deadline target as the speed limit allows
-        w = want[far_bad]
-        u[far_bad] = w / np.maximum(np.sqrt(np.sum(w * w, axis=-1)), 1.0)[:, None]
+        fx, fy = wx[far_bad], wy[far_bad]
+        s = 1.0 / np.maximum(np.sqrt(fx * fx + fy * fy), 1.0)
+        u[far_bad, 0], u[far_bad, 1] = fx * s, fy * s
         stage[far_bad] = 2
-    gap = pos - target
-    h = np.where(active, budget + step - np.sqrt(np.sum(gap * gap, axis=-1)), np.inf)
-    change = u - u0
-    intervened = np.sum(change * change, axis=-1) > 1e-18
+    gx, gy = x - target[:, 0], y - target[:, 1]
+    h = np.where(active, budget + step - np.sqrt(gx * gx + gy * gy), np.inf)
+    dx, dy = u[:, 0] - ux, u[:, 1] - uy
+    intervened = dx * dx + dy * dy > 1e-18
     info = CBFInfo(
         h=h.reshape(lead),
         intervened=intervened.reshape(lead),
@@ -210,39 +230,47 @@ def certify_commands(
 
 
 def _certify_near_obstacles(
-    pos: Array,
-    u0: Array,
-    want: Array,
-    d_centre: Array,
-    d_radius: Array,
+    obs: PolygonSet,
+    x: Array,
+    y: Array,
+    ux: Array,
+    uy: Array,
+    wx: Array,
+    wy: Array,
+    cx: Array,
+    cy: Array,
+    radius: Array,
     step: float,
-    obstacles: PolygonSet,
-    gamma_obstacle: float,
-) -> tuple[Array, NDArray[np.bool_], NDArray[np.int8]]:
+    gamma: float,
+) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.int8]]:
     """The filter for robots within a step of an obstacle: (O) lines and the general QP.
 
     Stage 0: lines around the nominal step; stage 1 (if that leaves no command): lines around
     the direct drive to the deadline target; stage 2: the fallback without (D).
     """
-    centres = np.stack([np.zeros_like(u0), d_centre], axis=-2)
-    radii = np.stack([np.ones(len(u0)), d_radius], axis=-1)
-    a, b = _obstacle_planes(pos, u0, obstacles, step, gamma_obstacle)
-    u, ok = project(u0, centres, radii, a, b)  # rows already satisfied return at once
-    stage = np.zeros(len(u0), dtype=np.int8)
+    disk_x = np.stack([np.zeros_like(cx), cx])  # unit disk and (D)
+    disk_y = np.stack([np.zeros_like(cy), cy])
+    disk_r = np.stack([np.ones_like(radius), radius])
+    ax, ay, b = _obstacle_lines_xy(obs, x, y, ux, uy, step, gamma)
+    u_x, u_y, ok = project_xy(ux, uy, disk_x, disk_y, disk_r, ax, ay, b)
+    stage = np.zeros(len(ux), dtype=np.int8)
     bad = np.flatnonzero(~ok)
     if bad.size:  # lines that admit driving straight at the deadline target instead
-        w = want[bad]
-        u_direct = w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1.0)
-        a2, b2 = _obstacle_planes(pos[bad], u_direct, obstacles, step, gamma_obstacle)
-        u2, ok2 = project(u0[bad], centres[bad], radii[bad], a2, b2)
-        u[bad] = u2
+        fx, fy = wx[bad], wy[bad]
+        s = 1.0 / np.maximum(np.sqrt(fx * fx + fy * fy), 1.0)
+        ax2, ay2, b2 = _obstacle_lines_xy(obs, x[bad], y[bad], fx * s, fy * s, step, gamma)
+        dx, dy, dr = disk_x[:, bad], disk_y[:, bad], disk_r[:, bad]
+        x2, y2, ok2 = project_xy(ux[bad], uy[bad], dx, dy, dr, ax2, ay2, b2)
         worse = np.flatnonzero(~ok2)
         if worse.size:  # fallback: as close to the deadline target as speed and (O) allow
-            rows = bad[worse]
-            u[rows], _ = project(w[worse], centres[rows, :1], radii[rows, :1], a2[worse], b2[worse])
+            w = worse
+            x2[w], y2[w], _ = project_xy(
+                fx[w], fy[w], dx[:1, w], dy[:1, w], dr[:1, w], ax2[:, w], ay2[:, w], b2[:, w]
+            )
+        u_x[bad], u_y[bad] = x2, y2
         stage[bad] = np.where(ok2, 1, 2)
         ok[bad] = ok2
-    return u, ok, stage
+    return u_x, u_y, ok, stage
 
 
 def certify_cvxpy(

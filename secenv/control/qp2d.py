@@ -22,47 +22,92 @@ FEAS_TOL = 1e-9
 
 
 def _circle_pairs(cx: Array, cy: Array, r: Array, i: Array, j: Array) -> tuple[Array, Array]:
-    """Intersection points of circles ``i`` and ``j`` (index arrays over the last axis):
-    ``(R, 2 P)`` coordinates, ``nan`` where the circles do not meet."""
-    x1, y1, r1 = cx[:, i], cy[:, i], r[:, i]
-    dx, dy = cx[:, j] - x1, cy[:, j] - y1
+    """Intersection points of circles ``i`` and ``j`` (rows of ``(D, n)`` arrays):
+    ``(2 P, n)`` coordinates, ``nan`` where the circles do not meet."""
+    x1, y1, r1 = cx[i], cy[i], r[i]
+    dx, dy = cx[j] - x1, cy[j] - y1
     d = np.sqrt(dx * dx + dy * dy)
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = (r1 * r1 - r[:, j] ** 2 + d * d) / (2 * d)
+        a = (r1 * r1 - r[j] ** 2 + d * d) / (2 * d)
         h2 = r1 * r1 - a * a
         h = np.sqrt(np.where(h2 >= -FEAS_TOL, np.maximum(h2, 0.0), np.nan))  # tangent: one
         ex, ey = dx / d, dy / d
     mx, my = x1 + a * ex, y1 + a * ey
-    return np.concatenate([mx - h * ey, mx + h * ey], 1), np.concatenate(
-        [my + h * ex, my - h * ex], 1
-    )
+    return np.concatenate([mx - h * ey, mx + h * ey]), np.concatenate([my + h * ex, my - h * ex])
 
 
 def _circle_lines(
     cx: Array, cy: Array, r: Array, ax: Array, ay: Array, b: Array
 ) -> tuple[Array, Array]:
-    """Intersections of every circle with every line ``a . u = b`` (``a`` unit): ``(R, 2 D K)``
-    coordinates, ``nan`` where they do not meet."""
-    cx, cy, r = cx[:, :, None], cy[:, :, None], r[:, :, None]
-    ax, ay, b = ax[:, None, :], ay[:, None, :], b[:, None, :]
-    off = b - (ax * cx + ay * cy)  # signed distance of the line from the centre
+    """Intersections of every circle ``(D, n)`` with every line ``a . u = b`` ``(K, n)``
+    (``a`` unit): ``(2 D K, n)`` coordinates, ``nan`` where they do not meet."""
+    cx, cy, r = cx[:, None], cy[:, None], r[:, None]
+    off = b - (ax * cx + ay * cy)  # (D, K, n): signed distance of the line from the centre
     fx, fy = cx + off * ax, cy + off * ay
     h2 = r * r - off * off
     with np.errstate(invalid="ignore"):
         h = np.sqrt(np.where(h2 >= -FEAS_TOL, np.maximum(h2, 0.0), np.nan))
-    n = len(cx)
-    xs = np.concatenate([(fx - h * ay).reshape(n, -1), (fx + h * ay).reshape(n, -1)], 1)
-    ys = np.concatenate([(fy + h * ax).reshape(n, -1), (fy - h * ax).reshape(n, -1)], 1)
+    n = fx.shape[-1]
+    xs = np.concatenate([(fx - h * ay).reshape(-1, n), (fx + h * ay).reshape(-1, n)])
+    ys = np.concatenate([(fy + h * ax).reshape(-1, n), (fy - h * ax).reshape(-1, n)])
     return xs, ys
 
 
 def _line_pairs(ax: Array, ay: Array, b: Array, i: Array, j: Array) -> tuple[Array, Array]:
-    """Intersections of lines ``i`` and ``j``: ``(R, P)``, ``nan`` when parallel."""
-    det = ax[:, i] * ay[:, j] - ay[:, i] * ax[:, j]
+    """Intersections of lines ``i`` and ``j`` (rows of ``(K, n)`` arrays): ``(P, n)``,
+    ``nan`` when parallel."""
+    det = ax[i] * ay[j] - ay[i] * ax[j]
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = (b[:, i] * ay[:, j] - b[:, j] * ay[:, i]) / det
-        y = (ax[:, i] * b[:, j] - ax[:, j] * b[:, i]) / det
+        x = (b[i] * ay[j] - b[j] * ay[i]) / det
+        y = (ax[i] * b[j] - ax[j] * b[i]) / det
     return x, y
+
+
+def project_xy(
+    ux: Array, uy: Array, cx: Array, cy: Array, r: Array, ax: Array, ay: Array, b: Array
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """:func:`project` on coordinates, small axes leading: ``u0`` as ``(n,)`` arrays, disks
+    ``(D, n)``, lines ``(K, n)``. Returns ``(x, y, feasible)``, each ``(n,)``."""
+    D, K, n = len(cx), len(ax), len(ux)
+    xs, ys = [ux[None]], [uy[None]]
+    if D:  # projections onto the disks
+        rx, ry = ux - cx, uy - cy
+        d = np.sqrt(rx * rx + ry * ry)
+        s = r / np.where(d > 0, d, 1.0)
+        xs.append(np.where(d > 0, cx + s * rx, cx + r))
+        ys.append(np.where(d > 0, cy + s * ry, cy))
+    if K:  # projections onto the lines
+        viol = np.maximum(ax * ux + ay * uy - b, 0.0)
+        xs.append(ux - viol * ax)
+        ys.append(uy - viol * ay)
+    if D > 1:
+        i, j = np.triu_indices(D, 1)
+        x, y = _circle_pairs(cx, cy, r, i, j)
+        xs.append(x)
+        ys.append(y)
+    if D and K:
+        x, y = _circle_lines(cx, cy, r, ax, ay, b)
+        xs.append(x)
+        ys.append(y)
+    if K > 1:
+        i, j = np.triu_indices(K, 1)
+        x, y = _line_pairs(ax, ay, b, i, j)
+        xs.append(x)
+        ys.append(y)
+    X, Y = np.concatenate(xs), np.concatenate(ys)  # (C, n) candidates
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(X) & np.isfinite(Y)
+        if D:
+            gx, gy = X - cx[:, None], Y - cy[:, None]  # (D, C, n)
+            ok &= np.all(gx * gx + gy * gy <= ((r + FEAS_TOL) ** 2)[:, None], axis=0)
+        if K:
+            lhs = X * ax[:, None] + Y * ay[:, None]  # (K, C, n)
+            ok &= np.all(lhs <= (b + FEAS_TOL)[:, None], axis=0)
+    cost = np.where(ok, (X - ux) ** 2 + (Y - uy) ** 2, np.inf)
+    best = np.argmin(cost, axis=0)
+    cols = np.arange(n)
+    found = ok[best, cols]
+    return np.where(found, X[best, cols], ux), np.where(found, Y[best, cols], uy), found
 
 
 def project_lens(u0: Array, centre: Array, radius: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -110,53 +155,21 @@ def project(
 
     Candidates: ``u0``; its projections onto each constraint; the pairwise boundary points
     (circle-circle, circle-line, line-line). The closest one that satisfies every constraint
-    (within :data:`FEAS_TOL`) is the answer.
+    (within :data:`FEAS_TOL`) is the answer (:func:`project_xy` does the work).
     """
     lead = u0.shape[:-1]
     D, K = centres.shape[-2], a.shape[-2]
     n = int(np.prod(lead))
     u0 = u0.reshape(n, 2)
-    ux, uy = u0[:, :1], u0[:, 1:]
-    cx, cy = centres[..., 0].reshape(n, D), centres[..., 1].reshape(n, D)
-    r = radii.reshape(n, D)
-    ax, ay, bb = a[..., 0].reshape(n, K), a[..., 1].reshape(n, K), b.reshape(n, K)
-    xs, ys = [ux], [uy]
-    if D:  # projections onto the disks
-        rx, ry = ux - cx, uy - cy
-        d = np.sqrt(rx * rx + ry * ry)
-        s = r / np.where(d > 0, d, 1.0)
-        xs.append(np.where(d > 0, cx + s * rx, cx + r))
-        ys.append(np.where(d > 0, cy + s * ry, cy))
-    if K:  # projections onto the lines
-        viol = np.maximum(ax * ux + ay * uy - bb, 0.0)
-        xs.append(ux - viol * ax)
-        ys.append(uy - viol * ay)
-    if D > 1:
-        i, j = np.triu_indices(D, 1)
-        x, y = _circle_pairs(cx, cy, r, i, j)
-        xs.append(x)
-        ys.append(y)
-    if D and K:
-        x, y = _circle_lines(cx, cy, r, ax, ay, bb)
-        xs.append(x)
-        ys.append(y)
-    if K > 1:
-        i, j = np.triu_indices(K, 1)
-        x, y = _line_pairs(ax, ay, bb, i, j)
-        xs.append(x)
-        ys.append(y)
-    X, Y = np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)  # (n, C)
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(X) & np.isfinite(Y)
-        if D:
-            gx, gy = X[:, :, None] - cx[:, None, :], Y[:, :, None] - cy[:, None, :]
-            ok &= np.all(gx * gx + gy * gy <= ((r + FEAS_TOL) ** 2)[:, None, :], axis=-1)
-        if K:
-            lhs = X[:, :, None] * ax[:, None, :] + Y[:, :, None] * ay[:, None, :]
-            ok &= np.all(lhs <= (bb + FEAS_TOL)[:, None, :], axis=-1)
-    cost = np.where(ok, (X - ux) ** 2 + (Y - uy) ** 2, np.inf)
-    best = np.argmin(cost, axis=1)
-    rows = np.arange(n)
-    found = ok[rows, best]
-    u = np.where(found[:, None], np.stack([X[rows, best], Y[rows, best]], axis=-1), u0)
-    return u.reshape((*lead, 2)), found.reshape(lead)
+    centres, a = centres.reshape(n, D, 2), a.reshape(n, K, 2)
+    x, y, found = project_xy(
+        u0[:, 0],
+        u0[:, 1],
+        centres[..., 0].T,
+        centres[..., 1].T,
+        radii.reshape(n, D).T,
+        a[..., 0].T,
+        a[..., 1].T,
+        b.reshape(n, K).T,
+    )
+    return np.stack([x, y], axis=-1).reshape((*lead, 2)), found.reshape(lead)

@@ -408,8 +408,6 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
         "regroup_with",
     ):
         getattr(state, name)[idx] = getattr(fresh, name)
-    for i, k in enumerate(idx):
-        state.rngs[k] = fresh.rngs[i]
     old, new = state.tasks, fresh.tasks
     m = max(old.position.shape[1], new.position.shape[1])
     for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):

@@ -2,10 +2,16 @@
 
 The per-polygon functions of :mod:`secenv.geometry.polygon` cost a dozen numpy calls each; the
 simulator asks the same question of every obstacle and every forbidden region at every step.
-:class:`PolygonSet` stacks the polygons' half-spaces and edges into flat ``(P m)`` tables
+:class:`PolygonSet` stacks the polygons' half-spaces and edges into flat tables of ``P m`` rows
 (polygons with fewer than ``m`` edges repeat their last one, which changes no answer), so a
-query over all ``P`` polygons costs the same numpy calls as one. Results equal the
-per-polygon functions (tested) and carry a trailing polygon axis ``P``.
+query over all ``P`` polygons costs the same numpy calls as one.
+
+Layout: the ``*_xy`` kernels take coordinates as separate ``(R,)`` arrays and return
+``(P, R)`` arrays, the small axes (polygons, edges) leading. numpy reduces over a leading axis
+an order of magnitude faster than over a short trailing one (``max`` over the 4 edges of
+3,072 points: 7 us against 140 us here), and the simulator's batches are long. The
+``(..., 2)`` methods wrap them for everyone else. Results equal the per-polygon functions
+(tested).
 """
 
 from __future__ import annotations
@@ -20,8 +26,13 @@ from secenv.geometry.polygon import ConvexPolygon
 Array = NDArray[np.float64]
 
 
+def _xy(points: ArrayLike) -> tuple[Array, Array, tuple[int, ...]]:
+    p = np.asarray(points, dtype=np.float64)
+    return p[..., 0].reshape(-1), p[..., 1].reshape(-1), p.shape[:-1]
+
+
 class PolygonSet:
-    """``P`` convex polygons with stacked tables; queries broadcast over leading axes."""
+    """``P`` convex polygons with stacked tables (see the module docstring)."""
 
     def __init__(self, polygons: Sequence[ConvexPolygon]) -> None:
         self.polygons = tuple(polygons)
@@ -40,65 +51,100 @@ class PolygonSet:
         else:
             normals, offsets = np.zeros((0, 2)), np.zeros(0)
             starts, edges = np.zeros((0, 2)), np.zeros((0, 2))
-        self.normals_t = np.ascontiguousarray(normals.T)  # (2, P m)
-        self.offsets = offsets  # (P m,)
-        self.starts = starts  # (P m, 2) edge start vertices
-        self.edges = edges  # (P m, 2)
-        self.edge_sq = np.sum(edges * edges, axis=-1)  # (P m,)
+        # columns (P m, 1), ready to broadcast against (R,) coordinates
+        self.nx, self.ny = normals[:, :1].copy(), normals[:, 1:].copy()
+        self.offsets = offsets[:, None]
+        self.sx, self.sy = starts[:, :1].copy(), starts[:, 1:].copy()
+        self.ex, self.ey = edges[:, :1].copy(), edges[:, 1:].copy()
+        self.edge_sq = self.ex * self.ex + self.ey * self.ey
 
     def __len__(self) -> int:
         return self.size
 
-    def _per_polygon(self, flat: Array) -> Array:
-        """``(..., P m) -> (..., P, m)``."""
-        return flat.reshape(*flat.shape[:-1], self.size, self.width)
+    # --- kernels: (R,) coordinates in, (P, R) out ----------------------------------------
+    def violations_xy(self, x: Array, y: Array) -> Array:
+        """``(P, m, R)``: every half-space's violation ``a . p - b``."""
+        v = self.nx * x + self.ny * y - self.offsets
+        return v.reshape(self.size, self.width, len(x))
 
-    def depth(self, points: ArrayLike) -> Array:
-        """``(..., P)``: the largest half-space violation; ``<= 0`` inside, else a lower bound
+    def depth_xy(self, x: Array, y: Array) -> Array:
+        """``(P, R)``: the largest half-space violation; ``<= 0`` inside, else a lower bound
         of the distance to the polygon."""
-        p = np.asarray(points, dtype=np.float64)
-        if not self.size:
-            return np.zeros((*p.shape[:-1], 0))
-        return self._per_polygon(p @ self.normals_t - self.offsets).max(axis=-1)
+        return self.violations_xy(x, y).max(axis=1)
+
+    def segment_hits_xy(
+        self, x0: Array, y0: Array, x1: Array, y1: Array, tol: float = 0.0
+    ) -> tuple[NDArray[np.bool_], Array]:
+        """Liang-Barsky against every polygon: ``(hit, s_in)``, each ``(P, R)``; ``s_in`` is
+        the fraction of the segment travelled at first contact (``nan`` without a hit)."""
+        shape = (self.size, self.width, len(x0))
+        num = self.offsets + tol - (self.nx * x0 + self.ny * y0)
+        den = self.nx * (x1 - x0) + self.ny * (y1 - y0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            ratio = num / den
+        s_lo = np.where(den < 0, ratio, 0.0).reshape(shape).max(axis=1)
+        s_hi = np.where(den > 0, ratio, 1.0).reshape(shape).min(axis=1)
+        np.maximum(s_lo, 0.0, out=s_lo)
+        np.minimum(s_hi, 1.0, out=s_hi)
+        parallel_out = ((den == 0) & (num < 0)).reshape(shape).any(axis=1)
+        hit = (s_lo <= s_hi) & ~parallel_out
+        return hit, np.where(hit, s_lo, np.nan)
+
+    def edge_points_xy(self, x: Array, y: Array) -> tuple[Array, Array, Array]:
+        """Closest point of every edge to every point: ``(qx, qy, squared distance)``, each
+        ``(P, m, R)``."""
+        s = ((x - self.sx) * self.ex + (y - self.sy) * self.ey) / self.edge_sq
+        np.clip(s, 0.0, 1.0, out=s)
+        qx, qy = self.sx + s * self.ex, self.sy + s * self.ey
+        gx, gy = x - qx, y - qy
+        shape = (self.size, self.width, len(x))
+        return qx.reshape(shape), qy.reshape(shape), (gx * gx + gy * gy).reshape(shape)
+
+    def closest_xy(self, x: Array, y: Array) -> tuple[Array, Array]:
+        """``(P, R)`` coordinates of the closest point of each closed polygon (the point
+        itself when inside)."""
+        qx, qy, d2 = self.edge_points_xy(x, y)
+        bx, by = first_min(d2, qx, qy)[1:]
+        inside = self.depth_xy(x, y) <= 0.0
+        return np.where(inside, x, bx), np.where(inside, y, by)
+
+    # --- (..., 2) views --------------------------------------------------------------------
+    def depth(self, points: ArrayLike) -> Array:
+        """``(..., P)``: :meth:`depth_xy` for points ``(..., 2)``."""
+        x, y, lead = _xy(points)
+        return self.depth_xy(x, y).T.reshape(*lead, self.size)
 
     def segment_hits(
         self, start: ArrayLike, end: ArrayLike, tol: float = 0.0
     ) -> tuple[NDArray[np.bool_], Array]:
-        """Liang-Barsky against every polygon: ``(hit, s_in)``, each ``(..., P)``, as
-        :func:`secenv.geometry.polygon.segment_hits` (``s_in`` is ``nan`` without a hit)."""
-        p0 = np.asarray(start, dtype=np.float64)
-        d = np.asarray(end, dtype=np.float64) - p0
-        if not self.size:
-            return np.zeros((*p0.shape[:-1], 0), dtype=bool), np.zeros((*p0.shape[:-1], 0))
-        num = self.offsets + tol - p0 @ self.normals_t
-        den = d @ self.normals_t
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            ratio = num / den
-        s_lo = self._per_polygon(np.where(den < 0, ratio, 0.0)).max(axis=-1)
-        s_hi = self._per_polygon(np.where(den > 0, ratio, 1.0)).min(axis=-1)
-        np.maximum(s_lo, 0.0, out=s_lo)
-        np.minimum(s_hi, 1.0, out=s_hi)
-        parallel_out = self._per_polygon((den == 0) & (num < 0)).any(axis=-1)
-        hit = (s_lo <= s_hi) & ~parallel_out
-        return hit, np.where(hit, s_lo, np.nan)
+        """``(hit, s_in)``, each ``(..., P)``, as :func:`secenv.geometry.polygon.segment_hits`
+        for every polygon."""
+        x0, y0, lead = _xy(start)
+        x1, y1, _ = _xy(np.broadcast_to(end, np.shape(start)))
+        hit, s_in = self.segment_hits_xy(x0, y0, x1, y1, tol)
+        return hit.T.reshape(*lead, self.size), s_in.T.reshape(*lead, self.size)
 
     def closest_points(self, points: ArrayLike) -> Array:
         """``(..., P, 2)``: the closest point of each closed polygon (the point if inside)."""
-        p = np.asarray(points, dtype=np.float64)
-        if not self.size:
-            return np.zeros((*p.shape[:-1], 0, 2))
-        rel = p[..., None, :] - self.starts  # (..., P m, 2)
-        s = np.clip(np.sum(rel * self.edges, axis=-1) / self.edge_sq, 0.0, 1.0)
-        q = self.starts + s[..., None] * self.edges
-        gap = p[..., None, :] - q
-        d2 = self._per_polygon(np.sum(gap * gap, axis=-1))  # (..., P, m)
-        q = q.reshape(*q.shape[:-2], self.size, self.width, 2)
-        best = np.take_along_axis(q, np.argmin(d2, axis=-1)[..., None, None], axis=-2)[..., 0, :]
-        inside = (self.depth(p) <= 0.0)[..., None]
-        return np.where(inside, p[..., None, :], best)
+        x, y, lead = _xy(points)
+        qx, qy = self.closest_xy(x, y)
+        return np.stack([qx.T, qy.T], axis=-1).reshape(*lead, self.size, 2)
 
     def distances(self, points: ArrayLike) -> Array:
         """``(..., P)``: distance to each closed polygon (0 inside)."""
-        p = np.asarray(points, dtype=np.float64)
-        gap = p[..., None, :] - self.closest_points(p)
-        return np.sqrt(np.sum(gap * gap, axis=-1))
+        x, y, lead = _xy(points)
+        qx, qy = self.closest_xy(x, y)
+        return np.sqrt((qx - x) ** 2 + (qy - y) ** 2).T.reshape(*lead, self.size)
+
+
+def first_min(key: Array, *values: Array) -> tuple[Array, ...]:
+    """Along axis 1 of ``(P, m, R)`` arrays: the smallest ``key`` and the ``values`` at it
+    (the first on ties), each ``(P, R)``. A loop over the few ``m`` keeps the reduction on
+    leading-axis slices, far faster than ``argmin`` over a short axis."""
+    best = key[:, 0]
+    picked = [v[:, 0] for v in values]
+    for k in range(1, key.shape[1]):
+        better = key[:, k] < best
+        best = np.where(better, key[:, k], best)
+        picked = [np.where(better, v[:, k], p) for v, p in zip(values, picked, strict=True)]
+    return (best, *picked)

@@ -60,6 +60,10 @@ class _Frame:
     db: Array  # (n, 4)
 
 
+#: Relative foci distance below which the frame is held fixed (its derivative set to 0).
+COINCIDENT_FOCI = 1e-9
+
+
 def _frame(f1: Array, f2: Array, a: Array) -> _Frame:
     R, o = canonical_frame(f1, f2)
     dR = np.stack(
@@ -74,6 +78,9 @@ def _frame(f1: Array, f2: Array, a: Array) -> _Frame:
     do = np.concatenate([0.5 * np.eye(2), 0.5 * np.eye(2)], axis=0)  # rows: theta_k
     v = f2 - f1
     length = np.linalg.norm(v, axis=-1)
+    # foci (nearly) together: a circle, whose maps do not turn with the frame. dR grows like
+    # 1 / |f2 - f1| there and its terms would cancel only in exact arithmetic (1e80 at 1e-97).
+    dR = np.where((length > COINCIDENT_FOCI * np.maximum(a, 1.0))[:, None, None, None], dR, 0.0)
     c = 0.5 * length
     nu = np.where(length[:, None] > 0, v / np.where(length > 0, length, 1.0)[:, None], 0.0)
     dc = 0.5 * np.concatenate([-nu, nu], axis=-1)  # (n, 4)

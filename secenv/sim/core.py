@@ -14,7 +14,7 @@ step of the first intrusion, up to the end of the episode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -24,6 +24,7 @@ from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
 from secenv.sim.dynamics import move
 from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, Failures, check_events
+from secenv.sim.seeding import normalize_seeds, seed_uniform
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
 
@@ -43,7 +44,6 @@ class SimState:
     depart_at: NDArray[np.int64]  # (B, N)
     regroup_at: NDArray[np.int64]  # (B, N)
     regroup_with: NDArray[np.int64]  # (B, N)
-    rngs: list[np.random.Generator] = field(repr=False, default_factory=list)
 
     @property
     def batch_size(self) -> int:
@@ -109,13 +109,18 @@ class SimCore:
         """A new batch of episodes, one per seed.
 
         ``compromised``: robot index per entry (``-1``: no attacker); by default one of the
-        scenario's attackable robots is drawn from each entry's seed.
+        scenario's attackable robots is drawn from each entry's seed
+        (:func:`secenv.sim.seeding.seed_uniform`). ``None`` seeds draw fresh entropy.
         """
-        rngs = [np.random.default_rng(s) for s in seeds]
-        b = len(rngs)
+        seeds = normalize_seeds(seeds)
+        b = len(seeds)
         if compromised is None:
             choices = np.flatnonzero(self.attackable)
-            comp = np.array([int(rng.choice(choices)) if len(choices) else -1 for rng in rngs])
+            if len(choices):
+                pick = (seed_uniform(seeds, 0) * len(choices)).astype(np.int64)
+                comp = choices[np.minimum(pick, len(choices) - 1)]
+            else:
+                comp = np.full(b, -1, dtype=np.int64)
         else:
             comp = np.asarray(compromised, dtype=np.int64)
             if comp.shape != (b,) or np.any((comp < -1) | (comp >= self.n_robots)):
@@ -127,11 +132,10 @@ class SimCore:
             first_intrusion=np.full((b, self.n_robots), -1, dtype=np.int64),
             first_alarm=np.full(b, -1, dtype=np.int64),
             last_alarm=np.full(b, -1, dtype=np.int64),
-            tasks=sample_tasks(self.scenario, rngs),
+            tasks=sample_tasks(self.scenario, seeds),
             depart_at=np.full((b, self.n_robots), -1, dtype=np.int64),
             regroup_at=np.full((b, self.n_robots), -1, dtype=np.int64),
             regroup_with=np.full((b, self.n_robots), -1, dtype=np.int64),
-            rngs=rngs,
         )
         self._monitor(state)  # the start events at t = 0
         update_tasks(state.tasks, state.pos, state.t)

@@ -32,16 +32,16 @@ class TaskState:
 
 
 def _draw(
-    scenario: Scenario, rng: np.random.Generator
+    scenario: Scenario, rng: np.random.Generator | None
 ) -> list[tuple[int, float, float, float, int]]:
-    """One episode's tasks as ``(t, x, y, radius, lifetime)``."""
+    """One episode's tasks as ``(t, x, y, radius, lifetime)`` (``rng``: Poisson arrivals only)."""
     spec = scenario.tasks
     never = scenario.horizon + 1
     if spec is None:
         return []
     if isinstance(spec, ScriptedTasks):
         return [(it.t, *it.position, it.radius, it.lifetime or never) for it in spec.items]
-    assert isinstance(spec, PoissonTasks)
+    assert isinstance(spec, PoissonTasks) and rng is not None
     (x0, y0), (x1, y1) = spec.area if spec.area is not None else scenario.bounds
     out = []
     for t in range(1, scenario.horizon + 1):
@@ -50,9 +50,25 @@ def _draw(
     return out
 
 
-def sample_tasks(scenario: Scenario, rngs: list[np.random.Generator]) -> TaskState:
-    """Draw every entry's tasks for a new episode."""
-    drawn = [_draw(scenario, rng) for rng in rngs]
+def sample_tasks(scenario: Scenario, seeds: list[int]) -> TaskState:
+    """Every entry's tasks for a new episode (seeded Poisson arrivals: from each entry's seed).
+
+    Without tasks, or with a scripted list, no generator is built: every entry gets the same
+    tasks, laid out for the whole batch at once.
+    """
+    b = len(seeds)
+    if not isinstance(scenario.tasks, PoissonTasks):
+        one = _draw(scenario, None)
+        st = _layout([one])
+        for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):
+            a = getattr(st, name)
+            setattr(st, name, np.repeat(a, b, axis=0))
+        return st
+    return _layout([_draw(scenario, np.random.default_rng(s)) for s in seeds])
+
+
+def _layout(drawn: list[list[tuple[int, float, float, float, int]]]) -> TaskState:
+    """Drawn tasks as a padded :class:`TaskState`."""
     b, m = len(drawn), max([len(d) for d in drawn] + [0])
     st = TaskState(
         position=np.zeros((b, m, 2)),

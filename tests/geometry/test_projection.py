@@ -124,7 +124,8 @@ def test_line_map_zero_iff_line_misses_and_jacobian_matches(f1, f2, k, ang, off)
     meets = side.min() < 0 < side.max()
     if abs(side.min()) > 1e-3 and abs(side.max()) > 1e-3:
         assert meets == bool(np.any(d != 0))
-    if meets:  # D moves the tangent interpolation point to the tangent point on its side
+    if meets and min(-side.min(), side.max()) > 1e-9:  # not tangent: D moves the tangent
+        # interpolation point to the tangent point on its side
         o = 0.5 * (f1 + f2)
         assert np.linalg.norm(d) > 0 or abs(n @ o - off) < 1e-9
     centre_side = n @ (0.5 * (f1 + f2)) - off  # D switches tangent point where this is 0

@@ -1,0 +1,44 @@
+"""Per-episode seeds: validated once, and cheap vectorized draws from them.
+
+Every batch entry's episode is a function of its own seed alone, so a vector env entry and a
+single env with the same seed play the same episode. Building a ``numpy.random.Generator``
+costs about 27 us per seed here, which at B = 1,024 made resets cost more than stepping; the
+one draw every episode needs (which robot the attacker holds) is therefore a SplitMix64 hash
+of the seed, computed for the whole batch in a few numpy calls. Generators are still built,
+from the same seed, where an episode needs a stream (seeded Poisson task arrivals).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+_GOLDEN = 0x9E3779B97F4A7C15
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_MASK = (1 << 64) - 1
+
+
+def normalize_seeds(seeds: Sequence[int | None]) -> list[int]:
+    """Non-negative integer seeds; ``None`` becomes fresh OS entropy (so it can be recorded)."""
+    out = []
+    for s in seeds:
+        if s is None:
+            out.append(int(np.random.SeedSequence().entropy) & _MASK)
+        elif isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0:
+            out.append(int(s))
+        else:
+            raise ValueError(f"seeds must be non-negative integers or None, got {s!r}")
+    return out
+
+
+def seed_uniform(seeds: Sequence[int], stream: int) -> NDArray[np.float64]:
+    """One uniform draw in ``[0, 1)`` per seed for draw number ``stream`` (SplitMix64)."""
+    z = np.array([s & _MASK for s in seeds], dtype=np.uint64)
+    z += np.uint64(((stream + 1) * _GOLDEN) & _MASK)
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z ^= z >> np.uint64(31)
+    return (z >> np.uint64(11)).astype(np.float64) * 2.0**-53
