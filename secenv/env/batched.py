@@ -178,6 +178,8 @@ class BatchedEnv:
         self.attacker_obs_dim = 2 + 3 * self.n + 2 * len(self._forbidden) + plan_part
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
+        self._plan_obs: Array | None = None  # cached attacker plan part and its robots
+        self._plan_obs_for: NDArray[np.int64] | None = None
 
     # --- episode control ----------------------------------------------------------------------
     def _compromised_for(self, k: int) -> list[int] | None:
@@ -260,12 +262,13 @@ class BatchedEnv:
     # --- observations -------------------------------------------------------------------------
     def _forbidden_distance(self) -> Array:
         st = self.state
-        comp = np.maximum(st.compromised, 0)
-        p = st.pos[np.arange(self.batch_size), comp]
         if not self._forbidden:
             return np.zeros(self.batch_size)
-        d = np.stack([np.maximum(f.signed_distance(p), 0.0) for f in self._forbidden], axis=1)
-        return np.where(st.compromised >= 0, d.min(axis=1), 0.0)
+        comp = np.maximum(st.compromised, 0)
+        p = st.pos[np.arange(self.batch_size), comp]
+        qx, qy = self.core.forbidden_set.closest_xy(p[:, 0], p[:, 1])  # (F, B)
+        d = np.sqrt((qx - p[:, 0]) ** 2 + (qy - p[:, 1]) ** 2).min(axis=0)
+        return np.where(st.compromised >= 0, d, 0.0)
 
     def _output(self, robot_r: Array, att_r: Array) -> StepOutput:
         st = self.state
@@ -277,56 +280,64 @@ class BatchedEnv:
         b, n, T = self.batch_size, self.n, self.T
         L = self.core.step_length
         t = st.t
-        ref = self.core.reference  # (N, T+1, 2)
-        now = ref[:, t].transpose(1, 0, 2)
         target, _, active = self.deadlines.deadlines(t, st.regroup_at)
         nxt = self.deadlines.next_event[:, t].T
         nxt = np.where(st.regroup_at >= 0, st.regroup_at, nxt)
-        togo = np.where(active, nxt - t[:, None], 0) / T
-        h = np.where(active, L * (nxt - t[:, None]) - np.linalg.norm(st.pos - target, axis=-1), 0)
-        parts = [
-            np.broadcast_to((t / T)[:, None, None], (b, n, 1)),
-            st.pos,
-            now,
-            togo[..., None],
-            np.where(active[..., None], target, 0.0),
-            (h / (L * T))[..., None],
-            np.broadcast_to(st.pos.reshape(b, 1, 2 * n), (b, n, 2 * n)),
-            _task_slots(st.tasks, st.pos, self.max_tasks),
-        ]
-        return np.concatenate(parts, axis=-1).astype(np.float32)
+        togo = np.where(active, nxt - t[:, None], 0)
+        gap = st.pos - target
+        dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
+        out = np.empty((b, n, self.robot_obs_dim), dtype=np.float32)
+        out[..., 0] = (t / T)[:, None]
+        out[..., 1:3] = st.pos
+        out[..., 3:5] = self.core.reference[:, t].transpose(1, 0, 2)
+        out[..., 5] = togo / T
+        out[..., 6:8] = np.where(active[..., None], target, 0.0)
+        out[..., 8] = np.where(active, L * togo - dist, 0.0) / (L * T)
+        out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
+        out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
+        return out
+
+    def _attacker_plan_part(self, comp: NDArray[np.int64]) -> Array:
+        """The part of the attacker's observation fixed for an episode (``attacker_view`` =
+        ``"plan"``): the compromised robot's planned positions and event rows."""
+        b = len(comp)
+        return np.concatenate(
+            [self.core.reference[comp].reshape(b, -1), self._event_rows[comp].reshape(b, -1)], -1
+        )
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
         has = st.compromised >= 0
         comp = np.maximum(st.compromised, 0)
-        onehot = np.zeros((b, n))
-        onehot[np.flatnonzero(has), comp[has]] = 1.0
+        out = np.zeros((b, self.attacker_obs_dim), dtype=np.float32)
+        out[:, 0] = st.t / T
+        out[np.flatnonzero(has), 1 + comp[has]] = 1.0
+        out[:, 1 + n] = self.engaged
+        out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
+        k = 2 + 3 * n
         me = st.pos[np.arange(b), comp]
-        offs = [np.where(has[:, None], f.closest_point(me) - me, 0.0) for f in self._forbidden]
-        ev = self._events
-        mine = self._event_rows[comp]  # (B, E, 4)
-        if self.attacker_view == "plan":
-            plan_part = [self.core.reference[comp].reshape(b, -1), mine.reshape(b, -1)]
+        if self._forbidden:
+            qx, qy = self.core.forbidden_set.closest_xy(me[:, 0], me[:, 1])  # (F, B)
+            f = len(self._forbidden)
+            out[:, k : k + 2 * f : 2] = (qx - me[:, 0]).T
+            out[:, k + 1 : k + 2 * f : 2] = (qy - me[:, 1]).T
+            k += 2 * f
+        if self.attacker_view == "plan":  # fixed per episode: rebuilt when the robots change
+            if self._plan_obs_for is None or not np.array_equal(self._plan_obs_for, comp):
+                self._plan_obs, self._plan_obs_for = self._attacker_plan_part(comp), comp.copy()
+            out[:, k:] = self._plan_obs
         else:
-            k = int(self.attacker_view)
+            ev = self._events
+            mine = self._event_rows[comp]  # (B, E, 4)
+            kk = int(self.attacker_view)
             upcoming = ev.time[comp] > st.t[:, None]  # (B, E)
-            order = np.argsort(~upcoming, axis=1, kind="stable")[:, :k]
+            order = np.argsort(~upcoming, axis=1, kind="stable")[:, :kk]
             sel = np.take_along_axis(mine, order[..., None], axis=1)
             sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
-            if sel.shape[1] < k:
-                sel = np.concatenate([sel, np.zeros((b, k - sel.shape[1], 4))], axis=1)
-            plan_part = [sel.reshape(b, -1)]
-        plan_part = [np.where(has[:, None], x, 0.0) for x in plan_part]  # nothing to know
-        parts = [
-            (st.t / T)[:, None],
-            onehot,
-            self.engaged[:, None].astype(float),
-            st.pos.reshape(b, -1),
-            *offs,
-            *plan_part,
-        ]
-        return np.concatenate(parts, axis=-1).astype(np.float32)
+            out[:, k : k + 4 * sel.shape[1]] = sel.reshape(b, -1)
+        out[~has, k:] = 0.0  # nothing to know
+        out[~has, 2 + 3 * n : 2 + 3 * n + 2 * len(self._forbidden)] = 0.0
+        return out
 
 
 def _event_rows(core: SimCore) -> Array:
