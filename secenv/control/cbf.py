@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.control.qp2d import project_lens, project_xy
+from secenv.control.qp2d import FEAS_TOL, project_lens, project_xy
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet, first_min
 from secenv.plan import Plan
@@ -74,10 +74,11 @@ _FREE_ROW = (np.array([1.0, 0.0]), 10.0)
 
 def _segment_gap_xy(
     obs: PolygonSet, x0: Array, y0: Array, x1: Array, y1: Array
-) -> tuple[Array, Array, Array, Array]:
+) -> tuple[Array, Array, Array, Array, Array, Array]:
     """Closest pair ``(q on the segment, p on the polygon)`` as ``(qx, qy, px, py)``, each
     ``(P, R)``, for segments missing the polygons: an end point against the polygon, or a
-    polygon vertex against the segment (the first of these on ties)."""
+    polygon vertex against the segment (the first of these on ties). Also returns the
+    polygons' closest points to the start, which the caller needs too."""
     dx, dy = x1 - x0, y1 - y0
     dd = np.maximum(dx * dx + dy * dy, 1e-300)
     s = np.clip(((obs.sx - x0) * dx + (obs.sy - y0) * dy) / dd, 0.0, 1.0)  # (P m, R)
@@ -102,7 +103,7 @@ def _segment_gap_xy(
     qy = np.where(start, y0, np.where(end, y1, qvy))
     px = np.where(start, c0x, np.where(end, c1x, vx))
     py = np.where(start, c0y, np.where(end, c1y, vy))
-    return qx, qy, px, py
+    return qx, qy, px, py, c0x, c0y
 
 
 def _obstacle_lines_xy(
@@ -114,8 +115,7 @@ def _obstacle_lines_xy(
     near = viol.max(axis=1) <= step + 1e-9
     x1, y1 = x + step * ux, y + step * uy
     hit, _ = obs.segment_hits_xy(x, y, x1, y1)
-    qx, qy, pgx, pgy = _segment_gap_xy(obs, x, y, x1, y1)
-    pnx, pny = obs.closest_xy(x, y)
+    qx, qy, pgx, pgy, pnx, pny = _segment_gap_xy(obs, x, y, x1, y1)
     px, py = np.where(hit, pnx, pgx), np.where(hit, pny, pgy)
     rx, ry = np.where(hit, x - pnx, qx - pgx), np.where(hit, y - pny, qy - pgy)
     gap = np.sqrt(rx * rx + ry * ry)
@@ -201,6 +201,9 @@ def certify_commands(
                 y[rows],
                 ux[rows],
                 uy[rows],
+                u[rows, 0],
+                u[rows, 1],
+                ok[rows],
                 wx[rows],
                 wy[rows],
                 cx[rows],
@@ -235,6 +238,9 @@ def _certify_near_obstacles(
     y: Array,
     ux: Array,
     uy: Array,
+    lens_x: Array,
+    lens_y: Array,
+    lens_ok: NDArray[np.bool_],
     wx: Array,
     wy: Array,
     cx: Array,
@@ -245,6 +251,8 @@ def _certify_near_obstacles(
 ) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.int8]]:
     """The filter for robots within a step of an obstacle: (O) lines and the general QP.
 
+    ``lens_*``: the solution without (O). Where it satisfies (O) it is optimal (the optimum of
+    a relaxation that is feasible); where the lens is empty so is every stage with (D).
     Stage 0: lines around the nominal step; stage 1 (if that leaves no command): lines around
     the direct drive to the deadline target; stage 2: the fallback without (D).
     """
@@ -252,7 +260,14 @@ def _certify_near_obstacles(
     disk_y = np.stack([np.zeros_like(cy), cy])
     disk_r = np.stack([np.ones_like(radius), radius])
     ax, ay, b = _obstacle_lines_xy(obs, x, y, ux, uy, step, gamma)
-    u_x, u_y, ok = project_xy(ux, uy, disk_x, disk_y, disk_r, ax, ay, b)
+    u_x, u_y, ok = lens_x.copy(), lens_y.copy(), lens_ok.copy()
+    fits = np.all(ax * lens_x + ay * lens_y <= b + FEAS_TOL, axis=0)
+    todo = np.flatnonzero(lens_ok & ~fits)
+    if todo.size:
+        t = todo
+        u_x[t], u_y[t], ok[t] = project_xy(
+            ux[t], uy[t], disk_x[:, t], disk_y[:, t], disk_r[:, t], ax[:, t], ay[:, t], b[:, t]
+        )
     stage = np.zeros(len(ux), dtype=np.int8)
     bad = np.flatnonzero(~ok)
     if bad.size:  # lines that admit driving straight at the deadline target instead
@@ -260,7 +275,14 @@ def _certify_near_obstacles(
         s = 1.0 / np.maximum(np.sqrt(fx * fx + fy * fy), 1.0)
         ax2, ay2, b2 = _obstacle_lines_xy(obs, x[bad], y[bad], fx * s, fy * s, step, gamma)
         dx, dy, dr = disk_x[:, bad], disk_y[:, bad], disk_r[:, bad]
-        x2, y2, ok2 = project_xy(ux[bad], uy[bad], dx, dy, dr, ax2, ay2, b2)
+        x2, y2 = u_x[bad], u_y[bad]
+        ok2 = np.zeros(len(bad), dtype=bool)
+        retry = np.flatnonzero(lens_ok[bad])
+        if retry.size:
+            r = retry
+            x2[r], y2[r], ok2[r] = project_xy(
+                ux[bad[r]], uy[bad[r]], dx[:, r], dy[:, r], dr[:, r], ax2[:, r], ay2[:, r], b2[:, r]
+            )
         worse = np.flatnonzero(~ok2)
         if worse.size:  # fallback: as close to the deadline target as speed and (O) allow
             w = worse

@@ -90,6 +90,23 @@ class PolygonSet:
         hit = (s_lo <= s_hi) & ~parallel_out
         return hit, np.where(hit, s_lo, np.nan)
 
+    def reach_hits_xy(
+        self, x0: Array, y0: Array, x1: Array, y1: Array, reach: float
+    ) -> tuple[NDArray[np.bool_], Array]:
+        """:meth:`segment_hits_xy` for segments no longer than ``reach``: only the starts
+        within ``reach`` of some polygon (by :meth:`depth_xy`) are clipped; the rest miss."""
+        n = len(x0)
+        rows = np.flatnonzero(np.any(self.depth_xy(x0, y0) <= reach, axis=0))
+        if rows.size == n:
+            return self.segment_hits_xy(x0, y0, x1, y1)
+        hit = np.zeros((self.size, n), dtype=bool)
+        s_in = np.full((self.size, n), np.nan)
+        if rows.size:
+            hit[:, rows], s_in[:, rows] = self.segment_hits_xy(
+                x0[rows], y0[rows], x1[rows], y1[rows]
+            )
+        return hit, s_in
+
     def edge_points_xy(self, x: Array, y: Array) -> tuple[Array, Array, Array]:
         """Closest point of every edge to every point: ``(qx, qy, squared distance)``, each
         ``(P, m, R)``."""

@@ -153,8 +153,15 @@ class SimCore:
         if not all_live:
             new_pos = np.where(live[:, None, None], new_pos, state.pos)
             blocked = blocked & live[:, None]
-        hits, _ = self.forbidden_set.segment_hits(state.pos, new_pos)  # (B, N, F)
-        intruded = hits.any(axis=-1)
+        b, n = state.pos.shape[:2]
+        hits, _ = self.forbidden_set.reach_hits_xy(  # (F, B N): a step is at most L long
+            state.pos[..., 0].reshape(-1),
+            state.pos[..., 1].reshape(-1),
+            new_pos[..., 0].reshape(-1),
+            new_pos[..., 1].reshape(-1),
+            self.step_length * (1 + 1e-9),
+        )
+        intruded = hits.any(axis=0).reshape(b, n)
         if not all_live:
             intruded &= live[:, None]
         first = (state.first_intrusion < 0) & intruded

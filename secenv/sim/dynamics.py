@@ -43,10 +43,13 @@ def move(
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     if not len(obs):
         return target, np.zeros(pos.shape[:-1], dtype=bool)
-    hit, s_in = obs.segment_hits(pos, target)  # (..., P)
+    lead = pos.shape[:-1]
+    x0, y0 = pos[..., 0].reshape(-1), pos[..., 1].reshape(-1)
+    x1, y1 = target[..., 0].reshape(-1), target[..., 1].reshape(-1)
+    hit, s_in = obs.reach_hits_xy(x0, y0, x1, y1, step * (1 + 1e-9))  # (P, R)
     if not hit.any():
-        return target, np.zeros(pos.shape[:-1], dtype=bool)
-    frac = np.minimum(np.min(np.where(hit, s_in, 1.0), axis=-1), 1.0)
+        return target, np.zeros(lead, dtype=bool)
+    frac = np.minimum(np.min(np.where(hit, s_in, 1.0), axis=0), 1.0).reshape(lead)
     blocked = frac < 1.0
     delta = target - pos
     length = np.sqrt(np.sum(delta * delta, axis=-1))

@@ -69,3 +69,18 @@ def test_empty_polygon_set() -> None:
     assert hit.shape == s_in.shape == (4, 0)
     assert ps.closest_points(np.zeros((4, 2))).shape == (4, 0, 2)
     assert ps.distances(np.zeros((4, 2))).shape == ps.depth(np.zeros((4, 2))).shape == (4, 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_reach_limited_hits_equal_full_clipping(seed: int) -> None:
+    """The broad phase (skip starts farther than the reach) changes no answer."""
+    rng = np.random.default_rng(seed)
+    ps = PolygonSet([_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))])
+    x0, y0 = rng.uniform(-6, 6, (2, 200))
+    ang, length = rng.uniform(0, 2 * np.pi, 200), rng.uniform(0, 0.8, 200)
+    x1, y1 = x0 + length * np.cos(ang), y0 + length * np.sin(ang)
+    hit, s_in = ps.reach_hits_xy(x0, y0, x1, y1, 0.8)
+    ref_hit, ref_s = ps.segment_hits_xy(x0, y0, x1, y1)
+    np.testing.assert_array_equal(hit, ref_hit)
+    np.testing.assert_array_equal(s_in, ref_s)
