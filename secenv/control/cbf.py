@@ -348,6 +348,10 @@ class DeadlineFilter:
                 nxt[i, t] = later[0] if later else -1
         #: ``next_event[i, t]``: robot i's first event after step t (-1: none)
         self.next_event = nxt
+        #: the same as ``(T+1, N)``, and the deadline points ``(T+1, N, 2)``: one gather per call
+        self.next_event_by_t = np.ascontiguousarray(nxt.T)  # (T+1, N)
+        n = np.arange(len(plan.robots))[None, :]
+        self._target_by_t = self.reference[n, np.maximum(self.next_event_by_t, 0)]  # (T+1, N, 2)
 
     def deadlines(
         self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None = None
@@ -358,13 +362,13 @@ class DeadlineFilter:
         regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
         deadline is the regroup on the reference).
         """
-        tm = self.next_event[:, t].T  # (B, N)
-        if regroup_at is not None:
-            tm = np.where(regroup_at >= 0, regroup_at, tm)
+        tm = self.next_event_by_t[t]  # (B, N)
+        target = self._target_by_t[t]
+        if regroup_at is not None and (away := regroup_at >= 0).any():
+            tm = np.where(away, regroup_at, tm)
+            n = np.arange(self.reference.shape[0])[None, :]
+            target = np.where(away[..., None], self.reference[n, np.maximum(tm, 0)], target)
         active = tm >= 0
-        idx = np.where(active, tm, 0)
-        n = np.arange(self.reference.shape[0])[None, :]
-        target = self.reference[n, idx]
         budget = self.step * (tm - t[:, None] - 1)
         return target, budget, active
 

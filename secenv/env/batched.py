@@ -281,12 +281,12 @@ class BatchedEnv:
         L = self.core.step_length
         t = st.t
         target, _, active = self.deadlines.deadlines(t, st.regroup_at)
-        nxt = self.deadlines.next_event[:, t].T
+        nxt = self.deadlines.next_event_by_t[t]
         nxt = np.where(st.regroup_at >= 0, st.regroup_at, nxt)
         togo = np.where(active, nxt - t[:, None], 0)
         gap = st.pos - target
         dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
-        out = np.empty((b, n, self.robot_obs_dim), dtype=np.float32)
+        out = np.zeros((b, n, self.robot_obs_dim), dtype=np.float32)
         out[..., 0] = (t / T)[:, None]
         out[..., 1:3] = st.pos
         out[..., 3:5] = self.core.reference[:, t].transpose(1, 0, 2)
@@ -294,7 +294,8 @@ class BatchedEnv:
         out[..., 6:8] = np.where(active[..., None], target, 0.0)
         out[..., 8] = np.where(active, L * togo - dist, 0.0) / (L * T)
         out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
-        out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
+        if st.tasks.position.shape[1] and self.max_tasks:  # else the slots stay empty (0)
+            out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
         return out
 
     def _attacker_plan_part(self, comp: NDArray[np.int64]) -> Array:
