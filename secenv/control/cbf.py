@@ -37,6 +37,7 @@ barrier binds. :func:`certify_cvxpy` is the same QP through cvxpy, kept as the t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.qp2d import FEAS_TOL, project_lens, project_xy
+from secenv.control.scalar import SCALAR_ROWS, certify_rows
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet, first_min
 from secenv.plan import Plan
@@ -179,6 +181,9 @@ def certify_commands(
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
     budget, active = np.reshape(budget, -1), np.reshape(active, -1)
     u_nominal = np.reshape(u_nominal, (-1, 2))
+    obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
+    if len(pos) <= SCALAR_ROWS:  # a few robots: plain floats beat numpy's call overhead
+        return _certify_few(pos, u_nominal, target, budget, active, step, obs, gamma_obstacle, lead)
     x, y = pos[:, 0], pos[:, 1]
     ux, uy = u_nominal[:, 0], u_nominal[:, 1]
     scale = 1.0 / np.maximum(np.sqrt(ux * ux + uy * uy), 1.0)
@@ -189,7 +194,6 @@ def certify_commands(
     radius = np.where(active, np.maximum(budget, 0.0) / step, 2.0)
     u, ok = project_lens(np.stack([ux, uy], axis=-1), np.stack([cx, cy], axis=-1), radius)
     stage = np.zeros(len(ux), dtype=np.int8)
-    obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     near = np.zeros(len(ux), dtype=bool)
     if len(obs):
         near = np.any(obs.depth_xy(x, y) <= step + 1e-9, axis=0)
@@ -230,6 +234,46 @@ def certify_commands(
         stage=stage.reshape(lead),
     )
     return u.reshape((*lead, 2)), info
+
+
+def _certify_few(
+    pos: Array,
+    u_nominal: Array,
+    target: Array,
+    budget: Array,
+    active: NDArray[np.bool_],
+    step: float,
+    obs: PolygonSet,
+    gamma: float,
+    lead: tuple[int, ...],
+) -> tuple[Array, CBFInfo]:
+    """:func:`certify_commands` through :mod:`secenv.control.scalar`, robot by robot."""
+    rows = list(
+        zip(
+            *pos.T.tolist(),
+            *u_nominal.T.tolist(),
+            *target.T.tolist(),
+            budget.tolist(),
+            active.tolist(),
+            strict=True,
+        )
+    )
+    done = certify_rows(rows, step, obs.edge_tuples, gamma)
+    h, intervened = [], []
+    for (x, y, nux, nuy, tx, ty, bud, act), (ux, uy, _, _) in zip(rows, done, strict=True):
+        s = 1.0 / max(math.sqrt(nux * nux + nuy * nuy), 1.0)
+        dx, dy = ux - nux * s, uy - nuy * s
+        intervened.append(dx * dx + dy * dy > 1e-18)
+        gx, gy = x - tx, y - ty
+        h.append(bud + step - math.sqrt(gx * gx + gy * gy) if act else math.inf)
+    u = np.array([(ux, uy) for ux, uy, _, _ in done], dtype=np.float64).reshape((*lead, 2))
+    info = CBFInfo(
+        h=np.array(h).reshape(lead),
+        intervened=np.array(intervened, dtype=bool).reshape(lead),
+        infeasible=~np.array([ok for _, _, ok, _ in done], dtype=bool).reshape(lead),
+        stage=np.array([st for *_, st in done], dtype=np.int8).reshape(lead),
+    )
+    return u, info
 
 
 def _certify_near_obstacles(

@@ -17,6 +17,7 @@ an order of magnitude faster than over a short trailing one (``max`` over the 4 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -60,6 +61,28 @@ class PolygonSet:
 
     def __len__(self) -> int:
         return self.size
+
+    @cached_property
+    def edge_tuples(
+        self,
+    ) -> list[list[tuple[float, float, float, float, float, float, float, float]]]:
+        """Per polygon, its edges as float tuples ``(nx, ny, offset, sx, sy, ex, ey, |e|^2)``
+        (no padding): the tables for code that works point by point in plain Python."""
+        out = []
+        for k, p in enumerate(self.polygons):
+            rows = range(k * self.width, k * self.width + len(p.vertices))
+            cols = (
+                self.nx,
+                self.ny,
+                self.offsets,
+                self.sx,
+                self.sy,
+                self.ex,
+                self.ey,
+                self.edge_sq,
+            )
+            out.append([tuple(float(c[i, 0]) for c in cols) for i in rows])
+        return out
 
     # --- kernels: (R,) coordinates in, (P, R) out ----------------------------------------
     def violations_xy(self, x: Array, y: Array) -> Array:
