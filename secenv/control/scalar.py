@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+from secenv.geometry.polygon_set import Edges, closest, depth, hits
+
 #: Largest number of robots filtered here rather than vectorized. Measured (ad hoc, this
 #: machine): 3 robots near an obstacle 100 us here against 890 us vectorized, 48 robots
 #: 1.5 ms against 2.6 ms, 96 robots 3.0 ms against 2.7 ms.
@@ -24,44 +26,6 @@ _FREE = (1.0, 0.0, 10.0)  # as secenv.control.cbf._FREE_ROW
 Point = tuple[float, float]
 Line = tuple[float, float, float]  # ax, ay, b: ax ux + ay uy <= b
 Disk = tuple[float, float, float]  # cx, cy, r
-
-
-Edges = list[tuple[float, float, float, float, float, float, float, float]]
-
-
-def depth(edges: Edges, x: float, y: float) -> float:
-    """Largest half-space violation (``<= 0`` inside)."""
-    return max(nx * x + ny * y - off for nx, ny, off, *_ in edges)
-
-
-def hits(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> bool:
-    """Liang-Barsky: does the segment meet the closed polygon?"""
-    s_lo, s_hi = 0.0, 1.0
-    dx, dy = x1 - x0, y1 - y0
-    for nx, ny, off, *_ in edges:
-        num = off - (nx * x0 + ny * y0)
-        den = nx * dx + ny * dy
-        if den < 0:
-            s_lo = max(s_lo, num / den)
-        elif den > 0:
-            s_hi = min(s_hi, num / den)
-        elif num < 0:
-            return False
-    return s_lo <= s_hi
-
-
-def closest(edges: Edges, x: float, y: float) -> Point:
-    """The closest point of the closed polygon (the point itself when inside)."""
-    if depth(edges, x, y) <= 0.0:
-        return x, y
-    best, bx, by = math.inf, x, y
-    for _, _, _, sx, sy, ex, ey, esq in edges:
-        s = min(max(((x - sx) * ex + (y - sy) * ey) / esq, 0.0), 1.0)
-        qx, qy = sx + s * ex, sy + s * ey
-        d2 = (x - qx) * (x - qx) + (y - qy) * (y - qy)
-        if d2 < best:
-            best, bx, by = d2, qx, qy
-    return bx, by
 
 
 def line(edges: Edges, x: float, y: float, ux: float, uy: float, step: float, gamma: float) -> Line:

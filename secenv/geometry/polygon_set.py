@@ -10,12 +10,15 @@ Layout: the ``*_xy`` kernels take coordinates as separate ``(R,)`` arrays and re
 ``(P, R)`` arrays, the small axes (polygons, edges) leading. numpy reduces over a leading axis
 an order of magnitude faster than over a short trailing one (``max`` over the 4 edges of
 3,072 points: 7 us against 140 us here), and the simulator's batches are long. The
-``(..., 2)`` methods wrap them for everyone else. Results equal the per-polygon functions
-(tested).
+``(..., 2)`` methods wrap them for everyone else. Queries of at most :data:`SCALAR_POINTS`
+points (a single env's robots) run point by point in plain Python instead (the functions at
+the end), where numpy's per-call overhead would be most of the cost. Results equal the
+per-polygon functions either way (tested).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import cached_property
 
@@ -25,6 +28,14 @@ from numpy.typing import ArrayLike, NDArray
 from secenv.geometry.polygon import ConvexPolygon
 
 Array = NDArray[np.float64]
+Point = tuple[float, float]
+Edges = list[tuple[float, float, float, float, float, float, float, float]]
+
+
+#: Queries with at most this many points run point by point in plain Python (the functions
+#: at the end of this module): for the few robots of a single env, numpy's per-call overhead
+#: is most of the cost.
+SCALAR_POINTS = 8
 
 
 def _xy(points: ArrayLike) -> tuple[Array, Array, tuple[int, ...]]:
@@ -119,6 +130,8 @@ class PolygonSet:
         """:meth:`segment_hits_xy` for segments no longer than ``reach``: only the starts
         within ``reach`` of some polygon (by :meth:`depth_xy`) are clipped; the rest miss."""
         n = len(x0)
+        if n <= SCALAR_POINTS:
+            return self._reach_hits_few(x0, y0, x1, y1, reach)
         rows = np.flatnonzero(np.any(self.depth_xy(x0, y0) <= reach, axis=0))
         if rows.size == n:
             return self.segment_hits_xy(x0, y0, x1, y1)
@@ -129,6 +142,20 @@ class PolygonSet:
                 x0[rows], y0[rows], x1[rows], y1[rows]
             )
         return hit, s_in
+
+    def _reach_hits_few(
+        self, x0: Array, y0: Array, x1: Array, y1: Array, reach: float
+    ) -> tuple[NDArray[np.bool_], Array]:
+        """:meth:`reach_hits_xy` point by point."""
+        s_in = np.full((self.size, len(x0)), np.nan)
+        segs = list(zip(x0.tolist(), y0.tolist(), x1.tolist(), y1.tolist(), strict=True))
+        for k, e in enumerate(self.edge_tuples):
+            for i, (a, b, c, d) in enumerate(segs):
+                if depth(e, a, b) <= reach:
+                    s = entry(e, a, b, c, d)
+                    if s is not None:
+                        s_in[k, i] = s
+        return ~np.isnan(s_in), s_in
 
     def edge_points_xy(self, x: Array, y: Array) -> tuple[Array, Array, Array]:
         """Closest point of every edge to every point: ``(qx, qy, squared distance)``, each
@@ -143,6 +170,13 @@ class PolygonSet:
     def closest_xy(self, x: Array, y: Array) -> tuple[Array, Array]:
         """``(P, R)`` coordinates of the closest point of each closed polygon (the point
         itself when inside)."""
+        if len(x) <= SCALAR_POINTS:
+            pts = [
+                [closest(e, px, py) for px, py in zip(x.tolist(), y.tolist(), strict=True)]
+                for e in self.edge_tuples
+            ]
+            q = np.array(pts, dtype=np.float64).reshape(self.size, len(x), 2)
+            return q[..., 0], q[..., 1]
         qx, qy, d2 = self.edge_points_xy(x, y)
         bx, by = first_min(d2, qx, qy)[1:]
         inside = self.depth_xy(x, y) <= 0.0
@@ -188,3 +222,45 @@ def first_min(key: Array, *values: Array) -> tuple[Array, ...]:
         best = np.where(better, key[:, k], best)
         picked = [np.where(better, v[:, k], p) for v, p in zip(values, picked, strict=True)]
     return (best, *picked)
+
+
+# --- point by point, in plain Python floats -------------------------------------------
+def depth(edges: Edges, x: float, y: float) -> float:
+    """Largest half-space violation (``<= 0`` inside)."""
+    return max(nx * x + ny * y - off for nx, ny, off, *_ in edges)
+
+
+def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | None:
+    """Liang-Barsky for one segment: the fraction travelled at first contact, ``None`` if the
+    segment misses the closed polygon."""
+    s_lo, s_hi = 0.0, 1.0
+    dx, dy = x1 - x0, y1 - y0
+    for nx, ny, off, *_ in edges:
+        num = off - (nx * x0 + ny * y0)
+        den = nx * dx + ny * dy
+        if den < 0:
+            s_lo = max(s_lo, num / den)
+        elif den > 0:
+            s_hi = min(s_hi, num / den)
+        elif num < 0:
+            return None
+    return s_lo if s_lo <= s_hi else None
+
+
+def hits(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> bool:
+    """Does the segment meet the closed polygon?"""
+    return entry(edges, x0, y0, x1, y1) is not None
+
+
+def closest(edges: Edges, x: float, y: float) -> Point:
+    """The closest point of the closed polygon (the point itself when inside)."""
+    if depth(edges, x, y) <= 0.0:
+        return x, y
+    best, bx, by = math.inf, x, y
+    for _, _, _, sx, sy, ex, ey, esq in edges:
+        s = min(max(((x - sx) * ex + (y - sy) * ey) / esq, 0.0), 1.0)
+        qx, qy = sx + s * ex, sy + s * ey
+        d2 = (x - qx) * (x - qx) + (y - qy) * (y - qy)
+        if d2 < best:
+            best, bx, by = d2, qx, qy
+    return bx, by

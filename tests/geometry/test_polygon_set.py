@@ -19,19 +19,20 @@ def _random_polygon(rng: np.random.Generator, name: str) -> ConvexPolygon:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1))
-def test_polygon_set_equals_per_polygon_queries(seed: int) -> None:
+@given(st.integers(0, 2**32 - 1), st.sampled_from([(7, 3), (2, 2), (1,)]))
+def test_polygon_set_equals_per_polygon_queries(seed: int, lead: tuple[int, ...]) -> None:
+    """Both paths: 21 points (vectorized), 4 and 1 (point by point)."""
     rng = np.random.default_rng(seed)
     polys = [_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))]
     ps = PolygonSet(polys)
-    start = rng.uniform(-5, 5, (7, 3, 2))
-    end = start + rng.uniform(-2, 2, (7, 3, 2))
-    end[0, 0] = start[0, 0]  # a zero-length segment
+    start = rng.uniform(-5, 5, (*lead, 2))
+    end = start + rng.uniform(-2, 2, (*lead, 2))
+    end.reshape(-1, 2)[0] = start.reshape(-1, 2)[0]  # a zero-length segment
     hit, s_in = ps.segment_hits(start, end)
     closest = ps.closest_points(start)
     dist = ps.distances(start)
     depth = ps.depth(start)
-    assert hit.shape == s_in.shape == dist.shape == depth.shape == (7, 3, len(polys))
+    assert hit.shape == s_in.shape == dist.shape == depth.shape == (*lead, len(polys))
     for k, p in enumerate(polys):
         h, s = p.segment_hits(start, end)
         np.testing.assert_array_equal(hit[..., k], h)
@@ -80,7 +81,8 @@ def test_reach_limited_hits_equal_full_clipping(seed: int) -> None:
     x0, y0 = rng.uniform(-6, 6, (2, 200))
     ang, length = rng.uniform(0, 2 * np.pi, 200), rng.uniform(0, 0.8, 200)
     x1, y1 = x0 + length * np.cos(ang), y0 + length * np.sin(ang)
-    hit, s_in = ps.reach_hits_xy(x0, y0, x1, y1, 0.8)
     ref_hit, ref_s = ps.segment_hits_xy(x0, y0, x1, y1)
-    np.testing.assert_array_equal(hit, ref_hit)
-    np.testing.assert_array_equal(s_in, ref_s)
+    for rows in (slice(None), slice(0, 5), slice(7, 8)):  # vectorized, then point by point
+        hit, s_in = ps.reach_hits_xy(x0[rows], y0[rows], x1[rows], y1[rows], 0.8)
+        np.testing.assert_array_equal(hit, ref_hit[:, rows])
+        np.testing.assert_allclose(s_in, ref_s[:, rows], rtol=0, atol=1e-15)
