@@ -39,7 +39,7 @@ def line(edges: Edges, x: float, y: float, ux: float, uy: float, step: float, ga
         dx, dy = x1 - x, y1 - y
         dd = max(dx * dx + dy * dy, 1e-300)
         dv, qvx, qvy, vx, vy = math.inf, x, y, x, y
-        for _, _, _, sx, sy, *_ in edges:
+        for _, _, _, sx, sy, _, _, _ in edges:
             s = min(max(((sx - x) * dx + (sy - y) * dy) / dd, 0.0), 1.0)
             qx, qy = x + s * dx, y + s * dy
             g2 = (qx - sx) ** 2 + (qy - sy) ** 2
@@ -59,7 +59,7 @@ def line(edges: Edges, x: float, y: float, ux: float, uy: float, step: float, ga
     if gap > 1e-12:
         nx, ny = rx / gap, ry / gap
     else:  # touching: the normal of the edge whose line the robot is on
-        viol = [enx * x + eny * y - off for enx, eny, off, *_ in edges]
+        viol = [enx * x + eny * y - off for enx, eny, off, _, _, _, _, _ in edges]
         nx, ny = edges[viol.index(max(viol))][:2]
     now = nx * (x - px) + ny * (y - py)
     rhs = (1.0 - gamma) * now

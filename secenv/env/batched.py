@@ -220,8 +220,8 @@ class BatchedEnv:
             nominal = self.defender.commands(self.core, st, nominal)
         if robot_actions is not None:
             ra = _check_action(robot_actions, (b, self.n, 2), "robot")
-            given = ~np.isnan(ra[..., 0]) if np.isnan(ra).any() else np.ones((b, self.n), bool)
-            nominal = np.where(given[..., None], ra, nominal)
+            missing = np.isnan(ra[..., 0])
+            nominal = np.where(missing[..., None], nominal, ra) if missing.any() else ra
         if self.cbf:
             u, info = self.deadlines.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
@@ -381,13 +381,14 @@ def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
     arr = np.asarray(a, dtype=np.float64)
     if arr.shape != shape:
         raise ValueError(f"{who} actions must have shape {shape}, got {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if who == "robot":  # a whole-NaN row means "no action: track the reference"
-        row_nan = np.all(np.isnan(arr), axis=-1, keepdims=True)
-        bad &= ~row_nan
-    if bad.any():
-        raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
-    return np.clip(arr, -1.0, 1.0)
+    finite = np.isfinite(arr)
+    if not finite.all():
+        bad = ~finite
+        if who == "robot":  # a whole-NaN row means "no action: track the reference"
+            bad &= ~np.all(np.isnan(arr), axis=-1, keepdims=True)
+        if bad.any():
+            raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
+    return np.minimum(np.maximum(arr, -1.0), 1.0)
 
 
 def _defender(option: str | Any, plan: Plan) -> Any:

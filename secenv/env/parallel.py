@@ -90,16 +90,13 @@ class SecEnvParallel(ParallelEnv):
         unknown = set(actions) - set(self.possible_agents)
         if unknown:
             raise ValueError(f"unknown agents in actions: {sorted(unknown)}")
-        ra = np.full((1, self._env.n, 2), np.nan)
-        for i, rid in enumerate(self._env.robot_ids):
-            if rid in actions and actions[rid] is not None:
-                ra[0, i] = _finite(actions[rid], rid, 2)
+        ra = self._robot_actions(actions)
         att = actions.get(ATTACKER)
         aa = None if att is None else _finite(att, ATTACKER, 3)[None]
         out = self._env.step(ra, aa)
         self._last = out
         obs = self._obs(out)
-        rewards = {rid: float(out.robot_reward[0, i]) for i, rid in enumerate(self._env.robot_ids)}
+        rewards = dict(zip(self._env.robot_ids, out.robot_reward[0].tolist(), strict=True))
         rewards[ATTACKER] = float(out.attacker_reward[0])
         done = bool(out.done[0])
         terminations = {a: done for a in self.agents}
@@ -142,6 +139,22 @@ class SecEnvParallel(ParallelEnv):
         return state
 
     # helpers ----------------------------------------------------------------------------------
+    def _robot_actions(self, actions: dict[str, Any]) -> NDArray[np.float64]:
+        """``(1, N, 2)`` robot actions, NaN rows for robots without one (they follow the
+        defender policy)."""
+        ids = self._env.robot_ids
+        try:  # the common case, every robot acting: one conversion, one check
+            ra = np.array([actions[rid] for rid in ids], dtype=np.float64)
+            if ra.shape == (len(ids), 2) and np.isfinite(ra).all():
+                return ra[None]
+        except (KeyError, TypeError, ValueError):
+            pass
+        ra = np.full((1, len(ids), 2), np.nan)
+        for i, rid in enumerate(ids):
+            if rid in actions and actions[rid] is not None:
+                ra[0, i] = _finite(actions[rid], rid, 2)
+        return ra
+
     def _compromised_id(self) -> str | None:
         c = int(self._env.state.compromised[0])
         return None if c < 0 else self._env.robot_ids[c]
@@ -166,22 +179,26 @@ class SecEnvParallel(ParallelEnv):
             for a in out.alarms
         ]
         tasks = self._env.state.tasks
-        served = np.flatnonzero(out.served[0]) if out.served is not None else []
+        served = np.flatnonzero(out.served[0]).tolist() if out.served is not None else []
+        by = tasks.served_by[0].tolist()
+        intruded = out.intruded[0].tolist()
+        intervened = out.cbf_intervened[0].tolist()
+        infeasible = out.cbf_infeasible[0].tolist()
         infos: dict[str, dict] = {}
         for i, rid in enumerate(ids):
             infos[rid] = {
                 "t": t,
                 "alarms": [a for a in alarms if a["robot"] == rid],
-                "intruded": bool(out.intruded[0, i]),
-                "tasks_served": [int(m) for m in served if tasks.served_by[0, m] == i],
-                "cbf_intervened": bool(out.cbf_intervened[0, i]),
-                "cbf_infeasible": bool(out.cbf_infeasible[0, i]),
+                "intruded": intruded[i],
+                "tasks_served": [m for m in served if by[m] == i],
+                "cbf_intervened": intervened[i],
+                "cbf_infeasible": infeasible[i],
             }
         infos[ATTACKER] = {
             "t": t,
             "alarms": alarms,
             "compromised": self._compromised_id(),
-            "intrusions": [ids[i] for i in np.flatnonzero(out.intruded[0])],
+            "intrusions": [ids[i] for i, hit in enumerate(intruded) if hit],
             "engaged": bool(self._env.engaged[0]),
         }
         return infos

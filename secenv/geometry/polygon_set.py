@@ -227,7 +227,12 @@ def first_min(key: Array, *values: Array) -> tuple[Array, ...]:
 # --- point by point, in plain Python floats -------------------------------------------
 def depth(edges: Edges, x: float, y: float) -> float:
     """Largest half-space violation (``<= 0`` inside)."""
-    return max(nx * x + ny * y - off for nx, ny, off, *_ in edges)
+    best = -math.inf
+    for nx, ny, off, _, _, _, _, _ in edges:
+        v = nx * x + ny * y - off
+        if v > best:
+            best = v
+    return best
 
 
 def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | None:
@@ -235,7 +240,7 @@ def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | N
     segment misses the closed polygon."""
     s_lo, s_hi = 0.0, 1.0
     dx, dy = x1 - x0, y1 - y0
-    for nx, ny, off, *_ in edges:
+    for nx, ny, off, _, _, _, _, _ in edges:
         num = off - (nx * x0 + ny * y0)
         den = nx * dx + ny * dy
         if den < 0:
