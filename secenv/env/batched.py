@@ -178,8 +178,11 @@ class BatchedEnv:
         self.attacker_obs_dim = 2 + 3 * self.n + 2 * len(self._forbidden) + plan_part
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
-        self._plan_obs: Array | None = None  # cached attacker plan part and its robots
-        self._plan_obs_for: NDArray[np.int64] | None = None
+        # the attacker's per-episode observation part, and the robots it was built for
+        self._template: NDArray[np.float32] | None = None
+        self._template_for: NDArray[np.int64] | None = None
+        #: planned positions by step ``(T+1, N, 2)``
+        self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
 
     # --- episode control ----------------------------------------------------------------------
     def _compromised_for(self, k: int) -> list[int] | None:
@@ -280,16 +283,14 @@ class BatchedEnv:
         b, n, T = self.batch_size, self.n, self.T
         L = self.core.step_length
         t = st.t
-        target, _, active = self.deadlines.deadlines(t, st.regroup_at)
-        nxt = self.deadlines.next_event_by_t[t]
-        nxt = np.where(st.regroup_at >= 0, st.regroup_at, nxt)
-        togo = np.where(active, nxt - t[:, None], 0)
+        target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
+        togo = np.where(active, np.rint(budget / L) + 1.0, 0.0)  # steps to the deadline
         gap = st.pos - target
         dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
         out = np.zeros((b, n, self.robot_obs_dim), dtype=np.float32)
         out[..., 0] = (t / T)[:, None]
         out[..., 1:3] = st.pos
-        out[..., 3:5] = self.core.reference[:, t].transpose(1, 0, 2)
+        out[..., 3:5] = self._reference_by_t[t]
         out[..., 5] = togo / T
         out[..., 6:8] = np.where(active[..., None], target, 0.0)
         out[..., 8] = np.where(active, L * togo - dist, 0.0) / (L * T)
@@ -298,36 +299,45 @@ class BatchedEnv:
             out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
         return out
 
-    def _attacker_plan_part(self, comp: NDArray[np.int64]) -> Array:
-        """The part of the attacker's observation fixed for an episode (``attacker_view`` =
-        ``"plan"``): the compromised robot's planned positions and event rows."""
-        b = len(comp)
-        return np.concatenate(
-            [self.core.reference[comp].reshape(b, -1), self._event_rows[comp].reshape(b, -1)], -1
-        )
+    def _attacker_template(self, comp: NDArray[np.int64], has: NDArray[np.bool_]) -> Array:
+        """The attacker's observation rows with what is fixed for an episode filled in: the
+        one-hot of the compromised robot and, with ``attacker_view="plan"``, its planned
+        positions and event rows (zeros without an attacker)."""
+        b, n = len(comp), self.n
+        out = np.zeros((b, self.attacker_obs_dim), dtype=np.float32)
+        out[np.flatnonzero(has), 1 + comp[has]] = 1.0
+        if self.attacker_view == "plan":
+            k = 2 + 3 * n + 2 * len(self._forbidden)
+            out[:, k:] = np.concatenate(
+                [self.core.reference[comp].reshape(b, -1), self._event_rows[comp].reshape(b, -1)],
+                -1,
+            )
+            out[~has, k:] = 0.0  # nothing to know
+        return out
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
         has = st.compromised >= 0
         comp = np.maximum(st.compromised, 0)
-        out = np.zeros((b, self.attacker_obs_dim), dtype=np.float32)
+        # fixed per episode: rebuilt when the compromised robots change
+        if self._template_for is None or not np.array_equal(self._template_for, st.compromised):
+            self._template = self._attacker_template(comp, has)
+            self._template_for = st.compromised.copy()
+        out = self._template.copy()
         out[:, 0] = st.t / T
-        out[np.flatnonzero(has), 1 + comp[has]] = 1.0
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
         k = 2 + 3 * n
-        me = st.pos[np.arange(b), comp]
         if self._forbidden:
+            me = st.pos[np.arange(b), comp]
             qx, qy = self.core.forbidden_set.closest_xy(me[:, 0], me[:, 1])  # (F, B)
             f = len(self._forbidden)
             out[:, k : k + 2 * f : 2] = (qx - me[:, 0]).T
             out[:, k + 1 : k + 2 * f : 2] = (qy - me[:, 1]).T
+            if not has.all():
+                out[~has, k : k + 2 * f] = 0.0
             k += 2 * f
-        if self.attacker_view == "plan":  # fixed per episode: rebuilt when the robots change
-            if self._plan_obs_for is None or not np.array_equal(self._plan_obs_for, comp):
-                self._plan_obs, self._plan_obs_for = self._attacker_plan_part(comp), comp.copy()
-            out[:, k:] = self._plan_obs
-        else:
+        if self.attacker_view != "plan":
             ev = self._events
             mine = self._event_rows[comp]  # (B, E, 4)
             kk = int(self.attacker_view)
@@ -335,9 +345,8 @@ class BatchedEnv:
             order = np.argsort(~upcoming, axis=1, kind="stable")[:, :kk]
             sel = np.take_along_axis(mine, order[..., None], axis=1)
             sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
+            sel = np.where(has[:, None, None], sel, 0.0)  # nothing to know
             out[:, k : k + 4 * sel.shape[1]] = sel.reshape(b, -1)
-        out[~has, k:] = 0.0  # nothing to know
-        out[~has, 2 + 3 * n : 2 + 3 * n + 2 * len(self._forbidden)] = 0.0
         return out
 
 
