@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -396,6 +397,8 @@ class DeadlineFilter:
         self.next_event_by_t = np.ascontiguousarray(nxt.T)  # (T+1, N)
         n = np.arange(len(plan.robots))[None, :]
         self._target_by_t = self.reference[n, np.maximum(self.next_event_by_t, 0)]  # (T+1, N, 2)
+        # the last call's inputs and answer: the env asks twice per step with the same steps
+        self._memo: tuple[Any, Any, Any] | None = None
 
     def deadlines(
         self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None = None
@@ -404,8 +407,30 @@ class DeadlineFilter:
 
         ``regroup_at`` ``(B, N)``: a robot deviating for an online task (``>= 0``) has its
         regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
-        deadline is the regroup on the reference).
+        deadline is the regroup on the reference). The arrays are read-only: the answer is
+        kept for the next call with the same steps (the env asks twice per step).
         """
+        memo = self._memo
+        if (
+            memo is not None
+            and memo[0].shape == t.shape
+            and (memo[0] == t).all()
+            and (
+                (memo[1] is None)
+                if regroup_at is None
+                else (memo[1] is not None and (memo[1] == regroup_at).all())
+            )
+        ):
+            return memo[2]
+        out = self._deadlines(t, regroup_at)
+        for a in out:  # shared with the next identical call: read-only
+            a.flags.writeable = False
+        self._memo = (t.copy(), None if regroup_at is None else regroup_at.copy(), out)
+        return out
+
+    def _deadlines(
+        self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None
+    ) -> tuple[Array, Array, NDArray[np.bool_]]:
         tm = self.next_event_by_t[t]  # (B, N)
         target = self._target_by_t[t]
         if regroup_at is not None and (away := regroup_at >= 0).any():

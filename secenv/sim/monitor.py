@@ -55,6 +55,15 @@ class EventTable:
     radius: NDArray[np.float64]
     team: NDArray[np.int64]  # (N,)
 
+    @property
+    def event_steps(self) -> frozenset[int]:
+        """The steps at which some event is due."""
+        steps = self.__dict__.get("_event_steps")
+        if steps is None:
+            steps = frozenset(int(v) for v in np.unique(self.time[self.time >= 0]))
+            object.__setattr__(self, "_event_steps", steps)
+        return steps
+
     @classmethod
     def from_plan(cls, plan: Plan) -> EventTable:
         ids = plan.robot_ids
@@ -116,6 +125,8 @@ class Failures:
 
     def alarms(self) -> list[Alarm]:
         """Readable alarms, ordered by batch entry, robot, then event (team check last)."""
+        if not len(self.batch):
+            return []
         tab, e = self.table, self.table.time.shape[1]
         order = np.lexsort((np.where(self.event < 0, e, self.event), self.robot, self.batch))
         out = []
@@ -160,9 +171,13 @@ def check_events(
     ``team_watch`` every robot with honest team-mates also fails when its nearest honest
     team-mate is farther than ``d_max`` (event ``-1``).
     """
-    due = table.time[None] == t[:, None, None]  # (B, N, E)
     out = _no_failures(table, d_max)
-    if due.any():
+    steps = table.event_steps
+    if len(t) == 1:  # one env: most steps have no event
+        due = table.time[None] == t[:, None, None] if int(t[0]) in steps else None
+    else:
+        due = table.time[None] == t[:, None, None]  # (B, N, E)
+    if due is not None and due.any():
         bi, ri, ei = np.nonzero(due)
         vi = table.verifier[ri, ei]
         pair = vi >= 0
