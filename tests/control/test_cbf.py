@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from secenv.control import DeadlineFilter, certify_commands, certify_cvxpy, project
+from secenv.control import DeadlineFilter, certify_commands, certify_cvxpy, project, scalar
 from secenv.control.cbf import _obstacle_planes
 from secenv.geometry import ConvexPolygon
 from secenv.plan import load_plan
@@ -30,6 +30,12 @@ def test_closed_form_projection_matches_cvxpy():
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         b = rng.normal(size=k)
         u, ok = project(u0, centres, radii, a, b)
+        sx, sy, s_ok = scalar.project(  # the plain-Python kernel agrees with the vectorized one
+            *u0,
+            [(*c, r) for c, r in zip(centres, radii, strict=True)],
+            [(*ai, bi) for ai, bi in zip(a, b, strict=True)],
+        )
+        assert s_ok == ok and (not ok or np.allclose([sx, sy], u, atol=1e-12))
         x = cp.Variable(2)
         cons = [cp.norm(x - centres[i]) <= radii[i] for i in range(d)]
         if k:
@@ -81,9 +87,12 @@ def polish(start, u0, pos, target, budget, step, obstacles, stage):
 
 
 def test_filter_matches_cvxpy_reference_on_random_instances():
+    """Both kernels against cvxpy: one robot at a time (the plain-Python path) and all 200
+    instances as one batch (the vectorized path)."""
     rng = np.random.default_rng(2)
     wall = ConvexPolygon.from_vertices("w", [[1.0, -1.0], [1.5, -1.0], [1.5, 1.0], [1.0, 1.0]])
     step, compared = 0.5, 0
+    cases = []
     for _ in range(200):
         pos = rng.uniform(-2, 0.9, 2)
         steps_left = int(rng.integers(1, 10))
@@ -91,11 +100,17 @@ def test_filter_matches_cvxpy_reference_on_random_instances():
         target = pos + rng.uniform(0, 1.1 * step * steps_left) * np.array(
             [np.cos(ang), np.sin(ang)]
         )
-        budget = step * (steps_left - 1)
-        u_nom = rng.uniform(-1.5, 1.5, 2)
+        cases.append((pos, target, step * (steps_left - 1), rng.uniform(-1.5, 1.5, 2)))
+    pos_all, target_all, budget_all, u_all = (np.array(c) for c in zip(*cases, strict=True))
+    u_batch, info_batch = certify_commands(
+        pos_all, u_all, target_all, budget_all, np.ones(len(cases), bool), step, [wall]
+    )
+    for i, (pos, target, budget, u_nom) in enumerate(cases):
         u, info = certify_commands(
             pos[None], u_nom[None], target[None], np.array([budget]), np.array([True]), step, [wall]
         )
+        assert info.stage[0] == info_batch.stage[i]
+        assert np.allclose(u[0], u_batch[i], atol=1e-9)
         if info.stage[0] == 2:
             continue
         ref = certify_cvxpy(
