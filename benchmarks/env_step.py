@@ -7,7 +7,8 @@ scenario and plan):
   with ``pip install -e '.[bench]'``) with the same number of agents (4);
 * vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
 * the attacker's SB3 vector env (robots on their plan, random attacker) at B = 1, 32, 1024;
-* the CBF filter's cost per robot, batched closed form vs the same QP through cvxpy.
+* the CBF filter's cost per robot vs the same QP through cvxpy: the vectorized kernels on
+  3,072 robots (B = 1,024) and the plain-Python path on the 3 robots of one env.
 
     .venv/bin/python benchmarks/env_step.py [--steps 2000]
 """
@@ -100,13 +101,27 @@ def main() -> None:
     target, budget, active = env.deadlines.deadlines(env.state.t)
     target, budget, active = target.reshape(-1, 2), budget.ravel(), active.ravel()
     u_nom = rng.uniform(-1, 1, pos.shape)
-    obstacles, step = env.deadlines.obstacles, env.deadlines.step
+    obstacles, step = env.deadlines.obstacle_set, env.deadlines.step
     certify_commands(pos, u_nom, target, budget, active, step, obstacles)
     reps = 20
     t0 = time.perf_counter()
     for _ in range(reps):
         certify_commands(pos, u_nom, target, budget, active, step, obstacles)
     t_ours = (time.perf_counter() - t0) / (reps * len(pos))
+    reps_few = 2000
+    t0 = time.perf_counter()
+    for k in range(reps_few):
+        i = 3 * (k % 1024)
+        certify_commands(
+            pos[i : i + 3],
+            u_nom[i : i + 3],
+            target[i : i + 3],
+            budget[i : i + 3],
+            active[i : i + 3],
+            step,
+            obstacles,
+        )
+    t_few = (time.perf_counter() - t0) / (reps_few * 3)
     m = 50
     t0 = time.perf_counter()
     for i in range(m):
@@ -115,9 +130,10 @@ def main() -> None:
         )
     t_cvx = (time.perf_counter() - t0) / m
     print(f"\n{'CBF filter, per robot':<34} {'us':>12}")
-    print(f"{'secenv closed form (3072 robots)':<34} {t_ours * 1e6:>12.2f}")
+    print(f"{'secenv vectorized (3072 robots)':<34} {t_ours * 1e6:>12.2f}")
+    print(f"{'secenv plain Python (3 robots)':<34} {t_few * 1e6:>12.2f}")
     print(f"{'cvxpy + Clarabel, one by one':<34} {t_cvx * 1e6:>12.1f}")
-    print(f"speed-up: {t_cvx / t_ours:,.0f}x")
+    print(f"speed-up: vectorized {t_cvx / t_ours:,.0f}x, plain Python {t_cvx / t_few:,.0f}x")
 
 
 if __name__ == "__main__":
