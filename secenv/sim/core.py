@@ -95,6 +95,12 @@ class SimCore:
         self.team_watch = team_watch
         #: planned positions ``(N, T+1, 2)``
         self.reference = np.stack([plan.positions(r) for r in self.robot_ids])
+        #: by step t: every robot's planned position at t + 1 (at T: at T), ``(T+1, N, 2)``
+        self._reference_next = np.ascontiguousarray(
+            self.reference[:, np.minimum(np.arange(self.horizon + 1) + 1, self.horizon)].transpose(
+                1, 0, 2
+            )
+        )
         self.attackable = np.array([sc.attackable(r) for r in self.robot_ids])
         self.team = np.array([r.team for r in plan.robots], dtype=np.int64)
         #: ``verifies[i, t]``: robot i checks another robot's event at step t (it must be there)
@@ -274,6 +280,5 @@ class SimCore:
 
     def reference_commands(self, state: SimState) -> NDArray[np.float64]:
         """Commands that make every robot track its planned position at the next step."""
-        t = np.minimum(state.t, self.horizon - 1)
-        nxt = self.reference[:, t + 1].transpose(1, 0, 2)  # (B, N, 2)
+        nxt = self._reference_next[state.t]  # (B, N, 2)
         return (nxt - state.pos) / self.step_length

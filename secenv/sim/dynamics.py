@@ -39,7 +39,7 @@ def move(
     obstacles: Sequence[ConvexPolygon] | PolygonSet,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """New positions ``(..., 2)`` and which robots an obstacle blocked this step."""
-    target = np.clip(pos + clip_command(u) * step, bounds[0], bounds[1])
+    target = np.minimum(np.maximum(pos + clip_command(u) * step, bounds[0]), bounds[1])
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     if not len(obs):
         return target, np.zeros(pos.shape[:-1], dtype=bool)

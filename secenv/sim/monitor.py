@@ -152,8 +152,15 @@ class Failures:
 
 
 def _no_failures(table: EventTable, d_max: float) -> Failures:
-    empty = np.zeros(0, dtype=np.int64)
-    return Failures(table, d_max, empty, empty, empty, empty, np.zeros(0))
+    """The empty :class:`Failures` (one per table and ``d_max``; its arrays are read-only)."""
+    cache = table.__dict__.setdefault("_no_failures", {})
+    if d_max not in cache:
+        empty = np.zeros(0, dtype=np.int64)
+        empty.flags.writeable = False
+        none = np.zeros(0)
+        none.flags.writeable = False
+        cache[d_max] = Failures(table, d_max, empty, empty, empty, empty, none)
+    return cache[d_max]
 
 
 def check_events(
