@@ -28,7 +28,9 @@ no command, the lines are rebuilt around the straight drive to the deadline targ
 satisfies (D) whenever the deadline can still be met and that drive is clear.
 
 The filter solves ``min |u - u_nom|^2`` subject to ``|u| <= 1``, (D) and (O) in closed form
-(:mod:`secenv.control.qp2d`), vectorized over robots and batch entries. Infeasible (an obstacle
+(:mod:`secenv.control.qp2d`), vectorized over robots and batch entries; batches of a few robots
+(a single env) go through the same formulas in plain Python (:mod:`secenv.control.scalar`),
+where numpy's per-call overhead would dominate. Infeasible (an obstacle
 stands between the robot and a deadline it can no longer meet around it): the documented
 fallback drops (D) and drives as close to the deadline target as the speed limit and (O) allow;
 ``info.infeasible`` flags it. The output is never NaN and never the raw nominal command when a
