@@ -111,6 +111,34 @@ def test_single_env_equals_the_vector_env_step_by_step():
             assert rew[ATTACKER] == out_v.attacker_reward[i]
 
 
+def test_large_vector_env_equals_single_envs():
+    """B = 20 (60 robots): the vector env filters with the vectorized kernels, each single env
+    with the plain-Python ones; whole episodes agree (to float32 rounding of the kernels)."""
+    plan = poisson_plan()
+    seeds = list(range(20, 40))
+    vec = BatchedEnv(plan=plan, batch_size=len(seeds))
+    vec.reset(seeds)
+    singles = [secenv.parallel_env(plan=plan) for _ in seeds]
+    for s, sd in zip(singles, seeds, strict=True):
+        s.reset(seed=sd)
+    rng = np.random.default_rng(1)
+    ids = vec.robot_ids
+    intervened = 0
+    for _ in range(vec.T):
+        ra = rng.uniform(-1, 1, (len(seeds), len(ids), 2))
+        aa = rng.uniform(-1, 1, (len(seeds), 3))
+        out_v = vec.step(ra, aa)
+        intervened += int(out_v.cbf_intervened.sum())
+        for i, env in enumerate(singles):
+            obs, rew, *_ = env.step({**{r: ra[i, k] for k, r in enumerate(ids)}, ATTACKER: aa[i]})
+            np.testing.assert_allclose(obs[ATTACKER], out_v.attacker_obs[i], atol=1e-5)
+            for k, r in enumerate(ids):
+                np.testing.assert_allclose(obs[r], out_v.robot_obs[i, k], atol=1e-5)
+                assert rew[r] == out_v.robot_reward[i, k]
+            assert rew[ATTACKER] == out_v.attacker_reward[i]
+    assert intervened > 100  # the filter acted: the comparison covers it
+
+
 def test_per_env_reset_matches_a_fresh_reset():
     plan = poisson_plan()
     vec = BatchedEnv(plan=plan, batch_size=2)
