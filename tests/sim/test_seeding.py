@@ -12,7 +12,7 @@ PLAN = ROOT / "configs" / "plans" / "thesis_4_5_1_admm.json"
 
 
 def test_seed_uniform_is_a_function_of_each_seed_alone():
-    seeds = list(range(1000)) + [2**64 - 1, 2**70 + 5]
+    seeds = [*range(1000), 2**64 - 1, 2**70 + 5]
     u = seed_uniform(seeds, 0)
     assert u.shape == (len(seeds),) and np.all((u >= 0) & (u < 1))
     np.testing.assert_array_equal(seed_uniform(seeds[::-1], 0), u[::-1])  # batch order is moot
