@@ -178,7 +178,9 @@ def certify_commands(
 
     Robots more than one step from every obstacle (the common case) are solved as the
     intersection of two disks in closed form (:func:`~secenv.control.qp2d.project_lens`); only
-    the others build the (O) lines and go through the general QP (:func:`project_xy`).
+    the others build the (O) lines and go through the general QP (:func:`project_xy`), robot by
+    robot in plain Python when they are at most :data:`SCALAR_ROWS` (so are whole batches that
+    small).
     """
     lead = pos.shape[:-1]
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
@@ -201,7 +203,20 @@ def certify_commands(
     if len(obs):
         near = np.any(obs.depth_xy(x, y) <= step + 1e-9, axis=0)
         rows = np.flatnonzero(near)
-        if rows.size:
+        if 0 < rows.size <= SCALAR_ROWS:  # few robots near an obstacle: robot by robot
+            few, few_info = _certify_few(
+                pos[rows],
+                u_nominal[rows],
+                target[rows],
+                budget[rows],
+                active[rows],
+                step,
+                obs,
+                gamma_obstacle,
+                (rows.size,),
+            )
+            u[rows], ok[rows], stage[rows] = few, ~few_info.infeasible, few_info.stage
+        elif rows.size:
             nx_, ny_, ok[rows], stage[rows] = _certify_near_obstacles(
                 obs,
                 x[rows],

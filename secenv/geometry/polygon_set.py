@@ -137,7 +137,10 @@ class PolygonSet:
             return self.segment_hits_xy(x0, y0, x1, y1)
         hit = np.zeros((self.size, n), dtype=bool)
         s_in = np.full((self.size, n), np.nan)
-        if rows.size:
+        if 0 < rows.size <= SCALAR_POINTS:  # few starts near a polygon: point by point
+            few = self._reach_hits_few(x0[rows], y0[rows], x1[rows], y1[rows], reach)
+            hit[:, rows], s_in[:, rows] = few
+        elif rows.size:
             hit[:, rows], s_in[:, rows] = self.segment_hits_xy(
                 x0[rows], y0[rows], x1[rows], y1[rows]
             )
