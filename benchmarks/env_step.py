@@ -83,12 +83,13 @@ def main() -> None:
     print(f"{'single env (4 agents)':<34} {'steps/s':>12}")
     print(f"{'secenv parallel_env, CBF on':<34} {ours:>12,.0f}")
     print(f"{'MPE simple_spread_v3 (N=4)':<34} {mpe:>12,.0f}")
-    print(f"ratio secenv / MPE: {ours / mpe:.2f}x\n")
+    print(f"ratio secenv / MPE: {ours / mpe:.2f}x (issue target: 3x)\n")
 
     print(f"{'vector env (BatchedEnv)':<34} {'env-steps/s':>12}")
     for b in (1, 32, 1024):
         steps = max(20, args.steps // max(1, b // 16))
-        print(f"{'B = ' + str(b):<34} {time_batched(b, steps, rng):>12,.0f}")
+        note = "  (issue target: 200,000)" if b == 1024 else ""
+        print(f"{'B = ' + str(b):<34} {time_batched(b, steps, rng):>12,.0f}{note}")
 
     print(f"\n{'attacker VecEnv (robots on plan)':<34} {'env-steps/s':>12}")
     for b in (1, 32, 1024):
