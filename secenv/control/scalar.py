@@ -1,18 +1,19 @@
 """The CBF filter for a few robots, in plain Python floats.
 
 A single env filters three or four robots per step. There the vectorized filter
-(:func:`secenv.control.cbf.certify_commands`) is all numpy call overhead: about 150 calls for a
-robot near an obstacle, over 1 ms, for a few hundred flops. This module computes the same
-answers robot by robot with ``math`` (tens of microseconds), formula for formula and in the
-same candidate order, so the results agree to rounding (tested against the vectorized filter,
-which stays the reference, as cvxpy is its own). ``certify_commands`` uses it for batches of up
-to :data:`SCALAR_ROWS` robots.
+(:func:`secenv.control.cbf.certify_commands`) is all numpy call overhead: about 0.9 ms for three
+robots near an obstacle, for a few hundred flops. This module computes the same answers robot
+by robot with ``math`` (about 0.1 ms for the same three), formula for formula and in the same
+candidate order, so the results agree to rounding (tested against the vectorized filter, which
+stays the reference, as cvxpy is its own). ``certify_commands`` uses it for batches of up to
+:data:`SCALAR_ROWS` robots, and for the robots near an obstacle when there are that few.
 """
 
 from __future__ import annotations
 
 import math
 
+from secenv.control.qp2d import FEAS_TOL
 from secenv.geometry.polygon_set import Edges, closest, depth, hits
 
 #: Largest number of robots filtered here rather than vectorized. Measured (ad hoc, this
@@ -20,8 +21,7 @@ from secenv.geometry.polygon_set import Edges, closest, depth, hits
 #: 1.5 ms against 2.6 ms, 96 robots 3.0 ms against 2.7 ms.
 SCALAR_ROWS = 48
 
-FEAS_TOL = 1e-9  # as secenv.control.qp2d.FEAS_TOL
-_FREE = (1.0, 0.0, 10.0)  # as secenv.control.cbf._FREE_ROW
+_FREE = (1.0, 0.0, 10.0)  # as secenv.control.cbf._FREE_ROW: a line that never binds
 
 Point = tuple[float, float]
 Line = tuple[float, float, float]  # ax, ay, b: ax ux + ay uy <= b

@@ -4,7 +4,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from secenv.control import scalar
 from secenv.control.cbf import _certify_few, certify_commands
+from secenv.control.qp2d import project, project_lens
 from secenv.control.scalar import SCALAR_ROWS
 from secenv.geometry import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
@@ -61,3 +63,25 @@ def test_scalar_path_covers_every_stage():
         _, info = _certify_few(pos, u_nom, target, budget, active, 0.5, ps, 0.5, (len(pos),))
         seen |= set(info.stage.tolist())
     assert seen == {0, 1, 2}
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_lens_projection_equals_the_general_projection(seed):
+    """``project_lens`` (and its plain-Python twin) against ``project`` with the same two disks."""
+    rng = np.random.default_rng(seed)
+    n = 500
+    ang, rad = rng.uniform(0, 2 * np.pi, n), np.sqrt(rng.uniform(0, 1, n))
+    u0 = np.c_[rad * np.cos(ang), rad * np.sin(ang)]  # in the unit disk, as the filter's u0
+    centre = rng.normal(0, 1.5, (n, 2))
+    centre[:20] = 0.0  # concentric disks
+    radius = rng.uniform(0, 2.5, n)
+    u, ok = project_lens(u0, centre, radius)
+    centres = np.stack([np.zeros_like(centre), centre], axis=1)
+    radii = np.stack([np.ones(n), radius], axis=1)
+    ref, ref_ok = project(u0, centres, radii, np.zeros((n, 0, 2)), np.zeros((n, 0)))
+    np.testing.assert_array_equal(ok, ref_ok)
+    np.testing.assert_allclose(u[ok], ref[ok], rtol=0, atol=1e-9)
+    for i in range(0, n, 25):
+        x, y, s_ok = scalar.lens(*u0[i], *centre[i], radius[i])
+        assert s_ok == ok[i] and np.allclose([x, y], u[i], rtol=0, atol=1e-12)
