@@ -74,9 +74,7 @@ class PolygonSet:
         return self.size
 
     @cached_property
-    def edge_tuples(
-        self,
-    ) -> list[list[tuple[float, float, float, float, float, float, float, float]]]:
+    def edge_tuples(self) -> list[Edges]:
         """Per polygon, its edges as float tuples ``(nx, ny, offset, sx, sy, ex, ey, |e|^2)``
         (no padding): the tables for code that works point by point in plain Python."""
         out = []
