@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.qp2d import FEAS_TOL, project_lens, project_xy
-from secenv.control.scalar import SCALAR_ROWS, certify_rows
+from secenv.control.scalar import FREE_LINE, SCALAR_ROWS, certify_rows
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet, first_min
 from secenv.plan import Plan
@@ -74,7 +74,7 @@ class CBFInfo:
 
 
 #: ``a . u <= b`` row that no command with ``|u| <= 1`` can violate (an obstacle out of reach).
-_FREE_ROW = (np.array([1.0, 0.0]), 10.0)
+_FREE_ROW = (np.array(FREE_LINE[:2]), FREE_LINE[2])
 
 
 def _segment_gap_xy(
@@ -277,19 +277,16 @@ def _certify_few(
         )
     )
     done = certify_rows(rows, step, obs.edge_tuples, gamma)
-    h, intervened = [], []
-    for (x, y, nux, nuy, tx, ty, bud, act), (ux, uy, _, _) in zip(rows, done, strict=True):
-        s = 1.0 / max(math.sqrt(nux * nux + nuy * nuy), 1.0)
-        dx, dy = ux - nux * s, uy - nuy * s
-        intervened.append(dx * dx + dy * dy > 1e-18)
-        gx, gy = x - tx, y - ty
-        h.append(bud + step - math.sqrt(gx * gx + gy * gy) if act else math.inf)
-    u = np.array([(ux, uy) for ux, uy, _, _ in done], dtype=np.float64).reshape((*lead, 2))
+    h = [
+        bud + step - math.sqrt((x - tx) * (x - tx) + (y - ty) * (y - ty)) if act else math.inf
+        for x, y, _, _, tx, ty, bud, act in rows
+    ]
+    u = np.array([(ux, uy) for ux, uy, *_ in done], dtype=np.float64).reshape((*lead, 2))
     info = CBFInfo(
         h=np.array(h).reshape(lead),
-        intervened=np.array(intervened, dtype=bool).reshape(lead),
-        infeasible=~np.array([ok for _, _, ok, _ in done], dtype=bool).reshape(lead),
-        stage=np.array([st for *_, st in done], dtype=np.int8).reshape(lead),
+        intervened=np.array([d[4] for d in done], dtype=bool).reshape(lead),
+        infeasible=~np.array([d[2] for d in done], dtype=bool).reshape(lead),
+        stage=np.array([d[3] for d in done], dtype=np.int8).reshape(lead),
     )
     return u, info
 

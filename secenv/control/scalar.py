@@ -21,7 +21,8 @@ from secenv.geometry.polygon_set import Edges, closest, depth, hits
 #: 1.5 ms against 2.6 ms, 96 robots 3.0 ms against 2.7 ms.
 SCALAR_ROWS = 48
 
-_FREE = (1.0, 0.0, 10.0)  # as secenv.control.cbf._FREE_ROW: a line that never binds
+#: ``ax ux + ay uy <= b`` that no command with ``|u| <= 1`` can violate (an obstacle out of reach)
+FREE_LINE = (1.0, 0.0, 10.0)
 
 Point = tuple[float, float]
 Line = tuple[float, float, float]  # ax, ay, b: ax ux + ay uy <= b
@@ -160,9 +161,10 @@ def certify_rows(
     step: float,
     polygons: list[Edges],
     gamma: float,
-) -> list[tuple[float, float, bool, int]]:
+) -> list[tuple[float, float, bool, int, bool]]:
     """Filter robots ``(x, y, u_x, u_y, target_x, target_y, budget, active)``: for each, the
-    command, whether the QP was feasible and the stage (as in ``certify_commands``)."""
+    command, whether the QP was feasible, the stage and whether the command changed (as in
+    ``certify_commands``)."""
     out = []
     for x, y, nux, nuy, tx, ty, budget, active in rows:
         s = 1.0 / max(math.sqrt(nux * nux + nuy * nuy), 1.0)
@@ -177,7 +179,7 @@ def certify_rows(
         if any(near):
             disks = [(0.0, 0.0, 1.0), (cx, cy, r)]
             lines = [
-                line(e, x, y, ux, uy, step, gamma) if k else _FREE
+                line(e, x, y, ux, uy, step, gamma) if k else FREE_LINE
                 for e, k in zip(polygons, near, strict=True)
             ]
             if ok and not all(lx * ax + ly * ay <= b + FEAS_TOL for ax, ay, b in lines):
@@ -185,7 +187,7 @@ def certify_rows(
             if not ok:  # lines around the direct drive, then the fallback without (D)
                 s = 1.0 / max(math.sqrt(wx * wx + wy * wy), 1.0)
                 lines2 = [
-                    line(e, x, y, wx * s, wy * s, step, gamma) if k else _FREE
+                    line(e, x, y, wx * s, wy * s, step, gamma) if k else FREE_LINE
                     for e, k in zip(polygons, near, strict=True)
                 ]
                 ok2 = False
@@ -197,5 +199,6 @@ def certify_rows(
         elif not ok:
             s = 1.0 / max(math.sqrt(wx * wx + wy * wy), 1.0)
             lx, ly, stage = wx * s, wy * s, 2
-        out.append((lx, ly, ok, stage))
+        dx, dy = lx - ux, ly - uy
+        out.append((lx, ly, ok, stage, dx * dx + dy * dy > 1e-18))
     return out

@@ -56,13 +56,15 @@ class EventTable:
     team: NDArray[np.int64]  # (N,)
 
     @property
-    def event_steps(self) -> frozenset[int]:
-        """The steps at which some event is due."""
-        steps = self.__dict__.get("_event_steps")
-        if steps is None:
-            steps = frozenset(int(v) for v in np.unique(self.time[self.time >= 0]))
-            object.__setattr__(self, "_event_steps", steps)
-        return steps
+    def has_event(self) -> NDArray[np.bool_]:
+        """``has_event[t]``: some event is due at step ``t`` (the last entry, False, stands
+        for every later step)."""
+        table = self.__dict__.get("_has_event")
+        if table is None:
+            table = np.zeros(int(self.time.max(initial=0)) + 2, dtype=bool)
+            table[self.time[self.time >= 0]] = True
+            object.__setattr__(self, "_has_event", table)
+        return table
 
     @classmethod
     def from_plan(cls, plan: Plan) -> EventTable:
@@ -179,12 +181,9 @@ def check_events(
     team-mate is farther than ``d_max`` (event ``-1``).
     """
     out = _no_failures(table, d_max)
-    steps = table.event_steps
-    if len(t) == 1:  # one env: most steps have no event
-        due = table.time[None] == t[:, None, None] if int(t[0]) in steps else None
-    else:
+    has = table.has_event
+    if has[np.minimum(t, len(has) - 1)].any():  # most steps have no event
         due = table.time[None] == t[:, None, None]  # (B, N, E)
-    if due is not None and due.any():
         bi, ri, ei = np.nonzero(due)
         vi = table.verifier[ri, ei]
         pair = vi >= 0
