@@ -39,10 +39,8 @@ barrier binds. :func:`certify_cvxpy` is the same QP through cvxpy, kept as the t
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -276,19 +274,15 @@ def _certify_few(
             strict=True,
         )
     )
-    done = certify_rows(rows, step, obs.edge_tuples, gamma)
-    h = [
-        bud + step - math.sqrt((x - tx) * (x - tx) + (y - ty) * (y - ty)) if act else math.inf
-        for x, y, _, _, tx, ty, bud, act in rows
-    ]
-    u = np.array([(ux, uy) for ux, uy, *_ in done], dtype=np.float64).reshape((*lead, 2))
+    # columns: u_x, u_y, ok, stage, intervened, h
+    done = np.array(certify_rows(rows, step, obs.edge_tuples, gamma), dtype=np.float64)
     info = CBFInfo(
-        h=np.array(h).reshape(lead),
-        intervened=np.array([d[4] for d in done], dtype=bool).reshape(lead),
-        infeasible=~np.array([d[2] for d in done], dtype=bool).reshape(lead),
-        stage=np.array([d[3] for d in done], dtype=np.int8).reshape(lead),
+        h=done[:, 5].reshape(lead),
+        intervened=done[:, 4].reshape(lead) > 0.0,
+        infeasible=done[:, 2].reshape(lead) == 0.0,
+        stage=done[:, 3].astype(np.int8).reshape(lead),
     )
-    return u, info
+    return done[:, :2].reshape((*lead, 2)), info
 
 
 def _certify_near_obstacles(
@@ -407,12 +401,13 @@ class DeadlineFilter:
                 nxt[i, t] = later[0] if later else -1
         #: ``next_event[i, t]``: robot i's first event after step t (-1: none)
         self.next_event = nxt
-        #: the same as ``(T+1, N)``, and the deadline points ``(T+1, N, 2)``: one gather per call
+        #: the same as ``(T+1, N)``; with the deadline points ``(T+1, N, 2)``, budgets and
+        #: activity ``(T+1, N)`` by step, a plan's deadlines are three gathers per call
         self.next_event_by_t = np.ascontiguousarray(nxt.T)  # (T+1, N)
         n = np.arange(len(plan.robots))[None, :]
-        self._target_by_t = self.reference[n, np.maximum(self.next_event_by_t, 0)]  # (T+1, N, 2)
-        # the last call's inputs and answer: the env asks twice per step with the same steps
-        self._memo: tuple[Any, Any, Any] | None = None
+        self._target_by_t = self.reference[n, np.maximum(self.next_event_by_t, 0)]
+        self._budget_by_t = self.step * (self.next_event_by_t - np.arange(T + 1)[:, None] - 1)
+        self._active_by_t = self.next_event_by_t >= 0
 
     def deadlines(
         self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None = None
@@ -421,39 +416,17 @@ class DeadlineFilter:
 
         ``regroup_at`` ``(B, N)``: a robot deviating for an online task (``>= 0``) has its
         regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
-        deadline is the regroup on the reference). The arrays are read-only: the answer is
-        kept for the next call with the same steps (the env asks twice per step).
+        deadline is the regroup on the reference).
         """
-        memo = self._memo
-        if (
-            memo is not None
-            and memo[0].shape == t.shape
-            and (memo[0] == t).all()
-            and (
-                (memo[1] is None)
-                if regroup_at is None
-                else (memo[1] is not None and (memo[1] == regroup_at).all())
-            )
-        ):
-            return memo[2]
-        out = self._deadlines(t, regroup_at)
-        for a in out:  # shared with the next identical call: read-only
-            a.flags.writeable = False
-        self._memo = (t.copy(), None if regroup_at is None else regroup_at.copy(), out)
-        return out
-
-    def _deadlines(
-        self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None
-    ) -> tuple[Array, Array, NDArray[np.bool_]]:
-        tm = self.next_event_by_t[t]  # (B, N)
-        target = self._target_by_t[t]
-        if regroup_at is not None and (away := regroup_at >= 0).any():
-            tm = np.where(away, regroup_at, tm)
-            n = np.arange(self.reference.shape[0])[None, :]
-            target = np.where(away[..., None], self.reference[n, np.maximum(tm, 0)], target)
-        active = tm >= 0
-        budget = self.step * (tm - t[:, None] - 1)
-        return target, budget, active
+        if regroup_at is None or regroup_at.max(initial=-1) < 0:  # everyone on the plan
+            return self._target_by_t[t], self._budget_by_t[t], self._active_by_t[t]
+        away = regroup_at >= 0
+        tm = np.where(away, regroup_at, self.next_event_by_t[t])  # (B, N)
+        n = np.arange(self.reference.shape[0])[None, :]
+        target = np.where(
+            away[..., None], self.reference[n, np.maximum(tm, 0)], self._target_by_t[t]
+        )
+        return target, self.step * (tm - t[:, None] - 1), tm >= 0
 
     def certify(self, state: SimState, u_nominal: Array) -> tuple[Array, CBFInfo]:
         """Filtered commands ``(B, N, 2)`` for a simulator state (positions and steps)."""

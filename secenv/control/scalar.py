@@ -161,10 +161,11 @@ def certify_rows(
     step: float,
     polygons: list[Edges],
     gamma: float,
-) -> list[tuple[float, float, bool, int, bool]]:
+) -> list[tuple[float, float, bool, int, bool, float]]:
     """Filter robots ``(x, y, u_x, u_y, target_x, target_y, budget, active)``: for each, the
-    command, whether the QP was feasible, the stage and whether the command changed (as in
-    ``certify_commands``)."""
+    command, whether the QP was feasible, the stage, whether the command changed and the
+    deadline barrier ``h`` before the step (``inf`` without a deadline), as in
+    ``certify_commands``."""
     out = []
     for x, y, nux, nuy, tx, ty, budget, active in rows:
         s = 1.0 / max(math.sqrt(nux * nux + nuy * nuy), 1.0)
@@ -200,5 +201,7 @@ def certify_rows(
             s = 1.0 / max(math.sqrt(wx * wx + wy * wy), 1.0)
             lx, ly, stage = wx * s, wy * s, 2
         dx, dy = lx - ux, ly - uy
-        out.append((lx, ly, ok, stage, dx * dx + dy * dy > 1e-18))
+        gx, gy = x - tx, y - ty
+        h = budget + step - math.sqrt(gx * gx + gy * gy) if active else math.inf
+        out.append((lx, ly, ok, stage, dx * dx + dy * dy > 1e-18, h))
     return out

@@ -183,6 +183,9 @@ class BatchedEnv:
         self._template_for: NDArray[np.int64] | None = None
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
+        self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
+            self._plan_columns()
+        )
 
     # --- episode control ----------------------------------------------------------------------
     def _compromised_for(self, k: int) -> list[int] | None:
@@ -214,35 +217,46 @@ class BatchedEnv:
 
     # --- stepping -----------------------------------------------------------------------------
     def step(self, robot_actions: Array | None, attacker_action: Array | None) -> StepOutput:
-        st = self.state
-        if st is None:
+        """One step of every entry: robot actions ``(B, N, 2)`` (a NaN row: that robot has no
+        action), attacker actions ``(B, 3)``; either may be ``None``."""
+        if self.state is None:
             raise RuntimeError("call reset() first")
+        b = self.batch_size
+        ra = (
+            None if robot_actions is None else _check_action(robot_actions, (b, self.n, 2), "robot")
+        )
+        aa = None if attacker_action is None else _check_action(attacker_action, (b, 3), "attacker")
+        return self._step(ra, aa)
+
+    def _step(self, ra: Array | None, aa: Array | None) -> StepOutput:
+        """:meth:`step` for actions already checked and clipped by :func:`_check_action` (the
+        single env checks them itself, to name the agent in its errors)."""
+        st = self.state
         b = self.batch_size
         nominal = self.core.reference_commands(st)
         if self.defender is not None:
             nominal = self.defender.commands(self.core, st, nominal)
-        if robot_actions is not None:
-            ra = _check_action(robot_actions, (b, self.n, 2), "robot")
+        if ra is not None:
             missing = np.isnan(ra[..., 0])
-            nominal = np.where(missing[..., None], nominal, ra) if missing.any() else ra
+            nominal = np.where(missing[..., None], nominal, ra) if np.count_nonzero(missing) else ra
         if self.cbf:
             u, info = self.deadlines.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
         else:
             u = nominal
             intervened = infeasible = np.zeros((b, self.n), dtype=bool)
-        if attacker_action is not None:
-            aa = _check_action(attacker_action, (b, 3), "attacker")
-            drive = (aa[:, 2] > 0) & (st.compromised >= 0)
+        if aa is not None:
+            drive = (aa[:, 2] > 0.0) & (st.compromised >= 0)
             drive &= st.t >= self.scenario.attacker.from_time
-            rows = np.flatnonzero(drive)
-            u = u.copy()
-            u[rows, st.compromised[rows]] = aa[rows, :2]
-            self.engaged |= drive
+            if np.count_nonzero(drive):
+                rows = drive.nonzero()[0]
+                u = u.copy()
+                u[rows, st.compromised[rows]] = aa[rows, :2]
+                self.engaged |= drive
         res = self.core.step(st, u)
         robot_r = np.zeros((b, self.n))
         tasks = st.tasks
-        if res.served.any():
+        if np.count_nonzero(res.served):
             bi, mi = np.nonzero(res.served)
             np.add.at(robot_r, (bi, tasks.served_by[bi, mi]), 1.0)
         if len(res.failures) or res.regroup_alarms:
@@ -253,7 +267,7 @@ class BatchedEnv:
         if self.attacker_shaping:
             att_r -= self.attacker_shaping * self._forbidden_distance()
         done = res.done
-        if done.any():
+        if np.count_nonzero(done):
             undetected = self.core.undetected_intrusion(st)
             detected = self.engaged & (st.last_alarm >= 0)
             att_r += np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
@@ -279,21 +293,39 @@ class BatchedEnv:
             self._robot_obs(st), self._attacker_obs(st), robot_r, att_r, st.t >= self.T
         )
 
+    def _plan_columns(self) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], Array]:
+        """What the robots' observations take from the plan alone, by step: the rows
+        ``(T+1, N, Dr)`` with ``t/T``, the planned position and the next deadline filled in,
+        and the deadline's slack ``L`` times steps to go ``(T+1, N)``, activity and point."""
+        L, T = self.core.step_length, self.T
+        t = np.arange(T + 1)
+        target, budget, active = self.deadlines.deadlines(t)
+        togo = _steps_to_go(budget, active, L)
+        rows = np.zeros((T + 1, self.n, self.robot_obs_dim), dtype=np.float32)
+        rows[..., 0] = (t / T)[:, None]
+        rows[..., 3:5] = self._reference_by_t
+        rows[..., 5] = togo / T
+        rows[..., 6:8] = np.where(active[..., None], target, 0.0)
+        return rows, L * togo, active, target
+
     def _robot_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
         L = self.core.step_length
         t = st.t
-        target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
-        togo = np.where(active, np.rint(budget / L) + 1.0, 0.0)  # steps to the deadline
+        out = self._robot_rows_by_t[t]  # a copy with the plan's columns filled in
+        if (st.regroup_at >= 0).any():  # deviating robots: the regroup is their deadline
+            target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
+            togo = _steps_to_go(budget, active, L)
+            out[..., 5] = togo / T
+            out[..., 6:8] = np.where(active[..., None], target, 0.0)
+            slack = L * togo
+        else:
+            slack, active, target = self._slack_by_t[t], self._active_by_t[t], self._target_by_t[t]
         gap = st.pos - target
-        dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
-        out = np.zeros((b, n, self.robot_obs_dim), dtype=np.float32)
-        out[..., 0] = (t / T)[:, None]
+        out[..., 8] = np.where(
+            active, slack - np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2), 0.0
+        ) / (L * T)
         out[..., 1:3] = st.pos
-        out[..., 3:5] = self._reference_by_t[t]
-        out[..., 5] = togo / T
-        out[..., 6:8] = np.where(active[..., None], target, 0.0)
-        out[..., 8] = np.where(active, L * togo - dist, 0.0) / (L * T)
         out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
         if st.tasks.position.shape[1] and self.max_tasks:  # else the slots stay empty (0)
             out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
@@ -363,6 +395,11 @@ def _event_rows(core: SimCore) -> Array:
     return np.where((ev.time >= 0)[..., None], rows, 0.0)
 
 
+def _steps_to_go(budget: Array, active: NDArray[np.bool_], step: float) -> Array:
+    """Steps to each robot's deadline (0 without one), from the budget after this step."""
+    return np.where(active, np.rint(budget / step) + 1.0, 0.0)
+
+
 def _task_slots(tasks: TaskState, pos: Array, m: int) -> Array:
     """``(B, N, 3 m)``: the ``m`` nearest active tasks per robot as ``(x, y, 1)``."""
     b, n = pos.shape[:2]
@@ -391,13 +428,13 @@ def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
     if arr.shape != shape:
         raise ValueError(f"{who} actions must have shape {shape}, got {arr.shape}")
     finite = np.isfinite(arr)
-    if not finite.all():
+    if np.count_nonzero(finite) != arr.size:
         bad = ~finite
         if who == "robot":  # a whole-NaN row means "no action: track the reference"
             bad &= ~np.all(np.isnan(arr), axis=-1, keepdims=True)
         if bad.any():
             raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
-    return np.minimum(np.maximum(arr, -1.0), 1.0)
+    return arr.clip(-1.0, 1.0)
 
 
 def _defender(option: str | Any, plan: Plan) -> Any:

@@ -47,6 +47,7 @@ class SecEnvParallel(ParallelEnv):
         self.render_mode = render_mode
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.possible_agents = [*self._env.robot_ids, ATTACKER]
+        self._agent_set = frozenset(self.possible_agents)
         self.agents: list[str] = []
         bound = self._env.obs_bound
         r_box = spaces.Box(-bound, bound, (self._env.robot_obs_dim,), np.float32)
@@ -87,13 +88,13 @@ class SecEnvParallel(ParallelEnv):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("the episode is over: call reset()")
-        unknown = set(actions) - set(self.possible_agents)
-        if unknown:
+        if not self._agent_set.issuperset(actions):
+            unknown = set(actions) - self._agent_set
             raise ValueError(f"unknown agents in actions: {sorted(unknown)}")
         ra = self._robot_actions(actions)
         att = actions.get(ATTACKER)
-        aa = None if att is None else _finite(att, ATTACKER, 3)[None]
-        out = self._env.step(ra, aa)
+        aa = None if att is None else _finite(att, ATTACKER, 3)[None].clip(-1.0, 1.0)
+        out = self._env._step(ra, aa)  # actions checked here, naming the agent in errors
         self._last = out
         obs = self._obs(out)
         rewards = dict(zip(self._env.robot_ids, out.robot_reward[0].tolist(), strict=True))
@@ -140,20 +141,20 @@ class SecEnvParallel(ParallelEnv):
 
     # helpers ----------------------------------------------------------------------------------
     def _robot_actions(self, actions: dict[str, Any]) -> NDArray[np.float64]:
-        """``(1, N, 2)`` robot actions, NaN rows for robots without one (they follow the
-        defender policy)."""
+        """``(1, N, 2)`` robot actions, checked and clipped to ``[-1, 1]``; NaN rows for robots
+        without one (they follow the defender policy)."""
         ids = self._env.robot_ids
         try:  # the common case, every robot acting: one conversion, one check
             ra = np.array([actions[rid] for rid in ids], dtype=np.float64)
-            if ra.shape == (len(ids), 2) and np.isfinite(ra).all():
-                return ra[None]
+            if ra.shape == (len(ids), 2) and np.count_nonzero(np.isfinite(ra)) == ra.size:
+                return ra[None].clip(-1.0, 1.0)
         except (KeyError, TypeError, ValueError):
             pass
         ra = np.full((1, len(ids), 2), np.nan)
         for i, rid in enumerate(ids):
             if rid in actions and actions[rid] is not None:
                 ra[0, i] = _finite(actions[rid], rid, 2)
-        return ra
+        return ra.clip(-1.0, 1.0)
 
     def _compromised_id(self) -> str | None:
         c = int(self._env.state.compromised[0])
@@ -178,9 +179,14 @@ class SecEnvParallel(ParallelEnv):
             }
             for a in out.alarms
         ]
-        tasks = self._env.state.tasks
-        served = np.flatnonzero(out.served[0]).tolist() if out.served is not None else []
-        by = tasks.served_by[0].tolist()
+        served = out.served[0] if out.served is not None else None
+        if served is not None and np.count_nonzero(served):
+            by = self._env.state.tasks.served_by[0]
+            served_by = [
+                [m for m in served.nonzero()[0].tolist() if by[m] == i] for i in range(len(ids))
+            ]
+        else:
+            served_by = [[] for _ in ids]
         intruded = out.intruded[0].tolist()
         intervened = out.cbf_intervened[0].tolist()
         infeasible = out.cbf_infeasible[0].tolist()
@@ -190,7 +196,7 @@ class SecEnvParallel(ParallelEnv):
                 "t": t,
                 "alarms": [a for a in alarms if a["robot"] == rid],
                 "intruded": intruded[i],
-                "tasks_served": [m for m in served if by[m] == i],
+                "tasks_served": served_by[i],
                 "cbf_intervened": intervened[i],
                 "cbf_infeasible": infeasible[i],
             }
@@ -208,7 +214,7 @@ def _finite(a: Any, who: str, dim: int) -> NDArray[np.float64]:
     arr = np.asarray(a, dtype=np.float64).reshape(-1)
     if arr.shape != (dim,):
         raise ValueError(f"action of {who} must have {dim} numbers, got shape {np.shape(a)}")
-    if not np.all(np.isfinite(arr)):
+    if np.count_nonzero(np.isfinite(arr)) != dim:
         raise ValueError(f"action of {who} contains NaN or inf: {arr.tolist()}")
     return arr
 
