@@ -181,6 +181,9 @@ class BatchedEnv:
         # the attacker's per-episode observation part, and the robots it was built for
         self._template: NDArray[np.float32] | None = None
         self._template_for: NDArray[np.int64] | None = None
+        self._template_comp: NDArray[np.int64] | None = None  # compromised robot, 0 for none
+        self._template_all = True  # every entry has an attacker
+        self._entries = np.arange(self.batch_size)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
         self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
@@ -213,6 +216,7 @@ class BatchedEnv:
             raise RuntimeError("call reset() first")
         fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
         _scatter(self.state, idx, fresh)
+        self._template_for = None  # new compromised robots in these entries
         self.engaged[idx] = False
 
     # --- stepping -----------------------------------------------------------------------------
@@ -349,28 +353,30 @@ class BatchedEnv:
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
-        has = st.compromised >= 0
-        comp = np.maximum(st.compromised, 0)
-        # fixed per episode: rebuilt when the compromised robots change
-        if self._template_for is None or not np.array_equal(self._template_for, st.compromised):
+        # fixed per episode: rebuilt when the state's compromised robots are new
+        if self._template_for is not st.compromised:
+            has = st.compromised >= 0
+            comp = np.maximum(st.compromised, 0)
             self._template = self._attacker_template(comp, has)
-            self._template_for = st.compromised.copy()
+            self._template_for, self._template_comp = st.compromised, comp
+            self._template_all = bool(has.all())
+        comp = self._template_comp
         out = self._template.copy()
         out[:, 0] = st.t / T
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
         k = 2 + 3 * n
         if self._forbidden:
-            me = st.pos[np.arange(b), comp]
-            qx, qy = self.core.forbidden_set.closest_xy(me[:, 0], me[:, 1])  # (F, B)
+            me = st.pos[self._entries, comp]  # (B, 2)
             f = len(self._forbidden)
-            out[:, k : k + 2 * f : 2] = (qx - me[:, 0]).T
-            out[:, k + 1 : k + 2 * f : 2] = (qy - me[:, 1]).T
-            if not has.all():
-                out[~has, k : k + 2 * f] = 0.0
+            offsets = self.core.forbidden_set.closest_points(me) - me[:, None, :]  # (B, F, 2)
+            out[:, k : k + 2 * f] = offsets.reshape(b, 2 * f)
+            if not self._template_all:
+                out[st.compromised < 0, k : k + 2 * f] = 0.0
             k += 2 * f
         if self.attacker_view != "plan":
             ev = self._events
+            has = st.compromised >= 0
             mine = self._event_rows[comp]  # (B, E, 4)
             kk = int(self.attacker_view)
             upcoming = ev.time[comp] > st.t[:, None]  # (B, E)

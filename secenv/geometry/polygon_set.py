@@ -158,6 +158,26 @@ class PolygonSet:
                         s_in[k, i] = s
         return ~np.isnan(s_in), s_in
 
+    def first_contact(self, start: Array, end: Array, reach: float) -> Array:
+        """``(...)``: for segments ``start -> end`` (``(..., 2)``, none longer than ``reach``),
+        the fraction travelled at the first contact with any polygon; ``inf`` when clear.
+
+        One query serves both the dynamics (where an obstacle stops a step) and intrusion
+        detection (whether a step meets a forbidden region: the result is finite).
+        """
+        lead = start.shape[:-1]
+        if not self.size:
+            return np.full(lead, np.inf)
+        if start.size <= 2 * SCALAR_POINTS:
+            polys = self.edge_tuples
+            pairs = zip(start.reshape(-1, 2).tolist(), end.reshape(-1, 2).tolist(), strict=True)
+            firsts = [first_entry(polys, x0, y0, x1, y1, reach) for (x0, y0), (x1, y1) in pairs]
+            return np.array(firsts, dtype=np.float64).reshape(lead)
+        x0, y0 = start[..., 0].reshape(-1), start[..., 1].reshape(-1)
+        x1, y1 = end[..., 0].reshape(-1), end[..., 1].reshape(-1)
+        hit, s_in = self.reach_hits_xy(x0, y0, x1, y1, reach)
+        return np.where(hit, s_in, np.inf).min(axis=0).reshape(lead)
+
     def edge_points_xy(self, x: Array, y: Array) -> tuple[Array, Array, Array]:
         """Closest point of every edge to every point: ``(qx, qy, squared distance)``, each
         ``(P, m, R)``."""
@@ -201,7 +221,12 @@ class PolygonSet:
 
     def closest_points(self, points: ArrayLike) -> Array:
         """``(..., P, 2)``: the closest point of each closed polygon (the point if inside)."""
-        x, y, lead = _xy(points)
+        p = np.asarray(points, dtype=np.float64)
+        if p.size <= 2 * SCALAR_POINTS and self.size:
+            pts = p.reshape(-1, 2).tolist()
+            q = [[closest(e, px, py) for e in self.edge_tuples] for px, py in pts]
+            return np.array(q, dtype=np.float64).reshape(*p.shape[:-1], self.size, 2)
+        x, y, lead = _xy(p)
         qx, qy = self.closest_xy(x, y)
         return np.stack([qx.T, qy.T], axis=-1).reshape(*lead, self.size, 2)
 
@@ -251,6 +276,20 @@ def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | N
         elif num < 0:
             return None
     return s_lo if s_lo <= s_hi else None
+
+
+def first_entry(
+    polygons: list[Edges], x0: float, y0: float, x1: float, y1: float, reach: float
+) -> float:
+    """The smallest :func:`entry` over the polygons whose :func:`depth` at the start is at
+    most ``reach`` (the segment is no longer than that); ``inf`` when the segment meets none."""
+    best = math.inf
+    for edges in polygons:
+        if depth(edges, x0, y0) <= reach:
+            s = entry(edges, x0, y0, x1, y1)
+            if s is not None and s < best:
+                best = s
+    return best
 
 
 def hits(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> bool:

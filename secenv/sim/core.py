@@ -155,23 +155,19 @@ class SimCore:
             raise ValueError(f"commands must have shape {state.pos.shape}, got {u.shape}")
         live = state.t < self.horizon
         new_pos, blocked = move(state.pos, u, self.step_length, self.bounds, self.obstacle_set)
-        all_live = live.all()
+        all_live = np.count_nonzero(live) == len(live)
         if not all_live:
             new_pos = np.where(live[:, None, None], new_pos, state.pos)
             blocked = blocked & live[:, None]
-        b, n = state.pos.shape[:2]
-        hits, _ = self.forbidden_set.reach_hits_xy(  # (F, B N): a step is at most L long
-            state.pos[..., 0].reshape(-1),
-            state.pos[..., 1].reshape(-1),
-            new_pos[..., 0].reshape(-1),
-            new_pos[..., 1].reshape(-1),
-            self.step_length * (1 + 1e-9),
+        # a step is at most L long; a finite first contact is an intrusion
+        contact = self.forbidden_set.first_contact(
+            state.pos, new_pos, self.step_length * (1 + 1e-9)
         )
-        intruded = hits.any(axis=0).reshape(b, n)
+        intruded = contact <= 1.0  # (B, N)
         if not all_live:
             intruded &= live[:, None]
-        first = (state.first_intrusion < 0) & intruded
-        if first.any():
+        if np.count_nonzero(intruded):
+            first = (state.first_intrusion < 0) & intruded
             state.first_intrusion[first] = np.broadcast_to(state.t[:, None], first.shape)[first]
         state.pos = new_pos
         state.t = state.t + live
@@ -226,9 +222,9 @@ class SimCore:
         fails = check_events(
             self.events, state.pos, state.t, state.compromised, self.scenario.d_max, self.team_watch
         )
-        away = state.regroup_at >= 0  # (B, N)
         regroup_alarms: list[Alarm] = []
-        if away.any():
+        away = state.regroup_at >= 0  # (B, N)
+        if np.count_nonzero(away):
             if len(fails):  # a deviating robot's own checks wait for its regroup
                 b, r, e = fails.batch, fails.robot, fails.event
                 times = self.events.time[r, np.maximum(e, 0)]

@@ -24,11 +24,12 @@ STOP_SHORT = 1e-6
 def clip_command(u: NDArray[np.float64]) -> NDArray[np.float64]:
     """Scale commands longer than 1 to unit norm; raise on NaN or inf."""
     u = np.asarray(u, dtype=np.float64)
-    if not np.isfinite(u).all():
+    if np.count_nonzero(np.isfinite(u)) != u.size:
         bad = np.argwhere(~np.isfinite(u))[0]
         raise ValueError(f"non-finite velocity command at index {tuple(int(i) for i in bad)}")
-    norm = np.sqrt(np.sum(u * u, axis=-1, keepdims=True))
-    return u / np.maximum(norm, 1.0)
+    ux, uy = u[..., 0], u[..., 1]
+    norm = np.sqrt(ux * ux + uy * uy)
+    return u / np.maximum(norm, 1.0)[..., None]
 
 
 def move(
@@ -39,17 +40,12 @@ def move(
     obstacles: Sequence[ConvexPolygon] | PolygonSet,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """New positions ``(..., 2)`` and which robots an obstacle blocked this step."""
-    target = np.minimum(np.maximum(pos + clip_command(u) * step, bounds[0]), bounds[1])
+    target = (pos + clip_command(u) * step).clip(bounds[0], bounds[1])
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
-    if not len(obs):
+    contact = obs.first_contact(pos, target, step * (1 + 1e-9))  # (...), inf when clear
+    if not np.count_nonzero(contact <= 1.0):
         return target, np.zeros(pos.shape[:-1], dtype=bool)
-    lead = pos.shape[:-1]
-    x0, y0 = pos[..., 0].reshape(-1), pos[..., 1].reshape(-1)
-    x1, y1 = target[..., 0].reshape(-1), target[..., 1].reshape(-1)
-    hit, s_in = obs.reach_hits_xy(x0, y0, x1, y1, step * (1 + 1e-9))  # (P, R)
-    if not hit.any():
-        return target, np.zeros(lead, dtype=bool)
-    frac = np.minimum(np.min(np.where(hit, s_in, 1.0), axis=0), 1.0).reshape(lead)
+    frac = np.minimum(contact, 1.0)
     blocked = frac < 1.0
     delta = target - pos
     length = np.sqrt(np.sum(delta * delta, axis=-1))

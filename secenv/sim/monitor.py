@@ -18,6 +18,7 @@ compromised robot that leaves its team-mates is caught at once.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +41,18 @@ class Alarm:
     verifier: str
     distance: float
     allowed: float
+
+
+class DueEvents(NamedTuple):
+    """The ``K`` events due at one step, robot-major, as arrays ready for a batch."""
+
+    robot: NDArray[np.int64]  # (K,)
+    event: NDArray[np.int64]  # (K,) index in the robot's chain
+    centre_robot: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else 0
+    pair: NDArray[np.float64]  # (K, 1) 1.0 for coobs/regroup (centre: the verifier), else 0.0
+    fixed: NDArray[np.float64]  # (K, 2) the fixed centre of camera/base events, else 0
+    limit: NDArray[np.float64]  # (K,) radius + CHECK_TOL
+    watcher: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else -2 (never a robot)
 
 
 @dataclass(frozen=True)
@@ -65,6 +78,27 @@ class EventTable:
             table[self.time[self.time >= 0]] = True
             object.__setattr__(self, "_has_event", table)
         return table
+
+    def due(self, t: int) -> DueEvents | None:
+        """The events due at step ``t`` (``None``: none), built once per step and kept."""
+        cache = self.__dict__.setdefault("_due", {})
+        if t not in cache:
+            robot, event = np.nonzero(self.time == t)  # robot-major, as the batched path
+            if not len(robot):
+                cache[t] = None
+            else:
+                vi = self.verifier[robot, event]
+                pair = vi >= 0
+                cache[t] = DueEvents(
+                    robot=robot,
+                    event=event,
+                    centre_robot=np.maximum(vi, 0),
+                    pair=pair.astype(np.float64)[:, None],
+                    fixed=np.where(pair[:, None], 0.0, self.centre[robot, event]),
+                    limit=self.radius[robot, event] + CHECK_TOL,
+                    watcher=np.where(pair, vi, -2),
+                )
+        return cache[t]
 
     @classmethod
     def from_plan(cls, plan: Plan) -> EventTable:
@@ -181,8 +215,18 @@ def check_events(
     team-mate is farther than ``d_max`` (event ``-1``).
     """
     out = _no_failures(table, d_max)
-    has = table.has_event
-    if has[np.minimum(t, len(has) - 1)].any():  # most steps have no event
+    t0 = int(t[0])
+    if np.count_nonzero(t != t0) == 0:  # lockstep (a single env; a vector env reset together)
+        due = table.due(t0)
+        if due is not None:
+            centre = pos[:, due.centre_robot] * due.pair + due.fixed  # (B, K, 2)
+            gap = pos[:, due.robot] - centre
+            dist = np.sqrt(np.sum(gap * gap, axis=-1))  # (B, K)
+            failed = (dist > due.limit) & (due.watcher != compromised[:, None])
+            if np.count_nonzero(failed):
+                b, k = failed.nonzero()
+                out = Failures(table, d_max, b, due.robot[k], due.event[k], t[b], dist[b, k])
+    elif np.count_nonzero(table.has_event[np.minimum(t, len(table.has_event) - 1)]):
         due = table.time[None] == t[:, None, None]  # (B, N, E)
         bi, ri, ei = np.nonzero(due)
         vi = table.verifier[ri, ei]
@@ -192,7 +236,7 @@ def check_events(
         dist = np.sqrt(np.sum(gap * gap, axis=-1))
         honest_verifier = ~pair | (vi != compromised[bi])
         failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
-        if failed.any():
+        if np.count_nonzero(failed):
             b = bi[failed]
             out = Failures(table, d_max, b, ri[failed], ei[failed], t[b], dist[failed])
     if not team_watch:
