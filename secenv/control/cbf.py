@@ -182,8 +182,8 @@ def certify_commands(
     """
     lead = pos.shape[:-1]
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
-    budget, active = np.reshape(budget, -1), np.reshape(active, -1)
-    u_nominal = np.reshape(u_nominal, (-1, 2))
+    budget, active = np.asarray(budget).reshape(-1), np.asarray(active).reshape(-1)
+    u_nominal = np.asarray(u_nominal).reshape(-1, 2)
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     if len(pos) <= SCALAR_ROWS:  # a few robots: plain floats beat numpy's call overhead
         return _certify_few(pos, u_nominal, target, budget, active, step, obs, gamma_obstacle, lead)
@@ -274,12 +274,12 @@ def _certify_few(
             strict=True,
         )
     )
-    # columns: u_x, u_y, ok, stage, intervened, h
+    # columns: u_x, u_y, infeasible, stage, intervened, h
     done = np.array(certify_rows(rows, step, obs.edge_tuples, gamma), dtype=np.float64)
     info = CBFInfo(
         h=done[:, 5].reshape(lead),
-        intervened=done[:, 4].reshape(lead) > 0.0,
-        infeasible=done[:, 2].reshape(lead) == 0.0,
+        intervened=done[:, 4].astype(bool).reshape(lead),
+        infeasible=done[:, 2].astype(bool).reshape(lead),
         stage=done[:, 3].astype(np.int8).reshape(lead),
     )
     return done[:, :2].reshape((*lead, 2)), info

@@ -163,8 +163,8 @@ def certify_rows(
     gamma: float,
 ) -> list[tuple[float, float, bool, int, bool, float]]:
     """Filter robots ``(x, y, u_x, u_y, target_x, target_y, budget, active)``: for each, the
-    command, whether the QP was feasible, the stage, whether the command changed and the
-    deadline barrier ``h`` before the step (``inf`` without a deadline), as in
+    command, whether the QP was infeasible (the fallback), the stage, whether the command
+    changed and the deadline barrier ``h`` before the step (``inf`` without a deadline), as in
     ``certify_commands``."""
     out = []
     for x, y, nux, nuy, tx, ty, budget, active in rows:
@@ -203,5 +203,5 @@ def certify_rows(
         dx, dy = lx - ux, ly - uy
         gx, gy = x - tx, y - ty
         h = budget + step - math.sqrt(gx * gx + gy * gy) if active else math.inf
-        out.append((lx, ly, ok, stage, dx * dx + dy * dy > 1e-18, h))
+        out.append((lx, ly, not ok, stage, dx * dx + dy * dy > 1e-18, h))
     return out

@@ -249,9 +249,8 @@ class BatchedEnv:
         else:
             u = nominal
             intervened = infeasible = np.zeros((b, self.n), dtype=bool)
-        if aa is not None:
-            drive = (aa[:, 2] > 0.0) & (st.compromised >= 0)
-            drive &= st.t >= self.scenario.attacker.from_time
+        if aa is not None and np.count_nonzero(drive := aa[:, 2] > 0.0):
+            drive &= (st.compromised >= 0) & (st.t >= self.scenario.attacker.from_time)
             if np.count_nonzero(drive):
                 rows = drive.nonzero()[0]
                 u = u.copy()

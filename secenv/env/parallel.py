@@ -91,17 +91,14 @@ class SecEnvParallel(ParallelEnv):
         if not self._agent_set.issuperset(actions):
             unknown = set(actions) - self._agent_set
             raise ValueError(f"unknown agents in actions: {sorted(unknown)}")
-        ra = self._robot_actions(actions)
-        att = actions.get(ATTACKER)
-        aa = None if att is None else _finite(att, ATTACKER, 3)[None].clip(-1.0, 1.0)
-        out = self._env._step(ra, aa)  # actions checked here, naming the agent in errors
+        out = self._env._step(*self._actions(actions))  # checked here, naming the agent
         self._last = out
         obs = self._obs(out)
         rewards = dict(zip(self._env.robot_ids, out.robot_reward[0].tolist(), strict=True))
         rewards[ATTACKER] = float(out.attacker_reward[0])
         done = bool(out.done[0])
-        terminations = {a: done for a in self.agents}
-        truncations = {a: False for a in self.agents}
+        terminations = dict.fromkeys(self.agents, done)
+        truncations = dict.fromkeys(self.agents, False)
         infos = self._infos(out)
         if done:
             self.agents = []
@@ -140,21 +137,35 @@ class SecEnvParallel(ParallelEnv):
         return state
 
     # helpers ----------------------------------------------------------------------------------
-    def _robot_actions(self, actions: dict[str, Any]) -> NDArray[np.float64]:
-        """``(1, N, 2)`` robot actions, checked and clipped to ``[-1, 1]``; NaN rows for robots
-        without one (they follow the defender policy)."""
+    def _actions(
+        self, actions: dict[str, Any]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        """Robot actions ``(1, N, 2)`` (NaN rows for robots without one: they follow the
+        defender policy) and the attacker's ``(1, 3)`` or ``None``, checked and clipped to
+        ``[-1, 1]``."""
         ids = self._env.robot_ids
-        try:  # the common case, every robot acting: one conversion, one check
-            ra = np.array([actions[rid] for rid in ids], dtype=np.float64)
-            if ra.shape == (len(ids), 2) and np.count_nonzero(np.isfinite(ra)) == ra.size:
-                return ra[None].clip(-1.0, 1.0)
+        att = actions.get(ATTACKER)
+        try:  # the common case, every agent acting: one conversion, one check
+            parts = [actions[rid] for rid in ids]
+            if att is not None:
+                parts.append(att)
+            flat = np.concatenate(parts, dtype=np.float64)
+            if (
+                all(np.shape(p) == (2,) for p in parts[: len(ids)])
+                and (att is None or np.shape(att) == (3,))
+                and np.count_nonzero(np.isfinite(flat)) == flat.size
+            ):
+                flat = flat.clip(-1.0, 1.0)
+                k = 2 * len(ids)
+                return flat[:k].reshape(1, -1, 2), None if att is None else flat[None, k:]
         except (KeyError, TypeError, ValueError):
             pass
         ra = np.full((1, len(ids), 2), np.nan)
         for i, rid in enumerate(ids):
             if rid in actions and actions[rid] is not None:
                 ra[0, i] = _finite(actions[rid], rid, 2)
-        return ra.clip(-1.0, 1.0)
+        aa = None if att is None else _finite(att, ATTACKER, 3)[None].clip(-1.0, 1.0)
+        return ra.clip(-1.0, 1.0), aa
 
     def _compromised_id(self) -> str | None:
         c = int(self._env.state.compromised[0])
