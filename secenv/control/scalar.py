@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from secenv.control.qp2d import FEAS_TOL
-from secenv.geometry.polygon_set import Edges, closest, depth, hits
+from secenv.geometry.polygon_set import Edges, closest, hits, within
 
 #: Largest number of robots filtered here rather than vectorized. Measured (ad hoc, this
 #: machine): 3 robots near an obstacle 100 us here against 890 us vectorized, 48 robots
@@ -168,14 +168,15 @@ def certify_rows(
     ``certify_commands``."""
     out = []
     for x, y, nux, nuy, tx, ty, budget, active in rows:
-        s = 1.0 / max(math.sqrt(nux * nux + nuy * nuy), 1.0)
+        norm = math.sqrt(nux * nux + nuy * nuy)
+        s = 1.0 / norm if norm > 1.0 else 1.0
         ux, uy = nux * s, nuy * s
         wx, wy = (tx - x) / step, (ty - y) / step
         cx, cy = (wx, wy) if active else (0.0, 0.0)
-        r = max(budget, 0.0) / step if active else 2.0
+        r = (budget if budget > 0.0 else 0.0) / step if active else 2.0
         lx, ly, ok = lens(ux, uy, cx, cy, r)
         lens_ok = ok
-        near = [depth(e, x, y) <= step + 1e-9 for e in polygons]
+        near = [within(e, x, y, step + 1e-9) for e in polygons]
         stage = 0
         if any(near):
             disks = [(0.0, 0.0, 1.0), (cx, cy, r)]

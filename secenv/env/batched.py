@@ -179,10 +179,9 @@ class BatchedEnv:
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         # the attacker's per-episode observation part, and the robots it was built for
-        self._template: NDArray[np.float32] | None = None
+        self._template: Any = None
         self._template_for: NDArray[np.int64] | None = None
-        self._template_comp: NDArray[np.int64] | None = None  # compromised robot, 0 for none
-        self._template_all = True  # every entry has an attacker
+        self._templates: dict[bytes, Any] = {}  # by compromised robots, for small batches
         self._entries = np.arange(self.batch_size)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
@@ -334,10 +333,19 @@ class BatchedEnv:
             out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
         return out
 
-    def _attacker_template(self, comp: NDArray[np.int64], has: NDArray[np.bool_]) -> Array:
-        """The attacker's observation rows with what is fixed for an episode filled in: the
+    def _attacker_template(
+        self, compromised: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64], bool]:
+        """The attacker's observation rows with what is fixed for an episode filled in (the
         one-hot of the compromised robot and, with ``attacker_view="plan"``, its planned
-        positions and event rows (zeros without an attacker)."""
+        positions and event rows; zeros without an attacker), the compromised robot per entry
+        (0 for none) and whether every entry has one. Kept per set of compromised robots for
+        batches of up to 16 (a single env meets each robot again and again)."""
+        key = compromised.tobytes()
+        if key in self._templates:
+            return self._templates[key]
+        has = compromised >= 0
+        comp = np.maximum(compromised, 0)
         b, n = len(comp), self.n
         out = np.zeros((b, self.attacker_obs_dim), dtype=np.float32)
         out[np.flatnonzero(has), 1 + comp[has]] = 1.0
@@ -348,19 +356,22 @@ class BatchedEnv:
                 -1,
             )
             out[~has, k:] = 0.0  # nothing to know
-        return out
+        out.flags.writeable = False  # shared: each step writes into a copy
+        template = (out, comp, bool(has.all()))
+        if b <= 16:
+            if len(self._templates) >= 64:
+                self._templates.clear()
+            self._templates[key] = template
+        return template
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
-        # fixed per episode: rebuilt when the state's compromised robots are new
+        # fixed per episode: looked up when the state's compromised robots are new
         if self._template_for is not st.compromised:
-            has = st.compromised >= 0
-            comp = np.maximum(st.compromised, 0)
-            self._template = self._attacker_template(comp, has)
-            self._template_for, self._template_comp = st.compromised, comp
-            self._template_all = bool(has.all())
-        comp = self._template_comp
-        out = self._template.copy()
+            self._template = self._attacker_template(st.compromised)
+            self._template_for = st.compromised
+        out, comp, every = self._template
+        out = out.copy()
         out[:, 0] = st.t / T
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
@@ -370,7 +381,7 @@ class BatchedEnv:
             f = len(self._forbidden)
             offsets = self.core.forbidden_set.closest_points(me) - me[:, None, :]  # (B, F, 2)
             out[:, k : k + 2 * f] = offsets.reshape(b, 2 * f)
-            if not self._template_all:
+            if not every:
                 out[st.compromised < 0, k : k + 2 * f] = 0.0
             k += 2 * f
         if self.attacker_view != "plan":

@@ -152,7 +152,7 @@ class PolygonSet:
         segs = list(zip(x0.tolist(), y0.tolist(), x1.tolist(), y1.tolist(), strict=True))
         for k, e in enumerate(self.edge_tuples):
             for i, (a, b, c, d) in enumerate(segs):
-                if depth(e, a, b) <= reach:
+                if within(e, a, b, reach):
                     s = entry(e, a, b, c, d)
                     if s is not None:
                         s_in[k, i] = s
@@ -261,6 +261,14 @@ def depth(edges: Edges, x: float, y: float) -> float:
     return best
 
 
+def within(edges: Edges, x: float, y: float, reach: float) -> bool:
+    """``depth(edges, x, y) <= reach``, stopping at the first half-space farther away."""
+    for nx, ny, off, _, _, _, _, _ in edges:
+        if nx * x + ny * y - off > reach:
+            return False
+    return True
+
+
 def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | None:
     """Liang-Barsky for one segment: the fraction travelled at first contact, ``None`` if the
     segment misses the closed polygon."""
@@ -270,9 +278,11 @@ def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | N
         num = off - (nx * x0 + ny * y0)
         den = nx * dx + ny * dy
         if den < 0:
-            s_lo = max(s_lo, num / den)
+            if num / den > s_lo:
+                s_lo = num / den
         elif den > 0:
-            s_hi = min(s_hi, num / den)
+            if num / den < s_hi:
+                s_hi = num / den
         elif num < 0:
             return None
     return s_lo if s_lo <= s_hi else None
@@ -285,7 +295,7 @@ def first_entry(
     most ``reach`` (the segment is no longer than that); ``inf`` when the segment meets none."""
     best = math.inf
     for edges in polygons:
-        if depth(edges, x0, y0) <= reach:
+        if within(edges, x0, y0, reach):
             s = entry(edges, x0, y0, x1, y1)
             if s is not None and s < best:
                 best = s
@@ -299,13 +309,15 @@ def hits(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> bool:
 
 def closest(edges: Edges, x: float, y: float) -> Point:
     """The closest point of the closed polygon (the point itself when inside)."""
-    if depth(edges, x, y) <= 0.0:
-        return x, y
+    inside = True
     best, bx, by = math.inf, x, y
-    for _, _, _, sx, sy, ex, ey, esq in edges:
-        s = min(max(((x - sx) * ex + (y - sy) * ey) / esq, 0.0), 1.0)
+    for nx, ny, off, sx, sy, ex, ey, esq in edges:
+        if nx * x + ny * y - off > 0.0:
+            inside = False
+        s = ((x - sx) * ex + (y - sy) * ey) / esq
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
         qx, qy = sx + s * ex, sy + s * ey
         d2 = (x - qx) * (x - qx) + (y - qy) * (y - qy)
         if d2 < best:
             best, bx, by = d2, qx, qy
-    return bx, by
+    return (x, y) if inside else (bx, by)

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
+from secenv.scenario import PoissonTasks
 from secenv.sim.dynamics import move
 from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, Failures, check_events
 from secenv.sim.seeding import normalize_seeds, seed_uniform
@@ -102,6 +103,8 @@ class SimCore:
             )
         )
         self.attackable = np.array([sc.attackable(r) for r in self.robot_ids])
+        #: one episode's tasks when they are not random (the same in every episode)
+        self._tasks = None if isinstance(sc.tasks, PoissonTasks) else sample_tasks(sc, [0])
         self.team = np.array([r.team for r in plan.robots], dtype=np.int64)
         #: ``verifies[i, t]``: robot i checks another robot's event at step t (it must be there)
         self.verifies = np.zeros((self.n_robots, self.horizon + 1), dtype=bool)
@@ -138,7 +141,9 @@ class SimCore:
             first_intrusion=np.full((b, self.n_robots), -1, dtype=np.int64),
             first_alarm=np.full(b, -1, dtype=np.int64),
             last_alarm=np.full(b, -1, dtype=np.int64),
-            tasks=sample_tasks(self.scenario, seeds),
+            tasks=sample_tasks(self.scenario, seeds)
+            if self._tasks is None
+            else self._tasks.repeat(b),
             depart_at=np.full((b, self.n_robots), -1, dtype=np.int64),
             regroup_at=np.full((b, self.n_robots), -1, dtype=np.int64),
             regroup_with=np.full((b, self.n_robots), -1, dtype=np.int64),

@@ -8,7 +8,7 @@ within its radius at a step) or expires (``lifetime`` steps after arrival).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,10 @@ class TaskState:
     status: NDArray[np.int8]  # (B, M)
     served_by: NDArray[np.int64]  # (B, M) robot index or -1
     served_at: NDArray[np.int64]  # (B, M) step or -1
+
+    def repeat(self, b: int) -> TaskState:
+        """A new state with every entry's tasks repeated ``b`` times (a copy)."""
+        return TaskState(*(np.repeat(getattr(self, f.name), b, axis=0) for f in fields(self)))
 
 
 def _draw(
@@ -56,14 +60,8 @@ def sample_tasks(scenario: Scenario, seeds: list[int]) -> TaskState:
     Without tasks, or with a scripted list, no generator is built: every entry gets the same
     tasks, laid out for the whole batch at once.
     """
-    b = len(seeds)
     if not isinstance(scenario.tasks, PoissonTasks):
-        one = _draw(scenario, None)
-        st = _layout([one])
-        for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):
-            a = getattr(st, name)
-            setattr(st, name, np.repeat(a, b, axis=0))
-        return st
+        return _layout([_draw(scenario, None)]).repeat(len(seeds))
     return _layout([_draw(scenario, np.random.default_rng(s)) for s in seeds])
 
 

@@ -19,6 +19,8 @@ def test_seed_uniform_is_a_function_of_each_seed_alone():
     assert not np.array_equal(seed_uniform(seeds, 1), u)  # streams differ
     counts = np.bincount((u[:1000] * 3).astype(int), minlength=3)
     assert counts.min() > 280  # roughly uniform over three robots (expected 333 each)
+    for k in range(0, len(seeds), 7):  # a few seeds take the Python-integer path: same draws
+        np.testing.assert_array_equal(seed_uniform(seeds[k : k + 7], 0), u[k : k + 7])
 
 
 def test_normalize_seeds_records_fresh_entropy_and_rejects_bad_seeds():
