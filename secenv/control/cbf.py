@@ -276,11 +276,12 @@ def _certify_few(
     )
     # columns: u_x, u_y, infeasible, stage, intervened, h
     done = np.array(certify_rows(rows, step, obs.edge_tuples, gamma), dtype=np.float64)
+    _, _, infeasible, stage, intervened, h = done.T.reshape(6, *lead)
     info = CBFInfo(
-        h=done[:, 5].reshape(lead),
-        intervened=done[:, 4].astype(bool).reshape(lead),
-        infeasible=done[:, 2].astype(bool).reshape(lead),
-        stage=done[:, 3].astype(np.int8).reshape(lead),
+        h=h,
+        intervened=intervened.astype(bool),
+        infeasible=infeasible.astype(bool),
+        stage=stage.astype(np.int8),
     )
     return done[:, :2].reshape((*lead, 2)), info
 
@@ -418,8 +419,12 @@ class DeadlineFilter:
         regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
         deadline is the regroup on the reference).
         """
-        if regroup_at is None or regroup_at.max(initial=-1) < 0:  # everyone on the plan
-            return self._target_by_t[t], self._budget_by_t[t], self._active_by_t[t]
+        if regroup_at is None or not np.count_nonzero(regroup_at >= 0):  # everyone on the plan
+            return (  # take: a third of the cost of fancy indexing for a single env
+                self._target_by_t.take(t, axis=0),
+                self._budget_by_t.take(t, axis=0),
+                self._active_by_t.take(t, axis=0),
+            )
         away = regroup_at >= 0
         tm = np.where(away, regroup_at, self.next_event_by_t[t])  # (B, N)
         n = np.arange(self.reference.shape[0])[None, :]

@@ -182,7 +182,6 @@ class BatchedEnv:
         self._template: Any = None
         self._template_for: NDArray[np.int64] | None = None
         self._templates: dict[bytes, Any] = {}  # by compromised robots, for small batches
-        self._entries = np.arange(self.batch_size)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
         self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
@@ -314,7 +313,8 @@ class BatchedEnv:
         b, n, T = self.batch_size, self.n, self.T
         L = self.core.step_length
         t = st.t
-        out = self._robot_rows_by_t[t]  # a copy with the plan's columns filled in
+        # by-step tables are gathered with take: a third of the cost of indexing here
+        out = self._robot_rows_by_t.take(t, axis=0)  # a copy, the plan's columns filled in
         if (st.regroup_at >= 0).any():  # deviating robots: the regroup is their deadline
             target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
             togo = _steps_to_go(budget, active, L)
@@ -322,7 +322,9 @@ class BatchedEnv:
             out[..., 6:8] = np.where(active[..., None], target, 0.0)
             slack = L * togo
         else:
-            slack, active, target = self._slack_by_t[t], self._active_by_t[t], self._target_by_t[t]
+            slack = self._slack_by_t.take(t, axis=0)
+            active = self._active_by_t.take(t, axis=0)
+            target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
         out[..., 8] = np.where(
             active, slack - np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2), 0.0
@@ -335,11 +337,12 @@ class BatchedEnv:
 
     def _attacker_template(
         self, compromised: NDArray[np.int64]
-    ) -> tuple[NDArray[np.float32], NDArray[np.int64], bool]:
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64], bool]:
         """The attacker's observation rows with what is fixed for an episode filled in (the
         one-hot of the compromised robot and, with ``attacker_view="plan"``, its planned
         positions and event rows; zeros without an attacker), the compromised robot per entry
-        (0 for none) and whether every entry has one. Kept per set of compromised robots for
+        (0 for none), its row in the flattened ``(B N, 2)`` positions, and whether every entry
+        has one. Kept per set of compromised robots for
         batches of up to 16 (a single env meets each robot again and again)."""
         key = compromised.tobytes()
         if key in self._templates:
@@ -357,7 +360,7 @@ class BatchedEnv:
             )
             out[~has, k:] = 0.0  # nothing to know
         out.flags.writeable = False  # shared: each step writes into a copy
-        template = (out, comp, bool(has.all()))
+        template = (out, comp, np.arange(b) * n + comp, bool(has.all()))
         if b <= 16:
             if len(self._templates) >= 64:
                 self._templates.clear()
@@ -370,14 +373,14 @@ class BatchedEnv:
         if self._template_for is not st.compromised:
             self._template = self._attacker_template(st.compromised)
             self._template_for = st.compromised
-        out, comp, every = self._template
-        out = out.copy()
+        rows, comp, flat, every = self._template
+        out = rows.copy()
         out[:, 0] = st.t / T
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
         k = 2 + 3 * n
         if self._forbidden:
-            me = st.pos[self._entries, comp]  # (B, 2)
+            me = st.pos.reshape(-1, 2).take(flat, axis=0)  # (B, 2): the compromised robots
             f = len(self._forbidden)
             offsets = self.core.forbidden_set.closest_points(me) - me[:, None, :]  # (B, F, 2)
             out[:, k : k + 2 * f] = offsets.reshape(b, 2 * f)
@@ -450,7 +453,7 @@ def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
             bad &= ~np.all(np.isnan(arr), axis=-1, keepdims=True)
         if bad.any():
             raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
-    return arr.clip(-1.0, 1.0)
+    return np.minimum(np.maximum(arr, -1.0), 1.0)
 
 
 def _defender(option: str | Any, plan: Plan) -> Any:

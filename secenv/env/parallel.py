@@ -155,7 +155,7 @@ class SecEnvParallel(ParallelEnv):
                 and (att is None or np.shape(att) == (3,))
                 and np.count_nonzero(np.isfinite(flat)) == flat.size
             ):
-                flat = flat.clip(-1.0, 1.0)
+                flat = np.minimum(np.maximum(flat, -1.0), 1.0)
                 k = 2 * len(ids)
                 return flat[:k].reshape(1, -1, 2), None if att is None else flat[None, k:]
         except (KeyError, TypeError, ValueError):
@@ -164,8 +164,8 @@ class SecEnvParallel(ParallelEnv):
         for i, rid in enumerate(ids):
             if rid in actions and actions[rid] is not None:
                 ra[0, i] = _finite(actions[rid], rid, 2)
-        aa = None if att is None else _finite(att, ATTACKER, 3)[None].clip(-1.0, 1.0)
-        return ra.clip(-1.0, 1.0), aa
+        aa = None if att is None else np.minimum(np.maximum(_finite(att, ATTACKER, 3), -1.0), 1.0)
+        return np.minimum(np.maximum(ra, -1.0), 1.0), None if aa is None else aa[None]
 
     def _compromised_id(self) -> str | None:
         c = int(self._env.state.compromised[0])

@@ -281,5 +281,5 @@ class SimCore:
 
     def reference_commands(self, state: SimState) -> NDArray[np.float64]:
         """Commands that make every robot track its planned position at the next step."""
-        nxt = self._reference_next[state.t]  # (B, N, 2)
+        nxt = self._reference_next.take(state.t, axis=0)  # (B, N, 2)
         return (nxt - state.pos) / self.step_length

@@ -40,7 +40,7 @@ def move(
     obstacles: Sequence[ConvexPolygon] | PolygonSet,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """New positions ``(..., 2)`` and which robots an obstacle blocked this step."""
-    target = (pos + clip_command(u) * step).clip(bounds[0], bounds[1])
+    target = np.minimum(np.maximum(pos + clip_command(u) * step, bounds[0]), bounds[1])
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     contact = obs.first_contact(pos, target, step * (1 + 1e-9))  # (...), inf when clear
     if not np.count_nonzero(contact <= 1.0):

@@ -219,8 +219,8 @@ def check_events(
     if np.count_nonzero(t != t0) == 0:  # lockstep (a single env; a vector env reset together)
         due = table.due(t0)
         if due is not None:
-            centre = pos[:, due.centre_robot] * due.pair + due.fixed  # (B, K, 2)
-            gap = pos[:, due.robot] - centre
+            centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
+            gap = pos.take(due.robot, axis=1) - centre
             dist = np.sqrt(np.sum(gap * gap, axis=-1))  # (B, K)
             failed = (dist > due.limit) & (due.watcher != compromised[:, None])
             if np.count_nonzero(failed):
