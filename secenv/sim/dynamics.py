@@ -48,7 +48,8 @@ def move(
     frac = np.minimum(contact, 1.0)
     blocked = frac < 1.0
     delta = target - pos
-    length = np.sqrt(np.sum(delta * delta, axis=-1))
+    dx, dy = delta[..., 0], delta[..., 1]
+    length = np.sqrt(dx * dx + dy * dy)
     with np.errstate(divide="ignore", invalid="ignore"):
         back = np.where(length > 0, STOP_SHORT / length, 0.0)
     frac = np.where(blocked, np.maximum(frac - back, 0.0), frac)

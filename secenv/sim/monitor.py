@@ -79,6 +79,16 @@ class EventTable:
             object.__setattr__(self, "_has_event", table)
         return table
 
+    @property
+    def event_lists(self) -> tuple[list[list[str]], list[list[str]], list[list[float]]]:
+        """Kinds, verifier names and radii as nested Python lists ``[robot][event]`` (for
+        building readable alarms without numpy scalars)."""
+        lists = self.__dict__.get("_event_lists")
+        if lists is None:
+            lists = (self.kind.tolist(), self.verifier_name.tolist(), self.radius.tolist())
+            object.__setattr__(self, "_event_lists", lists)
+        return lists
+
     def due(self, t: int) -> DueEvents | None:
         """The events due at step ``t`` (``None``: none), built once per step and kept."""
         cache = self.__dict__.setdefault("_due", {})
@@ -163,25 +173,26 @@ class Failures:
         """Readable alarms, ordered by batch entry, robot, then event (team check last)."""
         if not len(self.batch):
             return []
-        tab, e = self.table, self.table.time.shape[1]
-        order = np.lexsort((np.where(self.event < 0, e, self.event), self.robot, self.batch))
+        tab, last = self.table, self.table.time.shape[1]
+        kind, verifier, radius = tab.event_lists
+        rows = sorted(
+            zip(
+                self.batch.tolist(),
+                self.robot.tolist(),
+                [last if ev < 0 else ev for ev in self.event.tolist()],
+                self.t.tolist(),
+                self.distance.tolist(),
+                strict=True,
+            )
+        )
         out = []
-        for k in order.tolist():
-            b, r, ev = int(self.batch[k]), int(self.robot[k]), int(self.event[k])
-            t, dist = int(self.t[k]), float(self.distance[k])
-            if ev < 0:
+        for b, r, ev, t, dist in rows:
+            if ev == last:
                 out.append(Alarm(b, t, tab.robots[r], -1, "team_watch", "team", dist, self.d_max))
             else:
                 out.append(
                     Alarm(
-                        b,
-                        t,
-                        tab.robots[r],
-                        ev,
-                        str(tab.kind[r, ev]),
-                        str(tab.verifier_name[r, ev]),
-                        dist,
-                        float(tab.radius[r, ev]),
+                        b, t, tab.robots[r], ev, kind[r][ev], verifier[r][ev], dist, radius[r][ev]
                     )
                 )
         return out
@@ -221,7 +232,8 @@ def check_events(
         if due is not None:
             centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
             gap = pos.take(due.robot, axis=1) - centre
-            dist = np.sqrt(np.sum(gap * gap, axis=-1))  # (B, K)
+            gx, gy = gap[..., 0], gap[..., 1]
+            dist = np.sqrt(gx * gx + gy * gy)  # (B, K)
             failed = (dist > due.limit) & (due.watcher != compromised[:, None])
             if np.count_nonzero(failed):
                 b, k = failed.nonzero()
@@ -233,7 +245,7 @@ def check_events(
         pair = vi >= 0
         centre = np.where(pair[:, None], pos[bi, np.maximum(vi, 0)], table.centre[ri, ei])
         gap = pos[bi, ri] - centre
-        dist = np.sqrt(np.sum(gap * gap, axis=-1))
+        dist = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1])
         honest_verifier = ~pair | (vi != compromised[bi])
         failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
         if np.count_nonzero(failed):
