@@ -179,17 +179,22 @@ class SecEnvParallel(ParallelEnv):
     def _infos(self, out: StepOutput) -> dict[str, dict]:
         t = int(self._env.state.t[0])
         ids = self._env.robot_ids
-        alarms = [
-            {
-                "robot": a.robot,
-                "event": a.event,
-                "kind": a.kind,
-                "verifier": a.verifier,
-                "distance": a.distance,
-                "allowed": a.allowed,
-            }
-            for a in out.alarms
-        ]
+        res = out.result
+        alarms = (
+            [
+                {
+                    "robot": a.robot,
+                    "event": a.event,
+                    "kind": a.kind,
+                    "verifier": a.verifier,
+                    "distance": a.distance,
+                    "allowed": a.allowed,
+                }
+                for a in out.alarms
+            ]
+            if res is not None and (len(res.failures) or res.regroup_alarms)
+            else []
+        )
         served = out.served[0] if out.served is not None else None
         if served is not None and np.count_nonzero(served):
             by = self._env.state.tasks.served_by[0]
@@ -205,7 +210,7 @@ class SecEnvParallel(ParallelEnv):
         for i, rid in enumerate(ids):
             infos[rid] = {
                 "t": t,
-                "alarms": [a for a in alarms if a["robot"] == rid],
+                "alarms": [a for a in alarms if a["robot"] == rid] if alarms else [],
                 "intruded": intruded[i],
                 "tasks_served": served_by[i],
                 "cbf_intervened": intervened[i],
