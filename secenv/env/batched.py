@@ -326,9 +326,8 @@ class BatchedEnv:
             active = self._active_by_t.take(t, axis=0)
             target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
-        out[..., 8] = np.where(
-            active, slack - np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2), 0.0
-        ) / (L * T)
+        gx, gy = gap[..., 0], gap[..., 1]
+        out[..., 8] = np.where(active, slack - np.sqrt(gx * gx + gy * gy), 0.0) / (L * T)
         out[..., 1:3] = st.pos
         out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
         if st.tasks.position.shape[1] and self.max_tasks:  # else the slots stay empty (0)
@@ -368,22 +367,21 @@ class BatchedEnv:
         return template
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
-        b, n, T = self.batch_size, self.n, self.T
+        b, n = self.batch_size, self.n
         # fixed per episode: looked up when the state's compromised robots are new
         if self._template_for is not st.compromised:
             self._template = self._attacker_template(st.compromised)
             self._template_for = st.compromised
         rows, comp, flat, every = self._template
         out = rows.copy()
-        out[:, 0] = st.t / T
+        out[:, 0] = self._robot_rows_by_t[:, 0, 0].take(st.t)  # t / T
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
         k = 2 + 3 * n
         if self._forbidden:
             me = st.pos.reshape(-1, 2).take(flat, axis=0)  # (B, 2): the compromised robots
             f = len(self._forbidden)
-            offsets = self.core.forbidden_set.closest_points(me) - me[:, None, :]  # (B, F, 2)
-            out[:, k : k + 2 * f] = offsets.reshape(b, 2 * f)
+            out[:, k : k + 2 * f] = self.core.forbidden_set.closest_offsets(me).reshape(b, 2 * f)
             if not every:
                 out[st.compromised < 0, k : k + 2 * f] = 0.0
             k += 2 * f

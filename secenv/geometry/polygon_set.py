@@ -230,6 +230,19 @@ class PolygonSet:
         qx, qy = self.closest_xy(x, y)
         return np.stack([qx.T, qy.T], axis=-1).reshape(*lead, self.size, 2)
 
+    def closest_offsets(self, points: ArrayLike) -> Array:
+        """``(..., P, 2)``: from each point to the closest point of each closed polygon (0
+        inside)."""
+        p = np.asarray(points, dtype=np.float64)
+        if p.size > 2 * SCALAR_POINTS or not self.size:
+            return self.closest_points(p) - p[..., None, :]
+        flat = []
+        for px, py in p.reshape(-1, 2).tolist():
+            for e in self.edge_tuples:
+                qx, qy = closest(e, px, py)
+                flat += (qx - px, qy - py)
+        return np.array(flat, dtype=np.float64).reshape(*p.shape[:-1], self.size, 2)
+
     def distances(self, points: ArrayLike) -> Array:
         """``(..., P)``: distance to each closed polygon (0 inside)."""
         x, y, lead = _xy(points)
