@@ -134,19 +134,24 @@ class SimCore:
             comp = np.asarray(compromised, dtype=np.int64)
             if comp.shape != (b,) or np.any((comp < -1) | (comp >= self.n_robots)):
                 raise ValueError(f"compromised must be {b} robot indices in [-1, {self.n_robots})")
+        # the per-robot and per-entry "none" arrays, each block allocated at once
+        first_intrusion, depart_at, regroup_at, regroup_with = np.full(
+            (4, b, self.n_robots), -1, dtype=np.int64
+        )
+        first_alarm, last_alarm = np.full((2, b), -1, dtype=np.int64)
         state = SimState(
-            pos=np.repeat(self.reference[None, :, 0], b, axis=0),
+            pos=self.reference[None, :, 0].repeat(b, axis=0),
             t=np.zeros(b, dtype=np.int64),
             compromised=comp,
-            first_intrusion=np.full((b, self.n_robots), -1, dtype=np.int64),
-            first_alarm=np.full(b, -1, dtype=np.int64),
-            last_alarm=np.full(b, -1, dtype=np.int64),
+            first_intrusion=first_intrusion,
+            first_alarm=first_alarm,
+            last_alarm=last_alarm,
             tasks=sample_tasks(self.scenario, seeds)
             if self._tasks is None
             else self._tasks.repeat(b),
-            depart_at=np.full((b, self.n_robots), -1, dtype=np.int64),
-            regroup_at=np.full((b, self.n_robots), -1, dtype=np.int64),
-            regroup_with=np.full((b, self.n_robots), -1, dtype=np.int64),
+            depart_at=depart_at,
+            regroup_at=regroup_at,
+            regroup_with=regroup_with,
         )
         self._monitor(state)  # the start events at t = 0
         update_tasks(state.tasks, state.pos, state.t)

@@ -32,7 +32,7 @@ class TaskState:
 
     def repeat(self, b: int) -> TaskState:
         """A new state with every entry's tasks repeated ``b`` times (a copy)."""
-        return TaskState(*(np.repeat(getattr(self, f.name), b, axis=0) for f in fields(self)))
+        return TaskState(*(getattr(self, f.name).repeat(b, axis=0) for f in fields(self)))
 
 
 def _draw(
