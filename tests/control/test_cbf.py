@@ -196,3 +196,26 @@ def test_reference_tracking_passes_untouched_and_random_commands_raise_no_alarm(
             u, info = filt.certify(state, rng.uniform(-1, 1, state.pos.shape))
             res = core.step(state, u)
             assert res.alarms == [] and not res.blocked.any()
+
+
+def test_deadline_tables_equal_the_event_chains():
+    """The by-step deadline tables against each robot's events read directly, with and without
+    deviations (a deviating robot's regroup is its deadline)."""
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_6_6_admm_unsecured.json")
+    f = DeadlineFilter(plan)
+    T, n, L = plan.scenario.horizon, len(plan.robots), plan.scenario.step_length
+    rng = np.random.default_rng(0)
+    t = np.arange(T + 1)
+    regroup = np.where(rng.random((T + 1, n)) < 0.3, rng.integers(0, T + 1, (T + 1, n)), -1)
+    for away in (None, regroup):
+        target, budget, active = f.deadlines(t, away)
+        for k in range(T + 1):
+            for i, r in enumerate(plan.robots):
+                later = [e.t for e in r.events if e.t > k]
+                tm = min(later) if later else -1
+                if away is not None and away[k, i] >= 0:
+                    tm = int(away[k, i])
+                assert active[k, i] == (tm >= 0)
+                if tm >= 0:
+                    assert budget[k, i] == L * (tm - k - 1)
+                    np.testing.assert_array_equal(target[k, i], plan.positions(r.id)[tm])

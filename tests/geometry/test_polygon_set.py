@@ -86,3 +86,24 @@ def test_reach_limited_hits_equal_full_clipping(seed: int) -> None:
         hit, s_in = ps.reach_hits_xy(x0[rows], y0[rows], x1[rows], y1[rows], 0.8)
         np.testing.assert_array_equal(hit, ref_hit[:, rows])
         np.testing.assert_allclose(s_in, ref_s[:, rows], rtol=0, atol=1e-15)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([(40,), (3,), (2, 2)]))
+def test_first_contact_and_offsets_on_both_paths(seed: int, lead: tuple[int, ...]) -> None:
+    """``first_contact`` is the smallest entry fraction over the polygons (inf when clear) and
+    ``closest_offsets`` the offset to each closest point, point by point and vectorized."""
+    rng = np.random.default_rng(seed)
+    ps = PolygonSet([_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))])
+    start = rng.uniform(-5, 5, (*lead, 2))
+    ang, length = rng.uniform(0, 2 * np.pi, lead), rng.uniform(0, 0.8, lead)
+    end = start + length[..., None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    hit, s_in = ps.segment_hits(start, end)
+    expect = np.where(hit, s_in, np.inf).min(axis=-1)
+    np.testing.assert_allclose(ps.first_contact(start, end, 0.8), expect, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        ps.closest_offsets(start), ps.closest_points(start) - start[..., None, :], atol=1e-15
+    )
+    empty = PolygonSet([])
+    assert np.all(np.isinf(empty.first_contact(start, end, 0.8)))
+    assert empty.closest_offsets(start).shape == (*lead, 0, 2)

@@ -270,3 +270,30 @@ def test_bad_commands_never_reach_the_state():
     with pytest.raises(ValueError, match="shape"):
         core.step(state, np.zeros((2, 2)))
     assert np.array_equal(state.pos, before) and state.t[0] == 0
+
+
+@pytest.mark.parametrize("team_watch", [False, True])
+def test_lockstep_event_checks_equal_the_general_path(team_watch):
+    """A batch whose entries share a step uses the events-by-step table; adding one entry at
+    another step forces the general path. Both report the same failures for the shared ones."""
+    from secenv.sim.monitor import check_events
+
+    plan = load_plan(UNSECURED)
+    core = SimCore(plan)
+    rng = np.random.default_rng(1)
+    ref = core.reference.transpose(1, 0, 2)  # (T+1, N, 2)
+    b, n = 12, core.n_robots
+    failed = 0
+    for t in range(core.horizon + 1):
+        pos = ref[t][None] + rng.normal(0, 0.8, (b + 1, n, 2))
+        comp = rng.integers(-1, n, b + 1)
+        steps = np.full(b + 1, t)
+        steps[-1] = (t + 1) % (core.horizon + 1)
+        args = (core.scenario.d_max, team_watch)
+        lock = check_events(core.events, pos[:b], steps[:b], comp[:b], *args)
+        mixed = check_events(core.events, pos, steps, comp, *args)
+        mixed = mixed.select(mixed.batch < b)
+        assert lock.alarms() == mixed.alarms()
+        assert len(lock) == len(mixed)
+        failed += len(lock)
+    assert failed > 50  # the noise makes many checks fail: the comparison is not vacuous
