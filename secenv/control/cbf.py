@@ -183,7 +183,7 @@ def certify_commands(
     lead = pos.shape[:-1]
     pos, target = pos.reshape(-1, 2), target.reshape(-1, 2)
     budget, active = np.asarray(budget).reshape(-1), np.asarray(active).reshape(-1)
-    u_nominal = np.asarray(u_nominal).reshape(-1, 2)
+    u_nominal = np.asarray(u_nominal, dtype=np.float64).reshape(-1, 2)
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
     if len(pos) <= SCALAR_ROWS:  # a few robots: plain floats beat numpy's call overhead
         return _certify_few(pos, u_nominal, target, budget, active, step, obs, gamma_obstacle, lead)
@@ -438,7 +438,7 @@ class DeadlineFilter:
         target, budget, active = self.deadlines(state.t, state.regroup_at)
         return certify_commands(
             state.pos,
-            np.asarray(u_nominal, dtype=np.float64),
+            u_nominal,
             target,
             budget,
             active,

@@ -230,15 +230,18 @@ class BatchedEnv:
         aa = None if attacker_action is None else _check_action(attacker_action, (b, 3), "attacker")
         return self._step(ra, aa)
 
-    def _step(self, ra: Array | None, aa: Array | None) -> StepOutput:
+    def _step(self, ra: Array | None, aa: Array | None, complete: bool = False) -> StepOutput:
         """:meth:`step` for actions already checked and clipped by :func:`_check_action` (the
-        single env checks them itself, to name the agent in its errors)."""
+        single env checks them itself, to name the agent in its errors). ``complete``: ``ra``
+        is known to have no NaN row (every robot acts)."""
         st = self.state
         b = self.batch_size
         nominal = self.core.reference_commands(st)
         if self.defender is not None:
             nominal = self.defender.commands(self.core, st, nominal)
-        if ra is not None:
+        if ra is not None and complete:
+            nominal = ra
+        elif ra is not None:
             missing = np.isnan(ra[..., 0])
             nominal = np.where(missing[..., None], nominal, ra) if np.count_nonzero(missing) else ra
         if self.cbf:

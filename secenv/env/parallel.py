@@ -139,10 +139,10 @@ class SecEnvParallel(ParallelEnv):
     # helpers ----------------------------------------------------------------------------------
     def _actions(
         self, actions: dict[str, Any]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, bool]:
         """Robot actions ``(1, N, 2)`` (NaN rows for robots without one: they follow the
         defender policy) and the attacker's ``(1, 3)`` or ``None``, checked and clipped to
-        ``[-1, 1]``."""
+        ``[-1, 1]``, and whether every robot has an action."""
         ids = self._env.robot_ids
         att = actions.get(ATTACKER)
         try:  # the common case, every agent acting: one conversion, one check
@@ -157,7 +157,7 @@ class SecEnvParallel(ParallelEnv):
             ):
                 flat = np.minimum(np.maximum(flat, -1.0), 1.0)
                 k = 2 * len(ids)
-                return flat[:k].reshape(1, -1, 2), None if att is None else flat[None, k:]
+                return flat[:k].reshape(1, -1, 2), None if att is None else flat[None, k:], True
         except (KeyError, TypeError, ValueError):
             pass
         ra = np.full((1, len(ids), 2), np.nan)
@@ -165,7 +165,7 @@ class SecEnvParallel(ParallelEnv):
             if rid in actions and actions[rid] is not None:
                 ra[0, i] = _finite(actions[rid], rid, 2)
         aa = None if att is None else np.minimum(np.maximum(_finite(att, ATTACKER, 3), -1.0), 1.0)
-        return np.minimum(np.maximum(ra, -1.0), 1.0), None if aa is None else aa[None]
+        return np.minimum(np.maximum(ra, -1.0), 1.0), None if aa is None else aa[None], False
 
     def _compromised_id(self) -> str | None:
         c = int(self._env.state.compromised[0])
