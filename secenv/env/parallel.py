@@ -48,6 +48,7 @@ class SecEnvParallel(ParallelEnv):
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.possible_agents = [*self._env.robot_ids, ATTACKER]
         self._agent_set = frozenset(self.possible_agents)
+        self._action_sizes = [2] * len(self._env.robot_ids) + [3]
         self.agents: list[str] = []
         bound = self._env.obs_bound
         r_box = spaces.Box(-bound, bound, (self._env.robot_obs_dim,), np.float32)
@@ -150,9 +151,9 @@ class SecEnvParallel(ParallelEnv):
             if att is not None:
                 parts.append(att)
             flat = np.concatenate(parts, dtype=np.float64)
-            if (
-                all(np.shape(p) == (2,) for p in parts[: len(ids)])
-                and (att is None or np.shape(att) == (3,))
+            if (  # 2 numbers per robot (3 for the attacker), all finite
+                flat.ndim == 1
+                and list(map(len, parts)) == self._action_sizes[: len(parts)]
                 and np.count_nonzero(np.isfinite(flat)) == flat.size
             ):
                 flat = np.minimum(np.maximum(flat, -1.0), 1.0)

@@ -176,6 +176,18 @@ def test_bad_actions_are_rejected_before_anything_moves():
         env.step({ATTACKER: np.zeros(2)})
     with pytest.raises(ValueError, match="unknown agents"):
         env.step({"robot_9_9": np.zeros(2)})
+    # every agent acting (the one-pass check): sizes that only add up, NaN rows, a 2-D action
+    full = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+    r1, r2 = env.possible_agents[:2]
+    cases = [
+        ({r1: np.zeros(3), r2: np.zeros(1)}, f"action of {r1} must have 2 numbers"),
+        ({r2: np.array([np.nan, np.nan])}, f"action of {r2} contains NaN"),
+        ({ATTACKER: np.array([0.0, np.inf, 1.0])}, "action of attacker contains NaN or inf"),
+        ({r1: np.zeros((2, 2))}, f"action of {r1} must have 2 numbers"),
+    ]
+    for change, message in cases:
+        with pytest.raises(ValueError, match=message):
+            env.step(full | change)
     assert np.array_equal(env.state(), before)
     # out-of-range commands are clipped (documented): 5 is the same as 1
     e1, e2 = secenv.parallel_env(cbf=False), secenv.parallel_env(cbf=False)
