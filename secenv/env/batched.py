@@ -330,7 +330,10 @@ class BatchedEnv:
             target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
         gx, gy = gap[..., 0], gap[..., 1]
-        out[..., 8] = np.where(active, slack - np.sqrt(gx * gx + gy * gy), 0.0) / (L * T)
+        h = slack - np.sqrt(gx * gx + gy * gy)
+        if np.count_nonzero(active) != active.size:  # no deadline left: 0
+            h = np.where(active, h, 0.0)
+        out[..., 8] = h / (L * T)
         out[..., 1:3] = st.pos
         out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
         if st.tasks.position.shape[1] and self.max_tasks:  # else the slots stay empty (0)

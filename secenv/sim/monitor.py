@@ -227,7 +227,7 @@ def check_events(
     """
     out = _no_failures(table, d_max)
     t0 = int(t[0])
-    if np.count_nonzero(t != t0) == 0:  # lockstep (a single env; a vector env reset together)
+    if len(t) == 1 or np.count_nonzero(t != t0) == 0:  # lockstep (a vector env reset together)
         due = table.due(t0)
         if due is not None:
             centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
