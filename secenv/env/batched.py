@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -94,6 +94,15 @@ def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:
     if sc.name != DEFAULT_SCENARIO:
         raise ValueError(f"scenario {sc.name!r} has no shipped plan: pass plan=...")
     return load_plan(DEFAULT_PLAN, scenario=sc)
+
+
+class AttackerTemplate(NamedTuple):
+    """The per-episode part of the attacker's observations (see the module docstring)."""
+
+    rows: NDArray[np.float32]  # (B, Da), read-only: the one-hot and, for "plan", the plan part
+    comp: NDArray[np.int64]  # (B,) compromised robot, 0 where there is none
+    flat: NDArray[np.int64]  # (B,) its row in the positions flattened to (B N, 2)
+    every: bool  # every entry has an attacker
 
 
 @dataclass
@@ -179,9 +188,9 @@ class BatchedEnv:
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         # the attacker's per-episode observation part, and the robots it was built for
-        self._template: Any = None
+        self._template: AttackerTemplate | None = None
         self._template_for: NDArray[np.int64] | None = None
-        self._templates: dict[bytes, Any] = {}  # by compromised robots, for small batches
+        self._templates: dict[bytes, AttackerTemplate] = {}  # by compromised robots (B <= 16)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
         self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
@@ -318,7 +327,7 @@ class BatchedEnv:
         t = st.t
         # by-step tables are gathered with take: a third of the cost of indexing here
         out = self._robot_rows_by_t.take(t, axis=0)  # a copy, the plan's columns filled in
-        if (st.regroup_at >= 0).any():  # deviating robots: the regroup is their deadline
+        if np.count_nonzero(st.regroup_at >= 0):  # deviating robots: the regroup is the deadline
             target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
             togo = _steps_to_go(budget, active, L)
             out[..., 5] = togo / T
@@ -340,15 +349,10 @@ class BatchedEnv:
             out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
         return out
 
-    def _attacker_template(
-        self, compromised: NDArray[np.int64]
-    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64], bool]:
-        """The attacker's observation rows with what is fixed for an episode filled in (the
-        one-hot of the compromised robot and, with ``attacker_view="plan"``, its planned
-        positions and event rows; zeros without an attacker), the compromised robot per entry
-        (0 for none), its row in the flattened ``(B N, 2)`` positions, and whether every entry
-        has one. Kept per set of compromised robots for
-        batches of up to 16 (a single env meets each robot again and again)."""
+    def _attacker_template(self, compromised: NDArray[np.int64]) -> AttackerTemplate:
+        """What the attacker's observation holds for a whole episode, for these compromised
+        robots. Kept per set of compromised robots for batches of up to 16 (a single env meets
+        each robot again and again)."""
         key = compromised.tobytes()
         if key in self._templates:
             return self._templates[key]
@@ -365,7 +369,7 @@ class BatchedEnv:
             )
             out[~has, k:] = 0.0  # nothing to know
         out.flags.writeable = False  # shared: each step writes into a copy
-        template = (out, comp, np.arange(b) * n + comp, bool(has.all()))
+        template = AttackerTemplate(out, comp, np.arange(b) * n + comp, bool(has.all()))
         if b <= 16:
             if len(self._templates) >= 64:
                 self._templates.clear()

@@ -226,6 +226,8 @@ def check_events(
     team-mate is farther than ``d_max`` (event ``-1``).
     """
     out = _no_failures(table, d_max)
+    if not len(t):
+        return out
     t0 = int(t[0])
     if len(t) == 1 or np.count_nonzero(t != t0) == 0:  # lockstep (a vector env reset together)
         due = table.due(t0)

@@ -150,7 +150,16 @@ def test_per_env_reset_matches_a_fresh_reset():
     ref = fresh.reset([9])
     got = vec._robot_obs(vec.state)
     assert np.array_equal(got[1], ref.robot_obs[0])
+    assert np.array_equal(vec._attacker_obs(vec.state)[1], ref.attacker_obs[0])
     assert vec.state.t.tolist() == [5, 0]
+    vec.reset_entries(np.zeros(2, dtype=bool), [])  # nothing to reset: a no-op
+    for _ in range(fresh.T):  # out of lockstep now: the entry still plays the fresh episode
+        out, one = vec.step(None, None), fresh.step(None, None)
+        assert np.array_equal(out.robot_obs[1], one.robot_obs[0])
+        assert np.array_equal(out.attacker_obs[1], one.attacker_obs[0])
+        assert [(a.robot, a.event) for a in out.alarms if a.batch == 1] == [
+            (a.robot, a.event) for a in one.alarms
+        ]
 
 
 def test_pickle_round_trip_mid_episode():
