@@ -264,18 +264,9 @@ def first_min(key: Array, *values: Array) -> tuple[Array, ...]:
 
 
 # --- point by point, in plain Python floats -------------------------------------------
-def depth(edges: Edges, x: float, y: float) -> float:
-    """Largest half-space violation (``<= 0`` inside)."""
-    best = -math.inf
-    for nx, ny, off, _, _, _, _, _ in edges:
-        v = nx * x + ny * y - off
-        if v > best:
-            best = v
-    return best
-
-
 def within(edges: Edges, x: float, y: float, reach: float) -> bool:
-    """``depth(edges, x, y) <= reach``, stopping at the first half-space farther away."""
+    """Is the point's largest half-space violation (its depth, :meth:`PolygonSet.depth_xy`) at
+    most ``reach``? Stops at the first half-space farther away."""
     for nx, ny, off, _, _, _, _, _ in edges:
         if nx * x + ny * y - off > reach:
             return False
@@ -304,8 +295,8 @@ def entry(edges: Edges, x0: float, y0: float, x1: float, y1: float) -> float | N
 def first_entry(
     polygons: list[Edges], x0: float, y0: float, x1: float, y1: float, reach: float
 ) -> float:
-    """The smallest :func:`entry` over the polygons whose :func:`depth` at the start is at
-    most ``reach`` (the segment is no longer than that); ``inf`` when the segment meets none."""
+    """The smallest :func:`entry` over the polygons the start is :func:`within` ``reach`` of
+    (the segment is no longer than that); ``inf`` when the segment meets none."""
     best = math.inf
     for edges in polygons:
         if within(edges, x0, y0, reach):
