@@ -338,8 +338,7 @@ class BatchedEnv:
             active = self._active_by_t.take(t, axis=0)
             target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
-        gx, gy = gap[..., 0], gap[..., 1]
-        h = slack - np.sqrt(gx * gx + gy * gy)
+        h = slack - np.hypot(gap[..., 0], gap[..., 1])
         if np.count_nonzero(active) != active.size:  # no deadline left: 0
             h = np.where(active, h, 0.0)
         out[..., 8] = h / (L * T)

@@ -27,8 +27,7 @@ def clip_command(u: NDArray[np.float64]) -> NDArray[np.float64]:
     if np.count_nonzero(np.isfinite(u)) != u.size:
         bad = np.argwhere(~np.isfinite(u))[0]
         raise ValueError(f"non-finite velocity command at index {tuple(int(i) for i in bad)}")
-    ux, uy = u[..., 0], u[..., 1]
-    norm = np.sqrt(ux * ux + uy * uy)
+    norm = np.hypot(u[..., 0], u[..., 1])  # one call: arithmetic on strided views is slow
     return u / np.maximum(norm, 1.0)[..., None]
 
 
@@ -48,8 +47,7 @@ def move(
     frac = np.minimum(contact, 1.0)
     blocked = frac < 1.0
     delta = target - pos
-    dx, dy = delta[..., 0], delta[..., 1]
-    length = np.sqrt(dx * dx + dy * dy)
+    length = np.hypot(delta[..., 0], delta[..., 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         back = np.where(length > 0, STOP_SHORT / length, 0.0)
     frac = np.where(blocked, np.maximum(frac - back, 0.0), frac)

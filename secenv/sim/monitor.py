@@ -234,8 +234,7 @@ def check_events(
         if due is not None:
             centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
             gap = pos.take(due.robot, axis=1) - centre
-            gx, gy = gap[..., 0], gap[..., 1]
-            dist = np.sqrt(gx * gx + gy * gy)  # (B, K)
+            dist = np.hypot(gap[..., 0], gap[..., 1])  # (B, K)
             failed = (dist > due.limit) & (due.watcher != compromised[:, None])
             if np.count_nonzero(failed):
                 b, k = failed.nonzero()
@@ -247,7 +246,7 @@ def check_events(
         pair = vi >= 0
         centre = np.where(pair[:, None], pos[bi, np.maximum(vi, 0)], table.centre[ri, ei])
         gap = pos[bi, ri] - centre
-        dist = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1])
+        dist = np.hypot(gap[:, 0], gap[:, 1])
         honest_verifier = ~pair | (vi != compromised[bi])
         failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
         if np.count_nonzero(failed):
