@@ -196,6 +196,7 @@ class BatchedEnv:
         self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
             self._plan_columns()
         )
+        self._time_by_t = np.arange(self.T + 1) / self.T  # t / T
 
     # --- episode control ----------------------------------------------------------------------
     def _compromised_for(self, k: int) -> list[int] | None:
@@ -383,7 +384,7 @@ class BatchedEnv:
             self._template_for = st.compromised
         rows, comp, flat, every = self._template
         out = rows.copy()
-        out[:, 0] = self._robot_rows_by_t[:, 0, 0].take(st.t)  # t / T
+        out[:, 0] = self._time_by_t.take(st.t)
         out[:, 1 + n] = self.engaged
         out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
         k = 2 + 3 * n
