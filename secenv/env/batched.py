@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.cbf import DeadlineFilter
+from secenv.geometry.vectors import norm2
 from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
@@ -339,7 +340,7 @@ class BatchedEnv:
             active = self._active_by_t.take(t, axis=0)
             target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
-        h = slack - np.hypot(gap[..., 0], gap[..., 1])
+        h = slack - norm2(gap)
         if np.count_nonzero(active) != active.size:  # no deadline left: 0
             h = np.where(active, h, 0.0)
         out[..., 8] = h / (L * T)

@@ -23,6 +23,7 @@ from secenv.geometry.polygon import (
     segment_hits,
     signed_distance,
 )
+from secenv.geometry.vectors import norm2
 
 __all__ = [
     "ConvexPolygon",
@@ -39,6 +40,7 @@ __all__ = [
     "householder_differential",
     "householder_differential_prop2",
     "min_disk_distance_sum",
+    "norm2",
     "reach_boundary",
     "segment_hits",
     "signed_distance",

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
+from secenv.geometry.vectors import norm2
 
 #: How far (m) a blocked robot stops short of the obstacle it would hit.
 STOP_SHORT = 1e-6
@@ -27,8 +28,7 @@ def clip_command(u: NDArray[np.float64]) -> NDArray[np.float64]:
     if np.count_nonzero(np.isfinite(u)) != u.size:
         bad = np.argwhere(~np.isfinite(u))[0]
         raise ValueError(f"non-finite velocity command at index {tuple(int(i) for i in bad)}")
-    norm = np.hypot(u[..., 0], u[..., 1])  # one call: arithmetic on strided views is slow
-    return u / np.maximum(norm, 1.0)[..., None]
+    return u / np.maximum(norm2(u), 1.0)[..., None]
 
 
 def move(
@@ -47,7 +47,7 @@ def move(
     frac = np.minimum(contact, 1.0)
     blocked = frac < 1.0
     delta = target - pos
-    length = np.hypot(delta[..., 0], delta[..., 1])
+    length = norm2(delta)
     with np.errstate(divide="ignore", invalid="ignore"):
         back = np.where(length > 0, STOP_SHORT / length, 0.0)
     frac = np.where(blocked, np.maximum(frac - back, 0.0), frac)

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.geometry.vectors import norm2
 from secenv.plan import Plan
 
 #: Slack (m) on every distance check: plans come from numerical optimizers.
@@ -234,7 +235,7 @@ def check_events(
         if due is not None:
             centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
             gap = pos.take(due.robot, axis=1) - centre
-            dist = np.hypot(gap[..., 0], gap[..., 1])  # (B, K)
+            dist = norm2(gap)  # (B, K)
             failed = (dist > due.limit) & (due.watcher != compromised[:, None])
             if np.count_nonzero(failed):
                 b, k = failed.nonzero()
@@ -246,7 +247,7 @@ def check_events(
         pair = vi >= 0
         centre = np.where(pair[:, None], pos[bi, np.maximum(vi, 0)], table.centre[ri, ei])
         gap = pos[bi, ri] - centre
-        dist = np.hypot(gap[:, 0], gap[:, 1])
+        dist = norm2(gap)
         honest_verifier = ~pair | (vi != compromised[bi])
         failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
         if np.count_nonzero(failed):
