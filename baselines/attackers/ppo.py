@@ -21,7 +21,9 @@ learns to stay honest), nor with residual commands around the plan or potential-
 With ``check_filter`` (default) its commands pass :class:`~baselines.attackers.check_filter.
 CheckFilter`, which keeps the next check passable, so exploration is no longer punished at once,
 and the constant shaping ``attacker_shaping`` pulls towards the forbidden regions; the policy
-then reaches the oracle's undetected-intrusion rate. The filter is part of the policy
+then reaches the oracle's undetected-intrusion rate (with seed 0; measured at 400k steps, seeds
+1 and 2 did not find the attack, and an ulp-level change of the env's rounding flipped which
+seeds do: finding it is a matter of exploration luck). The filter is part of the policy
 (:func:`load_policy` applies it), so the policy acts on the public env API. Annealing the shaping
 to 0 lost the attack again (measured), so it stays constant; its price is that the policy also
 drives robots without a vulnerable window towards the regions and is caught there.
