@@ -194,9 +194,7 @@ class BatchedEnv:
         self._templates: dict[bytes, AttackerTemplate] = {}  # by compromised robots (B <= 16)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
-        self._robot_rows_by_t, self._slack_by_t, self._active_by_t, self._target_by_t = (
-            self._plan_columns()
-        )
+        self._robot_rows_by_t, self._slack_by_t = self._plan_columns()
         self._time_by_t = np.arange(self.T + 1) / self.T  # t / T
 
     # --- episode control ----------------------------------------------------------------------
@@ -298,8 +296,7 @@ class BatchedEnv:
             return np.zeros(self.batch_size)
         comp = np.maximum(st.compromised, 0)
         p = st.pos[np.arange(self.batch_size), comp]
-        qx, qy = self.core.forbidden_set.closest_xy(p[:, 0], p[:, 1])  # (F, B)
-        d = np.sqrt((qx - p[:, 0]) ** 2 + (qy - p[:, 1]) ** 2).min(axis=0)
+        d = norm2(self.core.forbidden_set.closest_offsets(p)).min(axis=-1)
         return np.where(st.compromised >= 0, d, 0.0)
 
     def _output(self, robot_r: Array, att_r: Array) -> StepOutput:
@@ -308,10 +305,10 @@ class BatchedEnv:
             self._robot_obs(st), self._attacker_obs(st), robot_r, att_r, st.t >= self.T
         )
 
-    def _plan_columns(self) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], Array]:
+    def _plan_columns(self) -> tuple[NDArray[np.float32], Array]:
         """What the robots' observations take from the plan alone, by step: the rows
         ``(T+1, N, Dr)`` with ``t/T``, the planned position and the next deadline filled in,
-        and the deadline's slack ``L`` times steps to go ``(T+1, N)``, activity and point."""
+        and the deadline's slack, ``L`` times the steps to go ``(T+1, N)``."""
         L, T = self.core.step_length, self.T
         t = np.arange(T + 1)
         target, budget, active = self.deadlines.deadlines(t)
@@ -321,7 +318,7 @@ class BatchedEnv:
         rows[..., 3:5] = self._reference_by_t
         rows[..., 5] = togo / T
         rows[..., 6:8] = np.where(active[..., None], target, 0.0)
-        return rows, L * togo, active, target
+        return rows, L * togo
 
     def _robot_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
@@ -329,16 +326,14 @@ class BatchedEnv:
         t = st.t
         # by-step tables are gathered with take: a third of the cost of indexing here
         out = self._robot_rows_by_t.take(t, axis=0)  # a copy, the plan's columns filled in
+        target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
         if np.count_nonzero(st.regroup_at >= 0):  # deviating robots: the regroup is the deadline
-            target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
             togo = _steps_to_go(budget, active, L)
             out[..., 5] = togo / T
             out[..., 6:8] = np.where(active[..., None], target, 0.0)
             slack = L * togo
         else:
             slack = self._slack_by_t.take(t, axis=0)
-            active = self._active_by_t.take(t, axis=0)
-            target = self._target_by_t.take(t, axis=0)
         gap = st.pos - target
         h = slack - norm2(gap)
         if np.count_nonzero(active) != active.size:  # no deadline left: 0

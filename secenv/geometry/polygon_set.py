@@ -221,12 +221,7 @@ class PolygonSet:
 
     def closest_points(self, points: ArrayLike) -> Array:
         """``(..., P, 2)``: the closest point of each closed polygon (the point if inside)."""
-        p = np.asarray(points, dtype=np.float64)
-        if p.size <= 2 * SCALAR_POINTS and self.size:
-            pts = p.reshape(-1, 2).tolist()
-            q = [[closest(e, px, py) for e in self.edge_tuples] for px, py in pts]
-            return np.array(q, dtype=np.float64).reshape(*p.shape[:-1], self.size, 2)
-        x, y, lead = _xy(p)
+        x, y, lead = _xy(points)
         qx, qy = self.closest_xy(x, y)
         return np.stack([qx.T, qy.T], axis=-1).reshape(*lead, self.size, 2)
 
