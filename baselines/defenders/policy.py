@@ -5,20 +5,24 @@ Every step, for every batch entry and every team with more than one robot:
 1. robots already away (deviating) head for their task until it is served or gone, then track
    the reference again; their deadline is the regroup (the CBF filter of the environment keeps
    it: (D) with the regroup as ``t_m``, :class:`secenv.control.cbf.DeadlineFilter`);
-2. the active online tasks nobody serves yet are tested for eligibility (Sec. 6.3,
-   :func:`~baselines.defenders.eligibility.eligibility`: a safe regroup step exists for leaving
-   now, and the task can be reached and left in time);
-3. if some are eligible, the team's robots still on the trajectory assign the trajectory task
+2. the active online tasks nobody serves yet are tested for eligibility robot by robot (Sec.
+   6.3, :func:`~baselines.defenders.eligibility.robot_eligibility`: a certified deviation
+   exists for leaving now, on the robot's own route and realized chain, with a team-mate it is
+   planned to be with, and the task can be reached and left in time);
+3. if some are eligible, the team's robots still on their routes assign the trajectory task
    ``P`` and those tasks by the distributed ADMM of Sec. 6.4 (:func:`assign`, agents linked in a
    complete graph: a sub-team travels together);
-4. a robot given an online task leaves: the core records a deviation (departure now, regroup at
-   the table's step, checked by the robot that holds ``P``), which the monitor enforces like any
-   other check, so an attacker posing as a task-serving robot is caught like any other.
+4. a robot given an online task requests a deviation from the core (departure now, the latest
+   certified regroup step, checked by a team-mate that stays, the holder of ``P`` first). The
+   core certifies it again and runs the departure check; the monitor then enforces the regroup
+   like any other check, so an attacker posing as a task-serving robot is caught like any
+   other.
 
-Robots that must verify another robot before they could be back (the designated co-observers of
-the plan, and a team-mate that checks another's regroup) never leave: their online-task weights
-are made negative like a shadow agent's (Sec. 6.4.3), so the assignment gives them ``P``
-whenever it can; if it still gives them an online task, that task waits for the next step.
+Robots that cannot leave for any open task (no certified deviation, a team-mate's regroup to
+check, or co-observations of the plan still to make: the designated co-observers keep ``P``, as
+in the thesis) get negative online-task weights like a shadow agent's (Sec. 6.4.3), so the
+assignment gives them ``P`` whenever it can; if it still gives one an online task, that task
+waits for the next step.
 
 This is (6.24) with the rounded assignment: ``alpha_i`` is one-hot, so (6.24a) is the assigned
 task's cost (track the reference, or go to the task) and (6.24b) its deadline barrier.
@@ -33,9 +37,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.defenders.assignment import assign, square_problem
-from baselines.defenders.eligibility import eligibility
+from baselines.defenders.eligibility import robot_eligibility
 from secenv.plan import Plan
-from secenv.security import regroup_table
 from secenv.sim.core import SimCore, SimState
 
 Array = NDArray[np.float64]
@@ -68,7 +71,6 @@ class AssignmentDefender:
     def __post_init__(self) -> None:
         sc = self.plan.scenario
         self.teams = [p for p, t in enumerate(sc.teams, 1) if t.robots >= 2]
-        self.tables = {p: regroup_table(self.plan, p) for p in self.teams}
         ids = self.plan.robot_ids
         self.members = {
             p: np.array([i for i, r in enumerate(self.plan.robots) if r.team == p])
@@ -114,26 +116,39 @@ class AssignmentDefender:
         u: Array,
     ) -> None:
         tasks = state.tasks
-        open_ = [
-            int(m)
-            for m in np.flatnonzero(tasks.status[b] == 1)
-            if (b, int(m)) not in taken
-            and eligibility(
-                self.plan,
-                p,
-                t,
-                tasks.position[b, m],
-                float(tasks.radius[b, m]),
-                self.tables[p],
-            ).eligible
-        ]
-        if not open_:
-            return
+        table = core.deviation_table
         mem = self.members[p]
-        free = mem[state.regroup_at[b, mem] < 0]  # on the trajectory now
+        free = mem[state.regroup_at[b, mem] < 0]  # on their routes now
         if len(free) < 2:
             return
-        t_r = int(self.tables[p][t])
+        checking = set(state.regroup_with[b][state.regroup_at[b] >= 0].tolist())
+        history = {
+            int(i): [d for d in state.deviations[b] if d.robot == self.ids[int(i)]] for i in free
+        }
+        candidates = [
+            int(m) for m in np.flatnonzero(tasks.status[b] == 1) if (b, int(m)) not in taken
+        ]
+        may_leave: dict[int, set[int]] = {}  # robot -> tasks it could leave for now
+        for i in free.tolist():
+            if i in checking or table.owes[i, t + 1 :].any():
+                continue  # checks a team-mate's regroup, or makes the plan's co-observations
+            mates = [int(v) for v in free if v != i]
+            may_leave[i] = {
+                m
+                for m in candidates
+                if robot_eligibility(
+                    table,
+                    i,
+                    t,
+                    tasks.position[b, m],
+                    float(tasks.radius[b, m]),
+                    mates,
+                    history[i],
+                ).eligible
+            }
+        open_ = sorted(set().union(*may_leave.values())) if may_leave else []
+        if not open_:
+            return
         q = self.plan.trajectories[p - 1]
         prob = square_problem(
             state.pos[b, free],
@@ -141,35 +156,48 @@ class AssignmentDefender:
             tasks.position[b, open_],
             np.ones((len(free), len(free)), dtype=bool),
         )
-        # must stay: designated co-observers, and team-mates that check a regroup
-        stay = core.verifies[free][:, t + 1 : t_r].any(axis=1) | np.isin(
-            free, state.regroup_with[b]
-        )
+        stay = np.array([not may_leave.get(int(i)) for i in free])
         if stay.all():
             return
         W = prob.W.copy()
         rows = np.flatnonzero(np.isin(prob.owner, np.flatnonzero(stay)))
-        W[np.ix_(rows, np.arange(1, 1 + len(open_)))] = -np.abs(
-            W[np.ix_(rows, np.arange(1, 1 + len(open_)))]
-        )
+        cols = np.arange(1, 1 + len(open_))
+        W[np.ix_(rows, cols)] = -np.abs(W[np.ix_(rows, cols)])
         prob = replace(prob, W=W)
         res = assign(prob, rho=self.rho, inner=self.inner)
-        holder = free[int(np.flatnonzero(res.task_of == 0)[0])]
-        for k, j in enumerate(res.task_of):
+        task_of = res.task_of[: len(free)]
+        leaving = [
+            (k, open_[int(j) - 1])
+            for k, j in enumerate(task_of)
+            if 1 <= j <= len(open_) and open_[int(j) - 1] in may_leave.get(int(free[k]), ())
+        ]
+        holder = [int(free[k]) for k, j in enumerate(task_of) if j == 0]
+        staying = holder + [
+            int(free[k]) for k in range(len(free)) if k not in {k for k, _ in leaving}
+        ]
+        staying = list(dict.fromkeys(staying))  # holder of P first, no repeats
+        for k, m in leaving:
             i = int(free[k])
-            if not 1 <= j <= len(open_) or stay[k]:
-                continue
-            m = open_[int(j) - 1]
-            try:
-                core.deviate(state, b, i, t_r, int(holder))
-            except ValueError:
-                continue  # e.g. not with its team-mate now: the task waits
+            e = robot_eligibility(
+                table,
+                i,
+                t,
+                tasks.position[b, m],
+                float(tasks.radius[b, m]),
+                [v for v in staying if v != i],
+                history[i],
+            )
+            if not e.eligible:
+                continue  # no team-mate that stays can check it: the task waits
+            v = self.ids.index(e.verifier)
+            if not core.deviate(state, b, i, e.t_regroup, v):
+                continue  # departure check failed: an alarm, and the robot stays
             self.serving[(b, i)] = m
             taken.add((b, m))
             d = tasks.position[b, m] - state.pos[b, i]
             u[b, i] = d / max(core.step_length, float(np.linalg.norm(d)))
             self.decisions.append(
-                Decision(b, t, p, self.ids[i], m, t_r, self.ids[int(holder)], res.iterations)
+                Decision(b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations)
             )
 
     def reset(self) -> None:

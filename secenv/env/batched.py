@@ -490,6 +490,9 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
         "regroup_with",
     ):
         getattr(state, name)[idx] = getattr(fresh, name)
+    for k, i in enumerate(idx.tolist()):
+        state.deviations[i] = fresh.deviations[k]
+    state.pending = [a for a in state.pending if a.batch not in set(idx.tolist())]
     old, new = state.tasks, fresh.tasks
     m = max(old.position.shape[1], new.position.shape[1])
     for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):

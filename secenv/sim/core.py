@@ -14,7 +14,7 @@ step of the first intrusion, up to the end of the episode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
+from secenv.runtime import Deviation, DeviationTable
 from secenv.scenario import PoissonTasks
 from secenv.sim.dynamics import move
 from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, Failures, check_events
@@ -45,6 +46,10 @@ class SimState:
     depart_at: NDArray[np.int64]  # (B, N)
     regroup_at: NDArray[np.int64]  # (B, N)
     regroup_with: NDArray[np.int64]  # (B, N)
+    #: per entry, every deviation granted in the episode (the realized chains' changes)
+    deviations: list[list[Deviation]] = field(default_factory=list)
+    #: failed departure checks of this step, reported with the step's alarms
+    pending: list[Alarm] = field(default_factory=list)
 
     @property
     def batch_size(self) -> int:
@@ -56,7 +61,7 @@ class StepResult:
     """What happened in one step, per batch entry."""
 
     failures: Failures  # failed planned checks (and team checks), as arrays
-    regroup_alarms: list[Alarm]  # failed regroup checks of deviations (Sec. 6.3)
+    regroup_alarms: list[Alarm]  # failed departure and regroup checks of deviations (Sec. 6.3)
     intruded: NDArray[np.bool_]  # (B, N) swept segment entered a forbidden region this step
     blocked: NDArray[np.bool_]  # (B, N) an obstacle stopped the robot
     served: NDArray[np.bool_]  # (B, M) tasks served this step
@@ -106,12 +111,17 @@ class SimCore:
         #: one episode's tasks when they are not random (the same in every episode)
         self._tasks = None if isinstance(sc.tasks, PoissonTasks) else sample_tasks(sc, [0])
         self.team = np.array([r.team for r in plan.robots], dtype=np.int64)
-        #: ``verifies[i, t]``: robot i checks another robot's event at step t (it must be there)
-        self.verifies = np.zeros((self.n_robots, self.horizon + 1), dtype=bool)
-        for r in plan.robots:
-            for e in r.events:
-                if e.kind in ("coobs", "regroup"):
-                    self.verifies[self.robot_ids.index(e.verifier), e.t] = True
+
+    @cached_property
+    def deviation_table(self) -> DeviationTable:
+        """The certifier of deviations for this plan (:mod:`secenv.runtime`), built on first
+        use."""
+        return DeviationTable(self.plan)
+
+    @property
+    def verifies(self) -> NDArray[np.bool_]:
+        """``verifies[i, t]``: robot i checks another robot's planned event at step t."""
+        return self.deviation_table.owes
 
     # --- reset --------------------------------------------------------------------------------
     def reset(self, seeds: list[int | None], compromised: list[int] | None = None) -> SimState:
@@ -152,6 +162,7 @@ class SimCore:
             depart_at=depart_at,
             regroup_at=regroup_at,
             regroup_with=regroup_with,
+            deviations=[[] for _ in range(b)],
         )
         self._monitor(state)  # the start events at t = 0
         update_tasks(state.tasks, state.pos, state.t)
@@ -190,56 +201,86 @@ class SimCore:
         )
 
     # --- deviations for online tasks ----------------------------------------------------------
-    def deviate(self, state: SimState, entry: int, robot: int, regroup: int, verifier: int) -> None:
-        """Let ``robot`` of batch entry ``entry`` leave its plan now until step ``regroup``.
+    def deviate(self, state: SimState, entry: int, robot: int, regroup: int, verifier: int) -> bool:
+        """Let ``robot`` of batch entry ``entry`` leave its route now until step ``regroup``,
+        checked out and back by its team-mate ``verifier`` (Sec. 6.3; the security model is
+        :mod:`secenv.runtime`).
 
-        The CE grants a deviation (Sec. 6.3) that the monitor then enforces: the robot's own
-        events strictly between now and ``regroup`` are suspended, and at ``regroup`` the
-        team-mate ``verifier`` checks it is back within ``d_max`` (a ``regroup`` alarm
-        otherwise). The caller (a defender policy) is responsible for ``regroup`` being a safe
-        regroup step (:func:`secenv.security.regroup_table`); the core refuses what would break
-        the monitor's own rules: a verifier from another team or itself deviating, a robot that
-        is not with its verifier now (the departure check), or one that must verify another
-        robot before it is back.
+        The core applies only certified deviations: it raises ``ValueError`` for a request that
+        breaks the monitor's rules (a verifier from another team, or deviating itself; a robot
+        already away, or that checks a team-mate's regroup, or owes a check to another robot
+        before it is back) or that :class:`~secenv.runtime.DeviationTable` cannot certify on
+        the robot's realized chain. A certified request is then checked like any verification
+        event: the **departure check** (the robot within ``d_max`` of its verifier now). If it
+        fails, the verifier raises a ``departure`` alarm (unless the verifier is the
+        compromised robot, which lies) and the robot stays on its plan; the method returns
+        ``False``. Otherwise the robot's events strictly between now and ``regroup`` are
+        suspended, the monitor checks it back at ``regroup`` (a ``regroup`` alarm otherwise),
+        and the method returns ``True``.
         """
         t = int(state.t[entry])
+        ids = self.robot_ids
         if state.regroup_at[entry, robot] >= 0:
-            raise ValueError(f"{self.robot_ids[robot]} is already deviating")
+            raise ValueError(f"{ids[robot]} is already deviating")
         if not t < regroup <= self.horizon:
             raise ValueError(f"regroup step {regroup} must lie in ({t}, {self.horizon}]")
         if verifier == robot or self.team[verifier] != self.team[robot]:
             raise ValueError("the regroup verifier must be another robot of the same team")
         if state.regroup_at[entry, verifier] >= 0:
-            raise ValueError(f"verifier {self.robot_ids[verifier]} is itself deviating")
+            raise ValueError(f"verifier {ids[verifier]} is itself deviating")
+        away = state.regroup_at[entry] >= 0
+        if np.any(state.regroup_with[entry][away] == robot):
+            raise ValueError(f"{ids[robot]} checks the regroup of a team-mate that is away")
+        if self.verifies[robot, t + 1 : regroup].any():
+            raise ValueError(f"{ids[robot]} verifies another robot before step {regroup}")
+        table = self.deviation_table
+        history = [d for d in state.deviations[entry] if d.robot == ids[robot]]
+        if not table.certified(robot, verifier, t, regroup, history):
+            raise ValueError(
+                f"deviation of {ids[robot]} from step {t} to {regroup} (verifier "
+                f"{ids[verifier]}) is not certified: some window of its realized chain could "
+                "reach a forbidden region (secenv.runtime.certify shows which)"
+            )
         gap = float(np.linalg.norm(state.pos[entry, robot] - state.pos[entry, verifier]))
         if gap > self.scenario.d_max + CHECK_TOL:
-            raise ValueError(
-                f"departure check failed: {self.robot_ids[robot]} is {gap:.3g} m from "
-                f"{self.robot_ids[verifier]} (d_max {self.scenario.d_max:g})"
-            )
-        if self.verifies[robot, t + 1 : regroup].any():
-            raise ValueError(
-                f"{self.robot_ids[robot]} verifies another robot before step {regroup}"
-            )
+            if verifier != state.compromised[entry]:  # a compromised verifier lies
+                d_max = self.scenario.d_max
+                state.pending.append(
+                    Alarm(entry, t, ids[robot], -1, "departure", ids[verifier], gap, d_max)
+                )
+                if state.first_alarm[entry] < 0:
+                    state.first_alarm[entry] = t
+                state.last_alarm[entry] = max(int(state.last_alarm[entry]), t)
+            return False
         state.depart_at[entry, robot] = t
         state.regroup_at[entry, robot] = regroup
         state.regroup_with[entry, robot] = verifier
+        state.deviations[entry].append(Deviation(ids[robot], t, regroup, ids[verifier]))
+        return True
 
     def _monitor(
         self, state: SimState, live: NDArray[np.bool_] | None = None
     ) -> tuple[Failures, list[Alarm]]:
         """Check the events due now (``live``: only these entries moved); record alarms."""
+        away = state.regroup_at >= 0  # (B, N)
+        any_away = bool(np.count_nonzero(away))
         fails = check_events(
-            self.events, state.pos, state.t, state.compromised, self.scenario.d_max, self.team_watch
+            self.events,
+            state.pos,
+            state.t,
+            state.compromised,
+            self.scenario.d_max,
+            self.team_watch,
+            away if any_away else None,
         )
         regroup_alarms: list[Alarm] = []
-        away = state.regroup_at >= 0  # (B, N)
-        if np.count_nonzero(away):
+        departures, state.pending = state.pending, []  # raised (and recorded) at their step
+        if any_away:
             if len(fails):  # a deviating robot's own checks wait for its regroup
                 b, r, e = fails.batch, fails.robot, fails.event
                 times = self.events.time[r, np.maximum(e, 0)]
                 window = (times > state.depart_at[b, r]) & (times < state.regroup_at[b, r])
-                fails = fails.select(~(away[b, r] & ((e < 0) | window)))
+                fails = fails.select(~(away[b, r] & (e >= 0) & window))
             due = away & (state.regroup_at == state.t[:, None])
             if live is not None:
                 due &= live[:, None]
@@ -265,14 +306,14 @@ class SimCore:
         if live is not None and len(fails):
             fails = fails.select(live[fails.batch])
         if not len(fails) and not regroup_alarms:
-            return fails, regroup_alarms
+            return fails, departures
         raised = np.zeros(state.batch_size, dtype=bool)
         raised[fails.batch] = True
         for a in regroup_alarms:
             raised[a.batch] = True
         state.first_alarm = np.where(raised & (state.first_alarm < 0), state.t, state.first_alarm)
         state.last_alarm = np.where(raised, state.t, state.last_alarm)
-        return fails, regroup_alarms
+        return fails, departures + regroup_alarms
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod

@@ -10,9 +10,14 @@ Each robot's chain of events is flattened into padded arrays ``(N, E)`` once per
 * ``camera``: within the camera's range of the camera.
 * ``start`` / ``goal``: within the base radius (0 at the start, ``goal_radius`` at the goal).
 
-A failed check raises an alarm naming robot, event and distance. Option ``team_watch``: robots
-of one team within ``d_max`` of each other also vouch for each other at every step, so a
-compromised robot that leaves its team-mates is caught at once.
+A failed check raises an alarm naming robot, event and distance. Option ``team_watch``: at
+every step, robots of one team that the plan puts within ``d_max`` of each other (*planned
+companions*: team-mates on one trajectory, a cross-trajectory robot while it rides its own
+team's trajectory) vouch for each other, so a compromised robot that leaves them is caught at
+once. A robot fails the team check when it has an honest companion present and its nearest one
+is farther than ``d_max``. Robots away on a deviation (:mod:`secenv.runtime`) neither vouch nor
+are vouched for: their departure and regroup checks cover them, and a robot whose companions
+are all away has nobody to fail.
 """
 
 from __future__ import annotations
@@ -68,6 +73,8 @@ class EventTable:
     centre: NDArray[np.float64]  # fixed centre for camera/base events
     radius: NDArray[np.float64]
     team: NDArray[np.int64]  # (N,)
+    #: ``companions[t, i, j]``: j is i's team-mate and planned within ``d_max`` of it at t
+    companions: NDArray[np.bool_]  # (T+1, N, N)
 
     @property
     def has_event(self) -> NDArray[np.bool_]:
@@ -133,8 +140,19 @@ class EventTable:
                 else:
                     centre[i, j] = c
         team = np.array([r.team for r in plan.robots], dtype=np.int64)
+        ref = np.stack([plan.positions(r) for r in ids], axis=1)  # (T+1, N, 2)
+        near = np.linalg.norm(ref[:, :, None] - ref[:, None], axis=-1) <= plan.scenario.d_max
+        mates = (team[:, None] == team[None, :]) & ~np.eye(n, dtype=bool)
         return cls(
-            tuple(ids), time, kind.astype(str), verifier, vname.astype(str), centre, radius, team
+            tuple(ids),
+            time,
+            kind.astype(str),
+            verifier,
+            vname.astype(str),
+            centre,
+            radius,
+            team,
+            near & mates[None],
         )
 
 
@@ -218,13 +236,15 @@ def check_events(
     compromised: NDArray[np.int64],
     d_max: float,
     team_watch: bool = False,
+    away: NDArray[np.bool_] | None = None,
 ) -> Failures:
     """Failed checks at the current steps.
 
     ``pos`` ``(B, N, 2)`` actual positions, ``t`` ``(B,)`` current step of each entry,
     ``compromised`` ``(B,)`` robot index or -1. Only the events due now are measured. With
-    ``team_watch`` every robot with honest team-mates also fails when its nearest honest
-    team-mate is farther than ``d_max`` (event ``-1``).
+    ``team_watch`` every robot (not ``away``) with an honest planned companion present (not
+    ``away``) also fails when the nearest such companion is farther than ``d_max`` (event
+    ``-1``; see the module docstring).
     """
     out = _no_failures(table, d_max)
     if not len(t):
@@ -257,11 +277,16 @@ def check_events(
         return out
     n = pos.shape[1]
     pair_d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)  # (B, N, N)
-    same = (table.team[:, None] == table.team[None, :]) & ~np.eye(n, dtype=bool)
-    honest = np.arange(n)[None, :] != compromised[:, None]  # (B, N) as observers
-    mates = same[None] & honest[:, None, :]
+    comp = table.companions
+    same = comp.take(np.minimum(t, len(comp) - 1), axis=0)  # (B, N, N)
+    present = np.arange(n)[None, :] != compromised[:, None]  # (B, N) honest observers
+    if away is not None:
+        present = present & ~away
+    mates = same & present[:, None, :]
     nearest = np.where(mates, pair_d, np.inf).min(axis=-1)  # (B, N)
     watch_fail = np.isfinite(nearest) & (nearest > d_max + CHECK_TOL)
+    if away is not None:
+        watch_fail &= ~away
     if not watch_fail.any():
         return out
     wb, wr = np.nonzero(watch_fail)

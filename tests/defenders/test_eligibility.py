@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from baselines.defenders.eligibility import eligibility
-from baselines.planners.admm import plan_admm
-from secenv.plan import Plan
-from secenv.scenario import Scenario, load_scenario
-from secenv.security import regroup_table
+from baselines.defenders.eligibility import eligibility, robot_eligibility
+from secenv.plan import Plan, load_plan
+from secenv.runtime import DeviationTable
+from secenv.scenario import Scenario
+from tests.conftest import ROOT
 
 
 def line_plan(forbidden=None, obstacles=None, robots=2, T=10):
@@ -30,11 +30,12 @@ def line_plan(forbidden=None, obstacles=None, robots=2, T=10):
 def test_reach_and_return_matches_brute_force():
     plan = line_plan()
     rng = np.random.default_rng(0)
-    table = regroup_table(plan, 1)
+    table = DeviationTable(plan)
     for _ in range(60):
         task, radius, t = rng.uniform([0, 0], [8, 4]), rng.uniform(0, 0.5), int(rng.integers(0, 9))
         e = eligibility(plan, 1, t, task, radius, table=table)
-        t_r = int(table[t])
+        t_r = table.latest_regroup(0, 1, t)
+        assert e.t_regroup == t_r  # no forbidden region: the latest step with both together
         q = plan.trajectories[0]
         ang, rad = rng.uniform(0, 2 * np.pi, 20000), radius * np.sqrt(rng.uniform(0, 1, 20000))
         pts = task + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
@@ -50,10 +51,12 @@ def test_declines_without_spare_robot_safe_regroup_or_clear_path():
     assert "spare" in eligibility(line_plan(robots=1), 1, 0, [2, 1]).reason
     near = [{"name": "F", "vertices": [[2.0, 1.6], [4.0, 1.6], [4.0, 2.0], [2.0, 2.0]]}]
     plan = line_plan(forbidden=near)
-    table = regroup_table(plan, 1)
-    assert (table == -1).any()
-    t = int(np.flatnonzero(table == -1)[0])
+    table = DeviationTable(plan)
+    latest = [table.latest_regroup(1, 0, t) for t in range(plan.scenario.horizon)]
+    assert -1 in latest
+    t = latest.index(-1)
     assert "regroup" in eligibility(plan, 1, t, [2, 1]).reason
+    assert "regroup" in robot_eligibility(table, 1, t, [2, 1]).reason
     wall = [{"name": "W", "vertices": [[2.0, 1.3], [4.0, 1.3], [4.0, 1.5], [2.0, 1.5]]}]
     e = eligibility(line_plan(obstacles=wall, T=12), 1, 0, [3.0, 1.8])
     assert not e.eligible and "obstacle W" in e.reason
@@ -62,15 +65,15 @@ def test_declines_without_spare_robot_safe_regroup_or_clear_path():
 
 
 def test_sec_6_6_two_of_four_tasks_eligible_and_task_4_never():
-    sc = load_scenario("thesis_6_6")
-    plan = plan_admm(sc, secured=False)
-    tables = {team: regroup_table(plan, team) for team in (1, 2, 3)}
+    plan = load_plan(ROOT / "configs/plans/thesis_6_6_admm_unsecured.json")
+    sc = plan.scenario
+    table = DeviationTable(plan)
     ok = []
     for k, task in enumerate(sc.tasks.items, 1):
         lifetime = task.lifetime or 1
         for t in range(task.t, min(task.t + lifetime, sc.horizon + 1)):
             if any(
-                eligibility(plan, m, t, task.position, task.radius, tables[m]).eligible
+                eligibility(plan, m, t, task.position, task.radius, table).eligible
                 for m in (1, 2, 3)
             ):
                 ok.append(k)

@@ -10,8 +10,8 @@ from baselines.defenders.experiments import with_spares
 from baselines.defenders.policy import AssignmentDefender
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, load_plan
-from secenv.scenario import load_scenario
-from secenv.security import audit, regroup_table
+from secenv.runtime import DeviationTable
+from secenv.security import audit
 from tests.conftest import ROOT
 
 
@@ -27,9 +27,7 @@ def secured_with_tasks() -> Plan:
 
 @pytest.fixture(scope="module")
 def plan_6_6() -> Plan:
-    from baselines.planners.admm import plan_admm
-
-    return plan_admm(load_scenario("thesis_6_6"), secured=False)
+    return load_plan(ROOT / "configs/plans/thesis_6_6_admm_unsecured.json")
 
 
 def test_deviate_refuses_what_breaks_the_monitor(plan_6_6):
@@ -46,14 +44,24 @@ def test_deviate_refuses_what_breaks_the_monitor(plan_6_6):
         core.deviate(st, 0, r12, 0, r11)
     with pytest.raises(ValueError, match="verifies another robot"):
         core.deviate(st, 0, r11, 10, r12)  # robot_1_1 is team 2's co-observer at t = 8
-    st.pos[0, r13] += 5.0
-    with pytest.raises(ValueError, match="departure check"):
-        core.deviate(st, 0, r13, 10, r11)
-    core.deviate(st, 0, r12, 10, r11)
+    t_r = core.deviation_table.latest_regroup(r12, r11, 0)
+    assert 0 < t_r <= 20
+    st.pos[0, r13] += 5.0  # off its plan: the departure check fails, an alarm, no deviation
+    assert core.deviate(st, 0, r13, t_r, r11) is False
+    assert st.regroup_at[0, r13] == -1 and st.last_alarm[0] == 0
+    out = env.step(None, None)
+    assert [(a.kind, a.robot, a.verifier, a.t) for a in out.alarms][:1] == [
+        ("departure", "robot_1_3", "robot_1_1", 0)
+    ]
+    env.reset([0])
+    st = env.state
+    assert core.deviate(st, 0, r12, t_r, r11) is True
     with pytest.raises(ValueError, match="already deviating"):
-        core.deviate(st, 0, r12, 12, r11)
+        core.deviate(st, 0, r12, t_r, r11)
     with pytest.raises(ValueError, match="itself deviating"):
-        core.deviate(st, 0, r11, 12, r12)
+        core.deviate(st, 0, r13, t_r, r12)
+    with pytest.raises(ValueError, match="checks the regroup"):
+        core.deviate(st, 0, r11, t_r, r13)
 
 
 def test_the_monitor_suspends_events_while_away_and_checks_the_regroup(plan_6_6):
@@ -62,11 +70,13 @@ def test_the_monitor_suspends_events_while_away_and_checks_the_regroup(plan_6_6)
     core, st = env.core, env.state
     i = core.robot_ids.index("robot_1_2")
     v = core.robot_ids.index("robot_1_1")
+    t_r = 12  # the co-observation at 8 is inside the deviation
+    assert core.deviation_table.certified(i, v, 0, t_r)
     for b in (0, 1):
-        core.deviate(st, b, i, 12, v)
+        assert core.deviate(st, b, i, t_r, v)
     away = np.array([[0.0, 1.0], [0.0, 1.0]])
     alarms = []
-    for t in range(12):
+    for t in range(t_r):
         acts = np.full((2, env.n, 2), np.nan)
         if t < 6:  # both entries leave; entry 1 comes back, entry 0 stays away
             acts[:, i] = away
@@ -75,9 +85,9 @@ def test_the_monitor_suspends_events_while_away_and_checks_the_regroup(plan_6_6)
             acts[0, i] = [0.0, 0.0]
         out = env.step(acts, None)
         alarms += out.alarms
-    # the co-observation of robot_1_2 at t = 8 was suspended; the regroup at 12 failed in entry 0
+    # the co-observation of robot_1_2 at t = 8 was suspended; the regroup failed in entry 0
     assert [(a.batch, a.t, a.kind, a.robot, a.verifier) for a in alarms] == [
-        (0, 12, "regroup", "robot_1_2", "robot_1_1")
+        (0, t_r, "regroup", "robot_1_2", "robot_1_1")
     ]
     assert (st.regroup_at == -1).all()
 
@@ -90,11 +100,10 @@ def test_cbf_brings_a_deviating_robot_back_under_any_command(plan_6_6):
     i, v = core.robot_ids.index("robot_1_2"), core.robot_ids.index("robot_1_1")
     for _ in range(3):
         env.step(None, None)
-    table = regroup_table(plan_6_6, 1)
-    t_r = int(table[3])
+    t_r = core.deviation_table.latest_regroup(i, v, 3)
     assert t_r > 3
     for b in range(64):
-        core.deviate(st, b, i, t_r, v)
+        assert core.deviate(st, b, i, t_r, v)
     alarms = []
     while not env.state.t[0] >= plan_6_6.scenario.horizon:
         acts = np.full((64, env.n, 2), np.nan)
@@ -113,8 +122,10 @@ def test_sec_6_6_tasks_1_and_2_served_by_spare_robots(plan_6_6):
         alarms += out.alarms
     assert alarms == []
     dec = [(d.t, d.robot, d.task, d.regroup, d.verifier) for d in env.defender.decisions]
-    t1 = int(regroup_table(plan_6_6, 1)[4])
-    t2 = int(regroup_table(plan_6_6, 1)[15])
+    table = DeviationTable(plan_6_6)
+    ids = plan_6_6.robot_ids
+    t1 = table.latest_regroup(ids.index("robot_1_2"), ids.index("robot_1_1"), 4)
+    t2 = table.latest_regroup(ids.index("robot_1_3"), ids.index("robot_1_1"), 15)
     assert dec == [(4, "robot_1_2", 0, t1, "robot_1_1"), (15, "robot_1_3", 1, t2, "robot_1_1")]
     tasks = env.state.tasks
     ids = env.robot_ids
@@ -143,13 +154,14 @@ def test_security_under_deviations(secured_with_tasks):
     assert alarms == []
 
 
-def test_security_check_fails_with_a_wrong_regroup_table(secured_with_tasks):
-    """The same attacker wins when the defender trusts regroup steps that are not safe."""
+def test_security_check_fails_with_a_wrong_certifier(secured_with_tasks, monkeypatch):
+    """The same attacker wins when the core trusts regroup steps that are not safe."""
     plan = secured_with_tasks
     n = 100
-    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
     T = plan.scenario.horizon
-    env.defender.tables[1] = np.full(T + 1, T)  # everyone may stay away until the end
+    everything = np.triu(np.ones((T + 1, T + 1), dtype=bool), 1)
+    monkeypatch.setattr(DeviationTable, "_tables", lambda self, i, v: (everything, everything))
+    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
     env.reset(list(range(n)))
     attacker = DeviationAttacker(env)
     out = None

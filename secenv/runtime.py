@@ -1,0 +1,473 @@
+"""Run-time changes of a robot's chain of verification events, and their certifier (Sec. 6.3).
+
+The security model of a run-time change
+---------------------------------------
+The audit (:mod:`secenv.security`) proves a plan's *planned* chains. The environment changes a
+chain at run time in one way, a **deviation** for an online task: robot ``i`` leaves its route
+at the current step ``t_d`` and must be back at step ``t_r``, checked by a team-mate ``v`` (its
+*verifier*). On ``i``'s chain a deviation
+
+* **adds a departure check** at ``t_d``: ``v`` sees ``i`` within ``d_max`` of itself. Its disk
+  is ``B(p_v(t_d), d_max)``, with ``p_v`` the verifier's planned position (an honest verifier
+  is on its plan). Failing it is an alarm, like every check: the robot is detected, not merely
+  refused;
+* **removes** every planned event of ``i`` strictly between ``t_d`` and ``t_r`` (the robot is
+  away; nobody expects it there);
+* **adds a regroup check** at ``t_r``: ``v`` sees ``i`` within ``d_max``, disk
+  ``B(p_v(t_r), d_max)``; failing it is an alarm;
+* keeps every other event, those at ``t_d`` and ``t_r`` included.
+
+No other robot's chain changes: a deviation is refused when ``i`` would have to verify another
+robot before it is back, and a verifier may not leave while a team-mate it checks is away. A
+compromised verifier lies in its own favour (it never reports a failure), which only matters
+for an honest ``i``, whose chain is then irrelevant.
+
+A change is **certified** when every window of the robot's *realized* chain (its planned
+events, minus those removed, plus the departure and regroup checks of every deviation granted
+so far and of the proposed one) is safe in the audit's exact sense: no path that passes every
+check on time visits a forbidden region (stages 1 and 2 of :mod:`secenv.security`, on the
+realized chain). The windows a deviation creates are
+
+* (a) the robot's **last passed check -> departure**: the one the regroup table of eq. (6.2)
+  leaves out. It ends at ``B(p_v(t_d), d_max)``, which can lie nearer a forbidden region than
+  the suspended event's disk, so an attacker that intrudes early and is back with its
+  team-mate when a task appears must not be granted a deviation;
+* (b) **departure -> regroup**;
+* (c) **regroup -> the robot's next planned event** at or after ``t_r``;
+
+and the chain program couples every window to its neighbours, so the certifier re-proves all
+windows of the realized chain, not only these three.
+
+Two implementations, tested to agree
+------------------------------------
+:func:`certify` is the reference: the exact chain machinery on the realized chain, with
+replayable attacks for what it refuses. :class:`DeviationTable` is the fast path the simulator
+uses at every decision: closed-form window tests (stage 1) of (a), (b) and (c), tabulated per
+robot, verifier, departure and regroup step. Stage 1 alone is sound (it over-approximates the
+attacker), and it suffices for the whole realized chain when every planned window of the robot
+is already safe by stage 1 ("clean" robot): then every window of the realized chain is. For a
+robot that is not clean the table defers to :func:`certify`. A property test checks that every
+deviation the table grants, :func:`certify` certifies.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.plan import Plan
+from secenv.security import (
+    Attack,
+    Status,
+    _Chain,
+    _chain_attack,
+    _rank,
+    region_margins,
+)
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Robot ``robot`` leaves its route at step ``depart`` and is checked back by ``verifier``
+    (a team-mate) at step ``regroup``."""
+
+    robot: str
+    depart: int
+    regroup: int
+    verifier: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "robot": self.robot,
+            "depart": self.depart,
+            "regroup": self.regroup,
+            "verifier": self.verifier,
+        }
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of a realized chain: when, by whom, and the disk that accepts the robot."""
+
+    t: int
+    kind: str  # a planned event's kind, or "departure" / "regroup" of a deviation
+    verifier: str
+    centre: Array
+    radius: float
+    planned: bool  # an event of the plan (False: added by a deviation)
+
+    def label(self) -> str:
+        return f"{self.kind}@{self.t}"
+
+
+@dataclass(frozen=True)
+class ChainWindow:
+    """One window of a realized chain, with its margins (metres of path) and status."""
+
+    robot: str
+    first: Check
+    second: Check
+    margin: float  # stage 1: > 0 proves the window safe on its own
+    chain_margin: float | None  # stage 2 on the realized chain (None: not needed)
+    region: str | None
+    status: Status
+    attack: Attack | None
+
+    @property
+    def safe(self) -> bool:
+        return self.status in ("safe", "not attackable")
+
+
+@dataclass
+class Certificate:
+    """The verdict of :func:`certify`: every window of every changed chain, and problems that
+    make a change invalid whatever the geometry (a lost check of another robot, overlaps)."""
+
+    deviations: tuple[Deviation, ...]
+    windows: list[ChainWindow]
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def unsafe(self) -> list[ChainWindow]:
+        return [w for w in self.windows if not w.safe]
+
+    @property
+    def certified(self) -> bool:
+        return not self.problems and not self.unsafe
+
+    def table(self) -> str:
+        rows = [f"{'robot':<12} {'window':<28} {'margin':>8} {'chain':>8} status"]
+        for w in self.windows:
+            span = f"{w.first.label()}->{w.second.label()}"
+            chain = "-" if w.chain_margin is None else f"{w.chain_margin:.3f}"
+            rows.append(f"{w.robot:<12} {span:<28} {w.margin:>8.3f} {chain:>8} {w.status}")
+        rows.extend(f"problem: {p}" for p in self.problems)
+        rows.append("CERTIFIED" if self.certified else "NOT CERTIFIED")
+        return "\n".join(rows)
+
+
+def _validate(plan: Plan, devs: Sequence[Deviation]) -> list[str]:
+    """Structural problems of a robot's deviations (sorted by departure)."""
+    sc = plan.scenario
+    ids = plan.robot_ids
+    out: list[str] = []
+    for d in devs:
+        if d.robot not in ids or d.verifier not in ids:
+            out.append(f"{d}: unknown robot")
+            continue
+        if d.verifier == d.robot or plan.robot(d.verifier).team != plan.robot(d.robot).team:
+            out.append(f"{d}: the verifier must be another robot of the same team")
+        if not 0 <= d.depart < d.regroup <= sc.horizon:
+            out.append(f"{d}: need 0 <= depart < regroup <= {sc.horizon}")
+        for r in plan.robots:  # checks the robot would owe others while away
+            for e in r.events:
+                if e.verifier == d.robot and d.depart < e.t < d.regroup:
+                    out.append(f"{d}: {d.robot} must verify {r.id} at t={e.t} while away")
+    for a, b in itertools.pairwise(devs):
+        if b.depart < a.regroup:
+            out.append(f"{b}: departs before the regroup of {a}")
+    return out
+
+
+def realized_chain(plan: Plan, robot: str, deviations: Sequence[Deviation]) -> list[Check]:
+    """The checks ``robot`` passes under ``deviations`` (its own, in any order), by time.
+
+    See the module docstring: planned events strictly inside a deviation are removed; each
+    deviation adds a departure and a regroup check centred on the verifier's planned position.
+    """
+    devs = sorted((d for d in deviations if d.robot == robot), key=lambda d: d.depart)
+    sc = plan.scenario
+    checks = []
+    for e in plan.robot(robot).events:
+        if any(d.depart < e.t < d.regroup for d in devs):
+            continue
+        c, r = plan.disk(robot, e)
+        checks.append(Check(e.t, e.kind, e.verifier, np.asarray(c, float), float(r), True))
+    for d in devs:
+        pv = plan.positions(d.verifier)
+        for t, kind in ((d.depart, "departure"), (d.regroup, "regroup")):
+            checks.append(Check(t, kind, d.verifier, pv[t].copy(), sc.d_max, False))
+    return sorted(checks, key=lambda c: c.t)
+
+
+def _attacker_chain(
+    plan: Plan, robot: str, checks: list[Check], devs: Sequence[Deviation]
+) -> tuple[int, Check | None]:
+    """Where the attacker's chain starts in ``checks``: ``(s, anchor)``.
+
+    The attacker takes over at ``t_c`` (``attacker.from_time``). On its route then (honest
+    until ``t_c``), the robot is exactly at its planned position: the chain is ``anchor`` (that
+    point, radius 0, at ``t_c``) followed by ``checks[s:]``, ``s`` the first check after
+    ``t_c``, as in the audit. Away on a deviation at ``t_c``, it is somewhere an honest robot
+    could be, so the chain starts at that deviation's departure check, ``checks[s:]``
+    (``anchor = None``; conservative).
+    """
+    t_c = plan.scenario.attacker.from_time
+    for d in devs:
+        if d.depart < t_c < d.regroup:
+            s = next(k for k, c in enumerate(checks) if c.kind == "departure" and c.t == d.depart)
+            return s, None
+    s = next((k for k, c in enumerate(checks) if c.t > t_c), len(checks))
+    return s, Check(t_c, "takeover", "attacker", plan.positions(robot)[t_c].copy(), 0.0, True)
+
+
+def certify(plan: Plan, deviations: Sequence[Deviation]) -> Certificate:
+    """Exact certificate of ``deviations`` (any robots) on ``plan``: see the module docstring.
+
+    Every window of the realized chain of every robot that deviates is tested by stage 1 and,
+    where that cannot prove it, by the chain program of the audit on the realized chain
+    (stage 2, with the step-realized attack of stage 3 for what it refuses). The window the
+    takeover falls in starts at the takeover point (``kind="takeover"``).
+    """
+    sc = plan.scenario
+    step = sc.step_length
+    polys = sc.forbidden_polygons()
+    windows: list[ChainWindow] = []
+    problems: list[str] = []
+    for rid in sorted({d.robot for d in deviations}):
+        devs = sorted((d for d in deviations if d.robot == rid), key=lambda d: d.depart)
+        issues = _validate(plan, devs)
+        problems += issues
+        if issues:
+            continue
+        checks = realized_chain(plan, rid, devs)
+        s, anchor = _attacker_chain(plan, rid, checks, devs)
+        if not sc.attackable(rid):
+            s, anchor = len(checks), None
+        head = [anchor] if anchor is not None else []
+        attacked = head + checks[s:]
+        chain = _Chain(
+            np.array([c.t for c in attacked], dtype=np.int64),
+            np.array([c.centre for c in attacked]).reshape(-1, 2),
+            np.array([c.radius for c in attacked], dtype=np.float64),
+        )
+        last_safe = s - 1 if anchor is not None else s  # windows ending at checks[<= last_safe]
+        for k, (c1, c2) in enumerate(itertools.pairwise(checks)):
+            if k + 1 <= last_safe:
+                windows.append(
+                    ChainWindow(rid, c1, c2, math.inf, None, None, "not attackable", None)
+                )
+        for w, (c1, c2) in enumerate(itertools.pairwise(attacked)):
+            windows.append(_window(rid, chain, w, c1, c2, polys, step))
+    return Certificate(tuple(deviations), windows, problems)
+
+
+def _window(
+    rid: str, chain: _Chain, w: int, c1: Check, c2: Check, polys: list, step: float
+) -> ChainWindow:
+    """Stage 1 for one window of a realized chain; stages 2-3 (window ``w`` of the attacker's
+    ``chain``) where stage 1 cannot prove it, against every region it cannot clear."""
+    one = np.ones(1)
+    per_poly = [
+        float(
+            region_margins(
+                [poly],
+                c1.centre[None],
+                c1.radius * one,
+                c2.centre[None],
+                c2.radius * one,
+                step * (c2.t - c1.t) * one,
+            )[0][0]
+        )
+        for poly in polys
+    ]
+    if not polys or min(per_poly) > 0.0:
+        m = min(per_poly, default=math.inf)
+        region = polys[int(np.argmin(per_poly))].name if polys else None
+        return ChainWindow(rid, c1, c2, m, None, region, "safe", None)
+    best: tuple[float, Attack | None, str | None] = (math.inf, None, None)
+    for poly, m in zip(polys, per_poly, strict=True):
+        if m > 0.0:
+            continue
+        cm, att = _chain_attack(chain, w, poly, step)
+        if (_rank(att), -cm) > (_rank(best[1]), -best[0]):
+            best = (cm, att, poly.name)
+    cm, att, region = best
+    status: Status = "safe" if att is None else ("vulnerable" if att.realizable else "marginal")
+    return ChainWindow(rid, c1, c2, min(per_poly), cm, region, status, att)
+
+
+class DeviationTable:
+    """The fast path of deviation decisions: stage-1 window tests tabulated for a plan.
+
+    For every robot ``i``, team-mate ``v`` and departure step ``t_d``: which regroup steps
+    ``t_r`` are certified (windows (a), (b), (c) of the module docstring safe by stage 1, and
+    ``i`` owes no check to another robot in ``(t_d, t_r)``), and which are *feasible for an
+    honest robot*: ``i`` and ``v`` are planned within ``d_max`` of each other at ``t_d`` and
+    ``t_r`` (:attr:`together`), so an honest robot on its route passes the departure check and,
+    back on its own route at ``t_r``, the regroup check. Tables are built per pair on first
+    use. A robot that is not clean (some planned window needs the chain program) has no table:
+    :meth:`certified` runs :func:`certify` for it.
+    """
+
+    def __init__(self, plan: Plan) -> None:
+        self.plan = plan
+        sc = plan.scenario
+        self.ids = plan.robot_ids
+        self.horizon = T = sc.horizon
+        self.d_max = sc.d_max
+        self.step = sc.step_length
+        self.polys = sc.forbidden_polygons()
+        self.positions = np.stack([plan.positions(r) for r in self.ids])  # (N, T+1, 2)
+        n = len(self.ids)
+        team = np.array([r.team for r in plan.robots])
+        self.attackable = np.array([sc.attackable(r) for r in self.ids])
+        gap = np.linalg.norm(self.positions[:, None] - self.positions[None], axis=-1)
+        #: ``together[i, v, t]``: same team, ``i != v``, planned within ``d_max`` at ``t``
+        self.together = (
+            (team[:, None] == team[None, :])[..., None]
+            & ~np.eye(n, dtype=bool)[..., None]
+            & (gap <= self.d_max)
+        )
+        #: ``owes[i, t]``: robot i verifies another robot's planned event at step t
+        self.owes = np.zeros((n, T + 1), dtype=bool)
+        for r in plan.robots:
+            for e in r.events:
+                if e.kind in ("coobs", "regroup") and e.verifier in self.ids:
+                    self.owes[self.ids.index(e.verifier), e.t] = True
+        # the first step >= t with an owed check (T+1: none); (t_d, t_r) is free iff >= t_r
+        nxt = np.full((n, T + 2), T + 1, dtype=np.int64)
+        for t in range(T, -1, -1):
+            nxt[:, t] = np.where(self.owes[:, t], t, nxt[:, t + 1])
+        self._next_owed = nxt
+        #: per step t, robot i's last planned event <= t: time, disk centre and radius
+        self._last = [self._last_planned(rid) for rid in self.ids]
+        self.clean = np.array([self._clean(r) for r in self.ids])
+        self._ok: dict[tuple[int, int], tuple[NDArray[np.bool_], NDArray[np.bool_]]] = {}
+
+    # --- stage 1 ------------------------------------------------------------------------------
+    def _margins(self, c1: Array, r1: Array, c2: Array, r2: Array, budget: Array) -> Array:
+        return region_margins(self.polys, c1, r1, c2, r2, budget)[0]
+
+    def _clean(self, rid: str) -> bool:
+        """Every attackable planned window of the robot is safe by stage 1."""
+        if not self.attackable[self.ids.index(rid)] or not self.polys:
+            return True
+        plan, t_c = self.plan, self.plan.scenario.attacker.from_time
+        ev = plan.robot(rid).events
+        pairs = [(a, b) for a, b in itertools.pairwise(ev) if b.t > t_c]
+        if not pairs:
+            return True
+        d1 = [plan.disk(rid, a) for a, _ in pairs]
+        d2 = [plan.disk(rid, b) for _, b in pairs]
+        m = self._margins(
+            np.array([c for c, _ in d1]),
+            np.array([r for _, r in d1], dtype=float),
+            np.array([c for c, _ in d2]),
+            np.array([r for _, r in d2], dtype=float),
+            self.step * np.array([b.t - a.t for a, b in pairs], dtype=float),
+        )
+        return bool(np.all(m > 0.0))
+
+    def _last_planned(self, rid: str) -> tuple[NDArray[np.int64], Array, Array]:
+        T = self.horizon
+        times = np.full(T + 1, -1, dtype=np.int64)
+        centres = np.zeros((T + 1, 2))
+        radii = np.zeros(T + 1)
+        for e in self.plan.robot(rid).events:  # sorted by time
+            c, r = self.plan.disk(rid, e)
+            times[e.t :], centres[e.t :], radii[e.t :] = e.t, c, r
+        return times, centres, radii
+
+    def _tables(self, i: int, v: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """``(ok, ok_bc)`` ``(T+1, T+1)`` for robot i verified by v: ``ok_bc[t_d, t_r]``:
+        windows (b), (c) safe by stage 1 and nothing owed in between; ``ok``: also (a) from
+        the last planned event."""
+        if (i, v) in self._ok:
+            return self._ok[(i, v)]
+        T, L, d = self.horizon, self.step, self.d_max
+        pv = self.positions[v]
+        td, tr = np.triu_indices(T + 1, k=1)
+        free = self._next_owed[i, td + 1] >= tr
+        a_ok = np.ones(T + 1, dtype=bool)
+        b_ok = np.ones(len(td), dtype=bool)
+        c_ok = np.ones(T + 1, dtype=bool)
+        if self.polys:
+            dd = np.full(len(td), d)
+            b_ok = self._margins(pv[td], dd, pv[tr], dd, L * (tr - td)) > 0.0
+            lt, lc, lr = self._last[i]
+            steps = np.arange(T + 1)
+            a_ok = self._margins(lc, lr, pv, np.full(T + 1, d), L * (steps - lt)) > 0.0
+            rid = self.ids[i]
+            evs = self.plan.robot(rid).events
+            nxt = [next((e for e in evs if e.t >= t), None) for t in range(T + 1)]
+            has = [t for t in range(T + 1) if nxt[t] is not None]
+            if has:
+                disks = [self.plan.disk(rid, nxt[t]) for t in has]
+                c_ok[has] = (
+                    self._margins(
+                        pv[has],
+                        np.full(len(has), d),
+                        np.array([c for c, _ in disks]),
+                        np.array([r for _, r in disks], dtype=float),
+                        L * np.array([nxt[t].t - t for t in has], dtype=float),
+                    )
+                    > 0.0
+                )
+        ok_bc = np.zeros((T + 1, T + 1), dtype=bool)
+        ok_bc[td, tr] = b_ok & c_ok[tr] & free
+        self._ok[(i, v)] = (ok_bc & a_ok[:, None], ok_bc)
+        return self._ok[(i, v)]
+
+    def _row(self, i: int, v: int, t_d: int, history: Sequence[Deviation]) -> NDArray[np.bool_]:
+        """Certified regroup steps ``(T+1,)`` for a clean robot leaving at ``t_d``."""
+        ok, ok_bc = self._tables(i, v)
+        last = max(history, key=lambda d: d.regroup, default=None)
+        if last is None or last.regroup <= self._last[i][0][t_d] or not self.polys:
+            return ok[t_d]
+        # the last check passed is the regroup of an earlier deviation: (a) from its disk
+        pw = self.positions[self.ids.index(last.verifier), last.regroup]
+        m = self._margins(
+            pw[None],
+            np.array([self.d_max]),
+            self.positions[v, t_d][None],
+            np.array([self.d_max]),
+            np.array([self.step * (t_d - last.regroup)], dtype=float),
+        )
+        return ok_bc[t_d] if m[0] > 0.0 else np.zeros(self.horizon + 1, dtype=bool)
+
+    # --- decisions ----------------------------------------------------------------------------
+    def certified(
+        self, i: int, v: int, t_d: int, t_r: int, history: Sequence[Deviation] = ()
+    ) -> bool:
+        """Is the deviation of robot i (verifier v, ``t_d -> t_r``) certified, given the
+        robot's earlier deviations ``history`` in this episode (each ending by ``t_d``)?"""
+        if not 0 <= t_d < t_r <= self.horizon or i == v or not self.together[i, v].any():
+            return False  # not a team-mate (together is all False across teams)
+        if self._next_owed[i, t_d + 1] < t_r:
+            return False
+        if not self.attackable[i]:
+            return True
+        if not self.clean[i]:
+            new = Deviation(self.ids[i], t_d, t_r, self.ids[v])
+            return certify(self.plan, [*history, new]).certified
+        return bool(self._row(i, v, t_d, history)[t_r])
+
+    def latest_regroup(
+        self, i: int, v: int, t_d: int, history: Sequence[Deviation] = (), tries: int = 8
+    ) -> int:
+        """The latest regroup step for robot i leaving at ``t_d`` with verifier v that is
+        certified and feasible for an honest robot (planned together at ``t_d`` and ``t_r``),
+        or -1. For a robot that is not clean, :func:`certify` runs on at most ``tries``
+        candidate steps, latest first."""
+        if not 0 <= t_d < self.horizon or not self.together[i, v, t_d]:
+            return -1
+        cand = np.flatnonzero(self.together[i, v, t_d + 1 :]) + t_d + 1
+        if not self.attackable[i] or self.clean[i]:
+            if self.attackable[i]:
+                cand = cand[self._row(i, v, t_d, history)[cand]]
+            else:
+                cand = cand[self._next_owed[i, t_d + 1] >= cand]
+            return int(cand[-1]) if len(cand) else -1
+        for t_r in cand[::-1][:tries]:
+            if self.certified(i, v, t_d, int(t_r), history):
+                return int(t_r)
+        return -1
