@@ -1,0 +1,322 @@
+"""Generated worlds: random scenarios with secured plans and online tasks, from a seed.
+
+Used to test run-time security on worlds nobody designed by hand (:mod:`secenv.runtime`): every
+world is a :class:`~secenv.plan.Plan` that :func:`secenv.security.audit` calls secure, with
+teams of 1 to 3 robots (at least one team with a spare robot), frequent verification events
+(co-observations where teams meet, cameras along each trajectory), forbidden boxes placed as
+close to the trajectories as the audit allows, an obstacle or none, and scripted or Poisson
+online tasks. The same seed gives the same world.
+
+How a world is made:
+
+1. team trajectories: piecewise linear through three keyframes at ``0, T/2, T``, at most
+   ``0.85 v_max``; a team may be routed to meet an earlier one at a random step, which becomes
+   a scheduled co-observation;
+2. cameras on most trajectories every 3 to 9 steps (``range`` 0.3-0.8 m, the camera within
+   it);
+3. forbidden boxes sampled near the trajectories (0.3 ``d_max`` to 3 m away), each kept only if
+   every attackable window stays safe by the audit's closed-form test (stage 1) and no planned
+   path touches it; the world is then audited once more;
+4. an obstacle box kept only if every planned segment stays clear of it;
+5. tasks: scripted items near the trajectories, or a Poisson process over the workspace.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.plan import Plan, PlanError
+from secenv.scenario import Scenario, ScenarioError
+from secenv.security import audit, plan_intrusions, window_margins
+
+Array = NDArray[np.float64]
+SIZE = 10.0  # the workspace is [0, SIZE]^2 (metres)
+_FIELD = {"spacing": 2.0, "sigma_c": 1.0, "gain": 1.0, "sensing_range": 3.0, "process_noise": 0.0}
+
+
+def _interp(keys: list[tuple[int, Array]], T: int) -> Array:
+    t = np.arange(T + 1)
+    kt = [k for k, _ in keys]
+    pts = np.array([p for _, p in keys])
+    return np.stack([np.interp(t, kt, pts[:, 0]), np.interp(t, kt, pts[:, 1])], axis=1)
+
+
+def _step_from(rng: np.random.Generator, p: Array, reach: float) -> Array:
+    """A random point at most ``reach`` from ``p``, inside the workspace margin."""
+    ang = rng.uniform(0, 2 * np.pi)
+    r = reach * np.sqrt(rng.uniform(0, 1))
+    return np.clip(p + r * np.array([np.cos(ang), np.sin(ang)]), 0.5, SIZE - 0.5)
+
+
+def _box(c: Array, w: float, h: float) -> list[list[float]]:
+    x0, y0, x1, y1 = c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+def random_world(
+    seed: int,
+    tasks: Literal["scripted", "poisson"] = "scripted",
+    rate: float = 1.0,
+    max_teams: int = 3,
+    max_robots: int = 3,
+) -> Plan:
+    """A random secured plan with online tasks (see the module docstring).
+
+    ``tasks``: ``"scripted"`` (2-5 items near the trajectories) or ``"poisson"`` (``rate`` per
+    step over the workspace, lifetime 5).
+    """
+    if tasks not in ("scripted", "poisson"):
+        raise ValueError(f"tasks must be 'scripted' or 'poisson', got {tasks!r}")
+    if not (1 <= max_teams and 1 <= max_robots):
+        raise ValueError("max_teams and max_robots must be at least 1")
+    rng = np.random.default_rng(seed)
+    for _ in range(50):  # a draw that does not validate is redrawn (rare)
+        try:
+            return _draw(rng, seed, tasks, rate, max_teams, max_robots)
+        except (ScenarioError, PlanError):
+            continue
+    raise RuntimeError(f"no valid world for seed {seed} in 50 draws")  # pragma: no cover
+
+
+def _draw(
+    rng: np.random.Generator, seed: int, tasks: str, rate: float, max_teams: int, max_robots: int
+) -> Plan:
+    T = int(rng.integers(12, 25))
+    L = 0.5  # v_max dt
+    d_max = float(rng.uniform(0.6, 1.5))
+    n_teams = int(rng.integers(1, max_teams + 1))
+    robots = [int(rng.integers(1, max_robots + 1)) for _ in range(n_teams)]
+    if max_robots >= 2 and max(robots) < 2:
+        robots[int(rng.integers(n_teams))] = 2  # a spare robot to send to tasks
+    speed = 0.85 * L
+    trajs: list[Array] = []
+    schedule: list[dict[str, Any]] = []
+    half = T // 2
+    for p in range(n_teams):
+        if p > 0 and rng.uniform() < 0.7:  # meet an earlier team at t_m
+            a = int(rng.integers(p))
+            t_m = int(rng.integers(2, T - 1))
+            meet = trajs[a][t_m] + (0.85 * d_max) * rng.uniform(-1, 1, 2) / np.sqrt(2)
+            keys = [
+                (0, _step_from(rng, meet, speed * t_m)),
+                (t_m, meet),
+                (T, _step_from(rng, meet, speed * (T - t_m))),
+            ]
+            q = _interp(keys, T)
+            if np.linalg.norm(q[t_m] - trajs[a][t_m]) <= 0.9 * d_max:
+                schedule.append({"teams": [a + 1, p + 1], "t": t_m})
+        else:
+            start = rng.uniform(1.0, SIZE - 1.0, 2)
+            mid = _step_from(rng, start, speed * half)
+            keys = [(0, start), (half, mid), (T, _step_from(rng, mid, speed * (T - half)))]
+            q = _interp(keys, T)
+        if np.any(np.linalg.norm(np.diff(q, axis=0), axis=1) > speed + 1e-9):
+            raise ScenarioError("too fast")  # clipping at the border can lengthen a leg
+        trajs.append(q)
+    traj = np.stack(trajs)
+    cameras = []
+    for p in range(n_teams):
+        if rng.uniform() < 0.4:
+            continue  # no cameras on this trajectory
+        t = int(rng.integers(2, 6))
+        k = 0
+        while t < T - 1:
+            rng_r = float(rng.uniform(0.3, 0.8))
+            pos = traj[p, t] + 0.5 * rng_r * rng.uniform(-1, 1, 2) / np.sqrt(2)
+            cameras.append(
+                {
+                    "name": f"cam_{p + 1}_{k}",
+                    "position": pos.tolist(),
+                    "range": rng_r,
+                    "times": [t],
+                    "teams": [p + 1],
+                }
+            )
+            k += 1
+            t += int(rng.integers(3, 10))
+    base: dict[str, Any] = {
+        "name": f"generated_{seed}",
+        "description": f"secenv.worlds.random_world({seed})",
+        "bounds": [[0.0, 0.0], [SIZE, SIZE]],
+        "horizon": T,
+        "dt": 1.0,
+        "v_max": L,
+        "d_max": d_max,
+        "obstacles": [],
+        "forbidden": [],
+        "teams": [
+            {"start": traj[p, 0].tolist(), "goal": traj[p, -1].tolist(), "robots": robots[p]}
+            for p in range(n_teams)
+        ],
+        "schedule": schedule,
+        "cameras": cameras,
+        "field": _FIELD,
+        "attacker": {
+            "robots": None,
+            "from_time": 0 if rng.uniform() < 0.7 else int(rng.integers(1, T // 2)),
+        },
+    }
+    plan = _plan(base, traj)
+    want = int(rng.integers(1, 4))
+    for k in range(40):  # forbidden boxes as near as the audit allows
+        if len(base["forbidden"]) >= want:
+            break
+        p, t = int(rng.integers(n_teams)), int(rng.integers(T + 1))
+        ang = rng.uniform(0, 2 * np.pi)
+        dist = rng.uniform(0.3 * d_max, 3.0)
+        c = traj[p, t] + dist * np.array([np.cos(ang), np.sin(ang)])
+        w, h = rng.uniform(0.2, 1.5, 2)
+        vert = _box(c, float(w), float(h))
+        if np.min(vert) < 0.0 or np.max(vert) > SIZE:
+            continue
+        trial = {**base, "forbidden": [*base["forbidden"], {"name": f"F{k}", "vertices": vert}]}
+        cand = _plan(trial, traj)
+        if _stage1_secure(cand):
+            base, plan = trial, cand
+    if rng.uniform() < 0.5:  # an obstacle box clear of every planned segment
+        c = rng.uniform(1.0, SIZE - 1.0, 2)
+        w, h = rng.uniform(0.3, 1.2, 2)
+        trial = {**base, "obstacles": [{"name": "O", "vertices": _box(c, float(w), float(h))}]}
+        cand = _plan(trial, traj)
+        if not cand.check() and not _inside_any(cand):
+            base, plan = trial, cand
+    if tasks == "scripted":
+        items = []
+        for _ in range(int(rng.integers(2, 6))):
+            p, t = int(rng.integers(n_teams)), int(rng.integers(1, T - 2))
+            pos = _step_from(rng, traj[p, t], 2.5)
+            items.append(
+                {
+                    "t": t,
+                    "position": pos.tolist(),
+                    "radius": 0.3,
+                    "lifetime": int(rng.integers(3, 7)),
+                }
+            )
+        base["tasks"] = {"kind": "scripted", "items": items}
+    else:
+        base["tasks"] = {"kind": "poisson", "rate": float(rate), "radius": 0.3, "lifetime": 5}
+    plan = _plan(base, traj)
+    if not audit(plan).secure:  # pragma: no cover - every box was checked
+        raise RuntimeError(f"world {seed} does not audit secure")
+    plan.metadata["generator"] = {"function": "secenv.worlds.random_world", "seed": seed}
+    return plan
+
+
+def _stage1_secure(plan: Plan) -> bool:
+    """Every attackable window is safe by the audit's closed-form test (stage 1), and no
+    planned path touches a forbidden region: secure, and cheap to decide."""
+    if plan_intrusions(plan):
+        return False
+    sc, t_c = plan.scenario, plan.scenario.attacker.from_time
+    rows = []
+    for r in plan.robots:
+        if not sc.attackable(r.id):
+            continue
+        for a, b in itertools.pairwise(r.events):
+            if b.t > t_c:
+                (c1, r1), (c2, r2) = plan.disk(r.id, a), plan.disk(r.id, b)
+                rows.append((c1, r1, c2, r2, sc.step_length * (b.t - a.t)))
+    if not rows:
+        return True
+    m, _, _ = window_margins(
+        plan,
+        np.array([w[0] for w in rows]),
+        np.array([w[1] for w in rows], dtype=float),
+        np.array([w[2] for w in rows]),
+        np.array([w[3] for w in rows], dtype=float),
+        np.array([w[4] for w in rows], dtype=float),
+    )
+    return bool(np.all(m > 0.0))
+
+
+def _inside_any(plan: Plan) -> bool:
+    """Some camera, start or goal lies inside an obstacle or forbidden region."""
+    sc = plan.scenario
+    pts = (
+        [c.position for c in sc.cameras] + [t.start for t in sc.teams] + [t.goal for t in sc.teams]
+    )
+    arr = np.asarray(pts, dtype=np.float64)
+    polys = sc.obstacle_polygons() + sc.forbidden_polygons()
+    return any(bool(np.any(poly.contains(arr))) for poly in polys)
+
+
+def _plan(spec: dict[str, Any], traj: Array) -> Plan:
+    sc = Scenario.from_dict(spec)
+    plan = Plan.from_simple(sc, traj).validate()
+    return plan
+
+
+def departure_probe_world(seed: int) -> Plan:
+    """A world built to probe the departure window (:mod:`secenv.runtime`, window (a)).
+
+    Team 1 (two robots) and team 2 (one robot, not attackable) travel side by side at nearly
+    full speed in a random direction, team 2 ahead by most of ``d_max``; they co-observe at a
+    step ``t_m``. A small forbidden box is placed behind and beside team 1, just outside the
+    sensing disk around team 1 at the step ``t_d`` an online task appears (a scripted task near
+    the trajectory). The plan audits secure, but a compromised spare robot of team 1 that
+    touches the box and is back with its team-mate at ``t_d`` would pass every check if it were
+    granted the deviation: the window from its last check to the departure reaches the box.
+    A box that makes the plan insecure is redrawn.
+    """
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        T = int(rng.integers(16, 25))
+        L, d_max = 0.5, float(rng.uniform(0.8, 1.2))
+        speed = float(rng.uniform(0.9, 0.98)) * L
+        ang = rng.uniform(0, 2 * np.pi)
+        u = np.array([np.cos(ang), np.sin(ang)])
+        n = np.array([-u[1], u[0]])
+        length = speed * T
+        start = np.array([SIZE / 2, SIZE / 2]) - u * length / 2
+        ahead = float(rng.uniform(0.8, 0.95)) * d_max
+        t = np.arange(T + 1)[:, None]
+        q1 = start + t * speed * u
+        q2 = q1 + ahead * u
+        t_d = int(rng.integers(4, 9))
+        t_m = t_d + int(rng.integers(2, 6))
+        side = n if rng.uniform() < 0.5 else -n
+        back = float(rng.uniform(0.5, 1.5))
+        c = q1[t_d] + side * (d_max + float(rng.uniform(0.0, 0.3))) - u * back
+        w, h = (float(x) for x in rng.uniform(0.15, 0.4, 2))
+        task = q1[t_d] + u * float(rng.uniform(0.5, 1.5)) - side * float(rng.uniform(0.0, 0.5))
+        spec: dict[str, Any] = {
+            "name": f"departure_probe_{seed}",
+            "description": f"secenv.worlds.departure_probe_world({seed})",
+            "bounds": [[-2.0, -2.0], [SIZE + 2.0, SIZE + 2.0]],
+            "horizon": T,
+            "dt": 1.0,
+            "v_max": L,
+            "d_max": d_max,
+            "obstacles": [],
+            "forbidden": [{"name": "box", "vertices": _box(c, w, h)}],
+            "teams": [
+                {"start": q1[0].tolist(), "goal": q1[-1].tolist(), "robots": 2},
+                {"start": q2[0].tolist(), "goal": q2[-1].tolist(), "robots": 1},
+            ],
+            "schedule": [{"teams": [1, 2], "t": t_m}],
+            "field": _FIELD,
+            "tasks": {
+                "kind": "scripted",
+                "items": [{"t": t_d, "position": task.tolist(), "radius": 0.3, "lifetime": 3}],
+            },
+            "attacker": {"robots": ["robot_1_1", "robot_1_2"], "from_time": 0},
+        }
+        if np.min(spec["forbidden"][0]["vertices"]) < -2.0 or np.max(q2) > SIZE + 2.0:
+            continue
+        try:
+            plan = _plan(spec, np.stack([q1, q2]))
+        except (ScenarioError, PlanError):
+            continue
+        if audit(plan).secure:
+            plan.metadata["generator"] = {
+                "function": "secenv.worlds.departure_probe_world",
+                "seed": seed,
+                "t_depart": t_d,
+            }
+            return plan
+    raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
