@@ -79,8 +79,27 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return _cmd_plan_flow(args)
     from tqdm import tqdm
 
-    from baselines.planners.admm import ADMMError, ADMMSettings, Margins, plan_admm
+    from baselines.planners.admm import (
+        ADMMError,
+        ADMMSettings,
+        InfeasibleError,
+        Margins,
+        plan_admm,
+    )
     from secenv.security import audit
+
+    def command_line() -> str:
+        """The ``secenv plan`` command line that reproduces an ADMM plan (kept in its metadata)."""
+        parts = ["secenv plan", str(args.target), "--planner", args.planner]
+        parts += ["--max-iter", str(args.max_iter), "--rho", f"{args.rho:g}"]
+        for flag, key in (("--init", "init"), ("--time-budget", "time_budget")):
+            if getattr(args, key, None) is not None:
+                parts += [flag, str(getattr(args, key))]
+        if getattr(args, "clearance", None) is not None:
+            parts += ["--clearance", f"{args.clearance:g}"]
+        for spec in getattr(args, "coobs", None) or []:
+            parts += ["--coobs", spec]
+        return " ".join([*parts, "-o", str(args.output)])
 
     target = load_any(args.target)
     scenario = target.scenario if isinstance(target, Plan) else target
@@ -91,10 +110,34 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     margins = Margins()
     if getattr(args, "clearance", None) is not None:
         margins = Margins(region=args.clearance)
-    settings = ADMMSettings(max_iter=args.max_iter, rho=args.rho)
-    bar = tqdm(total=settings.max_iter, desc=f"{args.planner} {scenario.name}", unit="it")
+    budget = getattr(args, "time_budget", None)
+    if budget is not None and not budget > 0:
+        print(f"error: --time-budget must be positive seconds, got {budget}", file=sys.stderr)
+        return 2
+    schedule = [{"teams": list(c.teams), "t": c.t} for c in scenario.schedule]
+    for spec in getattr(args, "coobs", None) or []:
+        try:
+            a, b, t = (int(x) for x in spec.split(","))
+        except ValueError:
+            print(f"error: --coobs {spec!r}: expected TEAM_A,TEAM_B,STEP", file=sys.stderr)
+            return 2
+        n, T = len(scenario.teams), scenario.horizon
+        if not (1 <= a <= n and 1 <= b <= n and a != b and 0 <= t <= T):
+            print(
+                f"error: --coobs {spec!r}: need two different teams in 1..{n} and a step in 0..{T}",
+                file=sys.stderr,
+            )
+            return 2
+        schedule.append({"teams": [a, b], "t": t})
+    settings = ADMMSettings(max_iter=args.max_iter, rho=args.rho, time_budget=budget)
+    bars = []  # created on the first iteration (nothing to show when the problem is refused)
 
     def progress(entry: dict[str, float]) -> None:
+        if not bars:
+            bars.append(
+                tqdm(total=settings.max_iter, desc=f"{args.planner} {scenario.name}", unit="it")
+            )
+        bar = bars[0]
         bar.update(1)
         bar.set_postfix(
             obj=f"{entry['objective']:.3f}",
@@ -106,14 +149,19 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     try:
         plan = plan_admm(
             scenario,
+            schedule=schedule,
             init=init,
             secured=secured,
             settings=settings,
             margins=margins,
             progress=progress,
         )
-    except ADMMError as exc:
-        bar.close()
+    except InfeasibleError as exc:  # proved before iterating: an input error
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ADMMError as exc:  # no convergence, the time budget ran out, NaN
+        for bar in bars:
+            bar.close()
         print(f"error: {exc}", file=sys.stderr)
         if exc.result is not None:  # keep the last iterate and the log (not a valid plan)
             failed = Path(args.output).with_suffix(".failed.json")
@@ -127,12 +175,17 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             atomic_write_text(failed, json.dumps(dump))
             print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
         return 3
-    bar.close()
+    for bar in bars:
+        bar.close()
     m = plan.metadata
+    m["command"] = command_line()
     print(
         f"{m['planner']}: objective {m['objective']:.4f}, diag(Y_T) min {m['info_min']:.3f} "
         f"max {m['info_max']:.3f}, {m['iterations']} iterations, {m['solve_time_s']:.1f} s"
     )
+    if not m["converged"]:
+        why = "time budget" if m["stop"] == "time_budget" else "iteration limit"
+        print(f"not converged: a feasible iterate at the {why} (stop = {m['stop']})")
     print(
         "max violation per constraint: "
         + ", ".join(f"{k} {v:.2e}" for k, v in m["max_violation"].items())
@@ -378,7 +431,15 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--json", help="also write the full report as JSON here")
     a.set_defaults(func=_cmd_audit)
     p = sub.add_parser(
-        "plan", help="plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
+        "plan",
+        help="plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)",
+        epilog="exit status: 0 plan written (a feasible ADMM iterate at the iteration limit or "
+        "the time budget is written too, reported as not converged); 2 bad input, including a "
+        "problem proved to have no plan before iterating (the reasons are printed: a goal out "
+        "of reach, a waypoint or camera that cannot be visited in time, teams that cannot meet "
+        "for a co-observation, a window attackable in every plan); 3 no plan found (ADMM did "
+        "not reach a feasible point in --max-iter iterations or --time-budget seconds, or "
+        "the flow planner failed; ADMM writes its last iterate to OUTPUT.failed.json)",
     )
     p.add_argument(
         "target",
@@ -393,7 +454,22 @@ def build_parser() -> argparse.ArgumentParser:
         "admm-unsecured first)",
     )
     p.add_argument("--init", help="plan file to initialize from (default: straight lines)")
+    p.add_argument(
+        "--coobs",
+        action="append",
+        metavar="A,B,T",
+        help="admm: an extra co-observation of teams A and B at step T, added to the "
+        "scenario's schedule (repeatable); kept in the plan's verification events",
+    )
     p.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
+    p.add_argument(
+        "--time-budget",
+        type=float,
+        default=None,
+        metavar="S",
+        help="ADMM wall-clock budget in seconds (default: none); at an infeasible iterate "
+        "the error names the residuals and the most violated constraint family (exit 3)",
+    )
     p.add_argument(
         "--rho",
         type=float,

@@ -76,9 +76,10 @@ def test_plan_command_writes_a_secured_plan_and_reports_failure(tmp_path, write,
     assert "0 vulnerable windows" in capsys.readouterr().out
     assert main(["audit", str(out)]) == 0
     bad = write("bad.yaml", TINY.format(T=4, t=2))  # 3 m in 4 steps of 0.5 m: infeasible
-    assert main(["plan", str(bad), "--max-iter", "12", "-o", str(tmp_path / "b.json")]) == 3
-    assert "velocity" in capsys.readouterr().err
-    assert (tmp_path / "b.failed.json").exists() and not (tmp_path / "b.json").exists()
+    # proved before iterating since issue 14: an input error (2), nothing written
+    assert main(["plan", str(bad), "--max-iter", "12", "-o", str(tmp_path / "b.json")]) == 2
+    assert "goal (3.50, 1.00) is 3.000 m from its start" in capsys.readouterr().err
+    assert not (tmp_path / "b.failed.json").exists() and not (tmp_path / "b.json").exists()
 
 
 def test_errors_exit_2_with_a_message(tmp_path, capsys):
@@ -112,3 +113,31 @@ def test_plan_command_flow_secures_a_plan(tmp_path, capsys):
     assert main(["plan", str(grazing), "--planner", "flow", "-o", str(tmp_path / "g.json")]) == 3
     assert "too close" in capsys.readouterr().err
     assert not (tmp_path / "g.json").exists()
+
+
+def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
+    bad = write("bad.yaml", TINY.format(T=4, t=2))  # 3 m in 4 steps of 0.5 m: proved up front
+    assert (
+        main(["plan", str(bad), "--planner", "admm-unsecured", "-o", str(tmp_path / "b.json")]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "no plan exists" in err and "3.000 m from its start" in err and "1.980 m" in err
+    assert not (tmp_path / "b.json").exists() and not (tmp_path / "b.failed.json").exists()
+    sc = write("tiny.yaml", TINY.format(T=10, t=5))
+    out = tmp_path / "p.json"
+    assert main(["plan", str(sc), "--time-budget", "0.05", "-o", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "time budget of 0.05 s ran out" in err and "most violated" in err
+    assert (tmp_path / "p.failed.json").exists() and not out.exists()
+    assert main(["plan", str(sc), "--time-budget", "0", "-o", str(out)]) == 2
+    assert main(["plan", str(sc), "--coobs", "1,1,3", "-o", str(out)]) == 2
+    assert main(["plan", str(sc), "--coobs", "1,2", "-o", str(out)]) == 2
+    assert "expected TEAM_A,TEAM_B,STEP" in capsys.readouterr().err
+
+
+def test_plan_command_refuses_thesis_6_6_and_plans_it_with_extra_coobservations(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["plan", "thesis_6_6", "-o", str(out)]) == 2  # in about a second
+    assert "team 3: window start@0 -> coobs@18 is attackable" in capsys.readouterr().err
+    assert main(["audit", "thesis_6_6_admm"]) == 0  # the shipped secured plan
+    assert "21 windows, 0 vulnerable: plan is SECURE" in capsys.readouterr().out

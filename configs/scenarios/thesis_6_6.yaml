@@ -11,6 +11,15 @@
 #    computed by secenv.security.regroup_table and are always <= T.
 # Not given, chosen here: task radius 0.3 m and a lifetime of 5 steps; zone geometry, starts,
 # goals, d_max and field parameters as in thesis_4_5_1.yaml.
+# (Note, issue 14: these are thesis_4_5_1.yaml's *first* choice (commit 70f73a0: d_max = 1 m,
+# Zone 2 at x 6.5-7.5), which it later changed because no secure plan existed; team 3's goal is
+# (6.5, 7.5) here and the Sec. 4.5.1 camera is left out.) Security: with this schedule no plan
+# is secure, whatever the trajectories: team 3's window from its start to the co-observation at
+# t = 18 reaches Zone 2 (1.5 m from its start, then at most 6.5 m to its position at t = 18,
+# within the 9 m of 18 steps); `secenv plan thesis_6_6` says so and exits 2. The secured plan
+# configs/plans/thesis_6_6_admm.json keeps this scenario unchanged and adds two co-observations
+# to its own verification events (teams 2-3 at t = 5, teams 1-3 at t = 13; its metadata has
+# the command line).
 name: thesis_6_6
 description: "Sec. 6.6: online tasks, team 1 of three robots, teams 2 and 3 of one"
 bounds: [[0.0, 0.0], [8.0, 8.0]]

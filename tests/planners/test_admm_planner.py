@@ -1,6 +1,7 @@
 """plan_admm end to end: feasibility checked independently, security by the audit."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -63,11 +64,26 @@ def test_planner_improves_on_its_straight_line_initialization(small_plans):
 
 
 def test_infeasible_problem_raises_with_the_last_iterate():
-    d = dict(SMALL, horizon=5, schedule=[])  # 4 m in 5 steps of 0.5 m: impossible
+    # a wall across the workspace: no proof before iterating (the reachable-set bounds ignore
+    # obstacles), so the solver runs and fails at its iteration limit (goals out of reach are
+    # refused up front: tests/planners/test_admm_feasibility.py)
+    wall = {"name": "wall", "vertices": [[0, 1.9], [5, 1.9], [5, 2.1], [0, 2.1]]}
+    d = dict(
+        SMALL,
+        schedule=[],
+        forbidden=[],
+        obstacles=[wall],
+        teams=[{"start": [1.0, 0.5], "goal": [1.0, 3.5]}],
+    )
     sc = Scenario.from_dict(d)
-    with pytest.raises(ADMMError, match="velocity") as info:
+    with pytest.raises(ADMMError, match="no convergence in 15 iterations") as info:
         plan_admm(sc, secured=False, settings=ADMMSettings(max_iter=15))
+    msg = str(info.value)
+    # the iterate is stretched against the wall: speed and wall both violated, each named
+    assert re.search(r"most violated constraint family: (velocity|region \(wall\)) \(", msg)
+    assert re.search(r"\(most violated: (velocity|region)\)$", msg)
     assert info.value.result is not None and np.isfinite(info.value.result.X).all()
+    assert info.value.result.stop == "max_iter"
 
 
 def test_bad_requests_are_rejected_clearly():
@@ -124,3 +140,19 @@ def test_thesis_4_plans_from_the_shipped_scenarios(name, secured, rho):
         assert audit(plan).secure
     elif name == "thesis_4_5_1":
         assert not audit(plan).secure
+
+
+def test_shipped_secured_thesis_6_6_plan_audits_secure():
+    """The scenario's schedule has no secure plan; the shipped one adds two co-observations."""
+    sc = load_scenario("thesis_6_6")
+    plan = load_plan(PLANS / "thesis_6_6_admm.json", scenario=sc)
+    report = audit(plan)
+    assert report.secure and len(report.windows) == 21
+    m = plan.metadata
+    assert m["planner"] == "admm" and m["converged"] and m["stop"] == "converged"
+    schedule = [{"teams": list(c.teams), "t": c.t} for c in sc.schedule]
+    extra = [{"teams": [2, 3], "t": 5}, {"teams": [1, 3], "t": 13}]
+    assert m["schedule"] == schedule + extra
+    assert "--coobs 2,3,5 --coobs 1,3,13" in m["command"] and m["init"].startswith("plan admm-")
+    v = violations(sc, plan.trajectories, m["schedule"], secured=True)
+    assert max(v.values()) <= 1e-6, v

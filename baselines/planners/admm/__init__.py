@@ -3,9 +3,19 @@
 from baselines.planners.admm.planner import (
     ADMMError,
     ADMMSettings,
+    BudgetError,
+    InfeasibleError,
     Margins,
     plan_admm,
     straight_lines,
 )
 
-__all__ = ["ADMMError", "ADMMSettings", "Margins", "plan_admm", "straight_lines"]
+__all__ = [
+    "ADMMError",
+    "ADMMSettings",
+    "BudgetError",
+    "InfeasibleError",
+    "Margins",
+    "plan_admm",
+    "straight_lines",
+]

@@ -35,9 +35,16 @@ from baselines.planners.admm.constraints import (
     Velocity,
     WaypointWindow,
 )
-from baselines.planners.admm.solver import ADMMError, ADMMResult, ADMMSettings, solve
+from baselines.planners.admm.feasibility import InfeasibleError, check_feasible
+from baselines.planners.admm.solver import (
+    ADMMError,
+    ADMMResult,
+    ADMMSettings,
+    BudgetError,
+    solve,
+)
 from secenv.mapping import DEFAULT_BETA, InformationField
-from secenv.plan import Plan
+from secenv.plan import Plan, VerificationEvent
 from secenv.scenario import Scenario
 
 Array = NDArray[np.float64]
@@ -86,6 +93,14 @@ def straight_lines(scenario: Scenario) -> Array:
     return s[:, None, :] + lam * (g - s)[:, None, :]
 
 
+def reachability_events(
+    scenario: Scenario, schedule: list[dict[str, Any]], team: int, template: Plan | None = None
+) -> tuple[VerificationEvent, ...]:
+    """The chain of verification events of every robot of ``team`` (1-based) in a plan."""
+    template = template or Plan.from_simple(scenario, straight_lines(scenario), schedule)
+    return next(r for r in template.robots if r.team == team).events
+
+
 def reachability_windows(
     scenario: Scenario, schedule: list[dict[str, Any]], margin: float
 ) -> list[tuple[Focus, Focus, float]]:
@@ -99,7 +114,7 @@ def reachability_windows(
     for p in range(1, len(scenario.teams) + 1):
         robot = next(r for r in template.robots if r.team == p)
         foci = []
-        for e in robot.events:
+        for e in reachability_events(scenario, schedule, p, template):
             centre, radius = template.disk(robot.id, e)
             if e.kind in ("coobs", "regroup"):
                 foci.append((Focus(team=team_of[e.verifier] - 1, t=e.t), radius, e.t))
@@ -173,17 +188,32 @@ def plan_admm(
     """Plan trajectories maximizing the smooth-min map information under the constraints.
 
     ``schedule`` defaults to the scenario's co-observation schedule; ``init`` is a plan or
-    trajectories ``(P, T+1, 2)`` (default: :func:`straight_lines`). Raises :class:`ADMMError`
-    (with the last iterate attached) when the solver does not reach a feasible point; a feasible
-    point at the iteration limit is returned with ``metadata["converged"] = False``.
+    trajectories ``(P, T+1, 2)`` (default: :func:`straight_lines`; a plan's own
+    co-observations are not taken over, pass them as ``schedule``).
+
+    Before iterating, :func:`~.feasibility.check_feasible` looks for proofs that no plan exists
+    (a goal out of reach, a waypoint or camera that cannot be visited in time, teams that cannot
+    meet for a co-observation, a window attackable in every plan, ...) and raises
+    :class:`InfeasibleError` naming them. Raises :class:`ADMMError` (with the last iterate
+    attached) when the solver does not reach a feasible point, :class:`BudgetError` (a
+    subclass) when ``settings.time_budget`` ran out first; a feasible point at the iteration
+    limit or the time budget is returned with ``metadata["converged"] = False`` and
+    ``metadata["stop"]`` saying which.
     """
     settings = settings or ADMMSettings()
     margins = margins or Margins()
     items = _schedule(scenario, schedule)
+    check_feasible(scenario, items, secured, margins)
     T, P = scenario.horizon, len(scenario.teams)
     if init is None:
         X0 = straight_lines(scenario)
+        init_name = "straight lines"
     else:
+        init_name = (
+            f"plan {init.metadata.get('planner', 'given')} {init.digest()[:12]}"
+            if isinstance(init, Plan)
+            else "trajectories given"
+        )
         X0 = np.array(init.trajectories if isinstance(init, Plan) else init, dtype=np.float64)
         if X0.shape != (P, T + 1, 2):
             raise ValueError(f"init trajectories have shape {X0.shape}, need {(P, T + 1, 2)}")
@@ -204,8 +234,15 @@ def plan_admm(
             raise
         worst = violations(scenario, exc.result.X, items, secured)
         detail = ", ".join(f"{k} {v:.2e}" for k, v in worst.items())
-        raise ADMMError(f"{exc}; largest violations: {detail}", exc.result) from None
-    return _as_plan(scenario, items, result, field, secured, settings, beta, margins)
+        top = max(worst, key=worst.__getitem__)
+        raise type(exc)(
+            f"{exc}; largest violations of the true constraints (m): {detail} "
+            f"(most violated: {top})",
+            exc.result,
+        ) from None
+    plan = _as_plan(scenario, items, result, field, secured, settings, beta, margins)
+    plan.metadata["init"] = init_name
+    return plan
 
 
 def _as_plan(
@@ -226,7 +263,9 @@ def _as_plan(
         "info_min": float(y.min()),
         "info_max": float(y.max()),
         "iterations": result.iterations,
+        "schedule": items,
         "converged": result.converged,
+        "stop": result.stop,
         "primal_residual": result.primal_residual,
         "dual_residual": result.dual_residual,
         "rho": result.rho,
@@ -240,4 +279,12 @@ def _as_plan(
     return Plan.from_simple(scenario, result.X, items, metadata=meta).validate()
 
 
-__all__ = ["ADMMError", "ADMMSettings", "Margins", "plan_admm", "straight_lines"]
+__all__ = [
+    "ADMMError",
+    "ADMMSettings",
+    "BudgetError",
+    "InfeasibleError",
+    "Margins",
+    "plan_admm",
+    "straight_lines",
+]

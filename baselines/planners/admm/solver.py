@@ -21,9 +21,12 @@ conditions swapped, which would *lower* the penalty while the constraints are vi
 The solver stops when the caller's feasibility test passes, the primal residual is below its
 tolerance and either the dual residual is too or the objective has stopped moving (relative
 change below ``tol_objective`` over ``window`` iterations). NaN or inf anywhere raises
-:class:`ADMMError`; so does reaching ``max_iter`` at an infeasible iterate (the last iterate is
-attached to the error, nothing is lost). A feasible iterate at ``max_iter`` is returned with
-``converged = False``.
+:class:`ADMMError`; so does reaching ``max_iter`` at an infeasible iterate, and running out of
+the wall-clock ``time_budget`` (seconds, checked after every inner quasi-Newton step, so it is
+overrun by at most one step; :class:`BudgetError`) at an infeasible iterate. These errors name
+the last residuals and the constraint family farthest from its feasible set, and carry the
+last iterate (nothing is lost). A feasible iterate at ``max_iter`` or at the end of the budget
+is returned with ``converged = False`` and ``stop`` saying which.
 """
 
 from __future__ import annotations
@@ -50,6 +53,10 @@ class ADMMError(RuntimeError):
         self.result = result
 
 
+class BudgetError(ADMMError):
+    """The wall-clock budget (``ADMMSettings.time_budget``) ran out at an infeasible iterate."""
+
+
 @dataclass
 class ADMMResult:
     """Final iterate and the iteration log (one dict per outer iteration)."""
@@ -63,6 +70,7 @@ class ADMMResult:
     rho: float
     solve_time: float
     log: list[dict[str, float]] = field(default_factory=list)
+    stop: str = "converged"  # or "max_iter", "time_budget"
 
 
 @dataclass(frozen=True)
@@ -80,10 +88,36 @@ class ADMMSettings:
     tol_objective: float = 1e-4  # relative objective change over `window` iterations
     window: int = 10
     stall_raise: float = 0.9  # raise rho when infeasible and r > stall_raise * r a window ago
+    time_budget: float | None = None  # wall-clock seconds for the whole solve (None: no limit)
 
 
 def _evaluate(constraints: Sequence[Constraint], X: Array) -> list[Linearization]:
     return [c.evaluate(X) for c in constraints]
+
+
+def family(c: Constraint) -> str:
+    """Name of a constraint family: its kind, with the region for per-region families."""
+    poly = getattr(c, "polygon", None)
+    return c.kind if poly is None else f"{c.kind} ({poly.name})"
+
+
+def family_violations(constraints: Sequence[Constraint], X: Array) -> dict[str, float]:
+    """Largest distance of ``D(X)`` from its feasible set per family (0: the family holds)."""
+    out: dict[str, float] = {}
+    for c in constraints:
+        v = c.evaluate(X).value
+        gap = np.linalg.norm(v - c.project(v), axis=-1)
+        name = family(c)
+        out[name] = max(out.get(name, 0.0), float(gap.max(initial=0.0)))
+    return out
+
+
+def _worst(constraints: Sequence[Constraint], X: Array) -> str:
+    fam = family_violations(constraints, X)
+    if not fam:
+        return "no constraints"
+    name = max(fam, key=fam.__getitem__)
+    return f"most violated constraint family: {name} ({fam[name]:.3g})"
 
 
 def solve(
@@ -102,6 +136,18 @@ def solve(
     """
     settings = settings or ADMMSettings()
     start = time.perf_counter()
+    budget = settings.time_budget
+    if budget is not None and not budget > 0:
+        raise ValueError(f"time_budget must be positive seconds or None, got {budget}")
+    deadline = np.inf if budget is None else start + budget
+
+    def out_of_time() -> bool:
+        return time.perf_counter() >= deadline
+
+    def check_time(_: object) -> None:  # L-BFGS-B callback: stop the inner solve in time
+        if out_of_time():
+            raise StopIteration
+
     X = np.array(X0, dtype=np.float64)
     if not np.all(np.isfinite(X)):
         raise ADMMError("initial trajectories contain NaN or inf")
@@ -135,6 +181,7 @@ def solve(
             jac=True,
             method="L-BFGS-B",
             options={"maxiter": settings.inner_iter},
+            callback=None if budget is None else check_time,
         )
         flat = X.ravel().copy()
         flat[mask] = opt.x
@@ -173,6 +220,19 @@ def solve(
             return ADMMResult(
                 X, phi, k, True, r_norm, s_norm, rho, time.perf_counter() - start, log
             )
+        if out_of_time():
+            elapsed = time.perf_counter() - start
+            result = ADMMResult(
+                X, phi, k, False, r_norm, s_norm, rho, elapsed, log, stop="time_budget"
+            )
+            if ok:  # feasible but still moving: usable, reported as not converged
+                return result
+            raise BudgetError(
+                f"time budget of {budget:g} s ran out after {k} iterations ({elapsed:.2f} s) "
+                f"at an infeasible iterate: primal residual {r_norm:.3g}, dual residual "
+                f"{s_norm:.3g}, rho {rho:.3g}; {_worst(constraints, X)}",
+                result,
+            )
         factor = 1.0
         stuck = (
             not ok
@@ -196,11 +256,13 @@ def solve(
         rho,
         time.perf_counter() - start,
         log,
+        stop="max_iter",
     )
     if feasible(X):  # feasible but still moving: usable, reported as not converged
         return result
     raise ADMMError(
         f"no convergence in {settings.max_iter} iterations (primal residual {r_norm:.3g}, "
-        f"dual residual {s_norm:.3g}, rho {rho:.3g}, feasible {feasible(X)})",
+        f"dual residual {s_norm:.3g}, rho {rho:.3g}, feasible False; "
+        f"{_worst(constraints, X)})",
         result,
     )
