@@ -380,12 +380,16 @@ class DeviationTable:
     def _tables(self, i: int, v: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         """``(ok, ok_bc)`` ``(T+1, T+1)`` for robot i verified by v: ``ok_bc[t_d, t_r]``:
         windows (b), (c) safe by stage 1 and nothing owed in between; ``ok``: also (a) from
-        the last planned event."""
+        the last planned event. Only steps at which the two are planned together are tested
+        (others stay False: no honest robot would leave or rejoin there)."""
         if (i, v) in self._ok:
             return self._ok[(i, v)]
         T, L, d = self.horizon, self.step, self.d_max
         pv = self.positions[v]
         td, tr = np.triu_indices(T + 1, k=1)
+        tog = self.together[i, v]
+        keep = tog[td] & tog[tr]  # only steps an honest robot can leave and rejoin at
+        td, tr = td[keep], tr[keep]
         free = self._next_owed[i, td + 1] >= tr
         a_ok = np.ones(T + 1, dtype=bool)
         b_ok = np.ones(len(td), dtype=bool)
@@ -439,9 +443,13 @@ class DeviationTable:
         self, i: int, v: int, t_d: int, t_r: int, history: Sequence[Deviation] = ()
     ) -> bool:
         """Is the deviation of robot i (verifier v, ``t_d -> t_r``) certified, given the
-        robot's earlier deviations ``history`` in this episode (each ending by ``t_d``)?"""
-        if not 0 <= t_d < t_r <= self.horizon or i == v or not self.together[i, v].any():
-            return False  # not a team-mate (together is all False across teams)
+        robot's earlier deviations ``history`` in this episode (each ending by ``t_d``)? Only
+        deviations that are feasible for an honest robot (planned together with ``v`` at
+        ``t_d`` and ``t_r``) are considered; others are refused."""
+        if not 0 <= t_d < t_r <= self.horizon or i == v:
+            return False
+        if not (self.together[i, v, t_d] and self.together[i, v, t_r]):
+            return False  # also: not team-mates (together is all False across teams)
         if self._next_owed[i, t_d + 1] < t_r:
             return False
         if not self.attackable[i]:

@@ -238,8 +238,9 @@ class SimCore:
         if not table.certified(robot, verifier, t, regroup, history):
             raise ValueError(
                 f"deviation of {ids[robot]} from step {t} to {regroup} (verifier "
-                f"{ids[verifier]}) is not certified: some window of its realized chain could "
-                "reach a forbidden region (secenv.runtime.certify shows which)"
+                f"{ids[verifier]}) is not certified: the two are not planned together at both "
+                "steps, or a window of its realized chain could reach a forbidden region "
+                "(secenv.runtime.certify shows which)"
             )
         gap = float(np.linalg.norm(state.pos[entry, robot] - state.pos[entry, verifier]))
         if gap > self.scenario.d_max + CHECK_TOL:
