@@ -125,9 +125,9 @@ def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
     assert not (tmp_path / "b.json").exists() and not (tmp_path / "b.failed.json").exists()
     sc = write("tiny.yaml", TINY.format(T=10, t=5))
     out = tmp_path / "p.json"
-    assert main(["plan", str(sc), "--time-budget", "0.05", "-o", str(out)]) == 3
+    assert main(["plan", str(sc), "--time-budget", "0.001", "-o", str(out)]) == 3
     err = capsys.readouterr().err
-    assert "time budget of 0.05 s ran out" in err and "most violated" in err
+    assert "time budget of 0.001 s ran out after 1 iteration (" in err and "most violated" in err
     assert (tmp_path / "p.failed.json").exists() and not out.exists()
     assert main(["plan", str(sc), "--time-budget", "0", "-o", str(out)]) == 2
     assert main(["plan", str(sc), "--coobs", "1,1,3", "-o", str(out)]) == 2

@@ -130,9 +130,12 @@ def test_time_budget_stops_with_a_named_error_and_the_last_iterate():
 def test_time_budget_at_a_feasible_iterate_returns_it_unconverged():
     sc = small()
     init = plan_admm(sc, secured=False)
-    settings = ADMMSettings(tol_primal=-1.0, time_budget=1.0, rho=10.0)  # never converges
+    # from a feasible plan, a penalty too large to move it, a budget spent in the first step
+    # (checked after every inner step: one iteration whatever the machine's load) and a
+    # tolerance no iterate meets: the feasible iterate comes back unconverged
+    settings = ADMMSettings(rho=1e6, mu=1e12, tol_primal=-1.0, time_budget=1e-3)
     plan = plan_admm(sc, init=init, secured=False, settings=settings)
     m = plan.metadata
-    assert m["converged"] is False and m["stop"] == "time_budget"
-    assert max(m["max_violation"].values()) <= 1e-6 and m["solve_time_s"] < 3.0
+    assert m["converged"] is False and m["stop"] == "time_budget" and m["iterations"] == 1
+    assert max(m["max_violation"].values()) <= 1e-6
     assert m["init"].startswith("plan admm-unsecured ")

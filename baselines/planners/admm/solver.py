@@ -227,8 +227,9 @@ def solve(
             )
             if ok:  # feasible but still moving: usable, reported as not converged
                 return result
+            its = f"{k} iteration" + "s" * (k != 1)
             raise BudgetError(
-                f"time budget of {budget:g} s ran out after {k} iterations ({elapsed:.2f} s) "
+                f"time budget of {budget:g} s ran out after {its} ({elapsed:.2f} s) "
                 f"at an infeasible iterate: primal residual {r_norm:.3g}, dual residual "
                 f"{s_norm:.3g}, rho {rho:.3g}; {_worst(constraints, X)}",
                 result,
