@@ -135,7 +135,7 @@ def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
     assert "expected TEAM_A,TEAM_B,STEP" in capsys.readouterr().err
 
 
-def test_plan_command_refuses_thesis_6_6_and_plans_it_with_extra_coobservations(tmp_path, capsys):
+def test_plan_command_refuses_thesis_6_6_whose_shipped_secured_plan_audits_clean(tmp_path, capsys):
     out = tmp_path / "s.json"
     assert main(["plan", "thesis_6_6", "-o", str(out)]) == 2  # in about a second
     assert "team 3: window start@0 -> coobs@18 is attackable" in capsys.readouterr().err
