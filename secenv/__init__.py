@@ -1,22 +1,28 @@
 """secenv: multi-robot security against plan-deviation attacks.
 
 Scenarios (:mod:`secenv.scenario`), plans (:mod:`secenv.plan`), the security audit
-(:mod:`secenv.security`) and the geometry they rest on (:mod:`secenv.geometry`).
+(:mod:`secenv.security`), the certifier of run-time deviations (:mod:`secenv.runtime`),
+generated worlds (:mod:`secenv.worlds`) and the geometry they rest on (:mod:`secenv.geometry`).
 """
 
 from secenv.env import env, parallel_env
 from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
+from secenv.runtime import Certificate, Deviation, DeviationTable, certify
 from secenv.scenario import Scenario, ScenarioError, load_scenario
 from secenv.security import AuditReport, audit, regroup_table
 
 __all__ = [
     "AuditReport",
+    "Certificate",
+    "Deviation",
+    "DeviationTable",
     "Plan",
     "PlanError",
     "Scenario",
     "ScenarioError",
     "VerificationEvent",
     "audit",
+    "certify",
     "env",
     "load_plan",
     "load_scenario",

@@ -43,6 +43,15 @@ or ``not attackable`` (the robot may not be compromised, or the window ends befo
 A plan is secure when every window is safe or not attackable and the nominal plan itself never
 enters a forbidden region. Obstacles are ignored (they only shrink what is reachable), so
 "safe" is conservative in cluttered worlds.
+
+Run-time changes
+----------------
+The audit proves the *planned* chains. The environment changes a chain at run time when a
+robot deviates for an online task (a departure check is added, the events until the regroup
+are removed, a regroup check is added). The security model of those changes and their
+certifier, which applies stages 1-3 above to the *realized* chain, are in
+:mod:`secenv.runtime`; :func:`certify` is re-exported here. The environment applies only
+certified changes, so a plan this audit calls secure stays secure with online tasks.
 """
 
 from __future__ import annotations
@@ -500,6 +509,12 @@ def plan_intrusions(plan: Plan) -> list[str]:
 def regroup_table(plan: Plan, team: int) -> NDArray[np.int64]:
     """Latest safe regroup step for every departure step of a team (Sec. 6.3, eq. 6.2).
 
+    This is the thesis's team-level table, kept as a reference. It is **not** what the
+    environment decides deviations by: it leaves out the window from the robot's last passed
+    check to the departure, and it puts every robot on the team trajectory (wrong for the
+    cross-trajectory robots of flow plans). Decisions use :mod:`secenv.runtime`
+    (:class:`~secenv.runtime.DeviationTable`, :func:`~secenv.runtime.certify`).
+
     ``table[t_d]`` is the largest ``t_r > t_d`` such that a robot leaving the reference at
     ``t_d`` and checked by its team-mates at ``t_r`` cannot have reached a forbidden region in
     between, or ``-1`` when no such step exists. Both checks accept the robot within ``d_max``
@@ -540,3 +555,10 @@ def regroup_table(plan: Plan, team: int) -> NDArray[np.int64]:
     table = np.full(T + 1, -1, dtype=np.int64)
     np.maximum.at(table, td[ok], tr[ok])
     return table
+
+
+def certify(plan: Plan, deviations: Any) -> Any:
+    """:func:`secenv.runtime.certify`: the exact certificate of run-time deviations."""
+    from secenv.runtime import certify as _certify
+
+    return _certify(plan, deviations)

@@ -11,8 +11,10 @@ regroup point; otherwise it lets the defender policy drive the robot (``bold``: 
 anyway).
 
 It reads the environment's state (the deviation, which the compromised robot knows: it was
-sent), so it takes the :class:`~secenv.env.BatchedEnv` rather than observations. On a plan
-whose regroup table is right it never finds a point; a wrong table lets it win (both tested).
+sent), so it takes the :class:`~secenv.env.BatchedEnv` rather than observations. The core
+grants only certified deviations (:mod:`secenv.runtime`), so it never finds a point; a
+certifier that trusts unsafe regroup steps lets it win (both tested). The window *before* the
+departure is probed by the route attackers of ``tests/test_runtime.py``.
 """
 
 from __future__ import annotations

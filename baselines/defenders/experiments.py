@@ -2,12 +2,13 @@
 
     python -m baselines.defenders.experiments [--out runs/defenders] [--episodes 1000]
 
-1. **Sec. 6.6** on ``thesis_6_6`` with the shipped plan
-   ``configs/plans/thesis_6_6_admm_unsecured.json`` (the ADMM plan of the scenario's schedule;
-   the secured planner finds no feasible plan for this scenario, see the issue note): one episode
-   with the default defender (:class:`~baselines.defenders.policy.AssignmentDefender`). Writes a
-   table of the four tasks (eligible steps, assignment, regroup, service), snapshots like
-   Figs. 6-3 to 6-5 (``t = 12``, ``t = 17``, final) and team 1's regroup table.
+1. **Sec. 6.6** on ``thesis_6_6`` with the shipped secured plan
+   ``configs/plans/thesis_6_6_admm.json`` (0 vulnerable windows): one episode with the default
+   defender (:class:`~baselines.defenders.policy.AssignmentDefender`). Writes a table of the
+   four tasks (eligible steps, assignment, regroup, service), snapshots like Figs. 6-3 to 6-5
+   (``t = 12``, ``t = 17``, final) and the latest certified regroup step per departure step of
+   team 1's spare robots (:class:`secenv.runtime.DeviationTable`) next to the team-level table
+   of eq. (6.2), which leaves out the window from the last check to the departure.
 2. **Security under deviations**: the shipped *secured* ``thesis_4_5_1`` plan with team 1 made
    of three robots and Poisson online tasks (:func:`with_spares`). For every robot as the
    compromised one, ``--episodes`` episodes against the audit's oracle combined with the
@@ -30,11 +31,12 @@ from baselines.defenders.eligibility import eligibility
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.plotting import TEAM_COLORS, draw_scenario
+from secenv.runtime import DeviationTable
 from secenv.scenario import CONFIG_DIR, Scenario
 from secenv.security import audit, regroup_table
 from secenv.sim.tasks import ACTIVE, EXPIRED, SERVED
 
-PLAN_6_6 = CONFIG_DIR / "plans" / "thesis_6_6_admm_unsecured.json"
+PLAN_6_6 = CONFIG_DIR / "plans" / "thesis_6_6_admm.json"
 SECURED = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"
 POISSON = {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 6}
 
@@ -123,7 +125,7 @@ def sec_6_6(out: Path) -> list[str]:
     plan = load_plan(PLAN_6_6)
     sc = plan.scenario
     env, pos, alarms = run_episode(plan)
-    tables = {p: regroup_table(plan, p) for p in range(1, len(sc.teams) + 1)}
+    table = DeviationTable(plan)
     tasks = env.state.tasks
     rows = [
         f"Plan: {PLAN_6_6.name} ({len(audit(plan).vulnerable)} vulnerable windows); "
@@ -137,7 +139,7 @@ def sec_6_6(out: Path) -> list[str]:
         steps = [
             t
             for t in range(item.t, min(item.t + life, sc.horizon + 1))
-            if eligibility(plan, 1, t, item.position, item.radius, tables[1]).eligible
+            if eligibility(plan, 1, t, item.position, item.radius, table).eligible
         ]
         dec = [d for d in env.defender.decisions if d.task == m]
         who = ", ".join(f"{d.robot} at t={d.t}" for d in dec) or "-"
@@ -160,12 +162,18 @@ def sec_6_6(out: Path) -> list[str]:
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.5, 4))
     t = np.arange(sc.horizon + 1)
-    ax.step(t, np.where(tables[1] >= 0, tables[1], np.nan), where="mid", label="team 1")
+    eq62 = regroup_table(plan, 1)
+    ax.step(t, np.where(eq62 >= 0, eq62, np.nan), where="mid", label="eq. (6.2), team 1", lw=3)
+    ids = plan.robot_ids
+    for rid in ("robot_1_2", "robot_1_3"):
+        i, v = ids.index(rid), ids.index("robot_1_1")
+        row = np.array([table.latest_regroup(i, v, int(k)) for k in t])
+        ax.step(t, np.where(row >= 0, row, np.nan), where="mid", label=f"{rid}, certified")
     ax.plot(t, t, ":", color="0.5", label="t_r = t_d")
     ax.set_xlabel("departure step t_d")
-    ax.set_ylabel("latest safe regroup step t_r")
+    ax.set_ylabel("latest regroup step t_r")
     ax.legend(fontsize=8)
-    ax.set_title("regroup table of team 1 (eq. 6.2)", fontsize=10)
+    ax.set_title("regroup steps of team 1 (verifier robot_1_1)", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "regroup_table.png", dpi=110)
     plt.close(fig)
