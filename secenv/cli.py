@@ -60,18 +60,51 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_audit(args: argparse.Namespace) -> int:
+    from secenv.runtime import Deviation, certify
     from secenv.security import audit
 
     obj = load_any(args.plan)
     if not isinstance(obj, Plan):
         print(f"error: {args.plan} is a scenario, not a plan", file=sys.stderr)
         return 2
+    devs = []
+    for spec in args.deviation or []:
+        parts = spec.split(",")
+        try:
+            rid, t_d, t_r, ver = parts[0], int(parts[1]), int(parts[2]), parts[3]
+            if len(parts) != 4:
+                raise ValueError
+        except (ValueError, IndexError):
+            print(
+                f"error: --deviation {spec!r}: expected ROBOT,T_DEPART,T_REGROUP,VERIFIER "
+                "(e.g. robot_1_2,4,12,robot_1_1)",
+                file=sys.stderr,
+            )
+            return 2
+        devs.append(Deviation(rid, t_d, t_r, ver))
     report = audit(obj)
     print(report.table())
+    cert = None
+    if devs:
+        cert = certify(obj, devs)
+        print()
+        print("run-time deviations (realized chains):")
+        print(cert.table())
     if args.json:
-        atomic_write_text(Path(args.json), json.dumps(report.to_dict(), indent=1))
+        data = report.to_dict()
+        if cert is not None:
+            data["deviations"] = {
+                "certified": cert.certified,
+                "requested": [d.to_dict() for d in devs],
+                "problems": cert.problems,
+                "unsafe": [
+                    {"first": w.first.label(), "second": w.second.label(), "status": w.status}
+                    for w in cert.unsafe
+                ],
+            }
+        atomic_write_text(Path(args.json), json.dumps(data, indent=1))
         print(f"wrote {args.json}")
-    return 0 if report.secure else 1
+    return 0 if report.secure and (cert is None or cert.certified) else 1
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -426,9 +459,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", default="secenv.png", help="image file to write")
     s.add_argument("--no-windows", action="store_true", help="do not draw window regions")
     s.set_defaults(func=_cmd_show)
-    a = sub.add_parser("audit", help="audit a plan; exit status 1 when it is not secure")
+    a = sub.add_parser(
+        "audit",
+        help="audit a plan (and run-time deviations); exit status 1 when it is not secure",
+    )
     a.add_argument("plan", help="plan file, or the name of a shipped plan")
     a.add_argument("--json", help="also write the full report as JSON here")
+    a.add_argument(
+        "--deviation",
+        action="append",
+        metavar="ROBOT,T_DEPART,T_REGROUP,VERIFIER",
+        help="also certify this deviation for an online task on the realized chain "
+        "(repeatable; exit status 1 when not certified)",
+    )
     a.set_defaults(func=_cmd_audit)
     p = sub.add_parser(
         "plan",

@@ -32,6 +32,20 @@ def test_audit_of_a_secure_plan_exits_zero(tmp_path, capsys):
     assert "plan is SECURE" in capsys.readouterr().out
 
 
+def test_audit_certifies_deviations(tmp_path, capsys):
+    plan = str(ROOT / "configs/plans/thesis_6_6_admm.json")
+    out = tmp_path / "r.json"
+    ok = ["--deviation", "robot_1_2,4,12,robot_1_1"]
+    assert main(["audit", plan, *ok, "--json", str(out)]) == 0
+    assert "CERTIFIED" in capsys.readouterr().out
+    assert json.loads(out.read_text())["deviations"]["certified"] is True
+    # robot_1_1 co-observes team 2 at t = 8: it may not be away then
+    assert main(["audit", plan, "--deviation", "robot_1_1,4,12,robot_1_2"]) == 1
+    assert "must verify robot_2_1" in capsys.readouterr().out
+    assert main(["audit", plan, "--deviation", "robot_1_2,4"]) == 2
+    assert "ROBOT,T_DEPART,T_REGROUP,VERIFIER" in capsys.readouterr().err
+
+
 def test_show_scenario_and_plan(tmp_path):
     assert main(["show", "thesis_4_5_1", "-o", str(tmp_path / "s.png")]) == 0
     assert main(["show", NAIVE, "-o", str(tmp_path / "p.png")]) == 0

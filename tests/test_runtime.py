@@ -256,3 +256,28 @@ def test_realized_chain_and_bad_requests():
     )
     assert "departs before the regroup" in overlap.problems[0]
     assert "NOT CERTIFIED" in overlap.table()
+
+
+def test_robots_that_are_not_clean_are_decided_by_the_exact_certifier():
+    """A robot with a planned window only the chain program proves safe has no stage-1 table:
+    the fast path's answers come from certify(), and brute force cannot break them."""
+    from baselines.defenders.experiments import with_spares
+    from secenv.plan import load_plan
+    from tests.conftest import ROOT
+
+    base = load_plan(ROOT / "configs/plans/thesis_4_5_1_admm_unsecured.json")
+    plan = with_spares(base, 2, 2, None)  # robot_2_1's window 1 is stage-1 unsafe, chain-safe
+    table = DeviationTable(plan)
+    ids = plan.robot_ids
+    i, v = ids.index("robot_2_2"), ids.index("robot_2_1")
+    assert not table.clean[i]
+    granted = 0
+    for t_d in range(0, plan.scenario.horizon, 3):
+        t_r = table.latest_regroup(i, v, t_d, tries=3)
+        if t_r < 0:
+            continue
+        granted += 1
+        devs = [Deviation("robot_2_2", t_d, t_r, "robot_2_1")]
+        assert certify(plan, devs).certified
+        assert bf.grid_attack(plan, "robot_2_2", _bf(devs)) is None
+    assert granted >= 2
