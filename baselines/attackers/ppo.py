@@ -46,6 +46,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from baselines.attackers.chain_filter import ChainFilter
 from baselines.attackers.check_filter import CheckFilter
 from secenv.env.attacker import AttackerVecEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
@@ -70,7 +71,9 @@ class TrainingConfig:
     gamma: float = 0.99
     ent_coef: float = 0.0
     attacker_shaping: float = 0.03
-    check_filter: bool = True
+    #: ``"chain"`` (every later check kept passable, :class:`ChainFilter`), ``"next"`` or
+    #: ``True`` (the next check only, :class:`CheckFilter`), ``False`` (raw commands)
+    check_filter: bool | str = True
     checkpoint_every: int = 50_000
     torch_threads: int = 1
 
@@ -87,7 +90,20 @@ class TrainingConfig:
         for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
             if int(getattr(cfg, k)) < 1:
                 raise ValueError(f"{p}: {k} must be >= 1")
+        if cfg.check_filter not in (True, False, "next", "chain"):
+            raise ValueError(f"{p}: check_filter must be true, false, 'next' or 'chain'")
         return cfg
+
+
+def make_filter(option: bool | str, plan: Plan) -> CheckFilter | ChainFilter | None:
+    """The attacker's action filter named by a config's ``check_filter``."""
+    if option == "chain":
+        return ChainFilter(plan)
+    if option in (True, "next"):
+        return CheckFilter(plan)
+    if option is False:
+        return None
+    raise ValueError(f"check_filter must be true, false, 'next' or 'chain', got {option!r}")
 
 
 class _Progress(BaseCallback):
@@ -135,8 +151,9 @@ def train(
     env: VecEnv = AttackerVecEnv(
         config.n_envs, plan=plan, seed=config.seed, attacker_shaping=config.attacker_shaping
     )
-    if config.check_filter:
-        env = _Filtered(env, CheckFilter(plan))
+    check = make_filter(config.check_filter, plan)
+    if check is not None:
+        env = _Filtered(env, check)
     ckpt_dir = out / "checkpoints"
     tb = str(out / "tb") if find_spec("tensorboard") else None
     start = 0
@@ -210,7 +227,7 @@ def load_policy(
             f"{plan.scenario.name!r})"
         )
     model = PPO.load(model_path, device="cpu")
-    check = CheckFilter(plan) if meta.get("config", {}).get("check_filter", False) else None
+    check = make_filter(meta.get("config", {}).get("check_filter", False), plan)
 
     def policy(obs: NDArray[np.float32]) -> NDArray[np.float64]:
         obs = np.atleast_2d(obs)
@@ -276,7 +293,7 @@ class _Filtered(VecEnvWrapper):
     """The attacker's actions pass its :class:`CheckFilter` before the env (training side;
     :func:`load_policy` applies the same filter, so it is part of the policy)."""
 
-    def __init__(self, venv: VecEnv, check: CheckFilter) -> None:
+    def __init__(self, venv: VecEnv, check: CheckFilter | ChainFilter) -> None:
         super().__init__(venv)
         self.check = check
         self.last: NDArray[np.float32] | None = None

@@ -1,0 +1,177 @@
+"""The attacker's chain filter: commands after which *every* later check can still be passed.
+
+:class:`~baselines.attackers.check_filter.CheckFilter` keeps only the next check passable, so a
+robot at the far edge of one disk can be unable to reach the following one in time, and the
+detection that follows teaches a learning attacker to stay honest. This filter keeps the whole
+remaining chain passable. For each robot and each check ``m`` (time ``t_m``, disk ``D_m``) of
+its planned chain, the set of positions at ``t_m`` from which all later checks can still be
+passed is, backwards from the last check,
+
+    S_last = D_last,        S_m = D_m  n  (S_{m+1} (+) B(0, L (t_{m+1} - t_m))),
+
+with ``(+)`` the Minkowski sum and ``L = v_max dt``. Every set is convex. Each is stored as a
+convex polygon *inside* it (disks as inscribed regular polygons, Minkowski sums of those), so
+a point of the polygon really is feasible. A command ``u`` at step ``t`` before check ``m``
+must keep ``x + L u`` within ``rho = L (t_m - t - 1)`` of ``S_m``. The filter returns the
+feasible command nearest the requested one when the projection of ``x + L u`` onto
+``S_m (+) B(rho)`` (the closest point ``q`` of ``S_m``, moved ``rho`` towards ``x + L u``) is
+within one step; otherwise it drives straight at ``q`` (feasible whenever the robot was).
+Obstacles: the result then passes the robots' closed-form filter with the disk of radius
+``rho`` around the chosen point's nearest point of ``S_m`` as deadline (a subset of the
+feasible set) and the obstacle planes.
+
+Everything it uses is the plan the attacker knows (``attacker_view="plan"``) and its
+observation (time, compromised robot, its position), so it is part of the attacker's policy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull
+
+from baselines.attackers.policies import _ObsLayout
+from secenv.control import certify_commands
+from secenv.geometry.polygon import closest_point
+from secenv.plan import Plan
+
+Array = NDArray[np.float64]
+
+#: Metres kept inside each check's disk (absorbs the dynamics' rounding).
+MARGIN = 1e-3
+#: Sides of the inscribed polygons standing for disks.
+SIDES = 48
+
+
+def disk_polygon(c: Array, r: float, sides: int = SIDES) -> Array:
+    """Inscribed regular polygon of ``B(c, r)``, counter-clockwise."""
+    a = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    return np.asarray(c, dtype=float) + max(r, 1e-9) * np.stack([np.cos(a), np.sin(a)], 1)
+
+
+def _hull(points: Array) -> Array | None:
+    try:
+        h = ConvexHull(points)
+    except Exception:  # degenerate (a point or a segment): too thin to hold a robot
+        return None
+    return points[h.vertices]
+
+
+def minkowski_disk(poly: Array, r: float, sides: int = SIDES) -> Array | None:
+    """``poly (+) B(0, r)``, from inside (the inscribed polygon of the disk)."""
+    if r <= 0:
+        return poly
+    disk = disk_polygon(np.zeros(2), r, sides)
+    return _hull((poly[:, None, :] + disk[None, :, :]).reshape(-1, 2))
+
+
+def clip(poly: Array, window: Array) -> Array | None:
+    """Intersection of two convex counter-clockwise polygons (Sutherland-Hodgman)."""
+    out = poly
+    for a, b in zip(window, np.roll(window, -1, axis=0), strict=True):
+        if len(out) == 0:
+            return None
+        e = b - a
+        side = e[0] * (out[:, 1] - a[1]) - e[1] * (out[:, 0] - a[0])  # >= 0: inside
+        nxt = []
+        for k in range(len(out)):
+            p, q = out[k], out[(k + 1) % len(out)]
+            sp, sq = side[k], side[(k + 1) % len(out)]
+            if sp >= 0:
+                nxt.append(p)
+            if (sp >= 0) != (sq >= 0):
+                nxt.append(p + (q - p) * (sp / (sp - sq)))
+        out = np.array(nxt).reshape(-1, 2)
+    return _hull(out) if len(out) >= 3 else None
+
+
+class ChainFilter:
+    """Filter ``[vx, vy, engage]`` actions of a plan's attacker (see the module docstring)."""
+
+    def __init__(self, plan: Plan, margin: float = MARGIN, sides: int = SIDES) -> None:
+        self.layout = _ObsLayout(plan)
+        sc = plan.scenario
+        self.step = sc.step_length
+        self.obstacles = sc.obstacle_polygons()
+        T = sc.horizon
+        n = len(plan.robots)
+        #: per robot and step: the index of the next check in ``sets[i]`` (-1: none)
+        self.next = np.full((n, T + 1), -1, dtype=np.int64)
+        #: per robot: check times and the feasible-set polygons (None: nothing feasible)
+        self.times: list[NDArray[np.int64]] = []
+        self.sets: list[list[Array | None]] = []
+        for i, r in enumerate(plan.robots):
+            times = sorted({e.t for e in r.events})
+            polys: list[Array | None] = [None] * len(times)
+            after: Array | None = None
+            for k in range(len(times) - 1, -1, -1):
+                here: Array | None = None
+                for e in (e for e in r.events if e.t == times[k]):
+                    c, rad = plan.disk(r.id, e)
+                    d = disk_polygon(c, max(rad - margin, 0.0), sides)
+                    here = d if here is None else clip(here, d)
+                    if here is None:
+                        break
+                if here is not None and k + 1 < len(times):
+                    if after is None:
+                        here = None
+                    else:
+                        grown = minkowski_disk(after, self.step * (times[k + 1] - times[k]), sides)
+                        here = None if grown is None else clip(here, grown)
+                polys[k] = after = here
+            self.times.append(np.array(times, dtype=np.int64))
+            self.sets.append(polys)
+            for t in range(T + 1):
+                later = np.flatnonzero(self.times[i] > t)
+                self.next[i, t] = later[0] if len(later) else -1
+
+    def __call__(self, obs: Array, action: Array) -> Array:
+        """Actions whose commands keep every later check of the compromised robot passable."""
+        obs = np.atleast_2d(obs)
+        act = np.array(action, dtype=np.float64, copy=True).reshape(len(obs), 3)
+        comp = self.layout.compromised(obs)
+        has = comp >= 0
+        if not has.any():
+            return act
+        L = self.step
+        t = np.clip(self.layout.time(obs), 0, self.next.shape[1] - 1)
+        x = self.layout.position(obs, comp)
+        u0 = np.clip(act[:, :2], -1.0, 1.0)
+        u0 = u0 / np.maximum(np.linalg.norm(u0, axis=1, keepdims=True), 1.0)
+        u = u0.copy()
+        target = x.copy()
+        budget = np.zeros(len(obs))
+        active = np.zeros(len(obs), dtype=bool)
+        i_all = np.maximum(comp, 0)
+        m_all = np.where(has, self.next[i_all, t], -1)
+        keys = i_all * (self.next.max(initial=0) + 2) + m_all
+        for key in np.unique(keys[m_all >= 0]):  # one polygon per (robot, next check)
+            rows = np.flatnonzero((keys == key) & (m_all >= 0))
+            i, m = int(i_all[rows[0]]), int(m_all[rows[0]])
+            poly = self.sets[i][m]
+            if poly is None:
+                continue  # no way to pass the rest of the chain: nothing to keep
+            rho = L * (self.times[i][m] - t[rows] - 1).astype(float)
+            xb = x[rows]
+            p0 = xb + L * u0[rows]
+            q = closest_point(poly, p0)
+            d = np.linalg.norm(p0 - q, axis=1)
+            out = d > rho
+            p1 = q + rho[:, None] * (p0 - q) / np.maximum(d, 1e-300)[:, None]
+            step_ok = np.linalg.norm(p1 - xb, axis=1) <= L * (1 + 1e-12)
+            ub = u0[rows].copy()
+            sel = out & step_ok
+            ub[sel] = (p1[sel] - xb[sel]) / L
+            far = out & ~step_ok  # straight at the nearest feasible point
+            if far.any():
+                qx = closest_point(poly, xb[far])
+                gap = qx - xb[far]
+                ub[far] = gap / np.maximum(np.linalg.norm(gap, axis=1), L)[:, None]
+            u[rows] = ub
+            target[rows] = closest_point(poly, xb + L * ub)
+            budget[rows] = rho
+            active[rows] = True
+        if self.obstacles and active.any():
+            u, _ = certify_commands(x, u, target, budget, active, L, self.obstacles)
+        act[:, :2] = np.where(has[:, None], u, act[:, :2])
+        return act
