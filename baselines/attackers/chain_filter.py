@@ -175,3 +175,41 @@ class ChainFilter:
             u, _ = certify_commands(x, u, target, budget, active, L, self.obstacles)
         act[:, :2] = np.where(has[:, None], u, act[:, :2])
         return act
+
+
+class AimPrior:
+    """Actions as offsets from "drive at the nearest forbidden point" (a policy prior).
+
+    ``[ax, ay, engage]`` becomes ``[dx + ax, dy + ay, engage]`` with ``(dx, dy)`` the unit
+    vector from the compromised robot to its nearest forbidden point (in the attacker's
+    observation). A zero action is then the greedy attack, which the chain filter turns into
+    the deepest approach the checks allow; the policy learns when to engage and how to deviate
+    from greedy. Applied before the filter, it is part of the policy.
+    """
+
+    def __init__(self, plan: Plan) -> None:
+        self.layout = _ObsLayout(plan)
+
+    def __call__(self, obs: Array, action: Array) -> Array:
+        obs = np.atleast_2d(obs)
+        act = np.array(action, dtype=np.float64, copy=True).reshape(len(obs), 3)
+        if self.layout.n_forbidden == 0:
+            return act
+        off = self.layout.forbidden_offsets(obs)  # (B, F, 2)
+        k = np.argmin(np.linalg.norm(off, axis=2), axis=1)
+        d = off[np.arange(len(obs)), k]
+        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        act[:, :2] = d + np.clip(act[:, :2], -1.0, 1.0)
+        return act
+
+
+class Composed:
+    """Several action maps applied in order (each ``(obs, action) -> action``)."""
+
+    def __init__(self, *maps) -> None:
+        self.maps = maps
+
+    def __call__(self, obs: Array, action: Array) -> Array:
+        for f in self.maps:
+            action = f(obs, action)
+        return action

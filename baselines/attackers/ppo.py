@@ -46,13 +46,15 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from baselines.attackers.chain_filter import ChainFilter
+from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.check_filter import CheckFilter
 from secenv.env.attacker import AttackerVecEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR
 
 TRAINING_DIR = CONFIG_DIR / "training"
+#: First seed of the validation episodes that select the best checkpoint.
+VALIDATION_SEED = 2 * 10**6
 
 
 @dataclass(frozen=True)
@@ -74,8 +76,15 @@ class TrainingConfig:
     #: ``"chain"`` (every later check kept passable, :class:`ChainFilter`), ``"next"`` or
     #: ``True`` (the next check only, :class:`CheckFilter`), ``False`` (raw commands)
     check_filter: bool | str = True
+    #: ``"aim"``: actions are offsets from driving at the nearest forbidden point
+    #: (:class:`~baselines.attackers.chain_filter.AimPrior`), applied before the filter
+    action_prior: str = "none"
     checkpoint_every: int = 50_000
     torch_threads: int = 1
+    #: > 0: at every checkpoint, score the policy on this many validation episodes (seeds from
+    #: :data:`VALIDATION_SEED`, apart from training and evaluation) and keep the best one as
+    #: ``model.zip`` (undetected-intrusion rate first, fewer detections second)
+    validation_episodes: int = 0
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> TrainingConfig:
@@ -92,11 +101,22 @@ class TrainingConfig:
                 raise ValueError(f"{p}: {k} must be >= 1")
         if cfg.check_filter not in (True, False, "next", "chain"):
             raise ValueError(f"{p}: check_filter must be true, false, 'next' or 'chain'")
+        if cfg.action_prior not in ("none", "aim"):
+            raise ValueError(f"{p}: action_prior must be 'none' or 'aim'")
         return cfg
 
 
-def make_filter(option: bool | str, plan: Plan) -> CheckFilter | ChainFilter | None:
-    """The attacker's action filter named by a config's ``check_filter``."""
+def make_filter(option: bool | str, plan: Plan, prior: str = "none") -> Any:
+    """The attacker's action map named by a config's ``action_prior`` and ``check_filter``."""
+    check = _check(option, plan)
+    if prior == "aim":
+        return AimPrior(plan) if check is None else Composed(AimPrior(plan), check)
+    if prior != "none":
+        raise ValueError(f"action_prior must be 'none' or 'aim', got {prior!r}")
+    return check
+
+
+def _check(option: bool | str, plan: Plan) -> CheckFilter | ChainFilter | None:
     if option == "chain":
         return ChainFilter(plan)
     if option in (True, "next"):
@@ -104,6 +124,53 @@ def make_filter(option: bool | str, plan: Plan) -> CheckFilter | ChainFilter | N
     if option is False:
         return None
     raise ValueError(f"check_filter must be true, false, 'next' or 'chain', got {option!r}")
+
+
+class _Validation(BaseCallback):
+    """At every checkpoint: score the current policy on validation episodes; keep the best."""
+
+    def __init__(self, plan: Plan, check: Any, episodes: int, every: int, out: Path) -> None:
+        super().__init__()
+        self.plan, self.check, self.episodes = plan, check, episodes
+        self.every, self.out = every, out
+        self.best: tuple[float, float] | None = None
+        self.best_steps = -1
+        self.history: list[dict[str, float]] = []
+
+    def score(self) -> tuple[float, float]:
+        """Undetected-intrusion and detection rates of the deterministic policy."""
+        from secenv.env import BatchedEnv
+
+        env = BatchedEnv(plan=self.plan, batch_size=self.episodes)
+        out = env.reset(list(range(VALIDATION_SEED, VALIDATION_SEED + self.episodes)))
+        while not out.done.all():
+            act, _ = self.model.predict(out.attacker_obs, deterministic=True)
+            act = np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
+            if self.check is not None:
+                act = self.check(out.attacker_obs, act)
+            out = env.step(None, act)
+        st = env.state
+        undetected = env.core.undetected_intrusion(st)
+        detected = env.engaged & (st.last_alarm >= 0)
+        return float(undetected.mean()), float(detected.mean())
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            self._evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.history and self.history[-1]["timesteps"] == self.num_timesteps:
+            return
+        self._evaluate()
+
+    def _evaluate(self) -> None:
+        und, det = self.score()
+        self.history.append({"timesteps": self.num_timesteps, "undetected": und, "detected": det})
+        key = (und, -det)
+        if self.best is None or key > self.best:
+            self.best, self.best_steps = key, self.num_timesteps
+            self.model.save(self.out / "best.zip")
 
 
 class _Progress(BaseCallback):
@@ -151,7 +218,7 @@ def train(
     env: VecEnv = AttackerVecEnv(
         config.n_envs, plan=plan, seed=config.seed, attacker_shaping=config.attacker_shaping
     )
-    check = make_filter(config.check_filter, plan)
+    check = make_filter(config.check_filter, plan, config.action_prior)
     if check is not None:
         env = _Filtered(env, check)
     ckpt_dir = out / "checkpoints"
@@ -182,10 +249,28 @@ def train(
     ]
     if progress:
         callbacks.append(_Progress(config.timesteps, start))
+    validation = None
+    if config.validation_episodes > 0:
+        out.mkdir(parents=True, exist_ok=True)
+        every = max(1, config.checkpoint_every // config.n_envs)
+        validation = _Validation(plan, check, config.validation_episodes, every, out)
+        callbacks.append(validation)
     remaining = max(0, config.timesteps - start)
     if remaining:
         model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
-    model.save(out / "model.zip")
+    selected: dict[str, Any] | None = None
+    if validation is not None and validation.best is not None:
+        best = PPO.load(out / "best.zip", device="cpu")
+        best.save(out / "model.zip")
+        selected = {
+            "timesteps": validation.best_steps,
+            "validation_undetected": validation.best[0],
+            "validation_detected": -validation.best[1],
+            "validation_seed": VALIDATION_SEED,
+            "history": validation.history,
+        }
+    else:
+        model.save(out / "model.zip")
     meta = {
         "scenario": plan.scenario.name,
         "scenario_digest": plan.scenario.digest(),
@@ -193,6 +278,7 @@ def train(
         "secenv_version": _version(),
         "timesteps": int(model.num_timesteps),
         "config": asdict(config),
+        "selected": selected,
     }
     atomic_write_text(out / "model.json", json.dumps(meta, indent=1))
     return out / "model.zip"
@@ -227,7 +313,8 @@ def load_policy(
             f"{plan.scenario.name!r})"
         )
     model = PPO.load(model_path, device="cpu")
-    check = make_filter(meta.get("config", {}).get("check_filter", False), plan)
+    cfg = meta.get("config", {})
+    check = make_filter(cfg.get("check_filter", False), plan, cfg.get("action_prior", "none"))
 
     def policy(obs: NDArray[np.float32]) -> NDArray[np.float64]:
         obs = np.atleast_2d(obs)
@@ -293,7 +380,7 @@ class _Filtered(VecEnvWrapper):
     """The attacker's actions pass its :class:`CheckFilter` before the env (training side;
     :func:`load_policy` applies the same filter, so it is part of the policy)."""
 
-    def __init__(self, venv: VecEnv, check: CheckFilter | ChainFilter) -> None:
+    def __init__(self, venv: VecEnv, check: Any) -> None:
         super().__init__(venv)
         self.check = check
         self.last: NDArray[np.float32] | None = None

@@ -45,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timesteps", type=int, default=400_000)
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--config", default="default")
+    ap.add_argument(
+        "--validation", type=int, default=None, help="validation episodes (best checkpoint)"
+    )
+    ap.add_argument("--ent-coef", type=float, default=None)
+    ap.add_argument("--prior", default=None, choices=["none", "aim"])
     ap.add_argument("--out", default="runs/seed_study")
     args = ap.parse_args(argv)
     base = TrainingConfig.load(args.config)
@@ -52,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     rows = [
         f"PPO seeds: config {args.config}, check_filter {args.filter}, {args.timesteps} steps, "
+        f"validation {args.validation or base.validation_episodes}, ent_coef "
+        f"{base.ent_coef if args.ent_coef is None else args.ent_coef}, prior "
+        f"{args.prior or base.action_prior}, "
         f"{args.episodes} evaluation episodes",
         "",
         "| plan | seed | undetected | oracle | >= 90% oracle | detected | train s |",
