@@ -218,21 +218,22 @@ def test_exact_certifier_agrees_with_brute_force(seed):
 def test_mutation_reopens_the_departure_window_on_generated_worlds(monkeypatch):
     """20 generated probe worlds: the fast path grants nothing brute force can break; without
     the window (a) test, brute force breaks some of the deviations the defender would ask for."""
-    real, mutated = 0, 0
     worlds = [departure_probe_world(s) for s in range(20)]
-    for plan in worlds:
-        t_d = plan.metadata["generator"]["t_depart"]
-        t_r = DeviationTable(plan).latest_regroup(1, 0, t_d)
-        if t_r >= 0:
-            devs = [bf.Deviation("robot_1_2", t_d, t_r, "robot_1_1")]
-            real += bf.grid_attack(plan, "robot_1_2", devs) is not None
+
+    def broken() -> int:
+        """How many worlds' requested deviations brute force breaks."""
+        n = 0
+        for plan in worlds:
+            t_d = plan.metadata["generator"]["t_depart"]
+            t_r = DeviationTable(plan).latest_regroup(1, 0, t_d)
+            if t_r >= 0:
+                devs = [bf.Deviation("robot_1_2", t_d, t_r, "robot_1_1")]
+                n += bf.grid_attack(plan, "robot_1_2", devs) is not None
+        return n
+
+    real = broken()
     without_departure_window(monkeypatch)
-    for plan in worlds:
-        t_d = plan.metadata["generator"]["t_depart"]
-        t_r = DeviationTable(plan).latest_regroup(1, 0, t_d)
-        if t_r >= 0:
-            devs = [bf.Deviation("robot_1_2", t_d, t_r, "robot_1_1")]
-            mutated += bf.grid_attack(plan, "robot_1_2", devs) is not None
+    mutated = broken()
     assert real == 0
     assert mutated >= 3
 

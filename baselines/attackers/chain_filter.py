@@ -180,11 +180,12 @@ class ChainFilter:
 class AimPrior:
     """Actions as offsets from "drive at the nearest forbidden point" (a policy prior).
 
-    ``[ax, ay, engage]`` becomes ``[dx + ax, dy + ay, engage]`` with ``(dx, dy)`` the unit
-    vector from the compromised robot to its nearest forbidden point (in the attacker's
-    observation). A zero action is then the greedy attack, which the chain filter turns into
-    the deepest approach the checks allow; the policy learns when to engage and how to deviate
-    from greedy. Applied before the filter, it is part of the policy.
+    ``[ax, ay, e]`` becomes ``[dx + ax, dy + ay, 1 + e]`` with ``(dx, dy)`` the unit vector
+    from the compromised robot to its nearest forbidden point (in the attacker's observation).
+    A zero action is then the greedy attack, engaged from the start, which the chain filter
+    turns into the deepest approach the checks allow; the policy learns where to deviate from
+    it (another route, waiting: ``e <= -1``). Applied before the filter, it is part of the
+    policy.
     """
 
     def __init__(self, plan: Plan) -> None:
@@ -200,6 +201,7 @@ class AimPrior:
         d = off[np.arange(len(obs)), k]
         d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
         act[:, :2] = d + np.clip(act[:, :2], -1.0, 1.0)
+        act[:, 2] = 1.0 + np.clip(act[:, 2], -1.0, 1.0)
         return act
 
 

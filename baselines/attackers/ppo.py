@@ -15,18 +15,31 @@ machines). The policy returned by :func:`load_policy` maps attacker observations
 actions ``(B, 3)`` deterministically, like the scripted attackers.
 
 What makes it learn (measured on the shipped unsecured ``thesis_4_5_1`` plan, whose one
-vulnerable window needs a 10-step detour with 0.47 m of slack): with raw commands PPO never
-found the attack (0% undetected after 200k and 1M steps: random driving is caught, so it
-learns to stay honest), nor with residual commands around the plan or potential-based shaping.
-With ``check_filter`` (default) its commands pass :class:`~baselines.attackers.check_filter.
-CheckFilter`, which keeps the next check passable, so exploration is no longer punished at once,
-and the constant shaping ``attacker_shaping`` pulls towards the forbidden regions; the policy
-then reaches the oracle's undetected-intrusion rate (with seed 0; measured at 400k steps, seeds
-1 and 2 did not find the attack, and an ulp-level change of the env's rounding flipped which
-seeds do: finding it is a matter of exploration luck). The filter is part of the policy
-(:func:`load_policy` applies it), so the policy acts on the public env API. Annealing the shaping
-to 0 lost the attack again (measured), so it stays constant; its price is that the policy also
-drives robots without a vulnerable window towards the regions and is caught there.
+vulnerable window needs a 10-step detour with 0.47 m of slack; oracle 32.0% undetected on the
+1,000 evaluation episodes of :mod:`baselines.attackers.seed_study`):
+
+- raw commands: never (0% after 200k and 1M steps; random driving is caught, so it learns to
+  stay honest), nor with residual commands around the plan or potential-based shaping;
+- ``check_filter: next`` (:class:`~baselines.attackers.check_filter.CheckFilter`, the next
+  check kept passable) with the constant shaping ``attacker_shaping`` towards the regions: the
+  oracle's rate for some seeds only (1 of 3 at 400k steps, and an ulp-level change of the env's
+  rounding flipped which), found and lost again during training;
+- ``check_filter: chain`` (:class:`~baselines.attackers.chain_filter.ChainFilter`, every later
+  check kept passable): never detected, but 0 of 2 seeds found the attack (the policy stayed
+  honest until after the window had opened); with ``ent_coef: 0.01`` 0 of 2;
+- chain filter + ``validation_episodes: 200`` (best checkpoint kept) + ``action_prior: aim``
+  with the engage flag free: 4 of 5 seeds at 400k steps and 4 of 5 at 800k (found between 250k
+  and 650k, lost again by some seeds; selection kept it);
+- the default, chain filter + validation + ``action_prior: aim`` with a zero action meaning
+  *the greedy attack, engaged from the start* (:class:`~baselines.attackers.chain_filter.
+  AimPrior`): 5 of 5 seeds on the unsecured plan and 5 of 5 on the naive plan at 400k steps
+  (about 30 s per run on 2 cores), each found by 150k-200k steps and kept.
+
+The greedy attack through the chain filter, engaged from the start, reaches the oracle's rate on
+this plan by itself (31% on 300 episodes); engaged from step 4 or 9 instead of 0 or 8 it gets
+nothing, and PPO does not start at it (its first checkpoints score 0): what PPO learns is when
+to engage and which way to go. The filter and the prior are part of the policy
+(:func:`load_policy` applies them), so the policy acts on the public env API.
 """
 
 from __future__ import annotations
@@ -331,7 +344,8 @@ def learning_curve(out: str | Path, episodes: int = 500, seed: int = 10**6) -> P
     ``out`` is the run's folder (``model.json``, ``checkpoints/``). Each checkpoint's policy
     plays ``episodes`` seeded episodes (seeds from ``seed``, apart from the training seeds);
     the oracle's undetected-intrusion rate on the same episodes is the reference line. Writes
-    ``learning_curve.csv`` and ``learning_curve.png`` and returns the PNG's path.
+    ``learning_curve.csv`` and ``learning_curve.png`` and returns the PNG's path. With a
+    checkpoint kept on validation episodes (``validation_episodes``), a dashed line marks it.
     """
     import matplotlib
 
@@ -349,7 +363,9 @@ def learning_curve(out: str | Path, episodes: int = 500, seed: int = 10**6) -> P
         for f in (out / "checkpoints").glob("ppo_*_steps.zip")
         if (m := re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name))
     )
-    runs.append((int(meta["timesteps"]), out / "model.zip"))
+    selected = meta.get("selected")
+    if not selected:  # model.zip is the last policy; with a selection it is a checkpoint
+        runs.append((int(meta["timesteps"]), out / "model.zip"))
     rows = []
     for steps, path in runs:
         cell = evaluate_cell(
@@ -366,6 +382,8 @@ def learning_curve(out: str | Path, episodes: int = 500, seed: int = 10**6) -> P
     ax.plot(xs, [r[2] for r in rows], "s--", color="tab:red", label="PPO: detected")
     ax.axhline(oracle, color="k", ls=":", label=f"oracle ({oracle:.1%})")
     ax.axhline(0.8 * oracle, color="0.6", ls=":", label="80% of the oracle")
+    if selected:
+        ax.axvline(selected["timesteps"], color="tab:green", ls="--", label="kept (validation)")
     ax.set_xlabel("training steps")
     ax.set_ylabel(f"rate over {episodes} episodes")
     ax.set_title(f"PPO attacker on {plan.scenario.name} ({Path(meta['config']['plan']).name})")

@@ -72,6 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         found = 0
         for seed in args.seeds:
             cfg = replace(base, plan=path, seed=seed, check_filter=option, timesteps=args.timesteps)
+            if args.validation is not None:
+                cfg = replace(cfg, validation_episodes=args.validation)
+            if args.ent_coef is not None:
+                cfg = replace(cfg, ent_coef=args.ent_coef)
+            if args.prior is not None:
+                cfg = replace(cfg, action_prior=args.prior)
             run = out / f"{Path(path).stem}_{args.filter}_s{seed}"
             t0 = time.perf_counter()
             model = train(cfg, run, progress=False)

@@ -11,6 +11,10 @@ n_epochs: 5
 gamma: 0.99
 ent_coef: 0.0
 attacker_shaping: 0.03  # -shaping x distance to the nearest forbidden region, per step
-check_filter: true      # actions pass the attacker's check filter (baselines.attackers.check_filter)
+check_filter: chain     # actions keep every later check passable (baselines.attackers.chain_filter);
+                        # true / next: only the next check (check_filter.py); false: raw commands
+action_prior: aim       # actions are offsets from the greedy attack (drive at the nearest forbidden
+                        # point, engaged); none: raw velocity and engage
+validation_episodes: 200  # keep the checkpoint with the best undetected rate on these episodes
 checkpoint_every: 50000 # steps between checkpoints (for --resume)
 torch_threads: 1        # faster than more threads for networks this small on small machines

@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from baselines.attackers.check_filter import CheckFilter
-from baselines.attackers.ppo import TrainingConfig, learning_curve, load_policy, train
+from baselines.attackers.chain_filter import AimPrior
+from baselines.attackers.ppo import TrainingConfig, learning_curve, load_policy, make_filter, train
 from secenv.env import BatchedEnv
 from secenv.plan import load_plan
 from tests.conftest import ROOT
@@ -37,19 +37,21 @@ def test_train_resume_and_load(tmp_path):
     assert act.shape == (3, 3) and np.all(np.abs(act) <= 1.0)
     with pytest.raises(ValueError, match="trained on plan"):
         load_policy(resumed, load_plan(PLANS / "thesis_4_5_1_admm.json"))
-    # the check filter is part of the loaded policy
+    # the action prior and the check filter are part of the loaded policy
     raw = load_policy(resumed, plan, _without_filter(resumed, tmp_path))
-    assert np.allclose(act, CheckFilter(plan)(obs, raw(obs)))
+    assert np.allclose(act, make_filter(cfg.check_filter, plan, cfg.action_prior)(obs, raw(obs)))
     curve = learning_curve(tmp_path, episodes=20)
     rows = (tmp_path / "learning_curve.csv").read_text().splitlines()
     n_ckpt = len(list((tmp_path / "checkpoints").glob("ppo_*_steps.zip")))
-    assert curve.exists() and len(rows) == 1 + n_ckpt + 1
+    kept = json.loads(resumed.with_suffix(".json").read_text())["selected"]
+    assert curve.exists() and len(rows) == 1 + n_ckpt + (0 if kept else 1)
     assert all(0.0 <= float(x) <= 1.0 for r in rows[1:] for x in r.split(",")[1:])
 
 
 def _without_filter(model, tmp_path):
     meta = json.loads(model.with_suffix(".json").read_text())
     meta["config"]["check_filter"] = False
+    meta["config"]["action_prior"] = "none"
     path = tmp_path / "raw.json"
     path.write_text(json.dumps(meta))
     return path
@@ -63,3 +65,49 @@ def test_config_errors_are_clear(tmp_path):
     bad.write_text("timesteps: 0\n")
     with pytest.raises(ValueError, match="timesteps must be"):
         TrainingConfig.load(bad)
+
+
+def test_validation_keeps_the_best_checkpoint(tmp_path):
+    cfg = replace(
+        TrainingConfig.load("default"),
+        timesteps=2048,
+        n_envs=16,
+        n_steps=32,
+        batch_size=256,
+        n_epochs=1,
+        checkpoint_every=512,
+        validation_episodes=16,
+    )
+    path = train(cfg, tmp_path, progress=False)
+    kept = json.loads(path.with_suffix(".json").read_text())["selected"]
+    hist = kept["history"]
+    assert len(hist) >= 4  # every checkpoint and the end
+    best = max(hist, key=lambda h: (h["undetected"], -h["detected"]))
+    assert kept["validation_undetected"] == best["undetected"]
+    assert kept["timesteps"] in {h["timesteps"] for h in hist}
+    import torch
+    from stable_baselines3 import PPO
+
+    a = PPO.load(path, device="cpu").policy.state_dict()
+    b = PPO.load(tmp_path / "best.zip", device="cpu").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_aim_prior_zero_action_is_the_greedy_engaged_attack():
+    plan = load_plan(PLANS / "thesis_4_5_1_admm_unsecured.json")
+    env = BatchedEnv(plan=plan, batch_size=4)
+    obs = env.reset([0, 1, 2, 3]).attacker_obs
+    act = AimPrior(plan)(obs, np.zeros((4, 3)))
+    st = env.state
+    me = st.pos[np.arange(4), st.compromised]
+    near = np.stack(
+        [
+            min(
+                (f.closest_point(p[None])[0] for f in env.core.forbidden),
+                key=lambda q: np.linalg.norm(q - p),
+            )
+            for p in me
+        ]
+    )
+    want = (near - me) / np.linalg.norm(near - me, axis=1, keepdims=True)
+    assert np.allclose(act[:, :2], want, atol=1e-5) and np.all(act[:, 2] == 1.0)
