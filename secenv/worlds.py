@@ -320,3 +320,40 @@ def departure_probe_world(seed: int) -> Plan:
             }
             return plan
     raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
+
+
+def vulnerable_world(seed: int, tries: int = 200) -> Plan:
+    """A generated world (:func:`random_world`, no online tasks) with one more forbidden box,
+    placed so that the audit finds at least one ``vulnerable`` window (a per-step attack) while
+    no planned path touches it: a target for learned attackers."""
+    plan = random_world(seed)
+    rng = np.random.default_rng(10**6 + seed)
+    spec = plan.scenario.to_dict()
+    spec["tasks"] = None
+    spec["name"] = f"vulnerable_{seed}"
+    spec["description"] = f"secenv.worlds.vulnerable_world({seed})"
+    traj = plan.trajectories
+    n_teams, T = traj.shape[0], plan.scenario.horizon
+    for _ in range(tries):
+        p, t = int(rng.integers(n_teams)), int(rng.integers(1, T))
+        ang = rng.uniform(0, 2 * np.pi)
+        c = traj[p, t] + rng.uniform(0.6, 2.0) * np.array([np.cos(ang), np.sin(ang)])
+        w, h = (float(x) for x in rng.uniform(0.3, 1.0, 2))
+        vert = _box(c, w, h)
+        if np.min(vert) < 0.0 or np.max(vert) > SIZE:
+            continue
+        trial = {**spec, "forbidden": [*spec["forbidden"], {"name": "target", "vertices": vert}]}
+        try:
+            cand = _plan(trial, traj)
+        except (ScenarioError, PlanError):
+            continue
+        if plan_intrusions(cand) or _inside_any(cand):
+            continue
+        rep = audit(cand)
+        if any(w.status == "vulnerable" for w in rep.windows):
+            cand.metadata["generator"] = {
+                "function": "secenv.worlds.vulnerable_world",
+                "seed": seed,
+            }
+            return cand
+    raise RuntimeError(f"no vulnerable world for seed {seed} in {tries} tries")

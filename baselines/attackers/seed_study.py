@@ -2,9 +2,12 @@
 
     python -m baselines.attackers.seed_study --plans thesis_4_5_1_admm_unsecured \\
         --seeds 0 1 2 3 4 --filter chain --timesteps 400000 [--episodes 1000] [--out DIR]
+        [--generated N] [--prior aim|none] [--validation N] [--ent-coef X]
 
-For every plan and seed: train PPO with the default config (``configs/training/default.yaml``)
-changed only in plan, seed, ``check_filter`` and ``timesteps``; evaluate the final model on
+For every plan (shipped ones by name, and ``--generated`` vulnerable worlds of
+:func:`secenv.worlds.vulnerable_world`) and seed: train PPO with the default config
+(``configs/training/default.yaml``) changed only in plan, seed, ``check_filter`` and
+``timesteps`` (and the options given); evaluate the final model on
 ``--episodes`` seeded episodes (seeds from 10**6, apart from training) and the audit's oracle
 on the same episodes. A seed *finds* the attack when it reaches at least 90% of the oracle's
 undetected-intrusion rate. Prints one row per run as it finishes and writes ``seeds.md``.
@@ -22,6 +25,7 @@ from baselines.attackers.ppo import TrainingConfig, load_policy, train
 from secenv.evaluate import evaluate_cell
 from secenv.plan import atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR
+from secenv.worlds import vulnerable_world
 
 EVAL_SEED = 10**6
 
@@ -39,7 +43,13 @@ def _plan_path(name: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--plans", nargs="+", default=["thesis_4_5_1_admm_unsecured"])
+    ap.add_argument("--plans", nargs="*", default=["thesis_4_5_1_admm_unsecured"])
+    ap.add_argument(
+        "--generated",
+        type=int,
+        default=0,
+        help="also N generated vulnerable plans (secenv.worlds.vulnerable_world(0..N-1))",
+    )
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--filter", default="chain", choices=["chain", "next", "none"])
     ap.add_argument("--timesteps", type=int, default=400_000)
@@ -65,8 +75,13 @@ def main(argv: list[str] | None = None) -> int:
         "| plan | seed | undetected | oracle | >= 90% oracle | detected | train s |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name in args.plans:
-        path = _plan_path(name)
+    paths = [_plan_path(name) for name in args.plans]
+    for k in range(args.generated):
+        f = out / "plans" / f"vulnerable_{k}.json"
+        f.parent.mkdir(parents=True, exist_ok=True)
+        vulnerable_world(k).save(f)
+        paths.append(str(f))
+    for path in paths:
         plan = load_plan(path)
         oracle = evaluate_cell(plan, "", "oracle", OracleAttacker(plan), args.episodes, EVAL_SEED)
         found = 0
