@@ -428,8 +428,12 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
     for name, plan in plans.items():
         plan_file = out / f"{name}.plan.json"
         plan.save(plan_file)
-        print(f"training a PPO attacker on {name} ({steps} steps)")
         cfg = replace(base, plan=str(plan_file.resolve()), timesteps=steps)
+        print(
+            f"training a PPO attacker on {name} ({steps} steps, seed {cfg.seed}, check filter "
+            f"{cfg.check_filter}, action prior {cfg.action_prior}, best of "
+            f"{cfg.validation_episodes} validation episodes)"
+        )
         models[plan.digest()] = str(train(cfg, out / name))
         curve = learning_curve(out / name, episodes=200)
         print(f"  learning curve (checkpoints vs the oracle, 200 episodes each): {curve}")

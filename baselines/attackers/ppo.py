@@ -6,8 +6,11 @@ and writes into its output folder:
 - ``model.zip`` (SB3) and ``model.json``: scenario name and digest, plan digest, secenv version
   and the config. :func:`load_policy` refuses a model whose plan digest differs from the plan
   it is asked to attack (a policy learned on one plan means nothing on another);
-- ``checkpoints/ppo_<steps>_steps.zip`` every ``checkpoint_every`` steps; ``resume=True``
-  continues from the newest one up to ``timesteps``;
+- ``checkpoints/ppo_<steps>_steps.zip`` every ``checkpoint_every`` steps and ``model.zip``,
+  each written to a temporary file and renamed (an interrupted run never leaves a half-written
+  one); ``resume=True`` continues from the newest checkpoint that loads up to ``timesteps``,
+  and refuses a folder whose ``run.json`` names another plan or other settings (only
+  ``timesteps``, ``checkpoint_every`` and ``torch_threads`` may change);
 - ``tb/``: TensorBoard logs (when the ``tensorboard`` package is installed).
 
 Torch runs on ``torch_threads`` threads (default 1: faster for these small networks on small
@@ -45,6 +48,7 @@ to engage and which way to go. The filter and the prior are part of the policy
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -56,7 +60,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
@@ -183,7 +187,7 @@ class _Validation(BaseCallback):
         key = (und, -det)
         if self.best is None or key > self.best:
             self.best, self.best_steps = key, self.num_timesteps
-            self.model.save(self.out / "best.zip")
+            _atomic_save(self.model, self.out / "best.zip")
 
 
 class _Progress(BaseCallback):
@@ -210,13 +214,71 @@ def _resolve_plan(path: str) -> Plan:
     return load_plan(p if p.is_absolute() or p.exists() else CONFIG_DIR.parent / p)
 
 
-def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
-    best = None
+def _checkpoints(folder: Path) -> list[tuple[Path, int]]:
+    """Checkpoint files of a run, newest first."""
+    out = []
     for f in folder.glob("ppo_*_steps.zip"):
         m = re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name)
-        if m and (best is None or int(m.group(1)) > best[1]):
-            best = (f, int(m.group(1)))
-    return best
+        if m:
+            out.append((f, int(m.group(1))))
+    return sorted(out, key=lambda x: -x[1])
+
+
+def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
+    """The newest checkpoint that loads (a file cut short by an interruption is skipped)."""
+    for f, steps in _checkpoints(folder):
+        try:
+            PPO.load(f, device="cpu")
+        except Exception:  # truncated or corrupt: an older one will do
+            continue
+        return f, steps
+    return None
+
+
+def _atomic_save(model: PPO, path: Path) -> None:
+    """``model.save`` to a temporary file in the same folder, then rename: an interrupted save
+    never leaves a half-written ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.stem}.partial.zip"
+    model.save(tmp)
+    os.replace(tmp, path)
+
+
+class _Checkpoint(BaseCallback):
+    """``checkpoints/ppo_<steps>_steps.zip`` every ``every`` calls, written atomically."""
+
+    def __init__(self, every: int, folder: Path) -> None:
+        super().__init__()
+        self.every, self.folder = every, folder
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            _atomic_save(self.model, self.folder / f"ppo_{self.num_timesteps}_steps.zip")
+        return True
+
+
+#: Settings that may change when a run is resumed (everything else must match).
+_RESUMABLE = ("timesteps", "checkpoint_every", "torch_threads")
+
+
+def _check_run(out: Path, plan: Plan, config: TrainingConfig) -> None:
+    """Refuse to resume a run folder made for another plan or with other settings."""
+    f = out / "run.json"
+    if not f.exists():
+        return
+    run = json.loads(f.read_text())
+    if run.get("plan_digest") != plan.digest():
+        raise ValueError(
+            f"{out} holds a run on plan {str(run.get('plan_digest'))[:12]}, not on this plan "
+            f"({plan.digest()[:12]} of {plan.scenario.name!r}): use another --out"
+        )
+    mine = {k: v for k, v in asdict(config).items() if k not in _RESUMABLE and k != "plan"}
+    theirs = {k: v for k, v in run.get("config", {}).items() if k in mine}
+    diff = sorted(k for k in mine if theirs.get(k, mine[k]) != mine[k])
+    if diff:
+        raise ValueError(
+            f"{out} was trained with other settings ({', '.join(diff)}): use another --out"
+        )
 
 
 def train(
@@ -237,6 +299,13 @@ def train(
     ckpt_dir = out / "checkpoints"
     tb = str(out / "tb") if find_spec("tensorboard") else None
     start = 0
+    if resume:
+        _check_run(out, plan, config)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(
+        out / "run.json",
+        json.dumps({"plan_digest": plan.digest(), "config": asdict(config)}, indent=1),
+    )
     latest = _latest_checkpoint(ckpt_dir) if resume else None
     if latest is not None:
         model = PPO.load(latest[0], env=env, tensorboard_log=tb)
@@ -258,7 +327,7 @@ def train(
             verbose=0,
         )
     callbacks: list[BaseCallback] = [
-        CheckpointCallback(max(1, config.checkpoint_every // config.n_envs), str(ckpt_dir), "ppo")
+        _Checkpoint(max(1, config.checkpoint_every // config.n_envs), ckpt_dir)
     ]
     if progress:
         callbacks.append(_Progress(config.timesteps, start))
@@ -274,7 +343,7 @@ def train(
     selected: dict[str, Any] | None = None
     if validation is not None and validation.best is not None:
         best = PPO.load(out / "best.zip", device="cpu")
-        best.save(out / "model.zip")
+        _atomic_save(best, out / "model.zip")
         selected = {
             "timesteps": validation.best_steps,
             "validation_undetected": validation.best[0],
@@ -283,7 +352,7 @@ def train(
             "history": validation.history,
         }
     else:
-        model.save(out / "model.zip")
+        _atomic_save(model, out / "model.zip")
     meta = {
         "scenario": plan.scenario.name,
         "scenario_digest": plan.scenario.digest(),

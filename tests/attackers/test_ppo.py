@@ -111,3 +111,64 @@ def test_aim_prior_zero_action_is_the_greedy_engaged_attack():
     )
     want = (near - me) / np.linalg.norm(near - me, axis=1, keepdims=True)
     assert np.allclose(act[:, :2], want, atol=1e-5) and np.all(act[:, 2] == 1.0)
+
+
+def _tiny(**kw):
+    base = dict(
+        timesteps=4096,
+        n_envs=16,
+        n_steps=32,
+        batch_size=256,
+        n_epochs=1,
+        checkpoint_every=512,
+        validation_episodes=0,
+    )
+    return replace(TrainingConfig.load("default"), **{**base, **kw})
+
+
+def test_killed_training_resumes_from_the_newest_good_checkpoint(tmp_path):
+    """SIGKILL a training run mid-way (checkpoints being written), cut its newest checkpoint
+    short as a kill inside a non-atomic write would, then resume: the run continues from the
+    newest checkpoint that loads and finishes with a usable model."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = _tiny(timesteps=10**6)
+    code = (
+        "from dataclasses import replace; import json, sys\n"
+        "from baselines.attackers.ppo import TrainingConfig, train\n"
+        f"cfg = TrainingConfig(**json.loads({json.dumps(json.dumps(cfg.__dict__))}))\n"
+        f"train(cfg, {str(tmp_path)!r}, progress=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT)
+    ckpt = tmp_path / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(ckpt.glob("ppo_*_steps.zip"))) < 3:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    files = sorted(ckpt.glob("ppo_*_steps.zip"), key=lambda f: int(f.name.split("_")[1]))
+    assert len(files) >= 3 and not (tmp_path / "model.zip").exists()
+    files[-1].write_bytes(files[-1].read_bytes()[:100])  # cut short
+    good = int(files[-2].name.split("_")[1])
+    path = train(replace(cfg, timesteps=good + 1024), tmp_path, resume=True, progress=False)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert good < meta["timesteps"] <= good + 1024 + cfg.n_envs * cfg.n_steps
+    plan = load_plan(PLANS / "thesis_4_5_1_admm_unsecured.json")
+    obs = BatchedEnv(plan=plan, batch_size=2).reset([0, 1]).attacker_obs
+    assert load_policy(path, plan)(obs).shape == (2, 3)
+
+
+def test_resume_refuses_another_plan_or_other_settings(tmp_path):
+    cfg = _tiny(timesteps=1024)
+    train(cfg, tmp_path, progress=False)
+    other = str(PLANS / "thesis_4_5_1_naive.yaml")
+    with pytest.raises(ValueError, match="not on this plan"):
+        train(replace(cfg, plan=other), tmp_path, resume=True, progress=False)
+    with pytest.raises(ValueError, match="learning_rate"):
+        train(replace(cfg, learning_rate=1e-3), tmp_path, resume=True, progress=False)
+    more = train(replace(cfg, timesteps=2048), tmp_path, resume=True, progress=False)
+    assert json.loads(more.with_suffix(".json").read_text())["timesteps"] >= 2048
