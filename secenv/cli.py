@@ -286,7 +286,9 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 ATTACKERS = ("oracle", "bold", "random", "honest")
 
 
-def _attacker_factories(names: Sequence[str]) -> dict:
+def _attacker_factories(names: Sequence[str], plans: dict[str, Plan] | None = None) -> dict:
+    """Attacker factories by name; ``ppo:PATH`` (repeatable) is a trained model (``model.zip``
+    or its run folder), checked against the plans' digests: every plan needs one."""
     from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker, RandomAttacker
 
     known = {
@@ -295,10 +297,30 @@ def _attacker_factories(names: Sequence[str]) -> dict:
         "random": RandomAttacker,
         "honest": HonestAttacker,
     }
-    bad = [n for n in names if n not in known]
-    if bad:
-        raise ValueError(f"unknown attackers {bad}; known: {sorted(known)}")
-    return {n: known[n] for n in names}
+    models: dict[str, str] = {}
+    out: dict = {}
+    for n in names:
+        if n.startswith("ppo:"):
+            path = Path(n[4:])
+            model = path / "model.zip" if path.is_dir() else path
+            meta = model.with_suffix(".json")
+            if not model.exists() or not meta.exists():
+                raise ValueError(f"{n}: no trained model ({model} and {meta.name} next to it)")
+            models[json.loads(meta.read_text())["plan_digest"]] = str(model)
+            out.setdefault("ppo", None)
+        elif n in known:
+            out[n] = known[n]
+        else:
+            raise ValueError(f"unknown attackers {[n]}; known: {sorted(known)} and ppo:PATH")
+    if models:
+        missing = [name for name, p in (plans or {}).items() if p.digest() not in models]
+        if missing:
+            raise ValueError(
+                f"no PPO model given was trained on {missing} (models are checked against the "
+                "plan digest: pass one ppo:PATH per plan)"
+            )
+        out["ppo"] = PPOFactory(models)
+    return out
 
 
 def _run_matrix(
@@ -352,7 +374,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         plans[Path(target).name.split(".")[0]] = obj
     try:
         names = [n.strip() for n in args.attackers.split(",") if n.strip()]
-        factories = _attacker_factories(names)
+        factories = _attacker_factories(names, plans)
         _run_matrix(
             plans, factories, args.episodes, args.seed, Path(args.out), args.backend, args.workers
         )
@@ -549,7 +571,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--attackers",
         default=",".join(ATTACKERS),
-        help=f"comma-separated, from {', '.join(ATTACKERS)}",
+        help=f"comma-separated, from {', '.join(ATTACKERS)}, and ppo:PATH (a trained model or "
+        "its run folder, one per plan; checked against the plan digest)",
     )
     e.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     e.add_argument("--seed", type=int, default=0, help="first episode seed")

@@ -155,3 +155,31 @@ def test_plan_command_refuses_thesis_6_6_whose_shipped_secured_plan_audits_clean
     assert "team 3: window start@0 -> coobs@18 is attackable" in capsys.readouterr().err
     assert main(["audit", "thesis_6_6_admm"]) == 0  # the shipped secured plan
     assert "21 windows, 0 vulnerable: plan is SECURE" in capsys.readouterr().out
+
+
+def test_evaluate_takes_trained_models_checked_against_the_plan(tmp_path, capsys):
+    from dataclasses import replace
+
+    from baselines.attackers.ppo import TrainingConfig, train
+
+    naive = str(ROOT / "configs/plans/thesis_4_5_1_naive.yaml")
+    cfg = replace(
+        TrainingConfig.load("default"),
+        plan=naive,
+        timesteps=512,
+        n_envs=16,
+        n_steps=32,
+        batch_size=256,
+        n_epochs=1,
+        checkpoint_every=512,
+        validation_episodes=0,
+    )
+    train(cfg, tmp_path / "run", progress=False)
+    out = tmp_path / "eval"
+    args = ["--episodes", "8", "--out", str(out), "--backend", "serial"]
+    assert main(["evaluate", naive, "--attackers", f"oracle,ppo:{tmp_path / 'run'}", *args]) == 0
+    assert "ppo" in (out / "matrix.csv").read_text()
+    secured = str(ROOT / "configs/plans/thesis_4_5_1_admm.json")
+    assert main(["evaluate", secured, "--attackers", f"ppo:{tmp_path / 'run'}", *args]) == 2
+    assert "no PPO model given was trained on" in capsys.readouterr().err
+    assert main(["evaluate", naive, "--attackers", "ppo:/no/such/run", *args]) == 2
