@@ -306,10 +306,17 @@ class DeviationTable:
     back on its own route at ``t_r``, the regroup check. Tables are built per pair on first
     use. A robot that is not clean (some planned window needs the chain program) has no table:
     :meth:`certified` runs :func:`certify` for it.
+
+    ``departure_window=False`` is a research switch (env option of the same name): window (a)
+    is not tested, which reopens the attack of the module docstring. Never use it to run a
+    mission; it exists so that attackers can be shown to find the hole.
     """
 
-    def __init__(self, plan: Plan) -> None:
+    def __init__(self, plan: Plan, departure_window: bool = True) -> None:
         self.plan = plan
+        #: research switch: ``False`` leaves window (a) untested, as the team-level table of
+        #: eq. (6.2) does, so that attackers can be red-teamed against the hole it leaves
+        self.departure_window = bool(departure_window)
         sc = plan.scenario
         self.ids = plan.robot_ids
         self.horizon = T = sc.horizon
@@ -418,6 +425,8 @@ class DeviationTable:
                 )
         ok_bc = np.zeros((T + 1, T + 1), dtype=bool)
         ok_bc[td, tr] = b_ok & c_ok[tr] & free
+        if not self.departure_window:
+            a_ok = np.ones(T + 1, dtype=bool)
         self._ok[(i, v)] = (ok_bc & a_ok[:, None], ok_bc)
         return self._ok[(i, v)]
 
@@ -427,6 +436,8 @@ class DeviationTable:
         last = max(history, key=lambda d: d.regroup, default=None)
         if last is None or last.regroup <= self._last[i][0][t_d] or not self.polys:
             return ok[t_d]
+        if not self.departure_window:
+            return ok_bc[t_d]
         # the last check passed is the regroup of an earlier deviation: (a) from its disk
         pw = self.positions[self.ids.index(last.verifier), last.regroup]
         m = self._margins(

@@ -51,7 +51,8 @@ def issue_world() -> Plan:
 
 
 def without_departure_window(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The mutation: the fast path stops testing window (a), last check -> departure."""
+    """The mutation, made in the code rather than through the research switch: the fast path
+    stops testing window (a), last check -> departure."""
     original = DeviationTable._tables
 
     def tables(self, i, v):
@@ -122,8 +123,8 @@ class RouteAttacker:
         return act
 
 
-def _run(plan: Plan, attack, n: int) -> BatchedEnv:
-    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2")
+def _run(plan: Plan, attack, n: int, **options) -> BatchedEnv:
+    env = BatchedEnv(plan=plan, batch_size=n, compromised="robot_1_2", **options)
     env.reset(list(range(n)))
     attacker = RouteAttacker(env, attack)
     out = None
@@ -142,10 +143,14 @@ def test_issue_world_in_the_environment_and_the_mutation(monkeypatch):
     assert (st.first_intrusion[:, 1] >= 0).all()  # it touched the box in every episode
     assert not env.core.undetected_intrusion(st).any()
     assert not any(d.robot == "robot_1_2" and d.depart < 10 for d in env.defender.decisions)
-    without_departure_window(monkeypatch)
-    env = _run(plan, attack, 1000)
-    assert env.core.undetected_intrusion(env.state).all()
-    assert {(d.robot, d.t) for d in env.defender.decisions} == {("robot_1_2", 6)}
+    for mutated in ("code", "switch"):
+        with monkeypatch.context() as m:
+            if mutated == "code":
+                without_departure_window(m)
+            options = {"departure_window": False} if mutated == "switch" else {}
+            env = _run(plan, attack, 1000, **options)
+        assert env.core.undetected_intrusion(env.state).all(), mutated
+        assert {(d.robot, d.t) for d in env.defender.decisions} == {("robot_1_2", 6)}
 
 
 # --- generated worlds -------------------------------------------------------------------------

@@ -149,6 +149,7 @@ class BatchedEnv:
         compromised: str | None = "scenario",
         cbf: bool = True,
         team_watch: bool = False,
+        departure_window: bool = True,
         max_tasks: int = 4,
         attacker_shaping: float = 0.0,
         info_reward: float = 0.0,
@@ -156,7 +157,7 @@ class BatchedEnv:
     ) -> None:
         self.plan = resolve(scenario, plan)
         self.scenario = self.plan.scenario
-        self.core = SimCore(self.plan, team_watch=team_watch)
+        self.core = SimCore(self.plan, team_watch=team_watch, departure_window=departure_window)
         self.deadlines = DeadlineFilter(self.plan)  # next-event tables (and the filter)
         self.cbf = bool(cbf)
         self.batch_size = int(batch_size)

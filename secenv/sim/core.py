@@ -84,8 +84,9 @@ class StepResult:
 class SimCore:
     """Physics, monitor and tasks of one plan, for a batch of environments."""
 
-    def __init__(self, plan: Plan, team_watch: bool = False) -> None:
+    def __init__(self, plan: Plan, team_watch: bool = False, departure_window: bool = True) -> None:
         self.plan = plan
+        self.departure_window = departure_window
         sc = plan.scenario
         self.scenario = sc
         self.robot_ids = plan.robot_ids
@@ -116,7 +117,7 @@ class SimCore:
     def deviation_table(self) -> DeviationTable:
         """The certifier of deviations for this plan (:mod:`secenv.runtime`), built on first
         use."""
-        return DeviationTable(self.plan)
+        return DeviationTable(self.plan, self.departure_window)
 
     @property
     def verifies(self) -> NDArray[np.bool_]:
