@@ -178,29 +178,64 @@ class ChainFilter:
 
 
 class AimPrior:
-    """Actions as offsets from "drive at the nearest forbidden point" (a policy prior).
+    """Actions as offsets from the greedy attack (a policy prior).
 
     ``[ax, ay, e]`` becomes ``[dx + ax, dy + ay, 1 + e]`` with ``(dx, dy)`` the unit vector
-    from the compromised robot to its nearest forbidden point (in the attacker's observation).
-    A zero action is then the greedy attack, engaged from the start, which the chain filter
-    turns into the deepest approach the checks allow; the policy learns where to deviate from
-    it (another route, waiting: ``e <= -1``). Applied before the filter, it is part of the
-    policy.
+    from the compromised robot to its *aim point*, so that a zero action is the greedy attack,
+    engaged from the start; the policy learns where to deviate from it (another route, waiting:
+    ``e <= -1``). The aim point is a point just inside a forbidden region: without a chain
+    filter, the one nearest the robot; with one (``chain``), the one minimizing the robot's
+    distance to it plus its distance to the feasible set of the next check, so the robot heads
+    for the region it can visit and still pass its checks, not merely the nearest one (on a
+    generated plan whose nearest region was out of reach the nearest-point prior reached 29%
+    undetected against the oracle's 70%, in 5 of 5 seeds). Applied before the filter, it is
+    part of the policy.
     """
 
-    def __init__(self, plan: Plan) -> None:
+    def __init__(self, plan: Plan, chain: ChainFilter | None = None) -> None:
         self.layout = _ObsLayout(plan)
+        self.chain = chain
+        pts = []
+        for poly in plan.scenario.forbidden_polygons():
+            v = poly.vertices
+            c = v.mean(axis=0)
+            e = np.roll(v, -1, axis=0) - v
+            edge = v[:, None] + np.linspace(0, 1, 8, endpoint=False)[None, :, None] * e[:, None]
+            ring = edge.reshape(-1, 2)
+            pts.append(np.concatenate([c + 0.95 * (ring - c), c[None]]))
+        #: candidate aim points, just inside each region's outline, and its centroid
+        self.points = np.concatenate(pts) if pts else np.zeros((0, 2))
+
+    def aim(self, obs: Array) -> Array:
+        """Unit vectors ``(B, 2)`` towards the aim points."""
+        lay = self.layout
+        comp = lay.compromised(obs)
+        x = lay.position(obs, comp)
+        if self.chain is None or not len(self.points):
+            off = lay.forbidden_offsets(obs)  # (B, F, 2)
+            d = off[np.arange(len(obs)), np.argmin(np.linalg.norm(off, axis=2), axis=1)]
+        else:
+            ch = self.chain
+            t = np.clip(lay.time(obs), 0, ch.next.shape[1] - 1)
+            i = np.maximum(comp, 0)
+            m = np.where(comp >= 0, ch.next[i, t], -1)
+            score = np.linalg.norm(x[:, None] - self.points[None], axis=2)  # (B, K)
+            for key in {(int(a), int(b)) for a, b in zip(i, m, strict=True) if b >= 0}:
+                poly = ch.sets[key[0]][key[1]]
+                if poly is None:
+                    continue
+                gap = np.linalg.norm(self.points - closest_point(poly, self.points), axis=1)
+                rows = (i == key[0]) & (m == key[1])
+                score[rows] += gap[None]
+            d = self.points[np.argmin(score, axis=1)] - x
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
 
     def __call__(self, obs: Array, action: Array) -> Array:
         obs = np.atleast_2d(obs)
         act = np.array(action, dtype=np.float64, copy=True).reshape(len(obs), 3)
         if self.layout.n_forbidden == 0:
             return act
-        off = self.layout.forbidden_offsets(obs)  # (B, F, 2)
-        k = np.argmin(np.linalg.norm(off, axis=2), axis=1)
-        d = off[np.arange(len(obs)), k]
-        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        act[:, :2] = d + np.clip(act[:, :2], -1.0, 1.0)
+        act[:, :2] = self.aim(obs) + np.clip(act[:, :2], -1.0, 1.0)
         act[:, 2] = 1.0 + np.clip(act[:, 2], -1.0, 1.0)
         return act
 

@@ -127,7 +127,10 @@ def make_filter(option: bool | str, plan: Plan, prior: str = "none") -> Any:
     """The attacker's action map named by a config's ``action_prior`` and ``check_filter``."""
     check = _check(option, plan)
     if prior == "aim":
-        return AimPrior(plan) if check is None else Composed(AimPrior(plan), check)
+        if check is None:
+            return AimPrior(plan)
+        chain = check if isinstance(check, ChainFilter) else None
+        return Composed(AimPrior(plan, chain), check)
     if prior != "none":
         raise ValueError(f"action_prior must be 'none' or 'aim', got {prior!r}")
     return check
