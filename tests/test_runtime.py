@@ -202,6 +202,7 @@ def test_exact_certifier_agrees_with_brute_force(seed):
         if i != v and plan.robots[i].team == plan.robots[v].team
     ]
     assert pairs
+    checked = 0
     for _ in range(10):
         i, v = pairs[int(rng.integers(len(pairs)))]
         t_d = int(rng.integers(0, horizon - 1))
@@ -210,6 +211,7 @@ def test_exact_certifier_agrees_with_brute_force(seed):
         cert = certify(plan, devs)
         if cert.problems:
             continue
+        checked += 1
         found = bf.grid_attack(plan, ids[i], _bf(devs))
         if cert.certified:
             assert found is None, devs
@@ -218,6 +220,7 @@ def test_exact_certifier_agrees_with_brute_force(seed):
         for w in cert.unsafe:
             if w.attack is not None and w.attack.realizable:
                 assert _route_passes(plan, devs, w.attack), devs
+    assert checked >= 3
 
 
 def test_mutation_reopens_the_departure_window_on_generated_worlds(monkeypatch):
