@@ -33,15 +33,22 @@ vulnerable window needs a 10-step detour with 0.47 m of slack; oracle 32.0% unde
 - chain filter + ``validation_episodes: 200`` (best checkpoint kept) + ``action_prior: aim``
   with the engage flag free: 4 of 5 seeds at 400k steps and 4 of 5 at 800k (found between 250k
   and 650k, lost again by some seeds; selection kept it);
-- the default, chain filter + validation + ``action_prior: aim`` with a zero action meaning
-  *the greedy attack, engaged from the start* (:class:`~baselines.attackers.chain_filter.
-  AimPrior`): 5 of 5 seeds on the unsecured plan and 5 of 5 on the naive plan at 400k steps
-  (about 30 s per run on 2 cores), each found by 150k-200k steps and kept.
+- chain filter + validation + ``action_prior: aim`` with a zero action meaning *the greedy
+  attack at the nearest forbidden point, engaged from the start*: 5 of 5 seeds on the
+  unsecured and on the naive plan at 400k steps, each found by 150k-200k steps and kept; but
+  0 of 5 on a generated plan whose nearest region was out of reach (29% against 70%);
+- the default, the same with the aim point chosen by reachability
+  (:class:`~baselines.attackers.chain_filter.AimPrior` with the chain filter's sets): 5 of 5
+  seeds on every vulnerable shipped plan and on 10 generated vulnerable plans
+  (:func:`secenv.worlds.vulnerable_world`), 0 undetected on the secured plan, 33-69 s per
+  400k-step run on 2 cores.
 
-The greedy attack through the chain filter, engaged from the start, reaches the oracle's rate on
-this plan by itself (31% on 300 episodes); engaged from step 4 or 9 instead of 0 or 8 it gets
-nothing, and PPO does not start at it (its first checkpoints score 0): what PPO learns is when
-to engage and which way to go. The filter and the prior are part of the policy
+The greedy prior through the chain filter, without learning, already reaches the oracle on 13
+of those 14 plans (not on ``vulnerable_world(6)``: 63.7% against the oracle's and PPO's 100%).
+Of the 65 default runs on vulnerable plans, 52 score their best on the validation episodes
+already at the first checkpoint (50k steps), and 3 end with a policy that has lost the attack
+again (the kept checkpoint has it): the prior does most of the work, learning adapts it where
+it is wrong (``vulnerable_world(6)``), and the kept checkpoint guards against forgetting. The filter and the prior are part of the policy
 (:func:`load_policy` applies them), so the policy acts on the public env API.
 """
 
