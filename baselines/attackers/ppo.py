@@ -48,8 +48,9 @@ of those 14 plans (not on ``vulnerable_world(6)``: 63.7% against the oracle's an
 Of the 65 default runs on vulnerable plans, 52 score their best on the validation episodes
 already at the first checkpoint (50k steps), and 3 end with a policy that has lost the attack
 again (the kept checkpoint has it): the prior does most of the work, learning adapts it where
-it is wrong (``vulnerable_world(6)``), and the kept checkpoint guards against forgetting. The filter and the prior are part of the policy
-(:func:`load_policy` applies them), so the policy acts on the public env API.
+it is wrong (``vulnerable_world(6)``), and the kept checkpoint guards against forgetting.
+The filter and the prior are part of the policy (:func:`load_policy` applies them), so the
+policy acts on the public env API.
 """
 
 from __future__ import annotations
