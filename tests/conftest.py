@@ -38,3 +38,21 @@ def strip_plan(d_max: float) -> Plan:
         }
     )
     return Plan.from_simple(sc, [[[0.0, 0.0], [1.0, 0.0]]])
+
+
+def tiny_training(**overrides):
+    """The default PPO training config shrunk to run in a second or two (tests only)."""
+    from dataclasses import replace
+
+    from baselines.attackers.ppo import TrainingConfig
+
+    small = dict(
+        timesteps=1024,
+        n_envs=16,
+        n_steps=32,
+        batch_size=256,
+        n_epochs=1,
+        checkpoint_every=512,
+        validation_episodes=0,
+    )
+    return replace(TrainingConfig.load("default"), **{**small, **overrides})

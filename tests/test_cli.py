@@ -158,22 +158,11 @@ def test_plan_command_refuses_thesis_6_6_whose_shipped_secured_plan_audits_clean
 
 
 def test_evaluate_takes_trained_models_checked_against_the_plan(tmp_path, capsys):
-    from dataclasses import replace
-
-    from baselines.attackers.ppo import TrainingConfig, train
+    from baselines.attackers.ppo import train
+    from tests.conftest import tiny_training
 
     naive = str(ROOT / "configs/plans/thesis_4_5_1_naive.yaml")
-    cfg = replace(
-        TrainingConfig.load("default"),
-        plan=naive,
-        timesteps=512,
-        n_envs=16,
-        n_steps=32,
-        batch_size=256,
-        n_epochs=1,
-        checkpoint_every=512,
-        validation_episodes=0,
-    )
+    cfg = tiny_training(plan=naive, timesteps=512)
     train(cfg, tmp_path / "run", progress=False)
     out = tmp_path / "eval"
     args = ["--episodes", "8", "--out", str(out), "--backend", "serial"]

@@ -10,21 +10,13 @@ from baselines.attackers.chain_filter import AimPrior
 from baselines.attackers.ppo import TrainingConfig, learning_curve, load_policy, make_filter, train
 from secenv.env import BatchedEnv
 from secenv.plan import load_plan
-from tests.conftest import ROOT
+from tests.conftest import ROOT, tiny_training
 
 PLANS = ROOT / "configs" / "plans"
 
 
 def test_train_resume_and_load(tmp_path):
-    cfg = replace(
-        TrainingConfig.load("default"),
-        timesteps=1024,
-        n_envs=16,
-        n_steps=32,
-        batch_size=256,
-        n_epochs=1,
-        checkpoint_every=512,
-    )
+    cfg = tiny_training(validation_episodes=TrainingConfig.load("default").validation_episodes)
     path = train(cfg, tmp_path, progress=False)
     assert path.exists() and path.with_suffix(".json").exists()
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
@@ -68,16 +60,7 @@ def test_config_errors_are_clear(tmp_path):
 
 
 def test_validation_keeps_the_best_checkpoint(tmp_path):
-    cfg = replace(
-        TrainingConfig.load("default"),
-        timesteps=2048,
-        n_envs=16,
-        n_steps=32,
-        batch_size=256,
-        n_epochs=1,
-        checkpoint_every=512,
-        validation_episodes=16,
-    )
+    cfg = tiny_training(timesteps=2048, validation_episodes=16)
     path = train(cfg, tmp_path, progress=False)
     kept = json.loads(path.with_suffix(".json").read_text())["selected"]
     hist = kept["history"]
@@ -113,19 +96,6 @@ def test_aim_prior_zero_action_is_the_greedy_engaged_attack():
     assert np.allclose(act[:, :2], want, atol=1e-5) and np.all(act[:, 2] == 1.0)
 
 
-def _tiny(**kw):
-    base = dict(
-        timesteps=4096,
-        n_envs=16,
-        n_steps=32,
-        batch_size=256,
-        n_epochs=1,
-        checkpoint_every=512,
-        validation_episodes=0,
-    )
-    return replace(TrainingConfig.load("default"), **{**base, **kw})
-
-
 def test_killed_training_resumes_from_the_newest_good_checkpoint(tmp_path):
     """SIGKILL a training run mid-way (checkpoints being written), cut its newest checkpoint
     short as a kill inside a non-atomic write would, then resume: the run continues from the
@@ -136,7 +106,7 @@ def test_killed_training_resumes_from_the_newest_good_checkpoint(tmp_path):
     import sys
     import time
 
-    cfg = _tiny(timesteps=10**6)
+    cfg = tiny_training(timesteps=10**6)
     code = (
         "from dataclasses import replace; import json, sys\n"
         "from baselines.attackers.ppo import TrainingConfig, train\n"
@@ -163,7 +133,7 @@ def test_killed_training_resumes_from_the_newest_good_checkpoint(tmp_path):
 
 
 def test_resume_refuses_another_plan_or_other_settings(tmp_path):
-    cfg = _tiny(timesteps=1024)
+    cfg = tiny_training(timesteps=1024)
     train(cfg, tmp_path, progress=False)
     other = str(PLANS / "thesis_4_5_1_naive.yaml")
     with pytest.raises(ValueError, match="not on this plan"):
