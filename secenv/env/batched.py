@@ -491,9 +491,11 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
         "regroup_with",
     ):
         getattr(state, name)[idx] = getattr(fresh, name)
-    for k, i in enumerate(idx.tolist()):
+    fresh_rows = idx.tolist()
+    for k, i in enumerate(fresh_rows):
         state.deviations[i] = fresh.deviations[k]
-    state.pending = [a for a in state.pending if a.batch not in set(idx.tolist())]
+    reset_rows = set(fresh_rows)
+    state.pending = [a for a in state.pending if a.batch not in reset_rows]
     old, new = state.tasks, fresh.tasks
     m = max(old.position.shape[1], new.position.shape[1])
     for name in ("position", "radius", "appear", "expire", "status", "served_by", "served_at"):

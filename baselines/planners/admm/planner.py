@@ -35,12 +35,11 @@ from baselines.planners.admm.constraints import (
     Velocity,
     WaypointWindow,
 )
-from baselines.planners.admm.feasibility import InfeasibleError, check_feasible
+from baselines.planners.admm.feasibility import check_feasible
 from baselines.planners.admm.solver import (
     ADMMError,
     ADMMResult,
     ADMMSettings,
-    BudgetError,
     solve,
 )
 from secenv.mapping import DEFAULT_BETA, InformationField
@@ -277,14 +276,3 @@ def _as_plan(
         "margins": asdict(margins),
     }
     return Plan.from_simple(scenario, result.X, items, metadata=meta).validate()
-
-
-__all__ = [
-    "ADMMError",
-    "ADMMSettings",
-    "BudgetError",
-    "InfeasibleError",
-    "Margins",
-    "plan_admm",
-    "straight_lines",
-]
