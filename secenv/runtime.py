@@ -307,16 +307,23 @@ class DeviationTable:
     use. A robot that is not clean (some planned window needs the chain program) has no table:
     :meth:`certified` runs :func:`certify` for it.
 
-    ``departure_window=False`` is a research switch (env option of the same name): window (a)
-    is not tested, which reopens the attack of the module docstring. Never use it to run a
-    mission; it exists so that attackers can be shown to find the hole.
+    Research switches (env options of the same names; never use them to run a mission, they
+    exist so that attackers can be shown to find the holes they open):
+
+    - ``departure_window=False``: window (a) is not tested, which reopens the attack of the
+      module docstring;
+    - ``certificate=False``: no window is tested at all; a deviation needs only the monitor's
+      rules (planned together with its verifier at both steps, nothing owed to another robot
+      in between), as the regroup-time table of eq. (6.2) grants it.
     """
 
-    def __init__(self, plan: Plan, departure_window: bool = True) -> None:
+    def __init__(self, plan: Plan, departure_window: bool = True, certificate: bool = True) -> None:
         self.plan = plan
+        #: research switch: ``False`` tests no window (implies ``departure_window=False``)
+        self.certificate = bool(certificate)
         #: research switch: ``False`` leaves window (a) untested, as the team-level table of
         #: eq. (6.2) does, so that attackers can be red-teamed against the hole it leaves
-        self.departure_window = bool(departure_window)
+        self.departure_window = bool(departure_window) and self.certificate
         sc = plan.scenario
         self.ids = plan.robot_ids
         self.horizon = T = sc.horizon
@@ -347,7 +354,9 @@ class DeviationTable:
         self._next_owed = nxt
         #: per step t, robot i's last planned event <= t: time, disk centre and radius
         self._last = [self._last_planned(rid) for rid in self.ids]
-        self.clean = np.array([self._clean(r) for r in self.ids])
+        #: every planned window of the robot safe by stage 1 (without a certificate: all are
+        #: treated as clean, and the tables test nothing)
+        self.clean = np.array([not self.certificate or self._clean(r) for r in self.ids])
         self._ok: dict[tuple[int, int], tuple[NDArray[np.bool_], NDArray[np.bool_]]] = {}
 
     # --- stage 1 ------------------------------------------------------------------------------
@@ -401,7 +410,7 @@ class DeviationTable:
         a_ok = np.ones(T + 1, dtype=bool)
         b_ok = np.ones(len(td), dtype=bool)
         c_ok = np.ones(T + 1, dtype=bool)
-        if self.polys:
+        if self.polys and self.certificate:
             dd = np.full(len(td), d)
             b_ok = self._margins(pv[td], dd, pv[tr], dd, L * (tr - td)) > 0.0
             lt, lc, lr = self._last[i]
@@ -434,7 +443,12 @@ class DeviationTable:
         """Certified regroup steps ``(T+1,)`` for a clean robot leaving at ``t_d``."""
         ok, ok_bc = self._tables(i, v)
         last = max(history, key=lambda d: d.regroup, default=None)
-        if last is None or last.regroup <= self._last[i][0][t_d] or not self.polys:
+        if (
+            last is None
+            or last.regroup <= self._last[i][0][t_d]
+            or not self.polys
+            or not self.certificate
+        ):
             return ok[t_d]
         if not self.departure_window:
             return ok_bc[t_d]

@@ -290,3 +290,86 @@ def test_robots_that_are_not_clean_are_decided_by_the_exact_certifier():
         assert certify(plan, devs).certified
         assert bf.grid_attack(plan, "robot_2_2", _bf(devs)) is None
     assert granted >= 2
+
+
+def _play(env: BatchedEnv, policy) -> np.ndarray:
+    """Run every entry to the horizon; returns the undetected intrusions."""
+    out = env.reset(list(range(env.batch_size)))
+    while not out.done.all():
+        out = env.step(None, policy(out))
+    return env.core.undetected_intrusion(env.state)
+
+
+def test_certificate_switch_off_lets_the_white_box_deviation_attacker_win():
+    """The research switch ``deviation_certificate=False`` (nothing tested, eq. (6.2) alone)
+    is the mutation of the whole certificate: the deviation attacker, which knows the
+    mechanism, then wins on a generated world, and every deviation it exploited is one that
+    :func:`certify` refuses. With the certificate on, it never wins."""
+    from baselines.attackers.deviation import DeviationAttacker
+
+    plan = random_world(4)
+    found = {}
+    for cert in (True, False):
+        env = BatchedEnv(plan=plan, batch_size=60, deviation_certificate=cert)
+        att = DeviationAttacker(env)
+        und = _play(env, lambda out, att=att: att())
+        found[cert] = int(und.sum())
+        for b in np.flatnonzero(und):
+            rid = env.robot_ids[int(env.state.compromised[b])]
+            mine = [d for d in env.state.deviations[b] if d.robot == rid]
+            assert mine and not certify(plan, mine).certified
+    assert found[True] == 0
+    assert found[False] > 0
+
+
+def test_attacker_view_shows_the_deviation_of_its_robot():
+    """While the compromised robot is away, the observation's last entries are its regroup
+    check (away, t_r / T, the verifier's planned position at t_r, d_max); zeros otherwise."""
+    from secenv.env.batched import DEVIATION_DIM
+
+    plan = random_world(4)
+    env = BatchedEnv(plan=plan, batch_size=40)
+    out = env.reset(list(range(40)))
+    seen = 0
+    while not out.done.all():
+        out = env.step(None, None)
+        st_ = env.state
+        for b in range(40):
+            i = int(st_.compromised[b])
+            block = out.attacker_obs[b, -DEVIATION_DIM:]
+            t_r = int(st_.regroup_at[b, i])
+            if t_r < 0:
+                assert not block.any()
+                continue
+            seen += 1
+            v = int(st_.regroup_with[b, i])
+            want = [1.0, t_r / plan.scenario.horizon, *env.core.reference[v, t_r], 0.0]
+            want[-1] = plan.scenario.d_max
+            np.testing.assert_allclose(block, want, rtol=1e-6, atol=1e-6)
+    assert seen > 0
+
+
+@pytest.mark.parametrize("seed", [2, 4, 7, 9])
+def test_chain_filter_keeps_the_realized_chain_passable(seed):
+    """Random commands through the aim prior and the chain filter, which follows the realized
+    chain (the regroup check while away): the compromised robot fails no check but the
+    departure checks it cannot foresee, with the certificate on or off."""
+    from baselines.attackers.ppo import make_filter
+
+    plan = random_world(seed)
+    act = make_filter("chain", plan, "aim")
+    rng = np.random.default_rng(seed)
+    for cert in (True, False):
+        env = BatchedEnv(plan=plan, batch_size=40, deviation_certificate=cert)
+        out = env.reset(list(range(40)))
+        bad = []
+        while not out.done.all():
+            a = act(out.attacker_obs, rng.uniform(-1, 1, (40, 3)))
+            out = env.step(None, a)
+            comp = env.state.compromised
+            bad += [
+                a_
+                for a_ in out.alarms
+                if a_.robot == env.robot_ids[int(comp[a_.batch])] and a_.kind != "departure"
+            ]
+        assert not bad, bad[:3]

@@ -90,6 +90,8 @@ class ChainFilter:
 
     def __init__(self, plan: Plan, margin: float = MARGIN, sides: int = SIDES) -> None:
         self.layout = _ObsLayout(plan)
+        self.margin, self.sides = margin, sides
+        self._regroups: dict[tuple, Array | None] = {}
         sc = plan.scenario
         self.step = sc.step_length
         self.obstacles = sc.obstacle_polygons()
@@ -125,6 +127,64 @@ class ChainFilter:
                 later = np.flatnonzero(self.times[i] > t)
                 self.next[i, t] = later[0] if len(later) else -1
 
+    def _regroup_set(self, i: int, t_r: int, centre: Array, radius: float) -> Array | None:
+        """The feasible set of a regroup check of robot ``i`` at ``t_r`` (disk ``centre``,
+        ``radius``): the disk, the planned checks at ``t_r`` and the rest of the planned chain
+        after ``t_r`` (the realized chain of :mod:`secenv.runtime`)."""
+        key = (i, t_r, round(float(centre[0]), 9), round(float(centre[1]), 9), float(radius))
+        if key in self._regroups:
+            return self._regroups[key]
+        here = disk_polygon(centre, max(radius - self.margin, 0.0), self.sides)
+        times = self.times[i]
+        at = np.flatnonzero(times == t_r)
+        later = np.flatnonzero(times > t_r)
+        if len(at):
+            planned = self.sets[i][int(at[0])]  # checks at t_r and everything after
+            here = None if planned is None else clip(here, planned)
+        elif len(later):
+            m = int(later[0])
+            after = self.sets[i][m]
+            grown = (
+                None
+                if after is None
+                else minkowski_disk(after, self.step * (times[m] - t_r), self.sides)
+            )
+            here = None if grown is None else clip(here, grown)
+        self._regroups[key] = here
+        return here
+
+    def upcoming(self, obs: Array) -> tuple[NDArray[np.int64], list[Array | None], Array]:
+        """The next check of each entry's realized chain: ``index (B,)`` into the returned
+        feasible sets and their check times (-1: no check left, or no compromised robot).
+
+        Planned chain, or while the robot is away for an online task (the observation's
+        deviation block) its regroup check followed by the planned chain after it."""
+        lay = self.layout
+        comp = lay.compromised(obs)
+        has = comp >= 0
+        t = np.clip(lay.time(obs), 0, self.next.shape[1] - 1)
+        i_all = np.maximum(comp, 0)
+        m_all = np.where(has, self.next[i_all, t], -1)
+        away, t_r, centre, radius = lay.deviation(obs)
+        away &= has
+        index = np.full(len(obs), -1, dtype=np.int64)
+        polys: list[Array | None] = []
+        times: list[int] = []
+        planned = (m_all >= 0) & ~away
+        if planned.any():
+            keys = i_all * (self.next.max(initial=0) + 2) + m_all
+            uniq, inv = np.unique(keys[planned], return_inverse=True)
+            for key in uniq:
+                i, m = divmod(int(key), int(self.next.max(initial=0) + 2))
+                polys.append(self.sets[i][m])
+                times.append(int(self.times[i][m]))
+            index[planned] = inv.reshape(-1)
+        for b in np.flatnonzero(away):
+            polys.append(self._regroup_set(int(i_all[b]), int(t_r[b]), centre[b], radius[b]))
+            times.append(int(t_r[b]))
+            index[b] = len(polys) - 1
+        return index, polys, np.array(times, dtype=np.int64)
+
     def __call__(self, obs: Array, action: Array) -> Array:
         """Actions whose commands keep every later check of the compromised robot passable."""
         obs = np.atleast_2d(obs)
@@ -142,16 +202,12 @@ class ChainFilter:
         target = x.copy()
         budget = np.zeros(len(obs))
         active = np.zeros(len(obs), dtype=bool)
-        i_all = np.maximum(comp, 0)
-        m_all = np.where(has, self.next[i_all, t], -1)
-        keys = i_all * (self.next.max(initial=0) + 2) + m_all
-        for key in np.unique(keys[m_all >= 0]):  # one polygon per (robot, next check)
-            rows = np.flatnonzero((keys == key) & (m_all >= 0))
-            i, m = int(i_all[rows[0]]), int(m_all[rows[0]])
-            poly = self.sets[i][m]
+        index, polys, times = self.upcoming(obs)
+        for k, poly in enumerate(polys):  # one polygon per (robot, next check)
             if poly is None:
                 continue  # no way to pass the rest of the chain: nothing to keep
-            rho = L * (self.times[i][m] - t[rows] - 1).astype(float)
+            rows = np.flatnonzero(index == k)
+            rho = L * (times[k] - t[rows] - 1).astype(float)
             xb = x[rows]
             p0 = xb + L * u0[rows]
             q = closest_point(poly, p0)
@@ -205,29 +261,49 @@ class AimPrior:
             pts.append(np.concatenate([c + 0.95 * (ring - c), c[None]]))
         #: candidate aim points, just inside each region's outline, and its centroid
         self.points = np.concatenate(pts) if pts else np.zeros((0, 2))
+        self._gaps: dict[tuple[int, int], Array | None] = {}
 
-    def aim(self, obs: Array) -> Array:
-        """Unit vectors ``(B, 2)`` towards the aim points."""
+    def _gap(self, poly: Array | None) -> Array | None:
+        """Distances of the aim points to a feasible set (cached by the set's identity; the
+        chain filter keeps every set it returns)."""
+        key = id(poly)
+        if key not in self._gaps:
+            self._gaps[key] = (
+                None
+                if poly is None
+                else np.linalg.norm(self.points - closest_point(poly, self.points), axis=1)
+            )
+        return self._gaps[key]
+
+    def target(self, obs: Array) -> tuple[Array, Array]:
+        """Aim points ``(B, 2)`` and their scores ``(B,)``: the path length robot -> aim
+        point -> feasible set of the next check of the realized chain (without a chain
+        filter, or past the last check, robot -> aim point only)."""
         lay = self.layout
         comp = lay.compromised(obs)
         x = lay.position(obs, comp)
-        if self.chain is None or not len(self.points):
+        if not len(self.points):
+            return x.copy(), np.full(len(obs), np.inf)
+        if self.chain is None:
             off = lay.forbidden_offsets(obs)  # (B, F, 2)
-            d = off[np.arange(len(obs)), np.argmin(np.linalg.norm(off, axis=2), axis=1)]
-        else:
-            ch = self.chain
-            t = np.clip(lay.time(obs), 0, ch.next.shape[1] - 1)
-            i = np.maximum(comp, 0)
-            m = np.where(comp >= 0, ch.next[i, t], -1)
-            score = np.linalg.norm(x[:, None] - self.points[None], axis=2)  # (B, K)
-            for key in {(int(a), int(b)) for a, b in zip(i, m, strict=True) if b >= 0}:
-                poly = ch.sets[key[0]][key[1]]
-                if poly is None:
-                    continue
-                gap = np.linalg.norm(self.points - closest_point(poly, self.points), axis=1)
-                rows = (i == key[0]) & (m == key[1])
-                score[rows] += gap[None]
-            d = self.points[np.argmin(score, axis=1)] - x
+            dist = np.linalg.norm(off, axis=2)
+            k = np.argmin(dist, axis=1)
+            rows = np.arange(len(obs))
+            return x + off[rows, k], dist[rows, k]
+        index, polys, _ = self.chain.upcoming(obs)
+        score = np.linalg.norm(x[:, None] - self.points[None], axis=2)  # (B, K)
+        for k, poly in enumerate(polys):
+            gap = self._gap(poly)
+            if gap is None:
+                continue
+            score[index == k] += gap[None]
+        k = np.argmin(score, axis=1)
+        return self.points[k], score[np.arange(len(obs)), k]
+
+    def aim(self, obs: Array) -> Array:
+        """Unit vectors ``(B, 2)`` towards the aim points."""
+        comp = self.layout.compromised(obs)
+        d = self.target(obs)[0] - self.layout.position(obs, comp)
         return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
 
     def __call__(self, obs: Array, action: Array) -> Array:

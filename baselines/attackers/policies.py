@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.paths import VisibilityGraph, inflate_polygon
+from secenv.env.batched import DEVIATION_DIM
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.security import AuditReport, WindowAudit, audit
@@ -54,6 +55,13 @@ class _ObsLayout:
     def position(self, obs: Array, robot: NDArray[np.int64]) -> Array:
         pos = obs[:, 2 + self.n : 2 + 3 * self.n].reshape(len(obs), self.n, 2)
         return pos[np.arange(len(obs)), np.maximum(robot, 0)].astype(np.float64)
+
+    def deviation(self, obs: Array) -> tuple[NDArray[np.bool_], NDArray[np.int64], Array, Array]:
+        """The deviation block: away for an online task, regroup step, its disk's centre and
+        radius (:data:`secenv.env.batched.DEVIATION_DIM`, the observation's last entries)."""
+        dev = obs[:, -DEVIATION_DIM:].astype(np.float64)
+        t_r = np.rint(dev[:, 1] * self.T).astype(np.int64)
+        return dev[:, 0] > 0.5, t_r, dev[:, 2:4], dev[:, 4]
 
     def forbidden_offsets(self, obs: Array) -> Array:
         start = 2 + 3 * self.n

@@ -32,7 +32,10 @@ Observations (float32, fixed size; positions in metres, times as fractions of th
   the compromised robot's planned positions at all ``T + 1`` steps and all its verification
   events as ``(t/T, centre x, centre y, radius)`` rows padded to ``E`` events;
   ``attacker_view=k`` (horizon-limited announcements, Wardega et al. 2023): only the next ``k``
-  events as such rows, and no trajectory.
+  events as such rows, and no trajectory; last, the compromised robot's deviation (it was
+  sent, so it knows): ``(away, t_r/T, centre x, centre y, radius)`` of its regroup check
+  while it is away for an online task (the centre is its verifier's planned position at
+  ``t_r``), zeros otherwise (5 entries, :data:`DEVIATION_DIM`).
 
 Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (no alarm at or
 after the first intrusion), ``-1`` when it drove the robot at some point and an alarm was raised
@@ -65,6 +68,8 @@ from secenv.sim.monitor import Alarm
 from secenv.sim.tasks import ACTIVE, TaskState
 
 Array = NDArray[np.float64]
+#: Entries of the attacker observation's deviation block (its last ones).
+DEVIATION_DIM = 5
 #: Plan used when none is given for the default scenario: the secured ADMM plan (0 vulnerable
 #: windows; regenerate with ``secenv plan thesis_4_5_1 --planner admm --rho 0.01 -o ...``).
 DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"
@@ -150,6 +155,7 @@ class BatchedEnv:
         cbf: bool = True,
         team_watch: bool = False,
         departure_window: bool = True,
+        deviation_certificate: bool = True,
         max_tasks: int = 4,
         attacker_shaping: float = 0.0,
         info_reward: float = 0.0,
@@ -157,7 +163,12 @@ class BatchedEnv:
     ) -> None:
         self.plan = resolve(scenario, plan)
         self.scenario = self.plan.scenario
-        self.core = SimCore(self.plan, team_watch=team_watch, departure_window=departure_window)
+        self.core = SimCore(
+            self.plan,
+            team_watch=team_watch,
+            departure_window=departure_window,
+            deviation_certificate=deviation_certificate,
+        )
         self.deadlines = DeadlineFilter(self.plan)  # next-event tables (and the filter)
         self.cbf = bool(cbf)
         self.batch_size = int(batch_size)
@@ -186,7 +197,9 @@ class BatchedEnv:
         e = self._events.time.shape[1]
         plan_part = 2 * (self.T + 1) + 4 * e if attacker_view == "plan" else 4 * int(attacker_view)
         self.robot_obs_dim = 9 + 2 * self.n + 3 * self.max_tasks
-        self.attacker_obs_dim = 2 + 3 * self.n + 2 * len(self._forbidden) + plan_part
+        self.attacker_obs_dim = (
+            2 + 3 * self.n + 2 * len(self._forbidden) + plan_part + DEVIATION_DIM
+        )
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         # the attacker's per-episode observation part, and the robots it was built for
@@ -360,11 +373,12 @@ class BatchedEnv:
         out[np.flatnonzero(has), 1 + comp[has]] = 1.0
         if self.attacker_view == "plan":
             k = 2 + 3 * n + 2 * len(self._forbidden)
-            out[:, k:] = np.concatenate(
+            known = np.concatenate(
                 [self.core.reference[comp].reshape(b, -1), self._event_rows[comp].reshape(b, -1)],
                 -1,
             )
-            out[~has, k:] = 0.0  # nothing to know
+            out[:, k : k + known.shape[1]] = known
+            out[~has, k : k + known.shape[1]] = 0.0  # nothing to know
         out.flags.writeable = False  # shared: each step writes into a copy
         template = AttackerTemplate(out, comp, np.arange(b) * n + comp, bool(has.all()))
         if b <= 16:
@@ -403,6 +417,18 @@ class BatchedEnv:
             sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
             sel = np.where(has[:, None, None], sel, 0.0)  # nothing to know
             out[:, k : k + 4 * sel.shape[1]] = sel.reshape(b, -1)
+        if np.count_nonzero(st.regroup_at >= 0):
+            t_r = st.regroup_at.reshape(-1).take(flat)  # (B,): the compromised robots'
+            away = (t_r >= 0) & (st.compromised >= 0)
+            if away.any():
+                rows = np.flatnonzero(away)
+                v = st.regroup_with[rows, comp[rows]]
+                dev = out[rows, -DEVIATION_DIM:]
+                dev[:, 0] = 1.0
+                dev[:, 1] = t_r[rows] / self.T
+                dev[:, 2:4] = self.core.reference[v, t_r[rows]]
+                dev[:, 4] = self.scenario.d_max
+                out[rows, -DEVIATION_DIM:] = dev
         return out
 
 

@@ -84,9 +84,18 @@ class StepResult:
 class SimCore:
     """Physics, monitor and tasks of one plan, for a batch of environments."""
 
-    def __init__(self, plan: Plan, team_watch: bool = False, departure_window: bool = True) -> None:
+    def __init__(
+        self,
+        plan: Plan,
+        team_watch: bool = False,
+        departure_window: bool = True,
+        deviation_certificate: bool = True,
+    ) -> None:
         self.plan = plan
+        #: research switches of :class:`~secenv.runtime.DeviationTable` (window (a) tested;
+        #: any window tested)
         self.departure_window = departure_window
+        self.deviation_certificate = deviation_certificate
         sc = plan.scenario
         self.scenario = sc
         self.robot_ids = plan.robot_ids
@@ -117,7 +126,7 @@ class SimCore:
     def deviation_table(self) -> DeviationTable:
         """The certifier of deviations for this plan (:mod:`secenv.runtime`), built on first
         use."""
-        return DeviationTable(self.plan, self.departure_window)
+        return DeviationTable(self.plan, self.departure_window, self.deviation_certificate)
 
     @property
     def verifies(self) -> NDArray[np.bool_]:

@@ -1,0 +1,128 @@
+"""The generalist attacker (baselines.attackers.generalist): features against direct
+computation, the multi-plan vector env, a tiny training run loaded on unseen plans, and the
+classification of where undetected intrusions begin."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from baselines.attackers.generalist import (
+    SCALE,
+    GeneralistConfig,
+    MultiPlanVecEnv,
+    _run_policy,
+    family_plans,
+    load_generalist,
+    plan_tools,
+    train_generalist,
+)
+from secenv.env import BatchedEnv
+from secenv.worlds import random_world
+
+
+def test_features_match_a_direct_computation():
+    plan = random_world(4)
+    tl = plan_tools(plan, checks=3, regions=2)
+    env = BatchedEnv(plan=plan, batch_size=8)
+    out = env.reset(list(range(8)))
+    L, T = plan.scenario.step_length, plan.scenario.horizon
+    away_seen = 0
+    while not out.done.all():
+        f = tl.features(out.attacker_obs)
+        assert f.shape == (8, tl.features.dim) and np.isfinite(f).all()
+        st = env.state
+        for b in range(8):
+            i = int(st.compromised[b])
+            rid, t, x = plan.robot_ids[i], int(st.t[b]), st.pos[b, i]
+            assert f[b, 0] == pytest.approx(t / T)
+            assert f[b, 1] == pytest.approx(L * (T - t) / SCALE)
+            nxt = sorted((e for e in plan.robot(rid).events if e.t > t), key=lambda e: e.t)
+            if nxt:  # the first check block: present, budget, offset, radius, slack
+                c, r = plan.disk(rid, nxt[0])
+                want = [1.0, L * (nxt[0].t - t), *(c - x), r, L * (nxt[0].t - t) + r]
+                want[-1] -= float(np.linalg.norm(c - x))
+                np.testing.assert_allclose(f[b, 4:10] * [1, *[SCALE] * 5], want, atol=1e-4)
+            else:
+                assert not f[b, 4:10].any()
+            t_r = int(st.regroup_at[b, i])
+            k = 4 + 6 * 3 + 4
+            if t_r >= 0:
+                away_seen += 1
+                assert f[b, k] == 1.0
+                assert f[b, k + 1] * SCALE == pytest.approx(L * (t_r - t), abs=1e-4)
+            else:
+                assert not f[b, k : k + 6].any()
+        out = env.step(None, None)
+    assert away_seen > 0
+
+
+def test_multi_plan_env_switches_plans_between_episodes():
+    plans = [random_world(s) for s in (1, 2, 3)]
+    tools = [plan_tools(p) for p in plans]
+    env = MultiPlanVecEnv(tools, slots=2, per_slot=3, seed=0)
+    obs = env.reset()
+    assert obs.shape == (6, tools[0].features.dim)
+    used, episodes = set(), 0
+    for _ in range(120):
+        assert len(set(env._plan_of.tolist())) == 2  # never one plan in two slots
+        used |= set(env._plan_of.tolist())
+        obs, rew, done, infos = env.step(np.zeros((6, 3)))
+        assert obs.shape == (6, tools[0].features.dim) and rew.shape == (6,)
+        for j in np.flatnonzero(done):
+            assert "terminal_observation" in infos[j] and "undetected_intrusion" in infos[j]
+            episodes += 1
+    assert used == {0, 1, 2} and episodes >= 12
+    with pytest.raises(ValueError, match="at least 4 plans"):
+        MultiPlanVecEnv(tools, slots=4, per_slot=1)
+
+
+def test_tiny_training_run_loads_on_unseen_plans(tmp_path):
+    cfg = GeneralistConfig(
+        timesteps=256,
+        slots=2,
+        per_slot=2,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=1,
+        net_arch=(16,),
+        family="tasks",
+        train_vulnerable=0,
+        train_secured=3,
+        validation_plans=1,
+        validation_episodes=4,
+        checkpoint_every=128,
+    )
+    model = train_generalist(cfg, tmp_path / "run", cache=tmp_path / "plans", progress=False)
+    meta = json.loads((tmp_path / "run" / "generalist.json").read_text())
+    assert model.exists() and len(meta["train_plans"]) == 3
+    assert [h["timesteps"] for h in meta["history"]] == [128, 256]
+    assert sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir()) == [
+        "ppo_128_steps.zip",
+        "ppo_256_steps.zip",
+    ]
+    held = family_plans(replace(cfg, held_out_vulnerable=0, held_out_secured=2), "held_out", None)
+    assert not {p.digest() for p in held} & set(meta["train_plans"])
+    factory = load_generalist(model)
+    for plan in held:
+        env = BatchedEnv(plan=plan, batch_size=5)
+        out = env.reset(list(range(5)))
+        policy = factory(plan)
+        while not out.done.all():
+            a = policy(out.attacker_obs)
+            assert a.shape == (5, 3) and np.isfinite(a).all()
+            out = env.step(None, a)
+        assert not env.core.undetected_intrusion(env.state).any()  # secured, certificate on
+    with pytest.raises(ValueError, match="no generalist.json"):
+        load_generalist(tmp_path / "plans" / "x.zip")
+
+
+def test_undetected_intrusions_of_the_deviation_attacker_are_while_away():
+    tl = plan_tools(random_world(4))
+    und, _, where = _run_policy(tl, "deviation", 60, 0, deviation_certificate=False)
+    assert und > 0 and set(where) == {"away"} and where["away"] == round(und * 60)
+    und, _, where = _run_policy(tl, "deviation", 60, 0)
+    assert und == 0 and where == {}
