@@ -308,10 +308,18 @@ def _attacker_factories(names: Sequence[str], plans: dict[str, Plan] | None = No
                 raise ValueError(f"{n}: no trained model ({model} and {meta.name} next to it)")
             models[json.loads(meta.read_text())["plan_digest"]] = str(model)
             out.setdefault("ppo", None)
+        elif n.startswith("generalist:"):
+            path = Path(n[len("generalist:") :])
+            model = path / "model.zip" if path.is_dir() else path
+            if not model.exists() or not (model.parent / "generalist.json").exists():
+                raise ValueError(f"{n}: no generalist run ({model} and generalist.json)")
+            out["generalist"] = GeneralistFactory(str(model))
         elif n in known:
             out[n] = known[n]
         else:
-            raise ValueError(f"unknown attackers {[n]}; known: {sorted(known)} and ppo:PATH")
+            raise ValueError(
+                f"unknown attackers {[n]}; known: {sorted(known)}, ppo:PATH and generalist:PATH"
+            )
     if models:
         missing = [name for name, p in (plans or {}).items() if p.digest() not in models]
         if missing:
@@ -477,6 +485,19 @@ class PPOFactory:
         return load_policy(self.models[plan.digest()], plan)
 
 
+@dataclass(frozen=True)
+class GeneralistFactory:
+    """Attacker factory: the plan-conditioned generalist (any plan), loaded where the episodes
+    run (:mod:`baselines.attackers.generalist`)."""
+
+    model: str
+
+    def __call__(self, plan: Plan):
+        from baselines.attackers.generalist import load_generalist
+
+        return load_generalist(self.model)(plan)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="secenv", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -571,8 +592,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--attackers",
         default=",".join(ATTACKERS),
-        help=f"comma-separated, from {', '.join(ATTACKERS)}, and ppo:PATH (a trained model or "
-        "its run folder, one per plan; checked against the plan digest)",
+        help=f"comma-separated, from {', '.join(ATTACKERS)}, ppo:PATH (a trained model or "
+        "its run folder, one per plan; checked against the plan digest) and generalist:PATH "
+        "(a generalist run, any plan: python -m baselines.attackers.generalist)",
     )
     e.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     e.add_argument("--seed", type=int, default=0, help="first episode seed")

@@ -118,6 +118,15 @@ def test_tiny_training_run_loads_on_unseen_plans(tmp_path):
         assert not env.core.undetected_intrusion(env.state).any()  # secured, certificate on
     with pytest.raises(ValueError, match="no generalist.json"):
         load_generalist(tmp_path / "plans" / "x.zip")
+    # the CLI takes it for any plan (no digest to match)
+    from secenv.cli import main
+
+    out = tmp_path / "eval"
+    args = ["--episodes", "4", "--out", str(out), "--backend", "serial"]
+    plans = ["thesis_4_5_1_naive", "thesis_4_5_1_admm"]
+    assert main(["evaluate", *plans, "--attackers", f"generalist:{tmp_path / 'run'}", *args]) == 0
+    assert (out / "matrix.csv").read_text().count("generalist") == 2
+    assert main(["evaluate", plans[0], "--attackers", f"generalist:{tmp_path}", *args]) == 2
 
 
 def test_undetected_intrusions_of_the_deviation_attacker_are_while_away():
