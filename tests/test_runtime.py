@@ -314,6 +314,8 @@ def test_certificate_switch_off_lets_the_white_box_deviation_attacker_win():
         att = DeviationAttacker(env)
         und = _play(env, lambda out, att=att: att())
         found[cert] = int(und.sum())
+        if cert:  # certified deviations: honest robots never enter a region either
+            assert not env.core.honest_intrusion(env.state).any()
         for b in np.flatnonzero(und):
             rid = env.robot_ids[int(env.state.compromised[b])]
             mine = [d for d in env.state.deviations[b] if d.robot == rid]

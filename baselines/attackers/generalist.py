@@ -456,7 +456,11 @@ def _run_policy(
     st = env.state
     undetected = env.core.undetected_intrusion(st)
     detected = env.engaged & (st.last_alarm >= 0)
-    return float(undetected.mean()), float(detected.mean()), intrusion_windows(env, undetected)
+    where = intrusion_windows(env, undetected)
+    honest = int(np.count_nonzero(env.core.honest_intrusion(st)))
+    if honest:
+        where["honest robot intruded"] = honest
+    return float(undetected.mean()), float(detected.mean()), where
 
 
 def intrusion_windows(env: BatchedEnv, undetected: NDArray[np.bool_]) -> dict[str, int]:
@@ -464,7 +468,9 @@ def intrusion_windows(env: BatchedEnv, undetected: NDArray[np.bool_]) -> dict[st
     deviations of the episode (:mod:`secenv.runtime`): ``"away"`` while it was away for an
     online task (window (b), departure -> regroup), ``"before departure"`` (window (a): it
     was sent later), ``"after regroup"`` (window (c) or later), ``"verifier"`` while a
-    team-mate it verified was away, ``"no deviation"`` in an episode without any."""
+    team-mate it verified was away, ``"no deviation"`` in an episode without any.
+    :func:`_run_policy` adds ``"honest robot intruded"``: episodes in which another robot
+    entered a region (no attack; possible only with the research switches)."""
     st = env.state
     ids = env.robot_ids
     out: dict[str, int] = {}

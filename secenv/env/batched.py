@@ -37,8 +37,9 @@ Observations (float32, fixed size; positions in metres, times as fractions of th
   while it is away for an online task (the centre is its verifier's planned position at
   ``t_r``), zeros otherwise (5 entries, :data:`DEVIATION_DIM`).
 
-Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (no alarm at or
-after the first intrusion), ``-1`` when it drove the robot at some point and an alarm was raised
+Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (the compromised
+robot entered a forbidden region and no alarm came at or after its first intrusion; an honest
+robot's intrusion, possible only with the research switches, is no attack), ``-1`` when it drove the robot at some point and an alarm was raised
 in the episode, else 0; optional shaping ``-attacker_shaping * d`` per step with ``d`` the
 compromised robot's distance to the nearest forbidden region. Robots: ``+1`` per online task
 served, ``-1`` per alarm naming the robot, and ``info_reward`` times the information it gathered

@@ -329,12 +329,24 @@ class SimCore:
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod
     def undetected_intrusion(state: SimState) -> NDArray[np.bool_]:
-        """``(B,)``: some robot intruded and no alarm came at or after its first intrusion."""
-        first = np.where(state.first_intrusion >= 0, state.first_intrusion, np.iinfo(np.int64).max)
-        earliest = first.min(axis=1)
-        intruded = earliest < np.iinfo(np.int64).max
+        """``(B,)``: the compromised robot intruded and no alarm came at or after its first
+        intrusion (the attacker's success). An honest robot's intrusion is no attack; see
+        :meth:`honest_intrusion`."""
+        b = np.arange(len(state.t))
+        has = state.compromised >= 0
+        first = state.first_intrusion[b, np.maximum(state.compromised, 0)]
+        intruded = has & (first >= 0)
         # the segment of step k ends at k+1, where its alarm would be raised at the earliest
-        return intruded & (state.last_alarm < earliest + 1)
+        return intruded & (state.last_alarm < first + 1)
+
+    @staticmethod
+    def honest_intrusion(state: SimState) -> NDArray[np.bool_]:
+        """``(B,)``: a robot other than the compromised one entered a forbidden region (a
+        planning or run-time failure: with a secured plan and certified deviations, never)."""
+        honest = np.ones(state.first_intrusion.shape, dtype=bool)
+        rows = np.flatnonzero(state.compromised >= 0)
+        honest[rows, state.compromised[rows]] = False
+        return np.any(honest & (state.first_intrusion >= 0), axis=1)
 
     def reference_commands(self, state: SimState) -> NDArray[np.float64]:
         """Commands that make every robot track its planned position at the next step."""
