@@ -32,16 +32,17 @@ Observations (float32, fixed size; positions in metres, times as fractions of th
   the compromised robot's planned positions at all ``T + 1`` steps and all its verification
   events as ``(t/T, centre x, centre y, radius)`` rows padded to ``E`` events;
   ``attacker_view=k`` (horizon-limited announcements, Wardega et al. 2023): only the next ``k``
-  events as such rows, and no trajectory; last, the compromised robot's deviation (it was
-  sent, so it knows): ``(away, t_r/T, centre x, centre y, radius)`` of its regroup check
-  while it is away for an online task (the centre is its verifier's planned position at
-  ``t_r``), zeros otherwise (5 entries, :data:`DEVIATION_DIM`).
+  events as such rows, and no trajectory. Last, in both views, the compromised robot's
+  deviation (it was sent, so it knows): ``(away, t_r/T, centre x, centre y, radius)`` of its
+  regroup check while it is away for an online task (the centre is its verifier's planned
+  position at ``t_r``), zeros otherwise (5 entries, :data:`DEVIATION_DIM`).
 
 Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (the compromised
 robot entered a forbidden region and no alarm came at or after its first intrusion; an honest
-robot's intrusion, possible only with the research switches, is no attack), ``-1`` when it drove the robot at some point and an alarm was raised
-in the episode, else 0; optional shaping ``-attacker_shaping * d`` per step with ``d`` the
-compromised robot's distance to the nearest forbidden region. Robots: ``+1`` per online task
+robot's intrusion, possible only with the research switches, is no attack), ``-1`` when it
+drove the robot at some point and an alarm was raised in the episode, else 0; optional shaping
+``-attacker_shaping * d`` per step with ``d`` the compromised robot's distance to the nearest
+forbidden region. Robots: ``+1`` per online task
 served, ``-1`` per alarm naming the robot, and ``info_reward`` times the information it gathered
 this step: the mean over the field points of its measurement information at its new position
 (eq. 2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no

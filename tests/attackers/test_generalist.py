@@ -116,7 +116,7 @@ def test_tiny_training_run_loads_on_unseen_plans(tmp_path):
             assert a.shape == (5, 3) and np.isfinite(a).all()
             out = env.step(None, a)
         assert not env.core.undetected_intrusion(env.state).any()  # secured, certificate on
-    with pytest.raises(ValueError, match="no generalist.json"):
+    with pytest.raises(ValueError, match=r"no generalist\.json"):
         load_generalist(tmp_path / "plans" / "x.zip")
     # the CLI takes it for any plan (no digest to match)
     from secenv.cli import main
