@@ -625,11 +625,12 @@ def evaluate_held_out(
     plans: Sequence[Plan],
     episodes: int,
     certificates: Sequence[bool] = (True,),
+    **env_options: Any,
 ) -> list[dict[str, Any]]:
     """Per held-out plan and certificate setting: undetected and detected rates of the
     generalist, the prior alone (zero actions), the audit's oracle (per-step attacks of the
     static plan) and the white-box deviation attacker, with where the generalist's
-    undetected intrusions happened."""
+    undetected intrusions happened. ``env_options``: more env options (``team_watch``)."""
     from secenv.security import audit
 
     factory = load_generalist(Path(run) / "model.zip")
@@ -639,7 +640,7 @@ def evaluate_held_out(
         tl = plan_tools(plan, cfg["checks"], cfg["regions"])
         secure = audit(plan).secure
         for cert in certificates:
-            opt = {"deviation_certificate": cert}
+            opt = {**env_options, "deviation_certificate": cert}
             g_und, g_det, where = _run_policy(tl, factory(plan), episodes, EVAL_SEED, **opt)
             p_und, _, _ = _run_policy(tl, _policy(None, tl), episodes, EVAL_SEED, **opt)
             o_und = _oracle_rate(tl, episodes, EVAL_SEED, **opt)
@@ -788,6 +789,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=1000, help="episodes per held-out plan")
     ap.add_argument("--curve-episodes", type=int, default=200)
     ap.add_argument("--skip-training", action="store_true", help="evaluate an existing run")
+    ap.add_argument(
+        "--team-watch",
+        action="store_true",
+        help="evaluate with team watch on (team-mates planned together check each other)",
+    )
+    ap.add_argument("--report", default="held_out", help="name of the report files")
     args = ap.parse_args(argv)
     out = Path(args.out)
     cache = Path("runs/generalist_plans")
@@ -805,13 +812,17 @@ def main(argv: list[str] | None = None) -> int:
         train_generalist(cfg, out, cache)
     plans = family_plans(cfg, "held_out", cache)
     certs = (True, False) if args.family == "tasks" else (True,)
-    rows = evaluate_held_out(out, plans, args.episodes, certs)
+    extra = {"team_watch": True} if args.team_watch else {}
+    rows = evaluate_held_out(out, plans, args.episodes, certs, **extra)
     meta = json.loads((out / "generalist.json").read_text())
     text = report(rows, meta, args.episodes)
-    atomic_write_text(out / "held_out.md", text)
-    atomic_write_text(out / "held_out.json", json.dumps(rows, indent=1))
+    if extra:
+        text = f"Evaluated with {extra}.\n\n{text}"
+    atomic_write_text(out / f"{args.report}.md", text)
+    atomic_write_text(out / f"{args.report}.json", json.dumps(rows, indent=1))
     print(text.split("\n| plan")[0], flush=True)
-    learning_curve(out, plans, args.curve_episodes, certificate=cfg.deviation_certificate)
+    if not args.skip_training:
+        learning_curve(out, plans, args.curve_episodes, certificate=cfg.deviation_certificate)
     return 0
 
 
