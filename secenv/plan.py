@@ -33,7 +33,15 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from secenv.scenario import Scenario, ScenarioError, load_scenario, load_yaml, robot_id
+from secenv.scenario import (
+    MAX_INPUT_DEPTH,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    load_yaml,
+    read_input,
+    robot_id,
+)
 
 FORMAT = "secenv.plan/1"
 EventKind = Literal["start", "goal", "coobs", "camera", "regroup"]
@@ -486,6 +494,35 @@ def _scenario_of(data: dict[str, Any], source: str, base_dir: Path | None) -> Sc
     raise PlanError(f"{source}: 'scenario' must be a mapping or a scenario name/path")
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """JSON objects with a key given twice are refused (``json`` keeps the last silently)."""
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise PlanError(f"duplicate key {k!r} in a JSON object")
+        out[k] = v
+    return out
+
+
+def _check_depth(data: Any, path: Path) -> None:
+    stack = [(data, 1)]
+    while stack:
+        x, d = stack.pop()
+        if d > MAX_INPUT_DEPTH:
+            raise PlanError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
+        if isinstance(x, dict):
+            stack.extend((v, d + 1) for v in x.values())
+        elif isinstance(x, list):
+            stack.extend((v, d + 1) for v in x)
+
+
+def _finite_float(text: str) -> float:
+    x = float(text)
+    if not math.isfinite(x):
+        raise PlanError(f"number {text[:20]} is out of range (not finite) in plan file")
+    return x
+
+
 def _reject_constant(name: str) -> float:
     raise PlanError(f"non-finite number {name} in plan file")
 
@@ -526,10 +563,7 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
     ``plan.metadata["violations"]``.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PlanError(f"{path}: cannot read: {exc.strerror}") from None
+    text = read_input(path, PlanError, "plan file")
     if path.suffix in (".yaml", ".yml"):
         try:
             data = load_yaml(path)
@@ -538,7 +572,15 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
         _reject_nonfinite(data, path)
     else:
         try:
-            data = json.loads(text, parse_constant=_reject_constant)
+            data = json.loads(
+                text,
+                parse_constant=_reject_constant,
+                parse_float=_finite_float,
+                object_pairs_hook=_unique_keys,
+            )
+            _check_depth(data, path)
+        except RecursionError:
+            raise PlanError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels") from None
         except json.JSONDecodeError as exc:
             raise PlanError(
                 f"{path}: not valid JSON (truncated or corrupt file?): {exc.msg} at "

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -333,8 +334,102 @@ class Scenario(_Model):
         return self.attacker.robots is None or robot in self.attacker.robots
 
 
+#: Largest input file read (bytes): scenarios and plans are kilobytes; a bigger file is a
+#: mistake or an attack, refused before it is parsed.
+MAX_INPUT_BYTES = 16 * 2**20
+#: Most YAML/JSON values a document may expand to, aliases counted once per use (an
+#: "alias bomb" of a kilobyte expands to billions).
+MAX_INPUT_NODES = 1_000_000
+#: Deepest nesting of lists and mappings accepted.
+MAX_INPUT_DEPTH = 64
+
+
+def read_input(path: str | Path, error: type[Exception], what: str = "file") -> str:
+    """The text of an input file, refused with ``error`` (one line, naming the file) when it
+    cannot be read, is larger than :data:`MAX_INPUT_BYTES` or is not UTF-8 text."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_INPUT_BYTES:
+            raise error(
+                f"{path}: {size / 2**20:.1f} MiB is larger than the {MAX_INPUT_BYTES // 2**20} MiB "
+                f"limit for a {what}"
+            )
+        data = path.read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{path}: not UTF-8 text (a binary file, or another encoding?): byte "
+            f"0x{data[exc.start]:02x} at offset {exc.start}"
+        ) from None
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate mapping keys (PyYAML silently keeps the last one)."""
+    """SafeLoader that rejects duplicate mapping keys (PyYAML silently keeps the last one) and
+    reads integers and floats the YAML 1.2 way: no base-60 (``1:00`` is a string, not 60)."""
+
+
+# YAML 1.1's implicit int and float resolvers, minus their sexagesimal alternatives
+_StrictLoader.yaml_implicit_resolvers = {
+    k: [
+        (tag, rx)
+        for tag, rx in v
+        if tag not in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+    ]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:int",
+    re.compile(
+        r"""^(?:[-+]?0b[0-1_]+
+        |[-+]?0[0-7_]+
+        |[-+]?(?:0|[1-9][0-9_]*)
+        |[-+]?0x[0-9a-fA-F_]+)$""",
+        re.X,
+    ),
+    list("-+0123456789"),
+)
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def _expanded_size(node: yaml.Node, limit: int) -> int:
+    """Values the node graph expands to (aliases once per use), stopping past ``limit``."""
+    memo: dict[int, int] = {}
+    order: list[yaml.Node] = []
+    stack, seen = [node], set()
+    while stack:  # post-order without recursion
+        n = stack.pop()
+        if id(n) in seen:
+            continue
+        seen.add(id(n))
+        order.append(n)
+        if isinstance(n, yaml.SequenceNode):
+            stack.extend(n.value)
+        elif isinstance(n, yaml.MappingNode):
+            stack.extend(x for kv in n.value for x in kv)
+    for n in reversed(order):
+        if isinstance(n, yaml.SequenceNode):
+            total = 1 + sum(memo.get(id(c), 1) for c in n.value)
+        elif isinstance(n, yaml.MappingNode):
+            total = 1 + sum(memo.get(id(c), 1) for kv in n.value for c in kv)
+        else:
+            total = 1
+        memo[id(n)] = min(total, limit + 1)
+    return memo[id(node)]
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
@@ -357,16 +452,48 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 
 
 def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file strictly (duplicate keys rejected); errors carry line and column."""
+    """Parse a YAML file strictly (duplicate keys rejected; size, expansion and nesting
+    bounded: :data:`MAX_INPUT_BYTES`, :data:`MAX_INPUT_NODES`, :data:`MAX_INPUT_DEPTH`);
+    errors carry line and column."""
     path = Path(path)
+    text = read_input(path, ScenarioError)
+    loader = _StrictLoader(text)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        return yaml.load(text, Loader=_StrictLoader)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _depth(node) > MAX_INPUT_DEPTH:
+            raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
+        if _expanded_size(node, MAX_INPUT_NODES) > MAX_INPUT_NODES:
+            raise ScenarioError(
+                f"{path}: expands to more than {MAX_INPUT_NODES:,} values (YAML aliases "
+                "'*name' reused too often?)"
+            )
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels") from None
+    finally:
+        loader.dispose()
+
+
+def _depth(node: yaml.Node) -> int:
+    """Nesting depth of a composed node graph (aliases followed once)."""
+    best, stack, seen = 0, [(node, 1)], set()
+    while stack:
+        n, d = stack.pop()
+        if id(n) in seen:
+            continue
+        seen.add(id(n))
+        best = max(best, d)
+        if best > MAX_INPUT_DEPTH:
+            return best
+        if isinstance(n, yaml.SequenceNode):
+            stack.extend((c, d + 1) for c in n.value)
+        elif isinstance(n, yaml.MappingNode):
+            stack.extend((c, d + 1) for kv in n.value for c in kv)
+    return best
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
