@@ -14,12 +14,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from secenv.errors import EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, InputError
+from secenv.outputs import IMAGE_SUFFIXES, PLAN_SUFFIXES, check_dir, check_file, dumps
 from secenv.plan import Plan, PlanError, atomic_write_text, load_plan
 from secenv.scenario import (
     CONFIG_DIR,
     SCENARIO_DIR,
     Scenario,
-    ScenarioError,
     load_scenario,
     load_yaml,
 )
@@ -52,6 +53,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
     from secenv.plotting import figure
     from secenv.security import audit
 
+    check_file(args.output, IMAGE_SUFFIXES, "image file (-o)")
     obj = load_any(args.target)
     report = audit(obj) if isinstance(obj, Plan) and not args.no_windows else None
     out = figure(obj, args.output, report)
@@ -63,6 +65,8 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     from secenv.runtime import Deviation, certify
     from secenv.security import audit
 
+    if args.json:
+        check_file(args.json, (".json",), "report file (--json)")
     obj = load_any(args.plan)
     if not isinstance(obj, Plan):
         print(f"error: {args.plan} is a scenario, not a plan", file=sys.stderr)
@@ -102,7 +106,7 @@ def _cmd_audit(args: argparse.Namespace) -> int:
                     for w in cert.unsafe
                 ],
             }
-        atomic_write_text(Path(args.json), json.dumps(data, indent=1))
+        atomic_write_text(Path(args.json), dumps(data, indent=1))
         print(f"wrote {args.json}")
     return 0 if report.secure and (cert is None or cert.certified) else 1
 
@@ -134,6 +138,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             parts += ["--coobs", spec]
         return " ".join([*parts, "-o", str(args.output)])
 
+    check_file(args.output, PLAN_SUFFIXES, "plan file (-o)")
+    if args.max_iter < 1:
+        raise InputError(f"--max-iter must be at least 1, got {args.max_iter}")
     target = load_any(args.target)
     scenario = target.scenario if isinstance(target, Plan) else target
     init = target if isinstance(target, Plan) else None
@@ -205,7 +212,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                 "trajectories": exc.result.X.tolist(),
                 "log": exc.result.log,
             }
-            atomic_write_text(failed, json.dumps(dump))
+            atomic_write_text(failed, dumps(dump))
             print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
         return 3
     for bar in bars:
@@ -235,6 +242,7 @@ def _cmd_plan_flow(args: argparse.Namespace) -> int:
     from baselines.planners.flow.checkpoints import CheckpointError
     from secenv.security import audit
 
+    check_file(args.output, PLAN_SUFFIXES, "plan file (-o)")
     target = load_any(args.target)
     if isinstance(target, Plan):
         base = target
@@ -373,15 +381,40 @@ def _run_matrix(
     )
 
 
+def plan_names(targets: Sequence[str]) -> list[str]:
+    """Unique row names for plans given as files or names: the file stem, with as many parent
+    folders as it takes to tell two apart (``a/plan`` and ``b/plan``)."""
+    parts = [Path(t).with_name(Path(t).name.split(".")[0]).parts for t in targets]
+    depth = 1
+    while True:
+        names = ["/".join(p[-depth:]) for p in parts]
+        if len(set(names)) == len(names) or depth > max(len(p) for p in parts):
+            break
+        depth += 1
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:  # the same file given twice: numbered
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}#{seen[n]}")
+    return out
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    check_dir(args.out, "output folder (--out)")
+    if args.episodes < 1:
+        raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    names = [n.strip() for n in args.attackers.split(",") if n.strip()]
+    if not names:
+        raise InputError(f"--attackers: no attacker named; known: {', '.join(ATTACKERS)}")
     plans = {}
-    for target in args.plans:
+    for name, target in zip(plan_names(args.plans), args.plans, strict=True):
         obj = load_any(target)
         if not isinstance(obj, Plan):
             raise PlanError(f"{target!r} is a scenario, not a plan")
-        plans[Path(target).name.split(".")[0]] = obj
+        plans[name] = obj
     try:
-        names = [n.strip() for n in args.attackers.split(",") if n.strip()]
         factories = _attacker_factories(names, plans)
         _run_matrix(
             plans, factories, args.episodes, args.seed, Path(args.out), args.backend, args.workers
@@ -397,9 +430,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     from baselines.attackers.ppo import TrainingConfig, train
 
+    check_dir(args.out, "output folder (--out)")
     cfg = TrainingConfig.load(args.config)
-    if args.timesteps:
-        cfg = replace(cfg, timesteps=args.timesteps)
+    if args.timesteps is not None:
+        cfg = replace(cfg, timesteps=args.timesteps)  # validated like the file's value
     path = train(cfg, args.out, resume=args.resume)
     print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {Path(args.out)})")
     if args.curve:
@@ -415,7 +449,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from secenv.plotting import figure
     from secenv.security import audit
 
-    out = Path(args.out)
+    out = check_dir(args.out, "output folder (--out)")
+    if args.episodes < 1 or args.ppo_steps < 0:
+        raise InputError("--episodes must be at least 1 and --ppo-steps at least 0")
     rows = []
     plans = {}
     for i, path in enumerate(DEMO_PLANS, 1):
@@ -426,7 +462,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(f"[{i}/{len(DEMO_PLANS) + 1}] audit of {path.relative_to(CONFIG_DIR.parent)}:")
         print(report.table())
         atomic_write_text(out / f"{name}.audit.txt", report.table() + "\n")
-        atomic_write_text(out / f"{name}.audit.json", json.dumps(report.to_dict(), indent=1))
+        atomic_write_text(out / f"{name}.audit.json", dumps(report.to_dict(), indent=1))
         figure(plan, out / f"{name}.png", report, information=True)
         planner = plan.metadata.get("planner", "hand-written")
         rows.append(
@@ -639,13 +675,41 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM as Ctrl-C: ``finally`` blocks run, atomic writes remove their temporary file."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line")."""
+    args = build_parser().parse_args(argv)  # bad options: argparse exits with 2
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args))
-    except (ScenarioError, PlanError) as exc:
+    except KeyboardInterrupt:
+        print("interrupted: outputs written before are intact", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print(
+            "secenv: internal error (exit 4). Please report it with the command line and the "
+            "traceback above.",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

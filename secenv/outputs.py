@@ -22,13 +22,15 @@ from typing import Any
 
 import numpy as np
 
+from secenv.errors import InputError
+
 #: Image formats ``secenv show -o`` can write (matplotlib's savefig).
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
 #: Plan files (``Plan.save`` writes JSON whatever the suffix; YAML plans are read-only input).
 PLAN_SUFFIXES = (".json",)
 
 
-class OutputError(ValueError):
+class OutputError(InputError):
     """An output path that cannot be written (an input error: the CLI exits with 2)."""
 
 

@@ -33,6 +33,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from secenv.errors import InputError
 from secenv.scenario import (
     MAX_INPUT_DEPTH,
     Scenario,
@@ -51,7 +52,7 @@ BASE = "base"
 TOL = 1e-6
 
 
-class PlanError(ValueError):
+class PlanError(InputError):
     """A plan that cannot be read, written or trusted; the message lists every problem."""
 
 
@@ -182,8 +183,21 @@ class Plan:
         if not np.all(np.isfinite(traj)):
             return ["trajectories: contain NaN or inf"]
         ids = [r.id for r in self.robots]
+        if not ids:
+            return [f"robots: empty; the scenario has robots {sc.robot_ids()}"]
         if len(set(ids)) != len(ids):
             errs.append(f"robots: duplicate ids in {ids}")
+        want = sc.robot_ids()
+        if set(ids) != set(want):
+            missing, extra = sorted(set(want) - set(ids)), sorted(set(ids) - set(want))
+            errs.append(
+                f"robots: ids must be the scenario's {want}"
+                + (f"; missing {missing}" if missing else "")
+                + (f"; not in the scenario {extra}" if extra else "")
+            )
+        for r in self.robots:
+            if r.id in want and not r.id.startswith(f"robot_{r.team}_"):
+                errs.append(f"robot {r.id}: team {r.team} does not match its id")
         cams = {c.name: c for c in sc.cameras}
         paths: list[tuple[str, NDArray[np.float64]]] = [
             (f"team {p}", traj[p - 1]) for p in range(1, len(sc.teams) + 1)
@@ -395,21 +409,10 @@ class Plan:
         allowed = required | {"secenv_version", "flows", "regroup", "metadata"}
         if set(data) - allowed:
             raise PlanError(f"{source}: unknown keys {sorted(set(data) - allowed)}")
+        robots = _robots(data["robots"], source)
+        if not isinstance(data.get("metadata") or {}, dict):
+            raise PlanError(f"{source}: metadata: expected a mapping")
         try:
-            robots = tuple(
-                RobotPlan(
-                    id=str(r["id"]),
-                    team=int(r["team"]),
-                    events=tuple(
-                        VerificationEvent(int(e["t"]), e["kind"], str(e.get("verifier", BASE)))
-                        for e in r["events"]
-                    ),
-                    route=None
-                    if r.get("route") is None
-                    else _array(r["route"], source, f"route of {r['id']}"),
-                )
-                for r in data["robots"]
-            )
             flows = tuple(
                 Flow(
                     str(f["robot"]), tuple(FlowLeg(int(a), int(b), int(c)) for a, b, c in f["legs"])
@@ -488,10 +491,68 @@ def _scenario_of(data: dict[str, Any], source: str, base_dir: Path | None) -> Sc
             p = Path(sc)
             if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
                 p = base_dir / p
-            return load_scenario(p if p.exists() else sc)
+            try:
+                return load_scenario(p if p.exists() else sc)
+            except ScenarioError as exc:
+                raise PlanError(f"{source}: its scenario {sc!r}: {exc}") from None
     except ScenarioError as exc:
         raise PlanError(str(exc)) from None
     raise PlanError(f"{source}: 'scenario' must be a mapping or a scenario name/path")
+
+
+def _strict_int(v: Any, where: str, source: str) -> int:
+    """An integer field: ``8.9``, ``"8"`` and ``true`` are refused, not coerced."""
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise PlanError(f"{source}: {where}: expected an integer, got {v!r}")
+    return v
+
+
+def _robots(items: Any, source: str) -> tuple[RobotPlan, ...]:
+    """The ``robots`` list of a full plan file, with strict types and no unknown keys."""
+    if not isinstance(items, list) or not items:
+        raise PlanError(f"{source}: robots: expected a non-empty list of robot entries")
+    out = []
+    for i, r in enumerate(items):
+        where = f"robots[{i}]"
+        if not isinstance(r, dict):
+            raise PlanError(f"{source}: {where}: expected a mapping")
+        unknown = set(r) - {"id", "team", "events", "route"}
+        missing = {"id", "team", "events"} - set(r)
+        if unknown or missing:
+            raise PlanError(
+                f"{source}: {where}: "
+                + (f"unknown keys {sorted(unknown)}" if unknown else f"missing {sorted(missing)}")
+            )
+        if not isinstance(r["id"], str):
+            raise PlanError(f"{source}: {where}.id: expected a string, got {r['id']!r}")
+        team = _strict_int(r["team"], f"{where}.team", source)
+        if not isinstance(r["events"], list):
+            raise PlanError(f"{source}: {where}.events: expected a list")
+        events = []
+        for k, e in enumerate(r["events"]):
+            at = f"{where}.events[{k}]"
+            if not isinstance(e, dict):
+                raise PlanError(f"{source}: {at}: expected a mapping")
+            if set(e) - {"t", "kind", "verifier"} or not {"t", "kind"} <= set(e):
+                raise PlanError(
+                    f"{source}: {at}: keys must be t, kind and verifier, got {sorted(e)}"
+                )
+            verifier = e.get("verifier", BASE)
+            if not isinstance(e["kind"], str) or not isinstance(verifier, str):
+                raise PlanError(f"{source}: {at}: kind and verifier must be strings")
+            events.append(
+                VerificationEvent(_strict_int(e["t"], f"{at}.t", source), e["kind"], verifier)
+            )
+        route = r.get("route")
+        out.append(
+            RobotPlan(
+                id=r["id"],
+                team=team,
+                events=tuple(events),
+                route=None if route is None else _array(route, source, f"{where}.route"),
+            )
+        )
+    return tuple(out)
 
 
 def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:

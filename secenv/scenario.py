@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -27,6 +28,7 @@ import yaml
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon, check_convex_polygon
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -39,7 +41,7 @@ Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario that cannot be loaded; the message names the file and every bad field."""
 
 
@@ -72,7 +74,7 @@ class Team(_Model):
 
     start: Point
     goal: Point
-    robots: Annotated[int, Field(ge=1)] = 1
+    robots: Annotated[int, Field(ge=1, le=1000)] = 1
 
 
 class CoObservation(_Model):
@@ -172,7 +174,7 @@ class Scenario(_Model):
     name: str
     description: str = ""
     bounds: Annotated[list[Point], Field(min_length=2, max_length=2)]
-    horizon: Annotated[int, Field(ge=1)]
+    horizon: Annotated[int, Field(ge=1, le=10_000)]
     dt: Positive = 1.0
     v_max: Positive
     d_max: Positive
@@ -222,6 +224,23 @@ class Scenario(_Model):
                         errors.append(f"teams[{i}].{key}: {p} lies inside {g} {reg.name!r}")
         n_teams = len(self.teams)
         T = self.horizon
+        n_robots = sum(t.robots for t in self.teams)
+        if n_robots > MAX_ROBOTS:
+            errors.append(f"teams: {n_robots} robots in all, more than the limit {MAX_ROBOTS}")
+        if n_robots * (T + 1) > MAX_ROBOT_STEPS:
+            errors.append(
+                f"horizon x robots: {T + 1} steps x {n_robots} robots = {n_robots * (T + 1):,} "
+                f"positions per episode, more than the limit {MAX_ROBOT_STEPS:,} (memory)"
+            )
+        if self.field is not None and x1 > x0 and y1 > y0:
+            cells = math.ceil((x1 - x0) / self.field.spacing) * math.ceil(
+                (y1 - y0) / self.field.spacing
+            )
+            if cells > MAX_FIELD_POINTS:
+                errors.append(
+                    f"field.spacing: {self.field.spacing} gives {cells:,} field points, more "
+                    f"than the limit {MAX_FIELD_POINTS:,} (memory); use a larger spacing"
+                )
         for i, c in enumerate(self.schedule):
             for team in c.teams:
                 if team > n_teams:
@@ -334,6 +353,12 @@ class Scenario(_Model):
         return self.attacker.robots is None or robot in self.attacker.robots
 
 
+#: Size limits of a scenario (documented in the README): robots in all, positions per
+#: episode (horizon x robots) and information-field points; the horizon (10,000 steps) and
+#: robots per team (1,000) are bounded in the fields themselves.
+MAX_ROBOTS = 1_000
+MAX_ROBOT_STEPS = 2_000_000
+MAX_FIELD_POINTS = 1_000_000
 #: Largest input file read (bytes): scenarios and plans are kilobytes; a bigger file is a
 #: mistake or an attack, refused before it is parsed.
 MAX_INPUT_BYTES = 16 * 2**20
@@ -457,8 +482,11 @@ def load_yaml(path: str | Path) -> Any:
     errors carry line and column."""
     path = Path(path)
     text = read_input(path, ScenarioError)
-    loader = _StrictLoader(text)
+    if _bracket_depth(text) > MAX_INPUT_DEPTH:  # before the (slow, recursive) parser
+        raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
+    loader = None
     try:
+        loader = _StrictLoader(text)
         node = loader.get_single_node()
         if node is None:
             return None
@@ -475,7 +503,16 @@ def load_yaml(path: str | Path) -> Any:
     except RecursionError:
         raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
+
+
+def _bracket_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in ``text`` (brackets inside strings counted too:
+    an over-estimate, which only matters for files no one writes)."""
+    b = np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    step = (b == 0x5B).astype(np.int32) + (b == 0x7B) - (b == 0x5D) - (b == 0x7D)
+    return int(np.cumsum(step).max(initial=0))
 
 
 def _depth(node: yaml.Node) -> int:

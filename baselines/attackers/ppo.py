@@ -56,6 +56,7 @@ policy acts on the public env API.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from collections.abc import Callable
@@ -65,7 +66,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -74,8 +74,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.check_filter import CheckFilter
 from secenv.env.attacker import AttackerVecEnv
+from secenv.errors import ConfigError
 from secenv.plan import Plan, atomic_write_text, load_plan
-from secenv.scenario import CONFIG_DIR
+from secenv.scenario import CONFIG_DIR, ScenarioError, load_yaml
 
 TRAINING_DIR = CONFIG_DIR / "training"
 #: First seed of the validation episodes that select the best checkpoint.
@@ -111,24 +112,78 @@ class TrainingConfig:
     #: ``model.zip`` (undetected-intrusion rate first, fewer detections second)
     validation_episodes: int = 0
 
+    def __post_init__(self) -> None:
+        """Strict types and ranges (a config file, ``replace`` and CLI overrides alike)."""
+
+        def integer(name: str, low: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {v!r}")
+
+        def number(name: str, low: float, high: float = math.inf, open_low: bool = False) -> None:
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok or v < low or v > high or (open_low and v == low):
+                side = ">" if open_low else ">="
+                rng = f"{side} {low}" + (f" and <= {high}" if math.isfinite(high) else "")
+                raise ConfigError(f"{name} must be a finite number {rng}, got {v!r}")
+
+        for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+            integer(k, 1)
+        for k in ("checkpoint_every",):
+            integer(k, 1)
+        for k in ("seed", "validation_episodes"):
+            integer(k, 0)
+        number("learning_rate", 0.0, open_low=True)
+        number("gamma", 0.0, 1.0, open_low=True)
+        number("ent_coef", 0.0)
+        number("attacker_shaping", 0.0)
+        if not isinstance(self.plan, str) or not self.plan:
+            raise ConfigError(f"plan must be a plan file or name, got {self.plan!r}")
+        arch = self.net_arch
+        if not isinstance(arch, (list, tuple)) or not all(
+            isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in arch
+        ):
+            raise ConfigError(f"net_arch must be a list of layer widths >= 1, got {arch!r}")
+        if self.check_filter not in (True, False, "next", "chain") or (
+            isinstance(self.check_filter, int) and not isinstance(self.check_filter, bool)
+        ):
+            raise ConfigError(
+                f"check_filter must be true, false, 'next' or 'chain', got {self.check_filter!r}"
+            )
+        if self.action_prior not in ("none", "aim"):
+            raise ConfigError(f"action_prior must be 'none' or 'aim', got {self.action_prior!r}")
+
     @classmethod
     def load(cls, name_or_path: str | Path) -> TrainingConfig:
+        """A config file, or a shipped config by name; every setting checked (``ConfigError``
+        naming the file and the setting)."""
         p = Path(name_or_path)
         if not p.exists():
             p = TRAINING_DIR / f"{name_or_path}.yaml"
-        data = yaml.safe_load(p.read_text()) or {}
+            if not p.exists():
+                shipped = sorted(q.stem for q in TRAINING_DIR.glob("*.yaml"))
+                raise ConfigError(
+                    f"no training config file or shipped config named {str(name_or_path)!r} "
+                    f"(shipped: {shipped})"
+                )
+        try:
+            data = load_yaml(p)
+        except ScenarioError as exc:  # the strict YAML reader's error type
+            raise ConfigError(str(exc)) from None
+        data = {} if data is None else data
+        if not isinstance(data, dict):
+            raise ConfigError(f"{p}: expected a mapping of settings, got {type(data).__name__}")
         unknown = set(data) - set(cls.__dataclass_fields__)
         if unknown:
-            raise ValueError(f"{p}: unknown training settings {sorted(unknown)}")
-        cfg = cls(**data)
-        for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
-            if int(getattr(cfg, k)) < 1:
-                raise ValueError(f"{p}: {k} must be >= 1")
-        if cfg.check_filter not in (True, False, "next", "chain"):
-            raise ValueError(f"{p}: check_filter must be true, false, 'next' or 'chain'")
-        if cfg.action_prior not in ("none", "aim"):
-            raise ValueError(f"{p}: action_prior must be 'none' or 'aim'")
-        return cfg
+            raise ConfigError(
+                f"{p}: unknown training settings {sorted(map(str, unknown))}; known: "
+                f"{sorted(cls.__dataclass_fields__)}"
+            )
+        try:
+            return cls(**data)
+        except ConfigError as exc:
+            raise ConfigError(f"{p}: {exc}") from None
 
 
 def make_filter(option: bool | str, plan: Plan, prior: str = "none") -> Any:

@@ -1,0 +1,563 @@
+"""Fault injection: every bad input, option or output path ends with a one-line error and the
+documented exit code (secenv.errors), leaves nothing partial behind, and no loader hangs or
+raises anything but an InputError on corrupt files (hypothesis)."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from baselines.attackers.ppo import TrainingConfig
+from secenv.cli import main, plan_names
+from secenv.errors import ConfigError, InputError
+from secenv.plan import load_plan
+from secenv.scenario import MAX_INPUT_BYTES, load_scenario
+from tests.conftest import ROOT
+
+PLANS = ROOT / "configs" / "plans"
+SCENARIOS = ROOT / "configs" / "scenarios"
+UNSECURED = PLANS / "thesis_4_5_1_admm_unsecured.json"
+SCENARIO = SCENARIOS / "thesis_4_5_1.yaml"
+DEFAULT_CONFIG = ROOT / "configs" / "training" / "default.yaml"
+
+
+def _plan_json(**change) -> str:
+    data = json.loads(UNSECURED.read_text())
+    for k, v in change.items():
+        data[k] = v
+    return json.dumps(data)
+
+
+def _plan_text(old: str, new: str) -> str:
+    text = UNSECURED.read_text()
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+def _scenario_text(old: str, new: str) -> str:
+    text = SCENARIO.read_text()
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+def _config_text(old: str, new: str) -> str:
+    text = DEFAULT_CONFIG.read_text()
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join(['*' + chr(97 + k)] * 9)}]\n" for k in range(8)
+)
+
+#: Corrupt input files: (id, file name, content (str or bytes), command kind, message).
+#: kind: "plan" (secenv audit FILE), "scenario" (secenv plan FILE), "config" (secenv train).
+CORRUPT: list[tuple[str, str, str | bytes, str, str]] = [
+    ("plan-binary", "p.json", bytes(range(256)) * 4, "plan", "not UTF-8 text"),
+    ("plan-latin1", "p.json", '{"name": "caf\xe9"}'.encode("latin-1"), "plan", "not UTF-8"),
+    ("plan-utf16", "p.json", UNSECURED.read_text().encode("utf-16"), "plan", "not UTF-8"),
+    ("plan-empty", "p.json", "", "plan", "not valid JSON"),
+    ("plan-truncated", "p.json", UNSECURED.read_text()[:500], "plan", "not valid JSON"),
+    ("plan-nested", "p.json", "[" * 20000 + "]" * 20000, "plan", "nested deeper"),
+    ("plan-nested-dict", "p.json", '{"a":' * 5000 + "1" + "}" * 5000, "plan", "nested deeper"),
+    ("plan-list", "p.json", "[1, 2, 3]", "plan", ""),
+    ("plan-null", "p.json", "null", "plan", ""),
+    ("plan-string", "p.json", '"plan"', "plan", ""),
+    ("plan-nan", "p.json", _plan_text('"dt"', '"x": NaN, "dt"'), "plan", "non-finite"),
+    ("plan-inf-literal", "p.json", _plan_text('"dt"', '"x": 1e999, "dt"'), "plan", "not finite"),
+    (
+        "plan-duplicate-key",
+        "p.json",
+        _plan_text('"format"', '"format": 1, "format"'),
+        "plan",
+        "duplicate key",
+    ),
+    ("plan-no-robots", "p.json", _plan_json(robots=[]), "plan", "robot"),
+    ("plan-robots-not-list", "p.json", _plan_json(robots={"a": 1}), "plan", "robots"),
+    ("plan-metadata-list", "p.json", _plan_json(metadata=[1, 2]), "plan", "metadata"),
+    ("plan-no-scenario", "p.json", _plan_json(scenario=None), "plan", "scenario"),
+    ("plan-scenario-number", "p.json", _plan_json(scenario=7), "plan", "scenario"),
+    (
+        "plan-scenario-missing-file",
+        "p.json",
+        _plan_json(scenario="nope/none.yaml"),
+        "plan",
+        "scenario",
+    ),
+    ("plan-yaml-bomb", "p.yaml", BOMB, "plan", "expands to more than"),
+    ("plan-yaml-deep", "p.yaml", "a: " + "[" * 100 + "]" * 100 + "\n", "plan", "nested deeper"),
+    ("plan-yaml-tab", "p.yaml", "a:\n\t- 1\n", "plan", "malformed YAML"),
+    ("plan-yaml-dup", "p.yaml", "a: 1\na: 2\n", "plan", "duplicate key"),
+    ("plan-yaml-binary", "p.yaml", b"\xff\xfe\x00\x01" * 50, "plan", "not UTF-8"),
+    ("plan-missing-file", "missing.json", None, "plan", "cannot read"),
+    ("scenario-binary", "s.yaml", bytes(range(256)) * 4, "scenario", "not UTF-8"),
+    ("scenario-utf16", "s.yaml", SCENARIO.read_text().encode("utf-16"), "scenario", "not UTF-8"),
+    ("scenario-empty", "s.yaml", "", "scenario", ""),
+    ("scenario-bomb", "s.yaml", BOMB, "scenario", "expands to more than"),
+    (
+        "scenario-deep",
+        "s.yaml",
+        "a: " + "[" * 2000 + "]" * 2000 + "\n",
+        "scenario",
+        "nested deeper",
+    ),
+    ("scenario-flow-deep", "s.yaml", "{a: " * 500 + "1" + "}" * 500, "scenario", "nested deeper"),
+    (
+        "scenario-dup",
+        "s.yaml",
+        SCENARIO.read_text() + "\nhorizon: 9\n",
+        "scenario",
+        "duplicate key",
+    ),
+    (
+        "scenario-base60",
+        "s.yaml",
+        _scenario_text("horizon: 20", "horizon: 1:00"),
+        "scenario",
+        "horizon",
+    ),
+    (
+        "scenario-horizon-float",
+        "s.yaml",
+        _scenario_text("horizon: 20", "horizon: 8.9"),
+        "scenario",
+        "horizon",
+    ),
+    (
+        "scenario-horizon-string",
+        "s.yaml",
+        _scenario_text("horizon: 20", 'horizon: "20"'),
+        "scenario",
+        "horizon",
+    ),
+    (
+        "scenario-horizon-bool",
+        "s.yaml",
+        _scenario_text("horizon: 20", "horizon: true"),
+        "scenario",
+        "horizon",
+    ),
+    (
+        "scenario-horizon-huge",
+        "s.yaml",
+        _scenario_text("horizon: 20", "horizon: 1000000000"),
+        "scenario",
+        "horizon",
+    ),
+    (
+        "scenario-vmax-negative",
+        "s.yaml",
+        _scenario_text("v_max: 0.5", "v_max: -7"),
+        "scenario",
+        "v_max",
+    ),
+    (
+        "scenario-vmax-nan",
+        "s.yaml",
+        _scenario_text("v_max: 0.5", "v_max: .nan"),
+        "scenario",
+        "v_max",
+    ),
+    (
+        "scenario-unknown-key",
+        "s.yaml",
+        SCENARIO.read_text() + "\nhorizn: 3\n",
+        "scenario",
+        "horizn",
+    ),
+    ("scenario-list", "s.yaml", "- 1\n- 2\n", "scenario", ""),
+    ("scenario-missing", "nothing_here.yaml", None, "scenario", "cannot read"),
+    ("config-binary", "c.yaml", bytes(range(256)), "config", "not UTF-8"),
+    ("config-list", "c.yaml", "- 1\n", "config", "expected a mapping"),
+    ("config-typo", "c.yaml", "timestep: 5\n", "config", "unknown training settings"),
+    ("config-dup", "c.yaml", "seed: 1\nseed: 2\n", "config", "duplicate key"),
+    (
+        "config-timesteps-float",
+        "c.yaml",
+        _config_text("timesteps: 500000", "timesteps: 2.5"),
+        "config",
+        "timesteps must be an integer",
+    ),
+    (
+        "config-timesteps-str",
+        "c.yaml",
+        _config_text("timesteps: 500000", "timesteps: abc"),
+        "config",
+        "timesteps must be an integer",
+    ),
+    (
+        "config-timesteps-zero",
+        "c.yaml",
+        _config_text("timesteps: 500000", "timesteps: 0"),
+        "config",
+        "timesteps must be an integer >= 1",
+    ),
+    (
+        "config-timesteps-negative",
+        "c.yaml",
+        _config_text("timesteps: 500000", "timesteps: -5"),
+        "config",
+        "timesteps",
+    ),
+    (
+        "config-timesteps-bool",
+        "c.yaml",
+        _config_text("timesteps: 500000", "timesteps: true"),
+        "config",
+        "timesteps",
+    ),
+    (
+        "config-lr-nan",
+        "c.yaml",
+        _config_text("learning_rate: 0.0003", "learning_rate: .nan"),
+        "config",
+        "learning_rate",
+    ),
+    (
+        "config-lr-zero",
+        "c.yaml",
+        _config_text("learning_rate: 0.0003", "learning_rate: 0"),
+        "config",
+        "learning_rate",
+    ),
+    ("config-gamma", "c.yaml", _config_text("gamma: 0.99", "gamma: 1.5"), "config", "gamma"),
+    (
+        "config-arch",
+        "c.yaml",
+        _config_text("net_arch: [64, 64]", "net_arch: [64, -1]"),
+        "config",
+        "net_arch",
+    ),
+    (
+        "config-filter",
+        "c.yaml",
+        _config_text("check_filter: chain", "check_filter: maybe"),
+        "config",
+        "check_filter",
+    ),
+    (
+        "config-prior",
+        "c.yaml",
+        _config_text("action_prior: aim", "action_prior: 3"),
+        "config",
+        "action_prior",
+    ),
+    ("config-envs", "c.yaml", _config_text("n_envs: 64", "n_envs: 0"), "config", "n_envs"),
+    ("config-base60", "c.yaml", _config_text("seed: 0", "seed: 1:00"), "config", "seed"),
+    ("config-missing", "nothing.yaml", None, "config", "no training config"),
+    ("config-bomb", "c.yaml", BOMB, "config", "expands to more than"),
+]
+
+
+def _command(kind: str, path: Path, tmp: Path) -> list[str]:
+    if kind == "plan":
+        return ["audit", str(path)]
+    if kind == "scenario":
+        return ["plan", str(path), "--max-iter", "1", "-o", str(tmp / "out.json")]
+    return ["train", "--config", str(path), "--out", str(tmp / "run")]
+
+
+def _files(folder: Path) -> set[str]:
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize(
+    ("name", "file", "content", "kind", "message"), CORRUPT, ids=[c[0] for c in CORRUPT]
+)
+def test_corrupt_inputs_give_one_line_errors(tmp_path, capsys, name, file, content, kind, message):
+    path = tmp_path / file
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    before = _files(tmp_path)
+    t0 = time.perf_counter()
+    code = main(_command(kind, path, tmp_path))
+    assert time.perf_counter() - t0 < 2.0, "no hang"
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith("error: ") and "Traceback" not in err
+    assert message in err
+    assert _files(tmp_path) == before  # nothing partial left behind
+
+
+def test_oversized_input_is_refused_before_it_is_read(tmp_path, capsys):
+    for name, kind in (("big.json", "plan"), ("big.yaml", "scenario"), ("big.yaml", "config")):
+        path = tmp_path / name
+        with open(path, "wb") as fh:  # sparse: no disk used
+            fh.truncate(MAX_INPUT_BYTES + 1)
+        assert main(_command(kind, path, tmp_path)) == 2
+        assert "MiB limit" in capsys.readouterr().err
+        path.unlink()
+
+
+#: Bad output paths and options: (id, argv builder (tmp -> argv), message).
+def _bad_outputs(tmp: Path) -> list[tuple[str, list[str], str]]:
+    afile = tmp / "afile"
+    afile.write_text("x")
+    folder = tmp / "folder"
+    folder.mkdir()
+    plan = str(UNSECURED)
+    return [
+        ("plan-parent-is-file", ["plan", "thesis_4_5_1", "-o", str(afile / "p.json")], "is a file"),
+        ("plan-output-folder", ["plan", "thesis_4_5_1", "-o", str(folder)], "is a folder"),
+        ("plan-output-suffix", ["plan", "thesis_4_5_1", "-o", str(tmp / "p.txt")], "extension"),
+        (
+            "plan-flow-parent-file",
+            ["plan", plan, "--planner", "flow", "-o", str(afile / "f.json")],
+            "is a file",
+        ),
+        (
+            "plan-max-iter",
+            ["plan", "thesis_4_5_1", "--max-iter", "-1", "-o", str(tmp / "p.json")],
+            "--max-iter",
+        ),
+        (
+            "plan-time-budget",
+            ["plan", "thesis_4_5_1", "--time-budget", "-1", "-o", str(tmp / "p.json")],
+            "--time-budget",
+        ),
+        (
+            "plan-coobs",
+            ["plan", "thesis_4_5_1", "--coobs", "1,1,3", "-o", str(tmp / "p.json")],
+            "--coobs",
+        ),
+        ("show-suffix", ["show", plan, "-o", str(tmp / "x.xyz")], "extension"),
+        ("show-folder", ["show", plan, "-o", str(folder)], "is a folder"),
+        ("show-parent-file", ["show", plan, "-o", str(afile / "x.png")], "is a file"),
+        ("audit-json-folder", ["audit", plan, "--json", str(folder)], "is a folder"),
+        ("audit-json-parent", ["audit", plan, "--json", str(afile / "r.json")], "is a file"),
+        ("audit-json-suffix", ["audit", plan, "--json", str(tmp / "r.txt")], "extension"),
+        ("audit-deviation", ["audit", plan, "--deviation", "robot_1_1,x"], "--deviation"),
+        ("audit-scenario", ["audit", "thesis_4_5_1"], "is a scenario"),
+        ("evaluate-out-file", ["evaluate", plan, "--out", str(afile)], "is a file"),
+        ("evaluate-out-parent", ["evaluate", plan, "--out", str(afile / "sub")], "is a file"),
+        (
+            "evaluate-no-attackers",
+            ["evaluate", plan, "--attackers", "", "--out", str(tmp / "e")],
+            "no attacker named",
+        ),
+        (
+            "evaluate-commas",
+            ["evaluate", plan, "--attackers", ", ,", "--out", str(tmp / "e")],
+            "no attacker named",
+        ),
+        (
+            "evaluate-unknown",
+            ["evaluate", plan, "--attackers", "sneaky", "--out", str(tmp / "e")],
+            "unknown attackers",
+        ),
+        (
+            "evaluate-episodes",
+            ["evaluate", plan, "--episodes", "0", "--out", str(tmp / "e")],
+            "--episodes",
+        ),
+        (
+            "evaluate-workers",
+            ["evaluate", plan, "--workers", "0", "--out", str(tmp / "e")],
+            "--workers",
+        ),
+        (
+            "evaluate-ppo-missing",
+            ["evaluate", plan, "--attackers", "ppo:/no/run", "--out", str(tmp / "e")],
+            "no trained model",
+        ),
+        (
+            "evaluate-generalist-missing",
+            ["evaluate", plan, "--attackers", "generalist:/no/run", "--out", str(tmp / "e")],
+            "no generalist run",
+        ),
+        (
+            "evaluate-scenario",
+            ["evaluate", "thesis_4_5_1", "--out", str(tmp / "e")],
+            "is a scenario",
+        ),
+        (
+            "evaluate-missing-plan",
+            ["evaluate", str(tmp / "none.json"), "--out", str(tmp / "e")],
+            "cannot read",
+        ),
+        ("train-out-file", ["train", "--out", str(afile)], "is a file"),
+        (
+            "train-timesteps-zero",
+            ["train", "--timesteps", "0", "--out", str(tmp / "r")],
+            "timesteps must be an integer >= 1",
+        ),
+        (
+            "train-timesteps-negative",
+            ["train", "--timesteps", "-5", "--out", str(tmp / "r")],
+            "timesteps",
+        ),
+        (
+            "train-config-missing",
+            ["train", "--config", "nope", "--out", str(tmp / "r")],
+            "no training config",
+        ),
+        ("demo-out-file", ["demo", "--out", str(afile)], "is a file"),
+        ("demo-episodes", ["demo", "--episodes", "0", "--out", str(tmp / "d")], "--episodes"),
+        ("show-missing", ["show", str(tmp / "none.yaml"), "-o", str(tmp / "x.png")], "cannot read"),
+    ]
+
+
+with tempfile.TemporaryDirectory() as _tmp:
+    _BAD_IDS = [c[0] for c in _bad_outputs(Path(_tmp))]
+
+
+@pytest.mark.parametrize("case", _BAD_IDS)
+def test_bad_output_paths_and_options_fail_before_any_work(tmp_path, capsys, case):
+    cases = {c[0]: c for c in _bad_outputs(tmp_path)}
+    _, argv, message = cases[case]
+    before = _files(tmp_path)
+    t0 = time.perf_counter()
+    code = main(argv)
+    assert time.perf_counter() - t0 < 5.0, "refused before the work"
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err and message in err, err
+    assert _files(tmp_path) == before
+
+
+def test_audit_json_is_standard_json(tmp_path):
+    out = tmp_path / "r.json"
+    assert main(["audit", str(PLANS / "thesis_4_5_1_admm.json"), "--json", str(out)]) == 0
+
+    def refuse(name: str) -> float:
+        raise AssertionError(f"non-standard JSON token {name}")
+
+    data = json.loads(out.read_text(), parse_constant=refuse)
+    assert data["windows"]
+
+
+def test_evaluate_names_plans_with_the_same_stem_apart(tmp_path):
+    assert plan_names(["a/plan.json", "b/plan.json", "c.json"]) == ["a/plan", "b/plan", "c"]
+    assert plan_names(["x/a.json", "x/a.json"]) == ["x/a", "x/a#2"]
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "plan.json").write_text(UNSECURED.read_text())
+    out = tmp_path / "e"
+    argv = [
+        "evaluate",
+        str(tmp_path / "a/plan.json"),
+        str(tmp_path / "b/plan.json"),
+        "--attackers",
+        "honest",
+        "--episodes",
+        "2",
+        "--out",
+        str(out),
+        "--backend",
+        "serial",
+    ]
+    assert main(argv) == 0
+    rows = (out / "matrix.csv").read_text().splitlines()
+    assert len(rows) == 3 and "a/plan" in rows[1] and "b/plan" in rows[2]
+
+
+def test_internal_errors_exit_4_with_a_traceback(monkeypatch, capsys):
+    import secenv.cli as cli
+
+    def boom(args):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(cli, "_cmd_scenarios", boom)
+    parser = cli.build_parser
+
+    def patched():
+        ap = parser()
+        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
+        return ap
+
+    monkeypatch.setattr(cli, "build_parser", patched)
+    assert cli.main(["scenarios"]) == 4
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err and "report" in err
+
+
+def test_interrupts_exit_130_without_a_traceback(monkeypatch, capsys):
+    import secenv.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+
+    def patched():
+        ap = parser()
+        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=interrupted)
+        return ap
+
+    monkeypatch.setattr(cli, "build_parser", patched)
+    assert cli.main(["scenarios"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "Traceback" not in err
+
+
+# --- hypothesis: corrupt files never raise anything but InputError, and never hang ----------
+_VALID = {
+    "plan": UNSECURED.read_bytes(),
+    "scenario": SCENARIO.read_bytes(),
+    "config": DEFAULT_CONFIG.read_bytes(),
+}
+
+
+def _load(kind: str, path: Path) -> None:
+    if kind == "plan":
+        load_plan(path)
+    elif kind == "scenario":
+        load_scenario(path)
+    else:
+        TrainingConfig.load(path)
+
+
+def _check_loader(kind: str, suffix: str, data: bytes, tmp: Path) -> None:
+    path = tmp / f"input{suffix}"
+    path.write_bytes(data)
+    t0 = time.perf_counter()
+    try:
+        _load(kind, path)
+    except (InputError, ConfigError):
+        pass
+    assert time.perf_counter() - t0 < 2.0
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    kind=st.sampled_from(["plan", "scenario", "config"]),
+    cut=st.floats(0.0, 1.0),
+    flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=8),
+)
+def test_mutated_valid_files_never_crash_the_loaders(tmp_path, kind, cut, flips):
+    data = bytearray(_VALID[kind])
+    for where, byte in flips:
+        data[int(where * (len(data) - 1))] = byte
+    data = bytes(data[: max(1, int(cut * len(data)))])
+    _check_loader(kind, ".json" if kind == "plan" else ".yaml", data, tmp_path)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    kind=st.sampled_from(["plan", "scenario", "config"]),
+    data=st.one_of(
+        st.binary(max_size=2000),
+        st.text(max_size=500).map(str.encode),
+        st.integers(1, 3000).map(lambda n: (b"[" * n) + (b"]" * n)),
+        st.integers(1, 3000).map(lambda n: (b"{a: " * n) + b"1" + (b"}" * n)),
+        st.recursive(
+            st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=5),
+            lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=5), c, max_size=4),
+            max_leaves=30,
+        ).map(lambda v: json.dumps(v).encode()),
+    ),
+)
+def test_random_bytes_and_structures_never_crash_the_loaders(tmp_path, kind, data):
+    _check_loader(kind, ".json" if kind == "plan" else ".yaml", data, tmp_path)
