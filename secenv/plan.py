@@ -198,19 +198,26 @@ class Plan:
         for r in self.robots:
             if r.id in want and not r.id.startswith(f"robot_{r.team}_"):
                 errs.append(f"robot {r.id}: team {r.team} does not match its id")
+        shape = []  # every robot's team and route first: the event checks read positions
+        for r in self.robots:
+            if not 1 <= r.team <= len(sc.teams):
+                shape.append(f"robot {r.id}: team {r.team} does not exist")
+            elif r.route is not None and (
+                r.route.shape != (T + 1, 2) or not np.all(np.isfinite(r.route))
+            ):
+                shape.append(
+                    f"robot {r.id}: route must be finite with shape {(T + 1, 2)}, got "
+                    f"{r.route.shape}"
+                )
+        if shape:
+            return errs + shape
         cams = {c.name: c for c in sc.cameras}
         paths: list[tuple[str, NDArray[np.float64]]] = [
             (f"team {p}", traj[p - 1]) for p in range(1, len(sc.teams) + 1)
         ]
         for r in self.robots:
             where = f"robot {r.id}"
-            if not 1 <= r.team <= len(sc.teams):
-                errs.append(f"{where}: team {r.team} does not exist")
-                continue
             if r.route is not None:
-                if r.route.shape != (T + 1, 2) or not np.all(np.isfinite(r.route)):
-                    errs.append(f"{where}: route must be finite with shape {(T + 1, 2)}")
-                    continue
                 paths.append((where, r.route))
             times = [e.t for e in r.events]
             if times != sorted(times):
@@ -406,7 +413,7 @@ class Plan:
         missing = required - set(data)
         if missing:
             raise PlanError(f"{source}: missing keys {sorted(missing)}")
-        allowed = required | {"secenv_version", "flows", "regroup", "metadata"}
+        allowed = required | {"secenv_version", "flows", "regroup", "metadata", "digest"}
         if set(data) - allowed:
             raise PlanError(f"{source}: unknown keys {sorted(set(data) - allowed)}")
         robots = _robots(data["robots"], source)
@@ -424,7 +431,7 @@ class Plan:
             }
         except (KeyError, TypeError, ValueError) as exc:
             raise PlanError(f"{source}: malformed robots/flows/regroup entry: {exc!r}") from None
-        return cls(
+        plan = cls(
             scenario,
             _array(data["trajectories"], source, "trajectories"),
             robots,
@@ -432,16 +439,28 @@ class Plan:
             regroup,
             dict(data.get("metadata") or {}),
         )
+        if "digest" in data and data["digest"] != plan.digest():
+            raise PlanError(
+                f"{source}: the content does not match its digest (the file was changed after "
+                "it was written); re-save it with Plan.save, or remove 'digest' to accept the "
+                "change"
+            )
+        _check_shipped(scenario, plan.metadata, source)
+        return plan
 
     def save(self, path: str | Path) -> Path:
         """Validate, then write atomically: a crash leaves the previous file intact."""
         self.validate()
         try:
-            text = json.dumps(self.to_dict(), indent=1, allow_nan=False, default=_json_default)
+            text = json.dumps(self.to_file_dict(), indent=1, allow_nan=False, default=_json_default)
         except ValueError as exc:
             raise PlanError(f"cannot save plan: {exc} (NaN or inf in metadata?)") from None
         atomic_write_text(Path(path), text)
         return Path(path)
+
+    def to_file_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` plus the content ``digest`` that loading verifies."""
+        return {**self.to_dict(), "digest": self.digest()}
 
 
 def _json_default(o: Any) -> Any:
@@ -498,6 +517,26 @@ def _scenario_of(data: dict[str, Any], source: str, base_dir: Path | None) -> Sc
     except ScenarioError as exc:
         raise PlanError(str(exc)) from None
     raise PlanError(f"{source}: 'scenario' must be a mapping or a scenario name/path")
+
+
+def _check_shipped(scenario: Scenario, metadata: dict[str, Any], source: str) -> None:
+    """A plan's embedded scenario named like a shipped scenario must be that scenario: a
+    deleted forbidden region must not make a plan audit secure. A deliberate change says so
+    in ``metadata["scenario_override"]`` (a reason), or renames the scenario."""
+    from secenv.scenario import SCENARIO_DIR
+
+    if metadata.get("scenario_override") or not (SCENARIO_DIR / f"{scenario.name}.yaml").exists():
+        return
+    shipped = load_scenario(scenario.name)
+    if shipped.digest() == scenario.digest():
+        return
+    a, b = shipped.to_dict(), scenario.to_dict()
+    fields = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    raise PlanError(
+        f"{source}: its scenario is named {scenario.name!r} like the shipped scenario but "
+        f"differs in {fields}; rename it (scenario 'name') to use a modified copy, or set "
+        "metadata.scenario_override to the reason"
+    )
 
 
 def _strict_int(v: Any, where: str, source: str) -> int:

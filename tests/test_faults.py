@@ -52,6 +52,65 @@ def _config_text(old: str, new: str) -> str:
     return text.replace(old, new, 1)
 
 
+def _plan_edit(edit) -> str:
+    """The unsecured plan's JSON after ``edit(data)`` (in place)."""
+    data = json.loads(UNSECURED.read_text())
+    edit(data)
+    return json.dumps(data)
+
+
+def _set_event(key, value):
+    def edit(d):
+        d["robots"][0]["events"][1][key] = value
+
+    return edit
+
+
+def _set_robot(key, value):
+    def edit(d):
+        d["robots"][0][key] = value
+
+    return edit
+
+
+def _saved_then_changed() -> str:
+    data = load_plan(UNSECURED).to_file_dict()
+    data["trajectories"][0][3][0] += 0.25
+    return json.dumps(data)
+
+
+def _extra_robot(d):
+    d["robots"].append({**d["robots"][0], "id": "robot_1_2"})
+
+
+PLAN_EDITS = [
+    ("plan-forbidden-deleted", lambda d: d["scenario"].update(forbidden=[]), "differs in"),
+    ("plan-scenario-horizon", lambda d: d["scenario"].update(horizon=21), "horizon"),
+    ("plan-event-t-float", _set_event("t", 8.9), "expected an integer"),
+    ("plan-event-t-string", _set_event("t", "8"), "expected an integer"),
+    ("plan-event-t-bool", _set_event("t", False), "expected an integer"),
+    ("plan-event-t-huge", _set_event("t", 10**30), "time outside"),
+    ("plan-event-kind", _set_event("kind", "teleport"), "unknown kind"),
+    ("plan-event-kind-number", _set_event("kind", 3), "must be strings"),
+    ("plan-event-extra-key", _set_event("when", 3), "keys must be"),
+    ("plan-event-verifier", _set_event("verifier", 5), "must be strings"),
+    ("plan-team-string", _set_robot("team", "1"), "expected an integer"),
+    ("plan-team-float", _set_robot("team", 1.9), "expected an integer"),
+    ("plan-team-missing", _set_robot("team", 7), "team 7 does not exist"),
+    ("plan-robot-extra-key", _set_robot("colour", "red"), "unknown keys"),
+    ("plan-robot-id-number", _set_robot("id", 11), "expected a string"),
+    ("plan-robot-id-unknown", _set_robot("id", "bot_1_1"), "not in the scenario"),
+    ("plan-robot-events-map", _set_robot("events", {}), "expected a list"),
+    ("plan-robot-route-shape", _set_robot("route", [[0.0, 0.0]]), "route"),
+    ("plan-robot-extra", _extra_robot, "not in the scenario"),
+    ("plan-robot-not-map", lambda d: d["robots"].append(3), "expected a mapping"),
+    ("plan-unknown-top-key", lambda d: d.update(extra=1), "unknown keys"),
+    ("plan-format", lambda d: d.update(format="secenv.plan/9"), "unsupported plan format"),
+    ("plan-trajectory-shape", lambda d: d.update(trajectories=[[0, 0]]), "trajectories"),
+    ("plan-trajectory-string", lambda d: d.update(trajectories="abc"), "trajectories"),
+]
+
+
 BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join(['*' + chr(97 + k)] * 9)}]\n" for k in range(8)
 )
@@ -90,6 +149,8 @@ CORRUPT: list[tuple[str, str, str | bytes, str, str]] = [
         "plan",
         "scenario",
     ),
+    ("plan-digest-mismatch", "p.json", _saved_then_changed(), "plan", "does not match its digest"),
+    *[(name, "p.json", _plan_edit(edit), "plan", msg) for name, edit, msg in PLAN_EDITS],
     ("plan-yaml-bomb", "p.yaml", BOMB, "plan", "expands to more than"),
     ("plan-yaml-deep", "p.yaml", "a: " + "[" * 100 + "]" * 100 + "\n", "plan", "nested deeper"),
     ("plan-yaml-tab", "p.yaml", "a:\n\t- 1\n", "plan", "malformed YAML"),

@@ -174,6 +174,9 @@ def plan_flow(
         "rrt_time_s": build.rrt_time,
         "solve_time_s": time.perf_counter() - t0,
         "settings": {**asdict(s), "rrt": asdict(s.rrt)},
+        # the scenario keeps its name with more robots per team: said so explicitly, so that
+        # loading the plan does not refuse it as a tampered copy of the shipped scenario
+        "scenario_override": "flow planner: cross-trajectory robots added to the teams",
     }
     out = Plan(scenario, traj.copy(), tuple(robots), tuple(flows), metadata=meta).validate()
     from secenv.security import audit
