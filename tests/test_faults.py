@@ -622,3 +622,66 @@ def test_mutated_valid_files_never_crash_the_loaders(tmp_path, kind, cut, flips)
 )
 def test_random_bytes_and_structures_never_crash_the_loaders(tmp_path, kind, data):
     _check_loader(kind, ".json" if kind == "plan" else ".yaml", data, tmp_path)
+
+
+# --- env options and API misuse: clear errors, no coercion ---------------------------------
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("batch_size", 1.5, "batch_size must be an integer"),
+        ("batch_size", "2", "batch_size must be an integer"),
+        ("batch_size", True, "batch_size must be an integer"),
+        ("batch_size", 0, "batch_size must be an integer >= 1"),
+        ("cbf", "no", "cbf must be True or False"),
+        ("team_watch", 1, "team_watch must be True or False"),
+        ("deviation_certificate", None, "deviation_certificate must be True or False"),
+        ("departure_window", "yes", "departure_window must be True or False"),
+        ("max_tasks", -1, "max_tasks must be an integer >= 0"),
+        ("max_tasks", 2.0, "max_tasks must be an integer"),
+        ("attacker_shaping", float("nan"), "attacker_shaping must be a finite number"),
+        ("attacker_shaping", -1.0, "attacker_shaping must be a finite number >= 0"),
+        ("attacker_shaping", "0.1", "attacker_shaping must be a finite number"),
+        ("info_reward", float("inf"), "info_reward must be a finite number"),
+        ("attacker_view", 0, "attacker_view must be 'plan'"),
+        ("attacker_view", True, "attacker_view must be 'plan'"),
+        ("attacker_view", "all", "attacker_view must be 'plan'"),
+        ("compromised", "robot_9_9", "compromised must be"),
+        ("defender", "smart", "defender must be"),
+    ],
+)
+def test_env_options_are_checked_without_coercion(option, value, message):
+    from secenv.env import BatchedEnv
+
+    with pytest.raises(ValueError, match=message):
+        BatchedEnv(**{option: value})
+
+
+def test_env_api_misuse_says_what_to_do():
+    import numpy as np
+
+    import secenv
+    from secenv.env import BatchedEnv
+    from secenv.env.attacker import AttackerVecEnv
+
+    env = BatchedEnv(batch_size=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(None, None)
+    env.reset([0, 1])
+    with pytest.raises(ValueError, match="boolean array of shape"):
+        env.reset_entries(np.array([True, False, True]), [1, 2])
+    with pytest.raises(ValueError, match="one seed per entry"):
+        env.reset_entries(np.array([True, False]), [1, 2])
+    for bad in (np.zeros((3, 1)), np.zeros((1, 3)), np.zeros(3)):
+        with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
+            env.step(None, bad)
+    with pytest.raises(ValueError, match="real numbers"):
+        env.step(None, np.zeros((2, 3), dtype=complex))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(None, np.full((2, 3), np.inf))
+    vec = AttackerVecEnv(2)
+    vec.reset()
+    with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
+        vec.step_async(np.zeros(6))
+    par = secenv.parallel_env()
+    with pytest.raises(RuntimeError, match=r"reset\(\) before step"):
+        par.step({})

@@ -104,7 +104,13 @@ class AttackerVecEnv(VecEnv):
         return out.attacker_obs.copy()
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 3) ([vx, vy, engage] per env), got "
+                f"{a.shape}"
+            )
+        self._actions = a
 
     def step_wait(
         self,

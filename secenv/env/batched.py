@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.cbf import DeadlineFilter
+from secenv.errors import ConfigError
 from secenv.geometry.vectors import norm2
 from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
@@ -163,6 +164,17 @@ class BatchedEnv:
         info_reward: float = 0.0,
         defender: str | Any = "assign",
     ) -> None:
+        _check_options(
+            batch_size=batch_size,
+            attacker_view=attacker_view,
+            cbf=cbf,
+            team_watch=team_watch,
+            departure_window=departure_window,
+            deviation_certificate=deviation_certificate,
+            max_tasks=max_tasks,
+            attacker_shaping=attacker_shaping,
+            info_reward=info_reward,
+        )
         self.plan = resolve(scenario, plan)
         self.scenario = self.plan.scenario
         self.core = SimCore(
@@ -174,19 +186,13 @@ class BatchedEnv:
         self.deadlines = DeadlineFilter(self.plan)  # next-event tables (and the filter)
         self.cbf = bool(cbf)
         self.batch_size = int(batch_size)
-        if self.batch_size < 1:
-            raise ValueError("batch_size must be at least 1")
-        if attacker_view != "plan" and not (isinstance(attacker_view, int) and attacker_view >= 1):
-            raise ValueError("attacker_view must be 'plan' or a number of events k >= 1")
-        self.attacker_view = attacker_view
+        self.attacker_view = attacker_view if attacker_view == "plan" else int(attacker_view)
         ids = self.core.robot_ids
         if compromised not in ("scenario", None) and compromised not in ids:
             raise ValueError(f"compromised must be 'scenario', None or one of {ids}")
         self.compromised_option = compromised
         self.max_tasks = int(max_tasks)
         self.attacker_shaping = float(attacker_shaping)
-        if not np.isfinite(info_reward) or info_reward < 0:
-            raise ValueError("info_reward must be a finite weight >= 0")
         self.info_reward = float(info_reward)
         self.defender = _defender(defender, self.plan)
         self._field = InformationField.from_scenario(self.scenario) if info_reward else None
@@ -232,6 +238,12 @@ class BatchedEnv:
 
     def reset_entries(self, mask: NDArray[np.bool_], seeds: Sequence[int | None]) -> None:
         """Start new episodes in the entries where ``mask`` is set (per-env reset)."""
+        mask = np.asarray(mask)
+        if mask.shape != (self.batch_size,) or mask.dtype != bool:
+            raise ValueError(
+                f"mask must be a boolean array of shape ({self.batch_size},), got "
+                f"{mask.dtype} {mask.shape}"
+            )
         idx = np.flatnonzero(mask)
         if len(idx) != len(seeds):
             raise ValueError("one seed per entry to reset")
@@ -434,6 +446,30 @@ class BatchedEnv:
         return out
 
 
+def _check_options(**options: Any) -> None:
+    """Strict types and ranges of the env options (no coercion: ``batch_size=1.5`` and
+    ``cbf="no"`` are errors, not 1 and True)."""
+    for name in ("cbf", "team_watch", "departure_window", "deviation_certificate"):
+        if not isinstance(options[name], (bool, np.bool_)):
+            raise ConfigError(f"{name} must be True or False, got {options[name]!r}")
+    for name, low in (("batch_size", 1), ("max_tasks", 0)):
+        v = options[name]
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < low:
+            raise ConfigError(f"{name} must be an integer >= {low}, got {v!r}")
+    view = options["attacker_view"]
+    if view != "plan" and (
+        isinstance(view, (bool, np.bool_)) or not isinstance(view, (int, np.integer)) or view < 1
+    ):
+        raise ConfigError(
+            f"attacker_view must be 'plan' or a number of events k >= 1, got {view!r}"
+        )
+    for name in ("attacker_shaping", "info_reward"):
+        v = options[name]
+        ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+        if not ok or not np.isfinite(v) or v < 0:
+            raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+
+
 def _event_rows(core: SimCore) -> Array:
     """Every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``.
 
@@ -476,7 +512,10 @@ def _task_slots(tasks: TaskState, pos: Array, m: int) -> Array:
 
 def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
     """Validate an action array: right shape; NaN only as "no action" for robots; clip."""
-    arr = np.asarray(a, dtype=np.float64)
+    raw = np.asarray(a)
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"{who} actions must be real numbers, got dtype {raw.dtype}")
+    arr = raw.astype(np.float64)
     if arr.shape != shape:
         raise ValueError(f"{who} actions must have shape {shape}, got {arr.shape}")
     finite = np.isfinite(arr)

@@ -87,6 +87,8 @@ class SecEnvParallel(ParallelEnv):
         return self._obs(out), infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if self._last is None:
+            raise RuntimeError("call reset() before step()")
         if not self.agents:
             raise RuntimeError("the episode is over: call reset()")
         if not self._agent_set.issuperset(actions):
