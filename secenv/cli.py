@@ -535,7 +535,15 @@ class GeneralistFactory:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="secenv", description=__doc__)
+    ap = argparse.ArgumentParser(
+        prog="secenv",
+        description=__doc__,
+        epilog="exit status (every command): 0 ok; 1 not secure (audit: a vulnerable window or "
+        "an uncertified deviation); 2 bad input or options (one line naming the file and field; "
+        "output paths are checked before any work); 3 a solver did not converge or is "
+        "infeasible (with the cause); 4 internal error (a traceback: please report it); 130 "
+        "interrupted (Ctrl-C or SIGTERM; outputs written before stay intact)",
+    )
     sub = ap.add_subparsers(dest="command", required=True)
     s = sub.add_parser("show", help="draw a scenario or a plan (with its audited windows)")
     s.add_argument("target", help="scenario or plan: a file, or the name of a shipped one")

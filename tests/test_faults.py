@@ -588,7 +588,7 @@ def _check_loader(kind: str, suffix: str, data: bytes, tmp: Path) -> None:
 
 
 @settings(
-    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(
     kind=st.sampled_from(["plan", "scenario", "config"]),
@@ -604,7 +604,7 @@ def test_mutated_valid_files_never_crash_the_loaders(tmp_path, kind, cut, flips)
 
 
 @settings(
-    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(
     kind=st.sampled_from(["plan", "scenario", "config"]),

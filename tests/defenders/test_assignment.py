@@ -109,7 +109,12 @@ def test_simplex_projection_matches_cvxpy(v):
     cp.Problem(cp.Minimize(cp.sum_squares(x - v)), [x >= 0, cp.sum(x) == 1]).solve(
         solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
     )
-    np.testing.assert_allclose(project_simplex(v)[0], x.value, atol=1e-6)
+    # compared by optimality, not coordinates: near a vertex the reference's iterate stops
+    # ~1e-6 inside the simplex (v = [0, 2, 0, 3]: exact [0, 0, 0, 1])
+    z = project_simplex(v)[0]
+    assert np.all(z >= -1e-12) and abs(z.sum() - 1.0) <= 1e-9
+    assert np.sum((z - v) ** 2) <= np.sum((x.value - v) ** 2) + 1e-9
+    np.testing.assert_allclose(z, x.value, atol=1e-4)
 
 
 def test_bad_inputs_are_rejected():
