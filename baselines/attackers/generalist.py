@@ -24,6 +24,14 @@ means nothing on another plan. The generalist is one policy network for every pl
 
 ``python -m baselines.attackers.generalist --out runs/generalist`` trains, evaluates on held-out
 plans against the oracle and the prior alone (zero actions), and draws the learning curve.
+
+Measured (``docs/results/generalist.md``, 3 seeds, 1M steps): 95.5% / 93.0% / 95.5% of the
+oracle's summed undetected rate on 40 held-out vulnerable plans (the prior alone: 93.5%), 0 of
+10,000 episodes on the 10 held-out secured ones. Red team (``family="tasks"``, certificate off
+in training): 3,613 undetected of 10,000 held-out episodes with the certificate off, all while
+the robot was away for a task (window (b)), and 0 with it on. Most of the work is the prior's;
+learning fixes one plan the prior misses and sometimes loses others, and the validation choice
+of checkpoint guards against that.
 """
 
 from __future__ import annotations
