@@ -685,3 +685,28 @@ def test_env_api_misuse_says_what_to_do():
     par = secenv.parallel_env()
     with pytest.raises(RuntimeError, match=r"reset\(\) before step"):
         par.step({})
+
+
+def test_atomic_writes_keep_modes_and_symlinks_and_leave_no_temporaries(tmp_path, monkeypatch):
+    from secenv.plan import atomic_write_text
+
+    f = tmp_path / "secret.json"
+    f.write_text("old")
+    f.chmod(0o600)
+    atomic_write_text(f, "new")
+    assert f.read_text() == "new" and (f.stat().st_mode & 0o777) == 0o600
+    target = tmp_path / "real.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    atomic_write_text(link, "via link")
+    assert link.is_symlink() and target.read_text() == "via link"
+
+    def fail(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("os.replace", fail)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_text(f, "interrupted")
+    assert f.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "real.json", "secret.json"]
