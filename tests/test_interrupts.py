@@ -24,6 +24,8 @@ class _Command:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "secenv.cli", *args],
             cwd=ROOT,
+            # a test run in the background inherits SIGINT ignored; a user's Ctrl-C is not
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
