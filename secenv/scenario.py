@@ -258,6 +258,15 @@ class Scenario(_Model):
                 errors.append(f"waypoints[{i}].window: need 0 <= start <= end <= horizon ({T})")
             if not inside(w.position):
                 errors.append(f"waypoints[{i}].position: {w.position} is outside the bounds")
+        for what, items in (
+            ("cameras", self.cameras),
+            ("obstacles", self.obstacles),
+            ("forbidden", self.forbidden),
+        ):
+            names = [x.name for x in items]
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:  # events and reports name them: two of one name cannot be told apart
+                errors.append(f"{what}: duplicate names {dup}")
         for i, cam in enumerate(self.cameras):
             if not inside(cam.position):
                 errors.append(f"cameras[{i}].position: {cam.position} is outside the bounds")

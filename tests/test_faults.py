@@ -233,6 +233,40 @@ CORRUPT: list[tuple[str, str, str | bytes, str, str]] = [
         "horizn",
     ),
     ("scenario-list", "s.yaml", "- 1\n- 2\n", "scenario", ""),
+    *[
+        (f"scenario-{name}", "s.yaml", _scenario_text(old, new), "scenario", msg)
+        for name, old, new, msg in [
+            (
+                "duplicate-camera",
+                "cameras:\n",
+                "cameras:\n  - {name: checkpoint, position: "
+                "[5.0, 4.0], range: 0.5, times: [9], teams: [3]}\n",
+                "duplicate names",
+            ),
+            ("duplicate-forbidden", "{name: zone3,", "{name: zone2,", "duplicate names"),
+            ("robots-million", "robots: 1}", "robots: 1000000}", "robots"),
+            ("field-spacing", "spacing: 1.0", "spacing: 0.0001", "field points"),
+            ("dmax-negative", "d_max: 0.5", "d_max: -1", "d_max"),
+            ("dt-zero", "dt: 1.0", "dt: 0", "dt"),
+            ("bounds-inverted", "[[0.0, 0.0], [8.0, 8.0]]", "[[8.0, 8.0], [0.0, 0.0]]", "bounds"),
+            ("start-outside", "start: [1.5, 0.5]", "start: [-3.0, 0.5]", "outside the bounds"),
+            ("start-in-obstacle", "start: [4.0, 0.5]", "start: [4.0, 3.5]", "inside"),
+            ("schedule-team", "teams: [2, 3], t: 18", "teams: [2, 9], t: 18", "does not exist"),
+            ("schedule-late", "teams: [2, 3], t: 18", "teams: [2, 3], t: 99", "after the horizon"),
+            ("camera-late", "times: [8]", "times: [80]", "after the horizon"),
+            ("camera-team", "teams: [3]}", "teams: [7]}", "does not exist"),
+            ("attacker-robot", "robots: null", "robots: [robot_9_1]", "unknown robot"),
+            ("attacker-late", "from_time: 0", "from_time: 50", "after the horizon"),
+            (
+                "vertices-short",
+                "[[7.2, 2.5], [7.9, 2.5], [7.9, 4.0], [7.2, 4.0]]",
+                "[[7.2, 2.5], [7.9, 2.5]]",
+                "vertices",
+            ),
+            ("horizon-zero", "horizon: 20", "horizon: 0", "horizon"),
+            ("field-not-map", "field: {spacing: 1.0,", "field: [1.0,", "field"),
+        ]
+    ],
     ("scenario-missing", "nothing_here.yaml", None, "scenario", "cannot read"),
     ("config-binary", "c.yaml", bytes(range(256)), "config", "not UTF-8"),
     ("config-list", "c.yaml", "- 1\n", "config", "expected a mapping"),

@@ -126,3 +126,24 @@ def test_interrupted_training_resumes(tmp_path):
     )
     meta = json.loads((run / "model.json").read_text())
     assert meta["timesteps"] >= target and (run / "model.zip").exists()
+
+
+def test_killed_plan_and_evaluate_keep_the_previous_outputs(tmp_path):
+    """``kill -9`` runs no cleanup at all: what protects the previous outputs is that every
+    write is a rename of a complete temporary file."""
+    out = tmp_path / "plan.json"
+    out.write_text('{"previous": true}')
+    cmd = _Command(["plan", "thesis_4_5_1", "--max-iter", "400", "-o", str(out)])
+    cmd.interrupt_when(lambda: "it/s" in cmd.stderr() or "s/it" in cmd.stderr(), signal.SIGKILL)
+    assert cmd.proc.returncode == -signal.SIGKILL
+    assert json.loads(out.read_text()) == {"previous": True}
+    folder = tmp_path / "eval"
+    folder.mkdir()
+    (folder / "matrix.csv").write_text("previous\n")
+    plan = str(ROOT / "configs/plans/thesis_4_5_1_admm_unsecured.json")
+    cmd = _Command(
+        ["evaluate", plan, "--episodes", "100000", "--backend", "serial", "--out", str(folder)]
+    )
+    cmd.interrupt_when(lambda: "evaluate (" in cmd.stderr(), signal.SIGKILL)
+    assert cmd.proc.returncode == -signal.SIGKILL
+    assert (folder / "matrix.csv").read_text() == "previous\n"
