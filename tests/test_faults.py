@@ -233,6 +233,13 @@ CORRUPT: list[tuple[str, str, str | bytes, str, str]] = [
         "horizn",
     ),
     ("scenario-list", "s.yaml", "- 1\n- 2\n", "scenario", ""),
+    (
+        "scenario-planner-size",
+        "s.yaml",
+        _scenario_text("horizon: 20", "horizon: 2000").replace("spacing: 1.0", "spacing: 0.01"),
+        "scenario",
+        "too large for the ADMM planner",
+    ),
     *[
         (f"scenario-{name}", "s.yaml", _scenario_text(old, new), "scenario", msg)
         for name, old, new, msg in [

@@ -42,6 +42,7 @@ from baselines.planners.admm.solver import (
     ADMMSettings,
     solve,
 )
+from secenv.errors import InputError
 from secenv.mapping import DEFAULT_BETA, InformationField
 from secenv.plan import Plan, VerificationEvent
 from secenv.scenario import Scenario
@@ -174,6 +175,26 @@ def build_constraints(
     return cons
 
 
+#: Largest working memory of the mapping objective's evaluation accepted (bytes): about six
+#: float64 arrays of teams x (horizon + 1) x field points per gradient.
+MAX_PLANNER_BYTES = 4 * 2**30
+
+
+def check_size(scenario: Scenario) -> None:
+    """Refuse, before any allocation, a problem whose objective would need more than
+    :data:`MAX_PLANNER_BYTES` (an ``InputError``: the CLI exits 2 naming the sizes)."""
+    points = len(scenario.field_points())
+    teams, steps = len(scenario.teams), scenario.horizon + 1
+    need = 6 * 8 * teams * steps * points
+    if need > MAX_PLANNER_BYTES:
+        raise InputError(
+            f"scenario {scenario.name!r} is too large for the ADMM planner: {teams} teams x "
+            f"{steps} steps x {points:,} field points need about {need / 2**30:.1f} GiB per "
+            f"objective evaluation (limit {MAX_PLANNER_BYTES / 2**30:.0f} GiB); use a larger "
+            "field spacing, a shorter horizon or fewer teams"
+        )
+
+
 def plan_admm(
     scenario: Scenario,
     schedule: Iterable[Mapping[str, Any]] | None = None,
@@ -201,6 +222,7 @@ def plan_admm(
     """
     settings = settings or ADMMSettings()
     margins = margins or Margins()
+    check_size(scenario)
     items = _schedule(scenario, schedule)
     check_feasible(scenario, items, secured, margins)
     T, P = scenario.horizon, len(scenario.teams)
