@@ -751,3 +751,17 @@ def test_atomic_writes_keep_modes_and_symlinks_and_leave_no_temporaries(tmp_path
         atomic_write_text(f, "interrupted")
     assert f.read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "real.json", "secret.json"]
+
+
+def test_aec_env_reports_a_bad_action_at_its_agents_turn():
+    import numpy as np
+
+    import secenv
+
+    aec = secenv.env()
+    aec.reset(seed=0)
+    first = aec.agent_selection
+    with pytest.raises(ValueError, match=f"action of {first}"):
+        aec.step(np.array([np.nan, 0.0]))
+    aec.step(np.zeros(2, np.float32))  # a good action goes on as before
+    assert aec.agent_selection != first

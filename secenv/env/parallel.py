@@ -230,9 +230,14 @@ class SecEnvParallel(ParallelEnv):
 
 
 def _finite(a: Any, who: str, dim: int) -> NDArray[np.float64]:
-    arr = np.asarray(a, dtype=np.float64).reshape(-1)
-    if arr.shape != (dim,):
-        raise ValueError(f"action of {who} must have {dim} numbers, got shape {np.shape(a)}")
+    """One agent's action: exactly ``dim`` real, finite numbers (shape ``(dim,)``; a (1, 3)
+    or (3, 1) array, or complex values, are errors rather than reshaped or truncated)."""
+    raw = np.asarray(a)
+    if raw.shape != (dim,):
+        raise ValueError(f"action of {who} must have shape ({dim},), got {raw.shape}")
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"action of {who} must be real numbers, got dtype {raw.dtype}")
+    arr = raw.astype(np.float64)
     if np.count_nonzero(np.isfinite(arr)) != dim:
         raise ValueError(f"action of {who} contains NaN or inf: {arr.tolist()}")
     return arr
@@ -248,7 +253,18 @@ def parallel_env(
 def env(
     scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
 ) -> Any:
-    """The AEC version, through PettingZoo's ``parallel_to_aec`` conversion."""
+    """The AEC version, through PettingZoo's ``parallel_to_aec`` conversion, with each action
+    checked at its agent's own turn (the conversion buffers actions, so the parallel env
+    would see a bad one only at the last agent's turn)."""
     from pettingzoo.utils.conversions import parallel_to_aec
+    from pettingzoo.utils.wrappers import BaseWrapper
 
-    return parallel_to_aec(parallel_env(scenario, plan, **options))
+    class CheckedAEC(BaseWrapper):
+        def step(self, action: Any) -> None:
+            agent = self.agent_selection
+            dead = self.terminations.get(agent) or self.truncations.get(agent)
+            if action is not None and not dead:
+                _finite(action, agent, 3 if agent == ATTACKER else 2)
+            super().step(action)
+
+    return CheckedAEC(parallel_to_aec(parallel_env(scenario, plan, **options)))

@@ -181,7 +181,7 @@ def test_bad_actions_are_rejected_before_anything_moves():
     for bad in (np.array([np.nan, 0.0]), np.array([0.0, np.inf])):
         with pytest.raises(ValueError, match="NaN or inf"):
             env.step({"robot_1_1": bad})
-    with pytest.raises(ValueError, match="must have 3 numbers"):
+    with pytest.raises(ValueError, match=r"must have shape \(3,\)"):
         env.step({ATTACKER: np.zeros(2)})
     with pytest.raises(ValueError, match="unknown agents"):
         env.step({"robot_9_9": np.zeros(2)})
@@ -189,10 +189,13 @@ def test_bad_actions_are_rejected_before_anything_moves():
     full = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
     r1, r2 = env.possible_agents[:2]
     cases = [
-        ({r1: np.zeros(3), r2: np.zeros(1)}, f"action of {r1} must have 2 numbers"),
+        ({r1: np.zeros(3), r2: np.zeros(1)}, rf"action of {r1} must have shape \(2,\)"),
         ({r2: np.array([np.nan, np.nan])}, f"action of {r2} contains NaN"),
         ({ATTACKER: np.array([0.0, np.inf, 1.0])}, "action of attacker contains NaN or inf"),
-        ({r1: np.zeros((2, 2))}, f"action of {r1} must have 2 numbers"),
+        ({r1: np.zeros((2, 2))}, rf"action of {r1} must have shape \(2,\)"),
+        ({ATTACKER: np.zeros((1, 3))}, r"action of attacker must have shape \(3,\)"),
+        ({ATTACKER: np.zeros((3, 1))}, r"action of attacker must have shape \(3,\)"),
+        ({ATTACKER: np.zeros(3, dtype=complex)}, "action of attacker must be real numbers"),
     ]
     for change, message in cases:
         with pytest.raises(ValueError, match=message):
