@@ -243,6 +243,13 @@ def _cmd_plan_flow(args: argparse.Namespace) -> int:
     from secenv.security import audit
 
     check_file(args.output, PLAN_SUFFIXES, "plan file (-o)")
+    settings = FlowSettings(
+        w_t=args.w_t,
+        w_c=args.w_c,
+        rho=args.flow_rho,
+        method=args.method,
+        rrt=RRTSettings(iterations=args.rrt_iterations, seed=args.seed),
+    )
     target = load_any(args.target)
     if isinstance(target, Plan):
         base = target
@@ -256,13 +263,6 @@ def _cmd_plan_flow(args: argparse.Namespace) -> int:
             if _cmd_plan(first):
                 return 3
             base = load_plan(first.output)
-    settings = FlowSettings(
-        w_t=args.w_t,
-        w_c=args.w_c,
-        rho=args.flow_rho,
-        method=args.method,
-        rrt=RRTSettings(iterations=args.rrt_iterations, seed=args.seed),
-    )
     try:
         plan = plan_flow(base, settings, progress=lambda msg: print(msg, flush=True))
     except (FlowPlanError, CheckpointError) as exc:

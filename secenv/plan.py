@@ -26,6 +26,7 @@ import os
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from glob import escape as glob_escape
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Literal
@@ -633,6 +634,25 @@ def _umask() -> int:
     return mask
 
 
+#: Seconds after which a temporary file of an atomic write is taken for the leftover of a
+#: killed process (``kill -9`` runs no cleanup) and removed by the next write of that file.
+STALE_TEMPORARY_S = 3600.0
+
+
+def _sweep_stale(path: Path) -> None:
+    """Remove ``.NAME.*.tmp`` leftovers of earlier writes of ``path`` older than
+    :data:`STALE_TEMPORARY_S` (a live writer's temporary file is seconds old)."""
+    import time
+
+    now = time.time()
+    for old in path.parent.glob(f".{glob_escape(path.name)}.*.tmp"):
+        try:
+            if now - old.stat().st_mtime > STALE_TEMPORARY_S:
+                old.unlink()
+        except OSError:  # gone already, or not ours to remove
+            pass
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` via a temporary file in the same folder, fsync and rename.
 
@@ -646,6 +666,7 @@ def atomic_write_text(path: Path, text: str) -> None:
         mode = path.stat().st_mode & 0o7777
     except FileNotFoundError:
         mode = 0o666 & ~_umask()  # mkstemp makes 0600; give the usual file mode
+    _sweep_stale(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, mode)

@@ -430,6 +430,48 @@ def _bad_outputs(tmp: Path) -> list[tuple[str, list[str], str]]:
             ["plan", "thesis_4_5_1", "--coobs", "1,1,3", "-o", str(tmp / "p.json")],
             "--coobs",
         ),
+        (
+            "flow-rrt-iterations",
+            [
+                "plan",
+                "thesis_4_5_1",
+                "--planner",
+                "flow",
+                "--rrt-iterations",
+                "-1",
+                "-o",
+                str(tmp / "f.json"),
+            ],
+            "RRTSettings need iterations",
+        ),
+        (
+            "flow-w-c",
+            [
+                "plan",
+                "thesis_4_5_1",
+                "--planner",
+                "flow",
+                "--w-c",
+                "nan",
+                "-o",
+                str(tmp / "f.json"),
+            ],
+            "w_c must be a finite number",
+        ),
+        (
+            "flow-rho-negative",
+            [
+                "plan",
+                "thesis_4_5_1",
+                "--planner",
+                "flow",
+                "--flow-rho",
+                "-1",
+                "-o",
+                str(tmp / "f.json"),
+            ],
+            "rho must be >= 0",
+        ),
         ("show-suffix", ["show", plan, "-o", str(tmp / "x.xyz")], "extension"),
         ("show-folder", ["show", plan, "-o", str(folder)], "is a folder"),
         ("show-parent-file", ["show", plan, "-o", str(afile / "x.png")], "is a file"),
@@ -765,3 +807,22 @@ def test_aec_env_reports_a_bad_action_at_its_agents_turn():
         aec.step(np.array([np.nan, 0.0]))
     aec.step(np.zeros(2, np.float32))  # a good action goes on as before
     assert aec.agent_selection != first
+
+
+def test_a_killed_writers_stale_temporary_is_swept_by_the_next_write(tmp_path):
+    import os
+
+    from secenv.plan import STALE_TEMPORARY_S, atomic_write_text
+
+    f = tmp_path / "plan.json"
+    stale, live = tmp_path / ".plan.json.abc123.tmp", tmp_path / ".plan.json.def456.tmp"
+    other = tmp_path / ".other.json.abc123.tmp"
+    for p in (stale, live, other):
+        p.write_text("partial")
+    old = os.stat(stale).st_mtime - STALE_TEMPORARY_S - 10
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    atomic_write_text(f, "new")
+    assert f.read_text() == "new"
+    assert not stale.exists()  # a leftover of a kill -9
+    assert live.exists() and other.exists()  # maybe another writer's; another file's

@@ -21,6 +21,7 @@ planner checks it and raises :class:`FlowPlanError` otherwise.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -33,6 +34,7 @@ from baselines.planners.flow.checkpoints import MARGIN
 from baselines.planners.flow.graph import GraphBuild, build_graph, drive
 from baselines.planners.flow.problem import CoverageError, FlowSolution, plan_flows
 from baselines.planners.flow.rrt import RRTSettings
+from secenv.errors import InputError
 from secenv.plan import Flow, FlowLeg, Plan, RobotPlan, VerificationEvent
 from secenv.scenario import robot_id
 
@@ -55,6 +57,18 @@ class FlowSettings:
     cover_ends: bool = True
     margin: float = MARGIN
     rrt: RRTSettings = field(default_factory=RRTSettings)
+
+    def __post_init__(self) -> None:
+        for name in ("w_t", "w_c", "rho", "margin"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"flow setting {name} must be a finite number, got {v!r}")
+            if v < 0:
+                raise InputError(f"flow setting {name} must be >= 0, got {v!r}")
+        if self.method not in ("mcf", "ip"):
+            raise InputError(f"flow setting method must be 'mcf' or 'ip', got {self.method!r}")
+        if self.K_max is not None and (isinstance(self.K_max, bool) or self.K_max < 1):
+            raise InputError(f"flow setting K_max must be None or >= 1, got {self.K_max!r}")
 
 
 def _route(

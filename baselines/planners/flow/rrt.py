@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon
 
 Array = NDArray[np.float64]
@@ -43,7 +44,7 @@ class RRTSettings:
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.eta <= 0 or self.near_max <= 0:
-            raise ValueError(f"RRTSettings need iterations >= 0, eta > 0, near_max > 0: {self}")
+            raise InputError(f"RRTSettings need iterations >= 0, eta > 0, near_max > 0: {self}")
 
 
 @dataclass(frozen=True)
