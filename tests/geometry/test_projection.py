@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from secenv.geometry.ellipse import ellipse_contains
@@ -71,6 +71,9 @@ points = st.tuples(coords, coords).map(np.array)
 
 @settings(max_examples=80, deadline=None)
 @given(points, points, st.floats(1.05, 3.0), points)
+@example(  # a point 2.1e-4 inside the boundary: the sampled reference errs by 3.7e-5 there
+    np.array((0.0, 0.9375)), np.array((-2.40625, -0.1875)), 1.9609375, np.array((-1.0, -1.890625))
+)
 def test_point_projection_is_nearest_boundary_point_and_jacobian_matches(f1, f2, k, p):
     c = 0.5 * np.linalg.norm(f2 - f1)
     a = max(k * c, 0.3)
@@ -82,8 +85,13 @@ def test_point_projection_is_nearest_boundary_point_and_jacobian_matches(f1, f2,
     q = p + d[0]
     bd = _ellipse_boundary(f1, f2, a, 50_000)
     dist = np.linalg.norm(bd - p, axis=1).min()
-    # no boundary sample is nearer than ours; the sampled minimum errs by O(spacing^2) only
-    assert -1e-9 <= dist - np.linalg.norm(d[0]) < 1e-6
+    # no boundary sample is nearer than ours; the nearest sample lies at most half a spacing h
+    # along the boundary from the true nearest point, so it errs by at most
+    # sqrt(d^2 + (h/2)^2) - d (large relative to d when p is within a spacing of the boundary;
+    # hypothesis found d = 2.1e-4, h = 6e-4, error 3.7e-5)
+    h = np.linalg.norm(np.diff(bd, axis=0), axis=1).max()
+    dn = np.linalg.norm(d[0])
+    assert -1e-9 <= dist - dn <= np.sqrt(dn**2 + (h / 2) ** 2) - dn + 1e-7
     assert abs(np.linalg.norm(q - f1) + np.linalg.norm(q - f2) - 2 * a) < 1e-9  # on the boundary
     margin = min(np.linalg.norm(d[0]), a - np.linalg.norm(p - 0.5 * (f1 + f2)))
     if margin > 1e-3 and abs(_cross(f2 - f1, p - f1)) > 1e-3 * max(1, 2 * c):
