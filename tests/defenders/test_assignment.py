@@ -3,7 +3,7 @@
 import cvxpy as cp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from baselines.defenders.assignment import (
@@ -101,20 +101,33 @@ def test_laplacian_rounds_keep_column_sums_and_converge_to_the_projection():
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-3, 3), min_size=1, max_size=8))
+@example([0.0, 2.0, 0.0, 2.9999999999999996])
+@example([0.0, 2.5, 2.3125, 2.3125, -2.0, -2.0, -3.0])
 def test_simplex_projection_matches_cvxpy(v):
+    """Against two references: bisection on the KKT threshold (``x = max(v - tau, 0)`` with
+    ``sum x = 1``, exact to 1e-12) always, and cvxpy/Clarabel where it reports "optimal"
+    (at the tightest tolerance that solves: at v = [0, 2.5, 2.3125, 2.3125, -2, -2, -3]
+    Clarabel fails at 1e-12 and returns a wrong "optimal_inaccurate" point at 1e-10)."""
     v = np.array(v)
-    x = cp.Variable(len(v))
-    # tight tolerances: at vertices of the simplex (e.g. v = [0, 1]) Clarabel's defaults stop
-    # 3e-5 short of the exact projection
-    cp.Problem(cp.Minimize(cp.sum_squares(x - v)), [x >= 0, cp.sum(x) == 1]).solve(
-        solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
-    )
-    # compared by optimality, not coordinates: near a vertex the reference's iterate stops
-    # ~1e-6 inside the simplex (v = [0, 2, 0, 3]: exact [0, 0, 0, 1])
     z = project_simplex(v)[0]
-    assert np.all(z >= -1e-12) and abs(z.sum() - 1.0) <= 1e-9
-    assert np.sum((z - v) ** 2) <= np.sum((x.value - v) ** 2) + 1e-9
-    np.testing.assert_allclose(z, x.value, atol=1e-4)
+    lo, hi = v.min() - 1.0, v.max()
+    for _ in range(200):
+        tau = 0.5 * (lo + hi)
+        lo, hi = (tau, hi) if np.maximum(v - tau, 0).sum() > 1 else (lo, tau)
+    np.testing.assert_allclose(z, np.maximum(v - 0.5 * (lo + hi), 0), atol=1e-9)
+    x = cp.Variable(len(v))
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(x - v)), [x >= 0, cp.sum(x) == 1])
+    for tol in (1e-12, 1e-10, 1e-8):
+        try:
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol)
+        except cp.error.SolverError:
+            continue
+        if prob.status == cp.OPTIMAL:
+            # by optimality, not coordinates: near a vertex the reference's iterate stops
+            # ~1e-6 inside the simplex (v = [0, 2, 0, 3]: exact [0, 0, 0, 1])
+            assert np.sum((z - v) ** 2) <= np.sum((x.value - v) ** 2) + 1e-9
+            np.testing.assert_allclose(z, x.value, atol=1e-4)
+            break
 
 
 def test_bad_inputs_are_rejected():
