@@ -2,9 +2,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from secenv.plan import Plan
 from secenv.scenario import Scenario
+
+# Property tests draw the same examples on every run ("ci", the default), so a suite that
+# passed here passes on a clean clone. Two of this project's property tests failed three
+# times between them on fresh draws, each time because a reference (cvxpy, dense sampling)
+# was less exact than the code under test. Look for new counterexamples with
+# `pytest --hypothesis-profile explore` (fresh random draws) and keep them as `@example`s.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, max_examples=500, print_blob=True)
+settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parents[1]
 
