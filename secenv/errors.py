@@ -6,6 +6,8 @@ Every error secenv raises for a bad file, field, option or output path derives f
 
 from __future__ import annotations
 
+import math
+
 #: Exit codes of the ``secenv`` command line (README "Command line").
 EXIT_OK = 0
 #: the answer is "not secure" (audit) or a deviation is not certified
@@ -26,3 +28,43 @@ class InputError(ValueError):
 
 class ConfigError(InputError):
     """A bad training configuration or option value."""
+
+
+def check_bool(name: str, value: object) -> None:
+    """A flag: ``True`` or ``False`` only (``"no"`` is not false)."""
+    import numpy as np
+
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigError(f"{name} must be True or False, got {value!r}")
+
+
+def check_int(name: str, value: object, low: int) -> None:
+    """An integer ``>= low``: ``1.5``, ``"2"`` and ``True`` are refused, not coerced."""
+    import numpy as np
+
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or value < low
+    ):
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def check_number(
+    name: str, value: object, low: float, high: float = math.inf, open_low: bool = False
+) -> None:
+    """A finite real number in ``[low, high]`` (``(low, high]`` with ``open_low``)."""
+    import numpy as np
+
+    ok = (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, (bool, np.bool_))
+        and math.isfinite(value)
+        and low <= value <= high
+        and not (open_low and value == low)
+    )
+    if not ok:
+        rng = f"{'>' if open_low else '>='} {low}" + (
+            f" and <= {high}" if math.isfinite(high) else ""
+        )
+        raise ConfigError(f"{name} must be a finite number {rng}, got {value!r}")

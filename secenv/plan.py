@@ -36,9 +36,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from secenv.errors import InputError
 from secenv.scenario import (
-    MAX_INPUT_DEPTH,
     Scenario,
     ScenarioError,
+    check_nesting,
     load_scenario,
     load_yaml,
     read_input,
@@ -605,18 +605,6 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _check_depth(data: Any, path: Path) -> None:
-    stack = [(data, 1)]
-    while stack:
-        x, d = stack.pop()
-        if d > MAX_INPUT_DEPTH:
-            raise PlanError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
-        if isinstance(x, dict):
-            stack.extend((v, d + 1) for v in x.values())
-        elif isinstance(x, list):
-            stack.extend((v, d + 1) for v in x)
-
-
 def _finite_float(text: str) -> float:
     x = float(text)
     if not math.isfinite(x):
@@ -693,14 +681,15 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
     ``plan.metadata["violations"]``.
     """
     path = Path(path)
-    text = read_input(path, PlanError, "plan file")
     if path.suffix in (".yaml", ".yml"):
         try:
-            data = load_yaml(path)
+            data = load_yaml(path)  # reads and bounds the file itself
         except ScenarioError as exc:
             raise PlanError(str(exc)) from None
         _reject_nonfinite(data, path)
     else:
+        text = read_input(path, PlanError, "plan file")
+        check_nesting(text, path, PlanError)
         try:
             data = json.loads(
                 text,
@@ -708,9 +697,6 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
                 parse_float=_finite_float,
                 object_pairs_hook=_unique_keys,
             )
-            _check_depth(data, path)
-        except RecursionError:
-            raise PlanError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels") from None
         except json.JSONDecodeError as exc:
             raise PlanError(
                 f"{path}: not valid JSON (truncated or corrupt file?): {exc.msg} at "

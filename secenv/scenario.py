@@ -498,8 +498,7 @@ def load_yaml(path: str | Path) -> Any:
     errors carry line and column."""
     path = Path(path)
     text = read_input(path, ScenarioError)
-    if _bracket_depth(text) > MAX_INPUT_DEPTH:  # before the (slow, recursive) parser
-        raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
+    check_nesting(text, path, ScenarioError)
     loader = None
     try:
         loader = _StrictLoader(text)
@@ -523,12 +522,14 @@ def load_yaml(path: str | Path) -> Any:
             loader.dispose()
 
 
-def _bracket_depth(text: str) -> int:
-    """The deepest nesting of ``[``/``{`` in ``text`` (brackets inside strings counted too:
-    an over-estimate, which only matters for files no one writes)."""
+def check_nesting(text: str, path: str | Path, error: type[Exception]) -> None:
+    """Refuse text nested deeper than :data:`MAX_INPUT_DEPTH` in ``[``/``{`` (JSON, YAML flow
+    style), before a recursive parser sees it. Brackets inside strings count too: an
+    over-estimate, which only matters for files no one writes."""
     b = np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
     step = (b == 0x5B).astype(np.int32) + (b == 0x7B) - (b == 0x5D) - (b == 0x7D)
-    return int(np.cumsum(step).max(initial=0))
+    if int(np.cumsum(step).max(initial=0)) > MAX_INPUT_DEPTH:
+        raise error(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
 
 
 def _depth(node: yaml.Node) -> int:

@@ -47,11 +47,11 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
-from stable_baselines3.common.vec_env import VecEnv
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.policies import _ObsLayout
 from secenv.env import BatchedEnv
+from secenv.env.attacker import InProcessVecEnv
 from secenv.geometry.polygon import closest_point
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.worlds import random_world, vulnerable_world
@@ -176,7 +176,7 @@ def plan_tools(plan: Plan, checks: int = 3, regions: int = 2) -> PlanTools:
     return PlanTools(plan, feats, Composed(prior, chain))
 
 
-class MultiPlanVecEnv(VecEnv):
+class MultiPlanVecEnv(InProcessVecEnv):
     """SB3 vector env of ``slots * per_slot`` attacker episodes over many plans.
 
     Observations are :class:`PlanFeatures`; actions pass the plan's action map. Each slot runs
@@ -290,26 +290,6 @@ class MultiPlanVecEnv(VecEnv):
             obs[rows] = feats
         self._actions = None
         return obs, rew, dones, infos
-
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kw: Any) -> list:
-        return [getattr(self, method_name)(*args, **kw) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices: Any) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
 
 
 # --- plan sets ------------------------------------------------------------------------------
@@ -513,7 +493,7 @@ def train_generalist(
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from baselines.attackers.ppo import _atomic_save
+    from baselines.attackers.ppo import _atomic_save, new_model
 
     torch.set_num_threads(config.torch_threads)
     out = Path(out)
@@ -525,20 +505,7 @@ def train_generalist(
     tools = [plan_tools(p, c.checks, c.regions) for p in train_plans]
     val_tools = [plan_tools(p, c.checks, c.regions) for p in val_plans]
     env = MultiPlanVecEnv(tools, c.slots, c.per_slot, c.seed, c.attacker_shaping, **c.env_options())
-    model = PPO(
-        "MlpPolicy",
-        env,
-        learning_rate=c.learning_rate,
-        n_steps=c.n_steps,
-        batch_size=c.batch_size,
-        n_epochs=c.n_epochs,
-        gamma=c.gamma,
-        ent_coef=c.ent_coef,
-        policy_kwargs={"net_arch": list(c.net_arch)},
-        seed=c.seed,
-        device="cpu",
-        verbose=0,
-    )
+    model = new_model(env, c)
     history: list[dict[str, float]] = []
     best: dict[str, Any] = {"score": -1.0, "timesteps": -1}
     every = max(1, c.checkpoint_every // env.num_envs)

@@ -56,7 +56,6 @@ policy acts on the public env API.
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 from collections.abc import Callable
@@ -74,7 +73,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.check_filter import CheckFilter
 from secenv.env.attacker import AttackerVecEnv
-from secenv.errors import ConfigError
+from secenv.errors import ConfigError, check_int, check_number
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR, ScenarioError, load_yaml
 
@@ -114,30 +113,15 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         """Strict types and ranges (a config file, ``replace`` and CLI overrides alike)."""
-
-        def integer(name: str, low: int) -> None:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
-                raise ConfigError(f"{name} must be an integer >= {low}, got {v!r}")
-
-        def number(name: str, low: float, high: float = math.inf, open_low: bool = False) -> None:
-            v = getattr(self, name)
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            if not ok or v < low or v > high or (open_low and v == low):
-                side = ">" if open_low else ">="
-                rng = f"{side} {low}" + (f" and <= {high}" if math.isfinite(high) else "")
-                raise ConfigError(f"{name} must be a finite number {rng}, got {v!r}")
-
         for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
-            integer(k, 1)
-        for k in ("checkpoint_every",):
-            integer(k, 1)
+            check_int(k, getattr(self, k), 1)
+        check_int("checkpoint_every", self.checkpoint_every, 1)
         for k in ("seed", "validation_episodes"):
-            integer(k, 0)
-        number("learning_rate", 0.0, open_low=True)
-        number("gamma", 0.0, 1.0, open_low=True)
-        number("ent_coef", 0.0)
-        number("attacker_shaping", 0.0)
+            check_int(k, getattr(self, k), 0)
+        check_number("learning_rate", self.learning_rate, 0.0, open_low=True)
+        check_number("gamma", self.gamma, 0.0, 1.0, open_low=True)
+        check_number("ent_coef", self.ent_coef, 0.0)
+        check_number("attacker_shaping", self.attacker_shaping, 0.0)
         if not isinstance(self.plan, str) or not self.plan:
             raise ConfigError(f"plan must be a plan file or name, got {self.plan!r}")
         arch = self.net_arch
@@ -347,6 +331,26 @@ def _check_run(out: Path, plan: Plan, config: TrainingConfig) -> None:
         )
 
 
+def new_model(env: VecEnv, config: Any, tensorboard_log: str | None = None) -> PPO:
+    """A fresh PPO MLP policy with the PPO settings of ``config`` (a :class:`TrainingConfig`
+    or anything with the same PPO fields, as the generalist's config), on the CPU."""
+    return PPO(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        ent_coef=config.ent_coef,
+        policy_kwargs={"net_arch": list(config.net_arch)},
+        tensorboard_log=tensorboard_log,
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
 def train(
     config: TrainingConfig, out: str | Path, resume: bool = False, progress: bool = True
 ) -> Path:
@@ -377,21 +381,7 @@ def train(
         model = PPO.load(latest[0], env=env, tensorboard_log=tb)
         start = latest[1]
     else:
-        model = PPO(
-            "MlpPolicy",
-            env,
-            learning_rate=config.learning_rate,
-            n_steps=config.n_steps,
-            batch_size=config.batch_size,
-            n_epochs=config.n_epochs,
-            gamma=config.gamma,
-            ent_coef=config.ent_coef,
-            policy_kwargs={"net_arch": list(config.net_arch)},
-            tensorboard_log=tb,
-            seed=config.seed,
-            device="cpu",
-            verbose=0,
-        )
+        model = new_model(env, config, tensorboard_log=tb)
     callbacks: list[BaseCallback] = [
         _Checkpoint(max(1, config.checkpoint_every // config.n_envs), ckpt_dir)
     ]

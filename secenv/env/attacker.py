@@ -70,7 +70,39 @@ class AttackerEnv(gym.Env):
         return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
 
-class AttackerVecEnv(VecEnv):
+class InProcessVecEnv(VecEnv):
+    """What SB3's ``VecEnv`` asks of an env whose episodes all run in this process, over one
+    object: attributes and methods are those of :meth:`_target` (the same for every index),
+    nothing is wrapped, nothing to close."""
+
+    def _target(self) -> Any:
+        return self
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self._target(), attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self._target(), attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        method = getattr(self._target(), method_name)
+        return [method(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+class AttackerVecEnv(InProcessVecEnv):
     """SB3 vector env of ``num_envs`` attacker episodes over one batched core."""
 
     def __init__(
@@ -144,24 +176,5 @@ class AttackerVecEnv(VecEnv):
             self._episode_len[idx] = 0
         return obs, rew, dones, infos
 
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self._env, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        setattr(self._env, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
-    ) -> list[Any]:
-        return [getattr(self._env, method_name)(*args, **kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices: Any) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
+    def _target(self) -> Any:
+        return self._env

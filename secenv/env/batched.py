@@ -61,7 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.cbf import DeadlineFilter
-from secenv.errors import ConfigError
+from secenv.errors import ConfigError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
 from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
@@ -450,24 +450,19 @@ def _check_options(**options: Any) -> None:
     """Strict types and ranges of the env options (no coercion: ``batch_size=1.5`` and
     ``cbf="no"`` are errors, not 1 and True)."""
     for name in ("cbf", "team_watch", "departure_window", "deviation_certificate"):
-        if not isinstance(options[name], (bool, np.bool_)):
-            raise ConfigError(f"{name} must be True or False, got {options[name]!r}")
-    for name, low in (("batch_size", 1), ("max_tasks", 0)):
-        v = options[name]
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < low:
-            raise ConfigError(f"{name} must be an integer >= {low}, got {v!r}")
+        check_bool(name, options[name])
+    check_int("batch_size", options["batch_size"], 1)
+    check_int("max_tasks", options["max_tasks"], 0)
     view = options["attacker_view"]
-    if view != "plan" and (
-        isinstance(view, (bool, np.bool_)) or not isinstance(view, (int, np.integer)) or view < 1
-    ):
-        raise ConfigError(
-            f"attacker_view must be 'plan' or a number of events k >= 1, got {view!r}"
-        )
+    if view != "plan":
+        try:
+            check_int("attacker_view", view, 1)
+        except ConfigError:
+            raise ConfigError(
+                f"attacker_view must be 'plan' or a number of events k >= 1, got {view!r}"
+            ) from None
     for name in ("attacker_shaping", "info_reward"):
-        v = options[name]
-        ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-        if not ok or not np.isfinite(v) or v < 0:
-            raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+        check_number(name, options[name], 0.0)
 
 
 def _event_rows(core: SimCore) -> Array:
