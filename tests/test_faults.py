@@ -445,6 +445,20 @@ def _bad_outputs(tmp: Path) -> list[tuple[str, list[str], str]]:
             "RRTSettings need iterations",
         ),
         (
+            "flow-rrt-too-large",
+            [
+                "plan",
+                "configs/plans/thesis_5_7_unsecured.json",
+                "--planner",
+                "flow",
+                "--rrt-iterations",
+                "3000000",
+                "-o",
+                str(tmp / "f.json"),
+            ],
+            "too large for the flow planner",
+        ),
+        (
             "flow-w-c",
             [
                 "plan",
@@ -826,3 +840,28 @@ def test_a_killed_writers_stale_temporary_is_swept_by_the_next_write(tmp_path):
     assert f.read_text() == "new"
     assert not stale.exists()  # a leftover of a kill -9
     assert live.exists() and other.exists()  # maybe another writer's; another file's
+
+
+def test_flow_planner_sizes_are_checked_before_work():
+    """RRT* work is bounded before any tree grows; the integer program's binaries before
+    solving; both estimates follow the measured sizes."""
+    import time
+
+    from baselines.planners.flow.graph import MAX_RRT_WORK, build_graph, rrt_work
+    from baselines.planners.flow.problem import MAX_IP_BINARIES, plan_flows
+    from baselines.planners.flow.rrt import RRTSettings
+    from secenv.errors import InputError
+    from secenv.plan import load_plan
+
+    plan = load_plan("configs/plans/thesis_5_7_unsecured.json")
+    small = build_graph(plan, RRTSettings(iterations=20))
+    trees = small.stats["rrt_trees"]
+    assert rrt_work(3, plan.scenario.horizon, trees, RRTSettings(iterations=400)) < MAX_RRT_WORK
+    huge = RRTSettings(iterations=MAX_RRT_WORK // trees // 6_000)
+    start = time.perf_counter()
+    with pytest.raises(InputError, match="too large for the flow planner"):
+        build_graph(plan, huge)
+    assert time.perf_counter() - start < 2.0
+    M = small.graph.n_edges + 2 * len(small.graph.teams)
+    with pytest.raises(InputError, match="binaries"):
+        plan_flows(small.graph, method="ip", K_max=MAX_IP_BINARIES // M + 1)

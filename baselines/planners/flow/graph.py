@@ -39,7 +39,9 @@ from baselines.planners.flow.checkpoints import (
 )
 from baselines.planners.flow.problem import CheckpointGraph
 from baselines.planners.flow.rrt import RRTSettings, rrt_star
+from secenv.errors import InputError
 from secenv.plan import Plan
+from secenv.scenario import Scenario
 
 Array = NDArray[np.float64]
 
@@ -84,6 +86,41 @@ class GraphBuild:
     stats: dict[str, int] = field(default_factory=dict)
 
 
+#: Largest RRT* work accepted by :func:`build_graph`, in node visits (see :func:`rrt_work`):
+#: about 17 minutes at the 4e-8 s per visit measured on the 2-core reference machine.
+MAX_RRT_WORK = 25_000_000_000
+#: Fixed cost of one RRT* sample (steering, collision tests) in node visits.
+SAMPLE_VISITS = 6_000
+#: Seconds per node visit on the 2-core reference machine (``thesis_5_7_unsecured``, 90 trees of
+#: 400 samples: 9.0 s), for the estimate printed with the graph.
+VISIT_S = 4e-8
+
+
+def rrt_work(n_teams: int, horizon: int, trees: int, rrt: RRTSettings) -> int:
+    """Node visits of the RRT* trees of :func:`build_graph`: one tree per checkpoint, whose goals
+    are every waypoint of the other teams; each sample scans the tree (goals included) twice."""
+    goals = (n_teams - 1) * (horizon + 1)
+    return trees * rrt.iterations * (1 + goals + rrt.iterations + SAMPLE_VISITS)
+
+
+def check_rrt_work(sc: Scenario, trees: int, rrt: RRTSettings) -> None:
+    """Refuse, before growing any tree, a graph whose RRT* work exceeds :data:`MAX_RRT_WORK` (an
+    ``InputError``: the CLI exits 2 naming the sizes and what to change)."""
+    n_teams = len(sc.teams)
+    if n_teams < 2:
+        return
+    work = rrt_work(n_teams, sc.horizon, trees, rrt)
+    if work > MAX_RRT_WORK:
+        raise InputError(
+            f"the checkpoint graph of {sc.name!r} is too large for the flow planner: {trees} "
+            f"checkpoints x {rrt.iterations} RRT* samples, each scanning "
+            f"{(n_teams - 1) * (sc.horizon + 1) + rrt.iterations:,} tree nodes, is about "
+            f"{work:.2g} node visits (limit {MAX_RRT_WORK:.2g}, about "
+            f"{work * VISIT_S / 60:.0f} min on the reference machine); use fewer "
+            "--rrt-iterations, a shorter horizon or fewer teams"
+        )
+
+
 def build_graph(
     plan: Plan,
     rrt: RRTSettings | None = None,
@@ -115,6 +152,7 @@ def build_graph(
         return index[key]
 
     cps = {p: place_checkpoints(sc, p, traj[p - 1], margin) for p in range(1, n_teams + 1)}
+    check_rrt_work(sc, sum(len(c) for c in cps.values()), rrt)
     for p, steps in cps.items():
         for t in steps:
             interior = 0 < t < T

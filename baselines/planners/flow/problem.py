@@ -81,6 +81,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 from scipy.sparse.csgraph import breadth_first_order
 
+from secenv.errors import InputError
+
 Index = NDArray[np.int64]
 Array = NDArray[np.float64]
 
@@ -594,6 +596,24 @@ def solve_ip(
     return sol
 
 
+#: Largest integer program accepted by :func:`plan_flows` with ``method="ip"``: binaries of the
+#: last ``K`` tried (flow-graph edges x ``K_max``). HiGHS takes minutes well below it; the
+#: min-cost flow method (the default) solves the same problem in polynomial time at any size.
+MAX_IP_BINARIES = 2_000_000
+
+
+def check_ip_size(graph: CheckpointGraph, K_max: int) -> None:
+    """Refuse, before solving, an integer program with more than :data:`MAX_IP_BINARIES`
+    binaries (an ``InputError`` naming the sizes)."""
+    M = graph.n_edges + 2 * len(graph.teams)
+    if M * K_max > MAX_IP_BINARIES:
+        raise InputError(
+            f"the integer program would have {M:,} edges x K_max = {K_max} = {M * K_max:,} "
+            f"binaries (limit {MAX_IP_BINARIES:,}); use method 'mcf' (the default, exact and "
+            "polynomial) or a smaller K_max"
+        )
+
+
 def plan_flows(
     graph: CheckpointGraph,
     w_t: float = 1.0,
@@ -623,6 +643,8 @@ def plan_flows(
             )
         K_max = len(graph.checkpoints) + 1
     K_max = _check_args(K_max, rho)
+    if method == "ip":
+        check_ip_size(graph, K_max)
     seq: list[FlowSolution] = []
     for K in range(1, K_max + 1):
         sol = solve(graph, K, w_t, w_c, rho)
