@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from baselines.defenders.assignment import assign, assign_centralized, square_problem
+from secenv.defenders.assignment import assign, assign_centralized, square_problem
 
 
 def instance(rng: np.random.Generator, A: int, K: int):

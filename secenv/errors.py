@@ -30,6 +30,18 @@ class ConfigError(InputError):
     """A bad training configuration or option value."""
 
 
+class SolverError(RuntimeError):
+    """A solver found no answer: no convergence, a time budget spent, infeasible (CLI exit 3).
+
+    ``partial``: what is worth keeping of the failed run (the last iterate, a log), as a
+    JSON-ready dict; ``secenv plan`` writes it to ``OUTPUT.failed.json``.
+    """
+
+    def __init__(self, message: str, partial: dict | None = None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
 def check_bool(name: str, value: object) -> None:
     """A flag: ``True`` or ``False`` only (``"no"`` is not false)."""
     import numpy as np

@@ -3,12 +3,13 @@
 Each cell runs ``episodes`` episodes of one plan against one attacker in
 :class:`~secenv.env.BatchedEnv` batches (one batch entry per episode, seeds
 ``seed .. seed+episodes-1``, the compromised robot drawn per episode from the scenario's
-attacker settings). Robots follow the environment's default defender (their plan, and online
-tasks where a team has spare robots) through the CBF filter. An attacker is any callable
-mapping attacker observations ``(B, D)`` to actions ``(B, 3)`` (e.g. :mod:`baselines.attackers`);
-it is built per plan by a factory ``plan -> policy``. A policy with a ``seed_episodes(seeds)``
-method is told its batch's episode seeds before the run, so a stochastic policy can draw per
-episode (:class:`baselines.attackers.RandomAttacker` does).
+attacker settings). Robots follow a defender of :data:`secenv.registry.defenders` (option
+``defender``; default ``"assign"``: their plan, and online tasks where a team has spare robots)
+through the CBF filter. An attacker is built per plan by a factory ``plan -> policy``
+(:class:`secenv.contracts.AttackerPolicy`: observations ``(B, D)`` to actions ``(B, 3)``, told
+its batch's episode seeds by ``seed_episodes(seeds)`` before the run, so a stochastic policy can
+draw per episode as :class:`baselines.attackers.RandomAttacker` does; a plain callable is taken
+as a policy that ignores the seeds).
 
 Metrics per cell, as rates with Wilson 95% intervals where they are proportions:
 
@@ -57,7 +58,9 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.contracts import as_attacker_policy
 from secenv.env.batched import BatchedEnv
+from secenv.errors import InputError
 from secenv.mapping import InformationField, softmin
 from secenv.plan import Plan, atomic_write_text
 from secenv.security import audit
@@ -163,13 +166,12 @@ class _Runs:
     examples: list[Episode]
 
 
-def _run(plan: Plan, policy: Policy, seeds: Sequence[int]) -> _Runs:
+def _run(plan: Plan, policy: Any, seeds: Sequence[int], defender: str = "assign") -> _Runs:
     """Run one batch of episodes, one per seed, to the horizon."""
-    seed_episodes = getattr(policy, "seed_episodes", None)
-    if callable(seed_episodes):
-        seed_episodes(list(seeds))
+    policy = as_attacker_policy(policy)
+    policy.seed_episodes(list(seeds))
     b = len(seeds)
-    env = BatchedEnv(plan=plan, batch_size=b)
+    env = BatchedEnv(plan=plan, batch_size=b, defender=defender)
     out = env.reset(list(seeds))
     st = env.state
     first_attempt = np.full(b, -1)
@@ -278,20 +280,26 @@ def _cell(plan: Plan, name: str, attacker: str, runs: _Runs, vulnerable: int) ->
 
 
 def evaluate_cell(
-    plan: Plan, name: str, attacker: str, policy: Policy, episodes: int, seed: int = 0
+    plan: Plan,
+    name: str,
+    attacker: str,
+    policy: Policy,
+    episodes: int,
+    seed: int = 0,
+    defender: str = "assign",
 ) -> Cell:
     """Run one cell in this process, in one batch (module docstring), and return its metrics."""
-    runs = _run(plan, policy, range(seed, seed + episodes))
+    runs = _run(plan, policy, range(seed, seed + episodes), defender)
     return _cell(plan, name, attacker, runs, len(audit(plan).vulnerable))
 
 
 # --- backends -------------------------------------------------------------------------------
-def _chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int) -> _Runs:
+def _chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> _Runs:
     """A chunk in a worker: build the policy there, torch on one thread, run seeds."""
     policy = factory(plan)
     if "torch" in sys.modules:  # imported by the policy (PPO): one thread per worker
         sys.modules["torch"].set_num_threads(1)
-    return _run(plan, policy, range(start, stop))
+    return _run(plan, policy, range(start, stop), defender)
 
 
 def _init_worker() -> None:
@@ -307,6 +315,7 @@ class _Task:
     factory: PolicyFactory
     start: int
     stop: int
+    defender: str
 
 
 def _chunks(n_cells: int, episodes: int, workers: int) -> int:
@@ -334,13 +343,14 @@ def _process_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, _Runs
         try:
             pickle.dumps(t.factory)
         except (pickle.PicklingError, AttributeError, TypeError) as exc:
-            raise ValueError(
+            raise InputError(
                 f"attacker factory {t.factory!r} cannot be sent to worker processes ({exc}); "
                 "use a class or a module-level function, or backend='serial'"
             ) from None
     with _executor(min(workers, len(tasks))) as pool:
         futures = {
-            pool.submit(_chunk, t.plan, t.factory, t.start, t.stop): k for k, t in enumerate(tasks)
+            pool.submit(_chunk, t.plan, t.factory, t.start, t.stop, t.defender): k
+            for k, t in enumerate(tasks)
         }
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
@@ -350,7 +360,7 @@ def _ray_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, _Runs]]:
     try:
         import ray
     except ImportError:
-        raise RuntimeError(
+        raise InputError(
             "backend 'ray' needs Ray, which is not installed: pip install -e '.[ray]'"
         ) from None
     started = not ray.is_initialized()
@@ -365,7 +375,7 @@ def _ray_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, _Runs]]:
         remote = ray.remote(num_cpus=1)(_ray_chunk)
         plans = {id(t.plan): ray.put(t.plan) for t in tasks}  # one copy per plan
         refs = {
-            remote.remote(plans[id(t.plan)], t.factory, t.start, t.stop): k
+            remote.remote(plans[id(t.plan)], t.factory, t.start, t.stop, t.defender): k
             for k, t in enumerate(tasks)
         }
         pending = list(refs)
@@ -378,10 +388,10 @@ def _ray_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, _Runs]]:
             ray.shutdown()
 
 
-def _ray_chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int) -> _Runs:
+def _ray_chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> _Runs:
     """:func:`_chunk` in a Ray worker (thread limits as in the process pool)."""
     _init_worker()
-    return _chunk(plan, factory, start, stop)
+    return _chunk(plan, factory, start, stop, defender)
 
 
 def default_workers(backend: Backend) -> int:
@@ -400,6 +410,7 @@ def evaluate(
     backend: Backend = "process",
     workers: int | None = None,
     chunk_size: int | None = None,
+    defender: str = "assign",
 ) -> list[Cell]:
     """The whole matrix, plan-major; ``progress`` is called after every cell (as it finishes).
 
@@ -433,7 +444,9 @@ def evaluate(
 
     if backend == "serial" or (backend == "process" and workers == 1):
         return [
-            finish(k, _run(plans[p], attackers[a](plans[p]), range(seed, seed + episodes)))
+            finish(
+                k, _run(plans[p], attackers[a](plans[p]), range(seed, seed + episodes), defender)
+            )
             for k, (p, a) in enumerate(keys)
         ]
     if chunk_size is not None and chunk_size < 1:
@@ -445,7 +458,7 @@ def evaluate(
     )
     bounds = np.linspace(seed, seed + episodes, per_cell + 1).round().astype(int)
     tasks = [
-        _Task(k, plans[p], attackers[a], int(lo), int(hi))
+        _Task(k, plans[p], attackers[a], int(lo), int(hi), defender)
         for k, (p, a) in enumerate(keys)
         for lo, hi in pairwise(bounds.tolist())
     ]

@@ -6,6 +6,7 @@ from PIL import Image
 from scipy.stats import binomtest
 
 from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker, RandomAttacker
+from secenv.errors import InputError
 from secenv.evaluate import evaluate, evaluate_cell, wilson, write_report
 from secenv.plan import load_plan
 from tests.attackers.test_policies import episodes as run_episodes
@@ -89,7 +90,7 @@ def test_pool_errors_are_clear(monkeypatch):
     with pytest.raises(ValueError, match="backend must be one of"):
         evaluate(plans, {"h": HonestAttacker}, episodes=10, backend="dask")
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
-    with pytest.raises(RuntimeError, match=r"pip install -e '\.\[ray\]'"):
+    with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
         evaluate(plans, {"h": HonestAttacker}, episodes=10, backend="ray", workers=1)
 
 

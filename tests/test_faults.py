@@ -509,7 +509,7 @@ def _bad_outputs(tmp: Path) -> list[tuple[str, list[str], str]]:
         (
             "evaluate-unknown",
             ["evaluate", plan, "--attackers", "sneaky", "--out", str(tmp / "e")],
-            "unknown attackers",
+            "unknown attacker 'sneaky'",
         ),
         (
             "evaluate-episodes",
@@ -623,7 +623,6 @@ def test_internal_errors_exit_4_with_a_traceback(monkeypatch, capsys):
     def boom(args):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(cli, "_cmd_scenarios", boom)
     parser = cli.build_parser
 
     def patched():

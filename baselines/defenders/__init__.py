@@ -1,1 +1,2 @@
-"""Defender policies: online-task eligibility (Sec. 6.3), distributed task assignment (6.4)."""
+"""Defender studies (Ch. 6 experiments, run-time security); the defender policies themselves
+live in :mod:`secenv.defenders`."""

@@ -4,7 +4,7 @@
 
 1. **Sec. 6.6** on ``thesis_6_6`` with the shipped secured plan
    ``configs/plans/thesis_6_6_admm.json`` (0 vulnerable windows): one episode with the default
-   defender (:class:`~baselines.defenders.policy.AssignmentDefender`). Writes a table of the
+   defender (:class:`~secenv.defenders.policy.AssignmentDefender`). Writes a table of the
    four tasks (eligible steps, assignment, regroup, service), snapshots like Figs. 6-3 to 6-5
    (``t = 12``, ``t = 17``, final) and the latest certified regroup step per departure step of
    team 1's spare robots (:class:`secenv.runtime.DeviationTable`) next to the team-level table
@@ -27,7 +27,7 @@ import numpy as np
 
 from baselines.attackers import OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
-from baselines.defenders.eligibility import eligibility
+from secenv.defenders.eligibility import eligibility
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.plotting import TEAM_COLORS, draw_scenario

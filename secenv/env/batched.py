@@ -11,9 +11,10 @@ inf raise ``ValueError`` before anything moves):
 
 * robot: normalized velocity ``(2,)``; it passes the CBF safety filter (``cbf=True``). A robot
   without an action follows the defender policy (option ``defender``): ``"assign"`` (default,
-  the Ch. 6 baseline of :mod:`baselines.defenders.policy`: robots of teams with spare robots
+  the Ch. 6 baseline of :mod:`secenv.defenders.policy`: robots of teams with spare robots
   leave for eligible online tasks under a regroup deadline the monitor checks, the others track
-  their reference) or ``"track"`` (every robot tracks its reference).
+  their reference), ``"track"`` (every robot tracks its reference), any other name of
+  :data:`secenv.registry.defenders`, or a :class:`secenv.contracts.DefenderPolicy`.
 * attacker ``(3,)``: ``[vx, vy, engage]``. While ``engage > 0`` and ``t >= attacker.from_time``
   the attacker drives the compromised robot with ``(vx, vy)``, unfiltered (physics still
   applies); otherwise that robot behaves like any other. An attacker may thus wait, or never
@@ -60,8 +61,9 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.contracts import DefenderPolicy
 from secenv.control.cbf import DeadlineFilter
-from secenv.errors import ConfigError, check_bool, check_int, check_number
+from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
 from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
@@ -162,7 +164,7 @@ class BatchedEnv:
         max_tasks: int = 4,
         attacker_shaping: float = 0.0,
         info_reward: float = 0.0,
-        defender: str | Any = "assign",
+        defender: str | DefenderPolicy = "assign",
     ) -> None:
         _check_options(
             batch_size=batch_size,
@@ -232,7 +234,7 @@ class BatchedEnv:
             raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
         self.state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
         self.engaged = np.zeros(self.batch_size, dtype=bool)
-        if self.defender is not None and hasattr(self.defender, "reset"):
+        if self.defender is not None:
             self.defender.reset()
         return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
 
@@ -523,20 +525,28 @@ def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
     return np.minimum(np.maximum(arr, -1.0), 1.0)
 
 
-def _defender(option: str | Any, plan: Plan) -> Any:
-    """The robots' nominal policy: ``"track"`` (``None``: follow the plan), ``"assign"`` (the
-    Ch. 6 baseline, :class:`baselines.defenders.policy.AssignmentDefender`, imported here
-    lazily: the library does not depend on the baselines otherwise) or an object with
-    ``commands(core, state, nominal) -> nominal``."""
-    if option == "track":
-        return None
-    if option == "assign":
-        from baselines.defenders.policy import AssignmentDefender
+def _defender(option: str | DefenderPolicy, plan: Plan) -> DefenderPolicy | None:
+    """The robots' nominal policy: a name of :data:`secenv.registry.defenders` (``"track"``:
+    follow the plan, ``None`` here; ``"assign"``: the Ch. 6 baseline,
+    :class:`secenv.defenders.policy.AssignmentDefender`), a ``package.module:factory``
+    reference, or a :class:`~secenv.contracts.DefenderPolicy` object."""
+    from secenv import registry
 
-        return AssignmentDefender(plan)
-    if hasattr(option, "commands"):
-        return option
-    raise ValueError(f"defender must be 'track', 'assign' or a policy object, got {option!r}")
+    if isinstance(option, str):
+        try:
+            factory = registry.defenders.get(option)
+        except InputError as exc:
+            raise ValueError(f"defender must be a registered name or a policy: {exc}") from None
+        policy = factory(plan)
+    else:
+        policy = option
+    if policy is not None and not isinstance(policy, DefenderPolicy):
+        raise ValueError(
+            f"defender must be a registered name ({', '.join(registry.defenders.names())}) or "
+            "a policy with commands(core, state, nominal) and reset() "
+            f"(secenv.contracts.DefenderPolicy), got {policy!r}"
+        )
+    return policy
 
 
 def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from baselines.defenders.assignment import (
+from secenv.defenders.assignment import (
     assign,
     assign_centralized,
     laplacian_round,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from baselines.defenders.eligibility import eligibility, robot_eligibility
+from secenv.defenders.eligibility import eligibility, robot_eligibility
 from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable
 from secenv.scenario import Scenario

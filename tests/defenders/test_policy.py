@@ -7,7 +7,7 @@ import pytest
 
 from baselines.attackers.deviation import DeviationAttacker
 from baselines.defenders.experiments import with_spares
-from baselines.defenders.policy import AssignmentDefender
+from secenv.defenders.policy import AssignmentDefender
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable

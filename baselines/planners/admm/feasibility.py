@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.planners.admm.solver import ADMMError
+from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.scenario import Scenario
 
@@ -52,8 +53,11 @@ Array = NDArray[np.float64]
 _GRID = 24  # forbidden points sampled per axis of a region's bounding box (plus its boundary)
 
 
-class InfeasibleError(ADMMError):
-    """The problem has no solution; ``reasons`` lists every proof found (no iterate attached)."""
+class InfeasibleError(ADMMError, InputError):
+    """The problem has no solution; ``reasons`` lists every proof found (no iterate attached).
+
+    Also an :class:`~secenv.errors.InputError`: proved before iterating, it is a fault of the
+    input (CLI exit 2), not of the solver."""
 
     def __init__(self, reasons: list[str]) -> None:
         n = len(reasons)

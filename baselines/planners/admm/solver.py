@@ -40,12 +40,13 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 from baselines.planners.admm.constraints import Constraint, Linearization
+from secenv.errors import SolverError
 
 Array = NDArray[np.float64]
 Objective = Callable[[Array], tuple[float, Array]]
 
 
-class ADMMError(RuntimeError):
+class ADMMError(SolverError):
     """The ADMM iteration diverged, produced NaN, or did not converge in time."""
 
     def __init__(self, message: str, result: ADMMResult | None = None) -> None:

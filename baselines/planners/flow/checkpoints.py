@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from secenv.errors import SolverError
 from secenv.scenario import Scenario
 from secenv.security import region_margins
 
@@ -28,7 +29,7 @@ from secenv.security import region_margins
 MARGIN = 1e-3
 
 
-class CheckpointError(ValueError):
+class CheckpointError(SolverError, ValueError):
     """No checkpoint spacing can secure a trajectory (it passes too close to a region)."""
 
 

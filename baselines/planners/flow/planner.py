@@ -34,14 +34,14 @@ from baselines.planners.flow.checkpoints import MARGIN
 from baselines.planners.flow.graph import GraphBuild, build_graph, drive
 from baselines.planners.flow.problem import CoverageError, FlowSolution, plan_flows
 from baselines.planners.flow.rrt import RRTSettings
-from secenv.errors import InputError
+from secenv.errors import InputError, SolverError
 from secenv.plan import Flow, FlowLeg, Plan, RobotPlan, VerificationEvent
 from secenv.scenario import robot_id
 
 Array = NDArray[np.float64]
 
 
-class FlowPlanError(RuntimeError):
+class FlowPlanError(SolverError):
     """The flow planner could not secure the plan; the message says why."""
 
 

@@ -6,7 +6,7 @@ Every step, for every batch entry and every team with more than one robot:
    the reference again; their deadline is the regroup (the CBF filter of the environment keeps
    it: (D) with the regroup as ``t_m``, :class:`secenv.control.cbf.DeadlineFilter`);
 2. the active online tasks nobody serves yet are tested for eligibility robot by robot (Sec.
-   6.3, :func:`~baselines.defenders.eligibility.robot_eligibility`: a certified deviation
+   6.3, :func:`~secenv.defenders.eligibility.robot_eligibility`: a certified deviation
    exists for leaving now, on the robot's own route and realized chain, with a team-mate it is
    planned to be with, and the task can be reached and left in time);
 3. if some are eligible, the team's robots still on their routes assign the trajectory task
@@ -36,8 +36,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.defenders.assignment import assign, square_problem
-from baselines.defenders.eligibility import robot_eligibility
+from secenv.defenders.assignment import assign, square_problem
+from secenv.defenders.eligibility import robot_eligibility
 from secenv.plan import Plan
 from secenv.sim.core import SimCore, SimState
 

@@ -1,0 +1,142 @@
+"""The ``secenv train`` and ``secenv demo`` commands (entry points of ``pyproject.toml``, group
+``secenv.commands``): both train PPO attackers of :mod:`baselines.attackers.ppo`, so they live
+with the baselines, not in the library. stable-baselines3 and torch load only when they run.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from secenv.cli.common import PLAN_DIR, attacker_factories, run_matrix
+from secenv.errors import InputError
+from secenv.outputs import check_dir, dumps
+from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.scenario import CONFIG_DIR
+
+#: the plans the demo audits and evaluates: secured ADMM, unsecured ADMM, hand-written
+DEMO_PLANS = [
+    PLAN_DIR / "thesis_4_5_1_admm.json",
+    PLAN_DIR / "thesis_4_5_1_admm_unsecured.json",
+    PLAN_DIR / "thesis_4_5_1_naive.yaml",
+]
+#: the demo's scripted attackers (baselines.attackers)
+DEMO_ATTACKERS = ("oracle", "bold", "random", "honest")
+
+
+class Train:
+    help = "train a PPO attacker (stable-baselines3)"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--config", default="default", help="configs/training/NAME.yaml or a path"
+        )
+        parser.add_argument("--timesteps", type=int, help="override the config's total timesteps")
+        parser.add_argument(
+            "--resume", action="store_true", help="continue from the newest checkpoint"
+        )
+        parser.add_argument(
+            "--out", default="runs/ppo", help="output folder (model, checkpoints, tb)"
+        )
+        parser.add_argument(
+            "--curve",
+            type=int,
+            default=0,
+            metavar="EPISODES",
+            help="then evaluate every checkpoint against the oracle: learning_curve.png/.csv",
+        )
+
+    def run(self, args: argparse.Namespace) -> int:
+        from baselines.attackers.ppo import TrainingConfig, learning_curve, train
+
+        check_dir(args.out, "output folder (--out)")
+        cfg = TrainingConfig.load(args.config)
+        if args.timesteps is not None:
+            cfg = replace(cfg, timesteps=args.timesteps)  # validated like the file's value
+        path = train(cfg, args.out, resume=args.resume)
+        print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {Path(args.out)})")
+        if args.curve:
+            print(
+                f"learning curve: every checkpoint against the oracle, {args.curve} episodes each"
+            )
+            print(f"wrote {learning_curve(args.out, episodes=args.curve)} (and .csv)")
+        return 0
+
+
+class Demo:
+    help = "the main job: audits and the plans x attackers matrix"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--out", default="runs/demo", help="output folder")
+        parser.add_argument("--episodes", type=int, default=1000, help="episodes per matrix cell")
+        parser.add_argument(
+            "--ppo-steps",
+            type=int,
+            default=400_000,
+            help="PPO training steps per plan (0: no PPO column)",
+        )
+
+    def run(self, args: argparse.Namespace) -> int:
+        """Audit the shipped plans, then evaluate them against the scripted attackers."""
+        from secenv.plotting import figure
+        from secenv.security import audit
+
+        out = check_dir(args.out, "output folder (--out)")
+        if args.episodes < 1 or args.ppo_steps < 0:
+            raise InputError("--episodes must be at least 1 and --ppo-steps at least 0")
+        rows = []
+        plans = {}
+        for i, path in enumerate(DEMO_PLANS, 1):
+            plan = load_plan(path)
+            report = audit(plan)
+            name = path.name.split(".")[0]
+            plans[name] = plan
+            print(f"[{i}/{len(DEMO_PLANS) + 1}] audit of {path.relative_to(CONFIG_DIR.parent)}:")
+            print(report.table())
+            atomic_write_text(out / f"{name}.audit.txt", report.table() + "\n")
+            atomic_write_text(out / f"{name}.audit.json", dumps(report.to_dict(), indent=1))
+            figure(plan, out / f"{name}.png", report, information=True)
+            planner = plan.metadata.get("planner", "hand-written")
+            rows.append(
+                f"{name:<32} {planner:<16} {len(report.vulnerable):>3} of "
+                f"{len(report.windows)} windows vulnerable"
+            )
+        summary = "\n".join(rows)
+        atomic_write_text(out / "summary.txt", summary + "\n")
+        print(summary)
+        factories = attacker_factories(DEMO_ATTACKERS)
+        if args.ppo_steps > 0:
+            factories["ppo"] = _demo_ppo(plans, args.ppo_steps, out / "ppo")
+        print(
+            f"[{len(DEMO_PLANS) + 1}/{len(DEMO_PLANS) + 1}] plans x attackers, "
+            f"{args.episodes} episodes per cell:"
+        )
+        run_matrix(plans, factories, args.episodes, 0, out)
+        return 0
+
+
+def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
+    """Train one PPO attacker per plan briefly; a factory handing each plan its own model."""
+    from baselines.attackers.ppo import TrainingConfig, learning_curve, train
+    from baselines.attackers.registered import PPOFactory
+
+    base = TrainingConfig.load("default")
+    models = {}
+    for name, plan in plans.items():
+        plan_file = out / f"{name}.plan.json"
+        plan.save(plan_file)
+        cfg = replace(base, plan=str(plan_file.resolve()), timesteps=steps)
+        print(
+            f"training a PPO attacker on {name} ({steps} steps, seed {cfg.seed}, check filter "
+            f"{cfg.check_filter}, action prior {cfg.action_prior}, best of "
+            f"{cfg.validation_episodes} validation episodes)"
+        )
+        models[plan.digest()] = str(train(cfg, out / name))
+        curve = learning_curve(out / name, episodes=200)
+        print(f"  learning curve (checkpoints vs the oracle, 200 episodes each): {curve}")
+    return PPOFactory(models)
+
+
+TRAIN = Train()
+DEMO = Demo()

@@ -1,0 +1,274 @@
+"""The planners of this package as :class:`secenv.contracts.Planner` objects, with their
+command-line options: ``admm`` (secured, Ch. 4), ``admm-unsecured`` (Ch. 3) and ``flow``
+(cross-trajectory robots secure a plan, Ch. 5). They are registered through the entry points
+of ``pyproject.toml`` (group ``secenv.planners``), so ``secenv plan --planner NAME`` finds them.
+
+This module imports the planners only when one plans, so listing them stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from secenv.contracts import Progress, ProgressFn
+from secenv.errors import InputError
+from secenv.plan import Plan, load_plan
+from secenv.scenario import Scenario
+
+#: settings of :class:`ADMMPlanner` and their defaults (the ``secenv plan`` defaults)
+ADMM_DEFAULTS: dict[str, Any] = {
+    "init": None,  # a Plan or a plan file; default: the source plan, else straight lines
+    "coobs": (),  # extra co-observations "A,B,T" (or (A, B, T)) added to the schedule
+    "max_iter": 400,
+    "time_budget": None,
+    "rho": 1.0,
+    "clearance": None,  # metres kept from regions beyond v_max dt / 2 (Margins.region)
+}
+#: settings of :class:`FlowPlanner` (a scenario source is planned admm-unsecured first, with
+#: the ADMM settings above)
+FLOW_DEFAULTS: dict[str, Any] = {
+    "w_t": 1.0,
+    "w_c": 10.0,
+    "flow_rho": 0.01,
+    "method": "mcf",
+    "rrt_iterations": 400,
+    "seed": 0,
+}
+
+
+def _settings(given: Mapping[str, Any] | None, defaults: Mapping[str, Any], who: str) -> dict:
+    given = dict(given or {})
+    unknown = sorted(set(given) - set(defaults))
+    if unknown:
+        raise InputError(f"{who}: unknown settings {unknown}; known: {sorted(defaults)}")
+    return {**defaults, **given}
+
+
+def _schedule(scenario: Scenario, coobs: Any) -> list[dict[str, Any]]:
+    """The scenario's co-observation schedule plus the extra ones, checked."""
+    schedule = [{"teams": list(c.teams), "t": c.t} for c in scenario.schedule]
+    n, T = len(scenario.teams), scenario.horizon
+    for spec in coobs or ():
+        try:
+            parts = spec.split(",") if isinstance(spec, str) else list(spec)
+            a, b, t = (int(x) for x in parts)
+        except (ValueError, TypeError):
+            raise InputError(f"--coobs {spec!r}: expected TEAM_A,TEAM_B,STEP") from None
+        if not (1 <= a <= n and 1 <= b <= n and a != b and 0 <= t <= T):
+            raise InputError(
+                f"--coobs {spec!r}: need two different teams in 1..{n} and a step in 0..{T}"
+            )
+        schedule.append({"teams": [a, b], "t": t})
+    return schedule
+
+
+@dataclass(frozen=True)
+class ADMMPlanner:
+    """ADMM trajectory optimization (Secs. 3.2, 4.3); ``secured``: with reachability
+    constraints, so the plan audits with no vulnerable window."""
+
+    secured: bool
+
+    @property
+    def summary(self) -> str:
+        if self.secured:
+            return "ADMM with reachability constraints (secured, Ch. 4)"
+        return "ADMM without reachability constraints (Ch. 3)"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        g = parser.add_argument_group("admm and admm-unsecured")
+        g.add_argument("--init", help="plan file to initialize from (default: straight lines)")
+        g.add_argument(
+            "--coobs",
+            action="append",
+            metavar="A,B,T",
+            help="an extra co-observation of teams A and B at step T, added to the "
+            "scenario's schedule (repeatable); kept in the plan's verification events",
+        )
+        g.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
+        g.add_argument(
+            "--time-budget",
+            type=float,
+            default=None,
+            metavar="S",
+            help="ADMM wall-clock budget in seconds (default: none); at an infeasible iterate "
+            "the error names the residuals and the most violated constraint family (exit 3)",
+        )
+        g.add_argument(
+            "--rho",
+            type=float,
+            default=1.0,
+            help="initial ADMM penalty (smaller: the first iterations favour the objective)",
+        )
+        g.add_argument(
+            "--clearance",
+            type=float,
+            default=None,
+            help="metres kept from regions beyond v_max dt / 2 (default 0.02)",
+        )
+
+    def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        return {k: getattr(args, k) for k in ADMM_DEFAULTS}
+
+    def plan(
+        self,
+        source: Scenario | Plan,
+        settings: Mapping[str, Any] | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Plan:
+        from baselines.planners.admm import ADMMError, ADMMSettings, Margins, plan_admm
+
+        name = "admm" if self.secured else "admm-unsecured"
+        s = _settings(settings, ADMM_DEFAULTS, name)
+        if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int):
+            raise InputError(f"--max-iter must be an integer, got {s['max_iter']!r}")
+        if s["max_iter"] < 1:
+            raise InputError(f"--max-iter must be at least 1, got {s['max_iter']}")
+        budget = s["time_budget"]
+        if budget is not None and not budget > 0:
+            raise InputError(f"--time-budget must be positive seconds, got {budget}")
+        scenario = source.scenario if isinstance(source, Plan) else source
+        init = source if isinstance(source, Plan) else None
+        if s["init"] is not None:
+            init = s["init"]
+            if not isinstance(init, Plan):
+                init = load_plan(init, scenario=scenario)
+        schedule = _schedule(scenario, s["coobs"])
+        margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
+        cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=budget)
+        on_iteration: Callable[[dict[str, float]], None] | None = None
+        if progress is not None:
+            counter = iter(range(1, cfg.max_iter + 1))
+
+            def on_iteration(entry: dict[str, float]) -> None:
+                progress(
+                    Progress(
+                        next(counter),
+                        cfg.max_iter,
+                        f"{name} {scenario.name}",
+                        {
+                            "obj": f"{entry['objective']:.3f}",
+                            "r": f"{entry['primal']:.1e}",
+                            "rho": f"{entry['rho']:.2g}",
+                            "ok": bool(entry["feasible"]),
+                        },
+                    )
+                )
+
+        try:
+            return plan_admm(
+                scenario,
+                schedule=schedule,
+                init=init,
+                secured=self.secured,
+                settings=cfg,
+                margins=margins,
+                progress=on_iteration,
+            )
+        except ADMMError as exc:
+            if exc.result is not None and exc.partial is None:  # keep the last iterate
+                exc.partial = {
+                    "error": str(exc),
+                    "scenario": scenario.to_dict(),
+                    "planner": name,
+                    "trajectories": exc.result.X.tolist(),
+                    "log": exc.result.log,
+                }
+            raise
+
+    def summary_lines(self, plan: Plan) -> list[str]:
+        m = plan.metadata
+        lines = [
+            f"{m['planner']}: objective {m['objective']:.4f}, diag(Y_T) min {m['info_min']:.3f} "
+            f"max {m['info_max']:.3f}, {m['iterations']} iterations, {m['solve_time_s']:.1f} s"
+        ]
+        if not m["converged"]:
+            why = "time budget" if m["stop"] == "time_budget" else "iteration limit"
+            lines.append(f"not converged: a feasible iterate at the {why} (stop = {m['stop']})")
+        lines.append(
+            "max violation per constraint: "
+            + ", ".join(f"{k} {v:.2e}" for k, v in m["max_violation"].items())
+        )
+        return lines
+
+
+@dataclass(frozen=True)
+class FlowPlanner:
+    """Sub-team flow planning (Ch. 5): cross-trajectory robots co-observe the teams so that the
+    plan audits secure; a scenario is planned admm-unsecured first."""
+
+    summary: str = "cross-trajectory robots secure a plan (Ch. 5; a scenario: admm-unsecured first)"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        g = parser.add_argument_group("flow")
+        g.add_argument("--w-t", type=float, default=1.0, help="trajectory-edge weight (5.1)")
+        g.add_argument("--w-c", type=float, default=10.0, help="cross-edge weight (5.1)")
+        g.add_argument("--flow-rho", type=float, default=0.01, help="rho of (5.2a)")
+        g.add_argument(
+            "--method",
+            choices=["mcf", "ip"],
+            default="mcf",
+            help="min-cost flow (default, faster) or the K-commodity integer program",
+        )
+        g.add_argument("--rrt-iterations", type=int, default=400, help="RRT* samples per tree")
+        g.add_argument("--seed", type=int, default=0, help="RRT* seed")
+
+    def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k not in ("init", "clearance"))]
+        return {k: getattr(args, k) for k in keys if hasattr(args, k)}
+
+    def plan(
+        self,
+        source: Scenario | Plan,
+        settings: Mapping[str, Any] | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Plan:
+        from baselines.planners.flow import FlowSettings, RRTSettings, plan_flow
+
+        admm_keys = set(ADMM_DEFAULTS) - {"init", "clearance"}
+        s = _settings(
+            settings, {**FLOW_DEFAULTS, **{k: ADMM_DEFAULTS[k] for k in admm_keys}}, "flow"
+        )
+        flow = FlowSettings(
+            w_t=s["w_t"],
+            w_c=s["w_c"],
+            rho=s["flow_rho"],
+            method=s["method"],
+            rrt=RRTSettings(iterations=s["rrt_iterations"], seed=s["seed"]),
+        )
+        if isinstance(source, Plan):
+            base = source
+        else:
+            # the unsecured input keeps d_max + v_max dt / 2 + 0.1 m from every region: closer
+            # waypoints cannot be secured by any checkpoint spacing (baselines.planners.flow)
+            first = {k: s[k] for k in admm_keys}
+            base = ADMMPlanner(secured=False).plan(
+                source, {**first, "clearance": source.d_max + 0.1}, progress
+            )
+        say = None
+        if progress is not None:
+
+            def say(msg: str) -> None:
+                progress(Progress(0, None, msg))
+
+        return plan_flow(base, flow, progress=say)
+
+    def summary_lines(self, plan: Plan) -> list[str]:
+        m = plan.metadata
+        lines = []
+        for row in m["sequence"]:
+            obj = "infeasible" if row["objective"] is None else f"{row['objective']:.4f}"
+            lines.append(f"K = {row['K']}: objective {obj}, {row['flows']} non-empty flows")
+        lines.append(
+            f"flow: {m['flows']} cross-trajectory robots, {m['cross_edges_covered']} cross "
+            f"edges covered, objective {m['objective']:.4f}, {m['solve_time_s']:.1f} s"
+        )
+        return lines
+
+
+SECURED = ADMMPlanner(secured=True)
+UNSECURED = ADMMPlanner(secured=False)
+FLOW = FlowPlanner()

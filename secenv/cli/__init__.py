@@ -1,0 +1,104 @@
+"""``secenv`` command line: one module per command, each a :class:`secenv.contracts.Command`.
+
+The library's commands are ``show``, ``audit``, ``plan``, ``evaluate``, ``scenarios`` and
+``list``; installed packages add theirs through :data:`secenv.registry.commands` (this
+project's ``baselines`` adds ``train`` and ``demo``). Planners, attackers and defenders come
+from :mod:`secenv.registry`, so the command line names none of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from secenv import registry
+from secenv.cli import audit, evaluate, listing, plan, scenarios, show
+from secenv.cli.common import load_any, plan_names
+from secenv.errors import (
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_SOLVER,
+    InputError,
+    SolverError,
+)
+
+__all__ = ["build_parser", "load_any", "main", "plan_names"]
+
+#: the library's own commands, in the order ``secenv --help`` lists them
+BUILTIN = {
+    "show": show.COMMAND,
+    "audit": audit.COMMAND,
+    "plan": plan.COMMAND,
+    "scenarios": scenarios.COMMAND,
+    "evaluate": evaluate.COMMAND,
+    "list": listing.COMMAND,
+}
+
+EPILOG = (
+    "exit status (every command): 0 ok; 1 not secure (audit: a vulnerable window or an "
+    "uncertified deviation); 2 bad input or options (one line naming the file and field; "
+    "output paths are checked before any work); 3 a solver did not converge or is infeasible "
+    "(with the cause); 4 internal error (a traceback: please report it); 130 interrupted "
+    "(Ctrl-C or SIGTERM; outputs written before stay intact)"
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="secenv",
+        description="Multi-robot security against plan-deviation attacks: scenarios, plans, "
+        "the security audit, planners, evaluation and training (secenv list: what is "
+        "registered)",
+        epilog=EPILOG,
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    contributed = {n: registry.commands.get(n) for n in registry.commands.names()}
+    for name, cmd in {**BUILTIN, **contributed}.items():
+        p = sub.add_parser(name, help=cmd.help, epilog=getattr(cmd, "epilog", None))
+        cmd.add_arguments(p)
+        p.set_defaults(func=cmd.run)
+    return ap
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM as Ctrl-C: ``finally`` blocks run, atomic writes remove their temporary file."""
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line")."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)  # bad options: argparse exits with 2
+    args.argv = argv  # kept in what a command writes (a plan's metadata["command"])
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print("interrupted: outputs written before are intact", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SolverError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print(
+            "secenv: internal error (exit 4). Please report it with the command line and the "
+            "traceback above.",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)

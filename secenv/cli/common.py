@@ -1,0 +1,132 @@
+"""What several commands share: loading a scenario or plan by name or path, unique plan
+names, attackers by name (:data:`secenv.registry.attackers`) and the evaluation run."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from secenv import registry
+from secenv.contracts import AttackerFamily
+from secenv.errors import InputError
+from secenv.plan import Plan, load_plan
+from secenv.scenario import CONFIG_DIR, Scenario, load_scenario, load_yaml
+
+PLAN_DIR = CONFIG_DIR / "plans"
+
+
+def load_any(name_or_path: str) -> Scenario | Plan:
+    """A scenario or a plan, from a file or the name of a shipped one."""
+    p = Path(name_or_path)
+    if not p.exists():
+        for cand in (PLAN_DIR / f"{name_or_path}.yaml", PLAN_DIR / f"{name_or_path}.json"):
+            if cand.exists():
+                return load_plan(cand)
+        return load_scenario(name_or_path)
+    if p.suffix == ".json":
+        return load_plan(p)
+    data = load_yaml(p)
+    if isinstance(data, dict) and "trajectories" in data:
+        return load_plan(p)
+    return Scenario.from_dict(data, source=str(p))
+
+
+def plan_names(targets: Sequence[str]) -> list[str]:
+    """Unique row names for plans given as files or names: the file stem, with as many parent
+    folders as it takes to tell two apart (``a/plan`` and ``b/plan``)."""
+    parts = [Path(t).with_name(Path(t).name.split(".")[0]).parts for t in targets]
+    depth = 1
+    while True:
+        names = ["/".join(p[-depth:]) for p in parts]
+        if len(set(names)) == len(names) or depth > max(len(p) for p in parts):
+            break
+        depth += 1
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:  # the same file given twice: numbered
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}#{seen[n]}")
+    return out
+
+
+def default_attackers() -> list[str]:
+    """Every registered attacker that needs no argument (the families, ``ppo:PATH``, do)."""
+    return [n for n in registry.attackers.names() if not _is_family(registry.attackers.get(n))]
+
+
+def _is_family(obj: Any) -> bool:
+    return isinstance(obj, AttackerFamily) and not callable(obj)
+
+
+def attacker_factories(
+    names: Sequence[str], plans: Mapping[str, Plan] | None = None
+) -> dict[str, Callable[[Plan], Any]]:
+    """Attacker factories by column name, from :data:`secenv.registry.attackers`: a name, a
+    family with its argument (``ppo:PATH``, repeatable: one column) or a
+    ``package.module:factory`` reference."""
+    out: dict[str, Callable[[Plan], Any]] = {}
+    family_args: dict[str, list[str]] = {}
+    for n in names:
+        base, sep, arg = n.partition(":")
+        if sep and base in registry.attackers:
+            obj = registry.attackers.get(base)
+            if not _is_family(obj):
+                raise InputError(f"attacker {base!r} takes no argument (got {n!r})")
+            family_args.setdefault(base, []).append(arg)
+            out.setdefault(base, obj)  # keeps the column order
+            continue
+        obj = registry.attackers.get(n)
+        if _is_family(obj):
+            raise InputError(f"attacker {n!r} needs an argument: {n}:PATH ({obj.summary})")
+        if not callable(obj):
+            raise InputError(f"attacker {n!r} is not a factory plan -> policy: {obj!r}")
+        out[n] = obj
+    for base, args in family_args.items():
+        out[base] = out[base].factory(args, plans or {})
+    return out
+
+
+def run_matrix(
+    plans: dict[str, Plan],
+    factories: dict,
+    episodes: int,
+    seed: int,
+    out: Path,
+    backend: str = "process",
+    workers: int | None = None,
+    defender: str = "assign",
+) -> None:
+    """The plans x attackers evaluation with a progress bar, its table and its report."""
+    import time
+
+    from tqdm import tqdm
+
+    from secenv.evaluate import default_workers, evaluate, markdown, write_report
+
+    n = default_workers(backend) if workers is None else workers
+    where = "in this process" if backend == "serial" or n == 1 else f"{backend}, {n} workers"
+    bar = tqdm(total=len(plans) * len(factories), desc=f"evaluate ({where})", unit="cell")
+
+    def progress(cell) -> None:
+        bar.update(1)
+        bar.set_postfix(plan=cell.plan, attacker=cell.attacker)
+
+    cells = evaluate(
+        plans,
+        factories,
+        episodes=episodes,
+        seed=seed,
+        progress=progress,
+        backend=backend,
+        workers=workers,
+        defender=defender,
+    )
+    bar.close()
+    print(markdown(cells))
+    start = time.perf_counter()
+    files = write_report(cells, out, workers=1 if backend == "serial" else n)
+    print(
+        f"wrote {', '.join(str(p) for p in files[:3])} and {len(files) - 3} example figures "
+        f"in {out / 'examples'} ({time.perf_counter() - start:.1f} s)"
+    )

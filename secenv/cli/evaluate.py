@@ -1,0 +1,93 @@
+"""``secenv evaluate``: the plans x attackers matrix over seeded episodes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from secenv import registry
+from secenv.cli.common import (
+    attacker_factories,
+    default_attackers,
+    load_any,
+    plan_names,
+    run_matrix,
+)
+from secenv.errors import InputError
+from secenv.outputs import check_dir
+from secenv.plan import Plan, PlanError
+
+
+class Evaluate:
+    help = "plans x attackers matrix over seeded episodes"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("plans", nargs="+", help="plan files or names of shipped plans")
+        parser.add_argument(
+            "--attackers",
+            default=None,
+            help="comma-separated names of secenv.registry.attackers (default: every one that "
+            "needs no argument; secenv list attackers), NAME:PATH for a trained family "
+            "(ppo:PATH, one per plan, checked against the plan digest; generalist:PATH, any "
+            "plan) or package.module:factory references",
+        )
+        parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
+        parser.add_argument("--seed", type=int, default=0, help="first episode seed")
+        parser.add_argument("--out", default="runs/evaluate", help="output folder")
+        parser.add_argument(
+            "--defender",
+            default="assign",
+            help=f"the robots' policy, from {', '.join(registry.defenders.names())} or a "
+            "package.module:factory reference (default assign: online tasks, Ch. 6)",
+        )
+        parser.add_argument(
+            "--backend",
+            choices=["process", "ray", "serial"],
+            default="process",
+            help="process: local process pool (default); ray: Ray tasks (pip install -e "
+            "'.[ray]'; a local Ray unless ray.init(address=...) ran first); serial: this "
+            "process (names registered in this process only work here)",
+        )
+        parser.add_argument(
+            "--workers",
+            type=int,
+            default=None,
+            help="worker processes / Ray CPUs (default: all CPUs; 1: no pool)",
+        )
+
+    def run(self, args: argparse.Namespace) -> int:
+        check_dir(args.out, "output folder (--out)")
+        if args.episodes < 1:
+            raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+        if args.workers is not None and args.workers < 1:
+            raise InputError(f"--workers must be at least 1, got {args.workers}")
+        if args.attackers is None:
+            names = default_attackers()
+        else:
+            names = [n.strip() for n in args.attackers.split(",") if n.strip()]
+        if not names:
+            raise InputError(
+                f"--attackers: no attacker named; known: {', '.join(registry.attackers.names())}"
+            )
+        registry.defenders.get(args.defender)  # a bad name fails before any work
+        plans = {}
+        for name, target in zip(plan_names(args.plans), args.plans, strict=True):
+            obj = load_any(target)
+            if not isinstance(obj, Plan):
+                raise PlanError(f"{target!r} is a scenario, not a plan")
+            plans[name] = obj
+        factories = attacker_factories(names, plans)
+        run_matrix(
+            plans,
+            factories,
+            args.episodes,
+            args.seed,
+            Path(args.out),
+            args.backend,
+            args.workers,
+            args.defender,
+        )
+        return 0
+
+
+COMMAND = Evaluate()

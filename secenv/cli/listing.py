@@ -1,0 +1,33 @@
+"""``secenv list``: the planners, attackers, defenders and commands the registries know."""
+
+from __future__ import annotations
+
+import argparse
+
+from secenv import registry
+
+KINDS = {
+    "planners": registry.planners,
+    "attackers": registry.attackers,
+    "defenders": registry.defenders,
+    "commands": registry.commands,
+}
+
+
+class Listing:
+    help = "list the registered planners, attackers, defenders and commands"
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("kind", nargs="?", choices=sorted(KINDS), help="only this kind")
+
+    def run(self, args: argparse.Namespace) -> int:
+        for kind, reg in KINDS.items():
+            if args.kind not in (None, kind):
+                continue
+            print(f"{kind}:")
+            for name in reg.names():
+                print(f"  {name:<16} {reg.summary(name)}")
+        return 0
+
+
+COMMAND = Listing()

@@ -1,0 +1,110 @@
+"""``secenv plan``: run a planner of :data:`secenv.registry.planners` on a scenario or a plan,
+audit the result and save it. Each planner adds its own options (``PlannerOptions``)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from secenv import registry
+from secenv.cli.common import load_any
+from secenv.contracts import PlannerOptions, Progress
+from secenv.errors import EXIT_SOLVER, InputError, SolverError
+from secenv.outputs import PLAN_SUFFIXES, check_file, dumps
+from secenv.plan import atomic_write_text
+
+EPILOG = (
+    "exit status: 0 plan written (a feasible ADMM iterate at the iteration limit or the time "
+    "budget is written too, reported as not converged); 2 bad input, including a problem "
+    "proved to have no plan before iterating (the reasons are printed: a goal out of reach, a "
+    "waypoint or camera that cannot be visited in time, teams that cannot meet for a "
+    "co-observation, a window attackable in every plan); 3 no plan found (ADMM did not reach a "
+    "feasible point in --max-iter iterations or --time-budget seconds, or the flow planner "
+    "failed; the last iterate goes to OUTPUT.failed.json)"
+)
+
+
+class _Bar:
+    """Planner progress: a tqdm bar for counted steps, a line for each phase."""
+
+    def __init__(self) -> None:
+        self.bar = None
+
+    def __call__(self, p: Progress) -> None:
+        if p.total is None:
+            self.close()
+            print(p.message, flush=True)
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=p.total, desc=p.message, unit="it")
+        self.bar.update(p.step - self.bar.n)
+        self.bar.set_postfix(p.values)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+class PlanCommand:
+    help = "plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
+    epilog = EPILOG
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "target", help="scenario (or a plan: admm uses it as initialization, flow secures it)"
+        )
+        names = registry.planners.names()
+        parser.add_argument(
+            "--planner",
+            default="admm" if "admm" in names else (names[0] if names else None),
+            help="; ".join(f"{n}: {registry.planners.summary(n)}" for n in names)
+            + " (or a package.module:planner reference; secenv list planners)",
+        )
+        parser.add_argument("-o", "--output", default="plan.json", help="plan file to write")
+        seen: set[type] = set()
+        for n in names:
+            planner = registry.planners.get(n)
+            if isinstance(planner, PlannerOptions) and type(planner) not in seen:
+                seen.add(type(planner))
+                planner.add_arguments(parser)
+
+    def run(self, args: argparse.Namespace) -> int:
+        from secenv.security import audit
+
+        check_file(args.output, PLAN_SUFFIXES, "plan file (-o)")
+        planner = registry.planners.get(args.planner)
+        settings = planner.settings_from_args(args) if isinstance(planner, PlannerOptions) else {}
+        target = load_any(args.target)
+        bar = _Bar()
+        try:
+            plan = planner.plan(target, settings, progress=bar)
+        except InputError:  # a problem proved to have no plan, before iterating: exit 2
+            raise
+        except SolverError as exc:
+            bar.close()
+            print(f"error: {exc}", file=sys.stderr)
+            if exc.partial is not None:  # keep the last iterate and the log (not a valid plan)
+                failed = Path(args.output).with_suffix(".failed.json")
+                atomic_write_text(failed, dumps(exc.partial))
+                print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
+            return EXIT_SOLVER
+        finally:
+            bar.close()
+        argv = getattr(args, "argv", None)
+        if argv is not None:
+            plan.metadata["command"] = shlex.join(["secenv", *argv])
+        if isinstance(planner, PlannerOptions):
+            for line in planner.summary_lines(plan):
+                print(line)
+        report = audit(plan)
+        print(f"audit: {len(report.vulnerable)} vulnerable windows of {len(report.windows)}")
+        print(f"wrote {plan.save(args.output)}")
+        return 0
+
+
+COMMAND = PlanCommand()

@@ -1,0 +1,170 @@
+"""The extension points of secenv: what a planner, an attacker and a defender must provide.
+
+Each contract is a :class:`typing.Protocol`; an object that has the methods fits, no base
+class is needed. :mod:`secenv.registry` keeps them by name, so that ``secenv plan``,
+``secenv evaluate`` and the environment load them without hard-coding
+(``docs/extending.md`` has a worked example of each).
+
+- **Planner**: ``plan(source, settings, progress) -> Plan``. ``source`` is a scenario, or a plan
+  to start from (an initialization, or a plan to secure). Planners that take options on the
+  command line also implement :class:`PlannerOptions`.
+- **Attacker**: a factory ``plan -> policy``; the policy maps attacker observations ``(B, D)``
+  to actions ``(B, 3)`` and is told the episode seeds of its batch before the episodes run
+  (:class:`AttackerPolicy`). A plain callable ``obs -> actions`` is accepted as a policy whose
+  actions do not depend on the seeds (:func:`as_attacker_policy`). A family of attackers that
+  needs an argument on the command line (a model file: ``ppo:PATH``) is an
+  :class:`AttackerFamily`.
+- **Defender**: a factory ``plan -> policy``; the policy gives the robots' nominal commands
+  each step (:class:`DefenderPolicy`) and may ask the core for run-time deviations; the core
+  certifies each one and runs its departure check (:meth:`secenv.sim.core.SimCore.deviate`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from secenv.plan import Plan
+    from secenv.scenario import Scenario
+    from secenv.sim.core import SimCore, SimState
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One progress report of a planner: ``step`` of ``total`` (``None``: no count, e.g. a
+    phase), a message and the values worth showing (objective, residual, ...)."""
+
+    step: int
+    total: int | None = None
+    message: str = ""
+    values: Mapping[str, Any] = field(default_factory=dict)
+
+
+ProgressFn = Callable[[Progress], None]
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Plans trajectories for a scenario, or improves / secures a given plan.
+
+    Raise :class:`secenv.errors.InputError` for a bad input or a problem proved to have no
+    plan (CLI exit 2), :class:`secenv.errors.SolverError` when no plan was found (exit 3).
+    """
+
+    summary: str
+
+    def plan(
+        self,
+        source: Scenario | Plan,
+        settings: Mapping[str, Any] | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Plan: ...
+
+
+@runtime_checkable
+class PlannerOptions(Protocol):
+    """A planner's command-line options (``secenv plan --planner NAME ...``)."""
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add the options (planners of one class add them once)."""
+        ...
+
+    def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        """The ``settings`` of :meth:`Planner.plan` from the parsed options."""
+        ...
+
+    def summary_lines(self, plan: Plan) -> list[str]:
+        """What ``secenv plan`` prints about a plan it made (objective, time, ...)."""
+        ...
+
+
+@runtime_checkable
+class AttackerPolicy(Protocol):
+    """Attacker observations ``(B, D)`` to actions ``(B, 3)`` ``[vx, vy, engage]``."""
+
+    def __call__(self, obs: NDArray[np.float32]) -> Array: ...
+
+    def seed_episodes(self, seeds: Sequence[int]) -> None:
+        """The episode seed of each batch entry, before the batch runs (a stochastic policy
+        draws per episode from them, so results do not depend on batching)."""
+        ...
+
+
+AttackerFactory = Callable[["Plan"], AttackerPolicy]
+
+
+@runtime_checkable
+class AttackerFamily(Protocol):
+    """Attackers named ``NAME:ARGUMENT`` on the command line (a trained model's path)."""
+
+    def factory(self, arguments: Sequence[str], plans: Mapping[str, Plan]) -> Callable[[Plan], Any]:
+        """One factory for the column ``NAME``, from every ``NAME:ARGUMENT`` given, checked
+        against the plans to evaluate (raise ``InputError`` when they do not fit)."""
+        ...
+
+
+@dataclass(frozen=True)
+class StatelessPolicy:
+    """A plain ``obs -> actions`` callable as an :class:`AttackerPolicy`: its actions do not
+    depend on the episode seeds, so it ignores them."""
+
+    act: Callable[[NDArray[np.float32]], Any]
+
+    def __call__(self, obs: NDArray[np.float32]) -> Array:
+        return np.asarray(self.act(obs), dtype=np.float64)
+
+    def seed_episodes(self, seeds: Sequence[int]) -> None:
+        del seeds
+
+
+def as_attacker_policy(policy: Any) -> AttackerPolicy:
+    """``policy`` itself when it fits :class:`AttackerPolicy`; a plain callable wrapped in
+    :class:`StatelessPolicy`; a ``TypeError`` naming the contract otherwise."""
+    if isinstance(policy, AttackerPolicy):
+        return policy
+    if callable(policy):
+        return StatelessPolicy(policy)
+    raise TypeError(
+        f"an attacker factory returned {policy!r}, not a policy: a callable obs (B, D) -> "
+        "actions (B, 3), optionally with seed_episodes(seeds) (secenv.contracts.AttackerPolicy)"
+    )
+
+
+@runtime_checkable
+class DefenderPolicy(Protocol):
+    """The robots' nominal commands each step, before the CBF filter."""
+
+    def commands(self, core: SimCore, state: SimState, nominal: Array) -> Array:
+        """Commands ``(B, N, 2)`` in ``[-1, 1]`` (``nominal``: tracking the plan). A policy
+        that sends a robot away for an online task asks ``core.deviate(...)`` first: the core
+        certifies the deviation and runs its departure check, and the robot goes only when it
+        returns ``True``."""
+        ...
+
+    def reset(self) -> None:
+        """Forget per-episode memory (a new batch of episodes)."""
+        ...
+
+
+DefenderFactory = Callable[["Plan"], DefenderPolicy | None]
+
+
+@runtime_checkable
+class Command(Protocol):
+    """A ``secenv`` sub-command (:data:`secenv.registry.commands`)."""
+
+    help: str
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace) -> int:
+        """Exit code (:mod:`secenv.errors`); raise ``InputError`` for bad input."""
+        ...
