@@ -1,0 +1,78 @@
+"""docs/extending.md runs as written: its Python blocks, in order, in an empty folder. They
+register a toy planner, attacker and defender through the public contracts and run them
+through ``secenv plan`` and ``secenv evaluate``."""
+
+import re
+
+import pytest
+
+from secenv import registry
+from tests.conftest import ROOT
+
+DOC = ROOT / "docs" / "extending.md"
+
+
+def _blocks() -> list[str]:
+    """The Python blocks, each padded with blank lines so that tracebacks give the line of
+    the document."""
+    text = DOC.read_text()
+    return [
+        "\n" * text[: m.start(1)].count("\n") + m.group(1)
+        for m in re.finditer(r"```python\n(.*?)```", text, flags=re.S)
+    ]
+
+
+def test_the_extension_guide_runs(tmp_path, monkeypatch):
+    blocks = _blocks()
+    assert len(blocks) >= 5
+    monkeypatch.chdir(tmp_path)
+    names = {}
+    try:
+        for code in blocks:
+            exec(compile(code, str(DOC), "exec"), names)
+        assert "straight-lines" in registry.planners
+        assert "rush-north" in registry.attackers and "slow-down" in registry.defenders
+    finally:
+        registry.planners.unregister("straight-lines")
+        registry.attackers.unregister("rush-north")
+        registry.defenders.unregister("slow-down")
+
+
+def test_a_broken_contract_is_refused_with_a_clear_error():
+    from secenv.env import BatchedEnv
+
+    registry.defenders.register("broken", lambda plan: object())
+    try:
+        with pytest.raises(ValueError, match="DefenderPolicy"):
+            BatchedEnv(defender="broken")
+    finally:
+        registry.defenders.unregister("broken")
+
+
+def test_the_library_imports_nothing_from_baselines():
+    """Layers point one way: secenv never imports baselines (statically, and at run time with
+    the default defender and every built-in command's parser)."""
+    import ast
+    import subprocess
+    import sys
+
+    offenders = []
+    for path in (ROOT / "secenv").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            mods = []
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module]
+            offenders += [
+                f"{path.relative_to(ROOT)}: {m}" for m in mods if m.split(".")[0] == "baselines"
+            ]
+    assert not offenders, offenders
+    code = (
+        "import sys, secenv\n"
+        "env = secenv.parallel_env(); env.reset(seed=0)\n"
+        "env.step({a: env.action_space(a).sample() for a in env.agents})\n"
+        "loaded = sorted(m for m in sys.modules if m.split('.')[0] == 'baselines')\n"
+        "assert not loaded, loaded\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
