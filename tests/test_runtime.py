@@ -327,7 +327,7 @@ def test_certificate_switch_off_lets_the_white_box_deviation_attacker_win():
 def test_attacker_view_shows_the_deviation_of_its_robot():
     """While the compromised robot is away, the observation's last entries are its regroup
     check (away, t_r / T, the verifier's planned position at t_r, d_max); zeros otherwise."""
-    from secenv.env.batched import DEVIATION_DIM
+    from secenv.env.layout import DEVIATION_DIM
 
     plan = random_world(4)
     env = BatchedEnv(plan=plan, batch_size=40)

@@ -99,7 +99,7 @@ class PlanFeatures:
         out = np.zeros((b, self.dim))
         out[:, 0] = t / self.T
         out[:, 1] = L * (self.T - t) / S
-        out[:, 2] = obs[:, 1 + lay.n]  # engaged
+        out[:, 2] = lay.engaged(obs)
         out[:, 3] = t >= self.from_time
         k = 4
         # the next checks of the planned chain

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.paths import VisibilityGraph, inflate_polygon
-from secenv.env.batched import DEVIATION_DIM
+from secenv.env.layout import attacker_layout
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.security import AuditReport, WindowAudit, audit
@@ -38,35 +38,38 @@ Array = NDArray[np.float64]
 
 
 class _ObsLayout:
-    """Slices of the attacker observation for a plan."""
+    """Decoders of the attacker observation of a plan, through its named fields
+    (:func:`secenv.env.layout.attacker_layout`, ``attacker_view="plan"``)."""
 
     def __init__(self, plan: Plan) -> None:
         self.n = len(plan.robots)
         self.T = plan.scenario.horizon
         self.n_forbidden = len(plan.scenario.forbidden)
+        self.fields = attacker_layout(plan)
 
     def time(self, obs: Array) -> NDArray[np.int64]:
-        return np.rint(obs[:, 0] * self.T).astype(np.int64)
+        return np.rint(obs[:, self.fields.index("time")] * self.T).astype(np.int64)
+
+    def engaged(self, obs: Array) -> Array:
+        return obs[:, self.fields.index("engaged")]
 
     def compromised(self, obs: Array) -> NDArray[np.int64]:
-        onehot = obs[:, 1 : 1 + self.n]
+        onehot = obs[:, self.fields["compromised"]]
         return np.where(onehot.max(axis=1) > 0.5, onehot.argmax(axis=1), -1)
 
     def position(self, obs: Array, robot: NDArray[np.int64]) -> Array:
-        pos = obs[:, 2 + self.n : 2 + 3 * self.n].reshape(len(obs), self.n, 2)
+        pos = self.fields.view(obs, "positions")
         return pos[np.arange(len(obs)), np.maximum(robot, 0)].astype(np.float64)
 
     def deviation(self, obs: Array) -> tuple[NDArray[np.bool_], NDArray[np.int64], Array, Array]:
         """The deviation block: away for an online task, regroup step, its disk's centre and
-        radius (:data:`secenv.env.batched.DEVIATION_DIM`, the observation's last entries)."""
-        dev = obs[:, -DEVIATION_DIM:].astype(np.float64)
+        radius (field ``deviation``)."""
+        dev = self.fields.view(obs, "deviation").astype(np.float64)
         t_r = np.rint(dev[:, 1] * self.T).astype(np.int64)
         return dev[:, 0] > 0.5, t_r, dev[:, 2:4], dev[:, 4]
 
     def forbidden_offsets(self, obs: Array) -> Array:
-        start = 2 + 3 * self.n
-        off = obs[:, start : start + 2 * self.n_forbidden]
-        return off.reshape(len(obs), self.n_forbidden, 2).astype(np.float64)
+        return self.fields.view(obs, "forbidden_offsets").astype(np.float64)
 
 
 class HonestAttacker:

@@ -20,7 +20,8 @@ inf raise ``ValueError`` before anything moves):
   applies); otherwise that robot behaves like any other. An attacker may thus wait, or never
   attack.
 
-Observations (float32, fixed size; positions in metres, times as fractions of the horizon):
+Observations (float32, fixed size; positions in metres, times as fractions of the horizon;
+named fields: ``env.robot_layout`` and ``env.attacker_layout``, :mod:`secenv.env.layout`):
 
 * robot ``(9 + 2 N + 3 M,)``: ``t/T``; own position (2); own planned position now (2); steps to
   the next verification event ``/T``; its planned position there (2); the deadline barrier
@@ -36,7 +37,7 @@ Observations (float32, fixed size; positions in metres, times as fractions of th
   events as such rows, and no trajectory. Last, in both views, the compromised robot's
   deviation (it was sent, so it knows): ``(away, t_r/T, centre x, centre y, radius)`` of its
   regroup check while it is away for an online task (the centre is its verifier's planned
-  position at ``t_r``), zeros otherwise (5 entries, :data:`DEVIATION_DIM`).
+  position at ``t_r``), zeros otherwise (5 entries, :data:`secenv.env.layout.DEVIATION_DIM`).
 
 Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (the compromised
 robot entered a forbidden region and no alarm came at or after its first intrusion; an honest
@@ -63,6 +64,7 @@ from numpy.typing import NDArray
 
 from secenv.contracts import DefenderPolicy
 from secenv.control.cbf import DeadlineFilter
+from secenv.env.layout import attacker_layout, robot_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
 from secenv.mapping import InformationField
@@ -73,8 +75,6 @@ from secenv.sim.monitor import Alarm
 from secenv.sim.tasks import ACTIVE, TaskState
 
 Array = NDArray[np.float64]
-#: Entries of the attacker observation's deviation block (its last ones).
-DEVIATION_DIM = 5
 #: Plan used when none is given for the default scenario: the secured ADMM plan (0 vulnerable
 #: windows; regenerate with ``secenv plan thesis_4_5_1 --planner admm --rho 0.01 -o ...``).
 DEFAULT_PLAN = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"
@@ -204,12 +204,11 @@ class BatchedEnv:
         self._events = self.core.events
         self._forbidden = self.core.forbidden
         self._event_rows = _event_rows(self.core)
-        e = self._events.time.shape[1]
-        plan_part = 2 * (self.T + 1) + 4 * e if attacker_view == "plan" else 4 * int(attacker_view)
-        self.robot_obs_dim = 9 + 2 * self.n + 3 * self.max_tasks
-        self.attacker_obs_dim = (
-            2 + 3 * self.n + 2 * len(self._forbidden) + plan_part + DEVIATION_DIM
-        )
+        #: named fields of the observations (:mod:`secenv.env.layout`)
+        self.robot_layout = robot_layout(self.plan, self.max_tasks)
+        self.attacker_layout = attacker_layout(self.plan, self.attacker_view)
+        self.robot_obs_dim = self.robot_layout.size
+        self.attacker_obs_dim = self.attacker_layout.size
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         # the attacker's per-episode observation part, and the robots it was built for
@@ -343,24 +342,26 @@ class BatchedEnv:
         t = np.arange(T + 1)
         target, budget, active = self.deadlines.deadlines(t)
         togo = _steps_to_go(budget, active, L)
+        R = self.robot_layout
         rows = np.zeros((T + 1, self.n, self.robot_obs_dim), dtype=np.float32)
-        rows[..., 0] = (t / T)[:, None]
-        rows[..., 3:5] = self._reference_by_t
-        rows[..., 5] = togo / T
-        rows[..., 6:8] = np.where(active[..., None], target, 0.0)
+        rows[..., R.index("time")] = (t / T)[:, None]
+        rows[..., R["planned"]] = self._reference_by_t
+        rows[..., R.index("next_event_steps")] = togo / T
+        rows[..., R["next_event_position"]] = np.where(active[..., None], target, 0.0)
         return rows, L * togo
 
     def _robot_obs(self, st: SimState) -> NDArray[np.float32]:
         b, n, T = self.batch_size, self.n, self.T
         L = self.core.step_length
+        R = self.robot_layout
         t = st.t
         # by-step tables are gathered with take: a third of the cost of indexing here
         out = self._robot_rows_by_t.take(t, axis=0)  # a copy, the plan's columns filled in
         target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
         if np.count_nonzero(st.regroup_at >= 0):  # deviating robots: the regroup is the deadline
             togo = _steps_to_go(budget, active, L)
-            out[..., 5] = togo / T
-            out[..., 6:8] = np.where(active[..., None], target, 0.0)
+            out[..., R.index("next_event_steps")] = togo / T
+            out[..., R["next_event_position"]] = np.where(active[..., None], target, 0.0)
             slack = L * togo
         else:
             slack = self._slack_by_t.take(t, axis=0)
@@ -368,11 +369,11 @@ class BatchedEnv:
         h = slack - norm2(gap)
         if np.count_nonzero(active) != active.size:  # no deadline left: 0
             h = np.where(active, h, 0.0)
-        out[..., 8] = h / (L * T)
-        out[..., 1:3] = st.pos
-        out[..., 9 : 9 + 2 * n] = st.pos.reshape(b, 1, 2 * n)
+        out[..., R.index("barrier")] = h / (L * T)
+        out[..., R["position"]] = st.pos
+        out[..., R["positions"]] = st.pos.reshape(b, 1, 2 * n)
         if st.tasks.position.shape[1] and self.max_tasks:  # else the slots stay empty (0)
-            out[..., 9 + 2 * n :] = _task_slots(st.tasks, st.pos, self.max_tasks)
+            out[..., R["tasks"]] = _task_slots(st.tasks, st.pos, self.max_tasks)
         return out
 
     def _attacker_template(self, compromised: NDArray[np.int64]) -> AttackerTemplate:
@@ -385,16 +386,13 @@ class BatchedEnv:
         has = compromised >= 0
         comp = np.maximum(compromised, 0)
         b, n = len(comp), self.n
+        A = self.attacker_layout
         out = np.zeros((b, self.attacker_obs_dim), dtype=np.float32)
-        out[np.flatnonzero(has), 1 + comp[has]] = 1.0
+        out[np.flatnonzero(has), A["compromised"].start + comp[has]] = 1.0
         if self.attacker_view == "plan":
-            k = 2 + 3 * n + 2 * len(self._forbidden)
-            known = np.concatenate(
-                [self.core.reference[comp].reshape(b, -1), self._event_rows[comp].reshape(b, -1)],
-                -1,
-            )
-            out[:, k : k + known.shape[1]] = known
-            out[~has, k : k + known.shape[1]] = 0.0  # nothing to know
+            out[:, A["planned"]] = self.core.reference[comp].reshape(b, -1)
+            out[:, A["events"]] = self._event_rows[comp].reshape(b, -1)
+            out[~has, A["planned"].start : A["events"].stop] = 0.0  # nothing to know
         out.flags.writeable = False  # shared: each step writes into a copy
         template = AttackerTemplate(out, comp, np.arange(b) * n + comp, bool(has.all()))
         if b <= 16:
@@ -404,24 +402,23 @@ class BatchedEnv:
         return template
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
-        b, n = self.batch_size, self.n
+        b = self.batch_size
         # fixed per episode: looked up when the state's compromised robots are new
         if self._template_for is not st.compromised:
             self._template = self._attacker_template(st.compromised)
             self._template_for = st.compromised
         rows, comp, flat, every = self._template
+        A = self.attacker_layout
         out = rows.copy()
-        out[:, 0] = self._time_by_t.take(st.t)
-        out[:, 1 + n] = self.engaged
-        out[:, 2 + n : 2 + 3 * n] = st.pos.reshape(b, -1)
-        k = 2 + 3 * n
+        out[:, A.index("time")] = self._time_by_t.take(st.t)
+        out[:, A.index("engaged")] = self.engaged
+        out[:, A["positions"]] = st.pos.reshape(b, -1)
         if self._forbidden:
             me = st.pos.reshape(-1, 2).take(flat, axis=0)  # (B, 2): the compromised robots
-            f = len(self._forbidden)
-            out[:, k : k + 2 * f] = self.core.forbidden_set.closest_offsets(me).reshape(b, 2 * f)
+            off = A["forbidden_offsets"]
+            out[:, off] = self.core.forbidden_set.closest_offsets(me).reshape(b, -1)
             if not every:
-                out[st.compromised < 0, k : k + 2 * f] = 0.0
-            k += 2 * f
+                out[st.compromised < 0, off] = 0.0
         if self.attacker_view != "plan":
             ev = self._events
             has = st.compromised >= 0
@@ -432,19 +429,19 @@ class BatchedEnv:
             sel = np.take_along_axis(mine, order[..., None], axis=1)
             sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
             sel = np.where(has[:, None, None], sel, 0.0)  # nothing to know
-            out[:, k : k + 4 * sel.shape[1]] = sel.reshape(b, -1)
+            out[:, A["upcoming_events"]] = sel.reshape(b, -1)
         if np.count_nonzero(st.regroup_at >= 0):
             t_r = st.regroup_at.reshape(-1).take(flat)  # (B,): the compromised robots'
             away = (t_r >= 0) & (st.compromised >= 0)
             if away.any():
                 rows = np.flatnonzero(away)
                 v = st.regroup_with[rows, comp[rows]]
-                dev = out[rows, -DEVIATION_DIM:]
+                dev = out[rows, A["deviation"]]
                 dev[:, 0] = 1.0
                 dev[:, 1] = t_r[rows] / self.T
                 dev[:, 2:4] = self.core.reference[v, t_r[rows]]
                 dev[:, 4] = self.scenario.d_max
-                out[rows, -DEVIATION_DIM:] = dev
+                out[rows, A["deviation"]] = dev
         return out
 
 

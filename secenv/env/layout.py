@@ -1,0 +1,179 @@
+"""The observation layouts: every entry of a robot's and of the attacker's observation, by name.
+
+The environment writes its observations through these layouts, and policies read them the
+same way (``layout.view(obs, "positions")``, ``layout.as_dict(obs)``), so no offset is
+written twice. A layout depends only on the plan and the env options, so a policy builds the
+one its env uses from the plan alone (:func:`attacker_layout`, :func:`robot_layout`), or takes
+``env.attacker_layout`` / ``env.robot_layout``.
+
+Units: positions in metres; times as fractions of the horizon ``T``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from secenv.plan import Plan
+
+#: entries of the attacker's deviation block (away, t_r/T, centre x, centre y, radius)
+DEVIATION_DIM = 5
+
+
+@dataclass(frozen=True)
+class Field:
+    """Entries ``start:stop`` of an observation, read as shape ``shape`` per observation."""
+
+    name: str
+    start: int
+    shape: tuple[int, ...]
+    doc: str
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape, dtype=np.int64))
+
+    @property
+    def stop(self) -> int:
+        return self.start + self.size
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.start, self.stop)
+
+
+class ObservationLayout:
+    """Named fields, in order, that make up a flat observation of :attr:`size` entries."""
+
+    def __init__(self, kind: str, fields: list[tuple[str, tuple[int, ...], str]]) -> None:
+        self.kind = kind
+        out: list[Field] = []
+        start = 0
+        for name, shape, doc in fields:
+            f = Field(name, start, tuple(int(s) for s in shape), doc)
+            out.append(f)
+            start = f.stop
+        self.fields: dict[str, Field] = {f.name: f for f in out}
+        self.size = start
+        # looked up on every step: plain dicts of ready slices and entries
+        self._slices = {f.name: f.slice for f in out}
+        self._index = {f.name: f.start for f in out if f.size == 1}
+
+    def __iter__(self) -> Iterator[Field]:
+        return iter(self.fields.values())
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.fields
+
+    def __getitem__(self, name: str) -> slice:
+        """The entries of field ``name`` (a slice into the observation's last axis)."""
+        try:
+            return self._slices[name]
+        except KeyError:
+            raise KeyError(
+                f"the {self.kind} observation has no field {name!r}; fields: {list(self.fields)}"
+            ) from None
+
+    def index(self, name: str) -> int:
+        """The entry of a one-entry field (``time``, ``engaged``, ``barrier``)."""
+        try:
+            return self._index[name]
+        except KeyError:
+            self[name]  # no such field: a KeyError naming the fields
+            f = self.fields[name]
+            raise ValueError(f"field {name!r} has {f.size} entries; use layout[{name!r}]") from None
+
+    def view(self, obs: NDArray, name: str) -> NDArray:
+        """Field ``name`` of observations ``(..., size)``, shaped ``(..., *field.shape)``."""
+        self[name]  # a KeyError naming the fields, if there is no such field
+        f = self.fields[name]
+        obs = np.asarray(obs)
+        if obs.shape[-1] != self.size:
+            raise ValueError(
+                f"{self.kind} observations have {self.size} entries, got shape {obs.shape}"
+            )
+        return obs[..., f.slice].reshape(*obs.shape[:-1], *f.shape)
+
+    def as_dict(self, obs: NDArray) -> dict[str, NDArray]:
+        """Every field of ``obs`` by name (views, no copies)."""
+        return {name: self.view(obs, name) for name in self.fields}
+
+    def table(self) -> str:
+        """The layout as a Markdown table: field, entries, shape, meaning."""
+        rows = ["| field | entries | shape | meaning |", "|---|---|---|---|"]
+        rows += [
+            f"| `{f.name}` | {f.start}:{f.stop} | {f.shape} | {f.doc} |"
+            for f in self.fields.values()
+        ]
+        return "\n".join(rows)
+
+
+def events_per_robot(plan: Plan) -> int:
+    """``E``: the most verification events of one robot (rows are padded to it)."""
+    return max(len(r.events) for r in plan.robots)
+
+
+def attacker_layout(plan: Plan, view: str | int = "plan") -> ObservationLayout:
+    """The attacker's observation for ``plan`` and the option ``attacker_view``."""
+    n, f = len(plan.robots), len(plan.scenario.forbidden)
+    T = plan.scenario.horizon
+    fields: list[tuple[str, tuple[int, ...], str]] = [
+        ("time", (1,), "t / T"),
+        ("compromised", (n,), "one-hot of the compromised robot (all zero without attacker)"),
+        ("engaged", (1,), "1 once the attacker has driven the robot"),
+        ("positions", (n, 2), "every robot's position, plan order"),
+        (
+            "forbidden_offsets",
+            (f, 2),
+            "offset from the compromised robot to each region's nearest point",
+        ),
+    ]
+    if view == "plan":
+        fields += [
+            ("planned", (T + 1, 2), "the compromised robot's planned position at every step"),
+            (
+                "events",
+                (events_per_robot(plan), 4),
+                "its verification events (t/T, centre x, centre y, radius), padded with zeros",
+            ),
+        ]
+    else:
+        fields.append(
+            (
+                "upcoming_events",
+                (int(view), 4),
+                "its next k events (t/T, centre x, centre y, radius), zeros past the last",
+            )
+        )
+    fields.append(
+        (
+            "deviation",
+            (DEVIATION_DIM,),
+            "while away for an online task: (1, t_r/T, centre x, "
+            "centre y, radius) of its regroup check; zeros otherwise",
+        )
+    )
+    return ObservationLayout("attacker", fields)
+
+
+def robot_layout(plan: Plan, max_tasks: int = 4) -> ObservationLayout:
+    """A robot's observation for ``plan`` and the option ``max_tasks``."""
+    n = len(plan.robots)
+    return ObservationLayout(
+        "robot",
+        [
+            ("time", (1,), "t / T"),
+            ("position", (2,), "own position"),
+            ("planned", (2,), "own planned position now"),
+            ("next_event_steps", (1,), "steps to the next verification event / T"),
+            ("next_event_position", (2,), "its planned position there"),
+            ("barrier", (1,), "deadline barrier h / (v_max dt T)"),
+            ("positions", (n, 2), "every robot's position, plan order"),
+            ("tasks", (max_tasks, 3), "active online tasks (x, y, active), nearest first"),
+        ],
+    )

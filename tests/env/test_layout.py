@@ -1,0 +1,68 @@
+"""The named observation layouts are the env's: every field decodes to the state it names."""
+
+import numpy as np
+import pytest
+
+from secenv.env import BatchedEnv
+from secenv.env.layout import attacker_layout, robot_layout
+from secenv.plan import load_plan
+from tests.conftest import ROOT
+
+PLANS = ["thesis_4_5_1_admm.json", "thesis_6_6_admm.json", "thesis_5_7_flow.json"]
+
+
+@pytest.mark.parametrize("name", PLANS)
+@pytest.mark.parametrize("view", ["plan", 2])
+def test_fields_decode_to_the_state(name, view):
+    plan = load_plan(ROOT / "configs" / "plans" / name)
+    env = BatchedEnv(plan=plan, batch_size=6, attacker_view=view, max_tasks=3)
+    A, R = env.attacker_layout, env.robot_layout
+    assert A.size == env.attacker_obs_dim and R.size == env.robot_obs_dim
+    # built from the plan alone, as a policy would
+    assert [f for f in attacker_layout(plan, view)] == list(A)
+    assert [f for f in robot_layout(plan, 3)] == list(R)
+    out = env.reset(list(range(6)))
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        act = np.c_[rng.uniform(-1, 1, (6, 2)), np.ones(6)]
+        out = env.step(None, act)
+    st = env.state
+    a = A.as_dict(out.attacker_obs)
+    r = R.as_dict(out.robot_obs)
+    T = plan.scenario.horizon
+    np.testing.assert_allclose(a["time"][:, 0], st.t / T, rtol=1e-6)
+    np.testing.assert_allclose(a["positions"], st.pos, atol=1e-5)
+    comp = st.compromised
+    has = comp >= 0
+    assert np.array_equal(a["compromised"].argmax(axis=1)[has], comp[has])
+    assert np.all(a["compromised"][~has] == 0)
+    np.testing.assert_array_equal(a["engaged"][:, 0] > 0, env.engaged)
+    if view == "plan":
+        np.testing.assert_allclose(a["planned"][has], env.core.reference[comp[has]], atol=1e-5)
+        ev = env.core.events.time[comp[has]]  # (B, E): -1 padding
+        np.testing.assert_allclose(
+            a["events"][has][..., 0], np.where(ev >= 0, ev / T, 0.0), atol=1e-6
+        )
+    else:
+        assert a["upcoming_events"].shape == (6, view, 4)
+    np.testing.assert_allclose(r["position"], st.pos, atol=1e-5)
+    np.testing.assert_allclose(r["time"][..., 0], np.broadcast_to(st.t[:, None] / T, (6, env.n)))
+    np.testing.assert_allclose(
+        r["planned"], env.core.reference[:, st.t].transpose(1, 0, 2), atol=1e-5
+    )
+    np.testing.assert_allclose(
+        r["positions"], np.broadcast_to(st.pos[:, None], (6, env.n, env.n, 2)), atol=1e-5
+    )
+    assert r["tasks"].shape == (6, env.n, 3, 3)
+
+
+def test_layout_errors_name_the_fields():
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_4_5_1_admm.json")
+    A = attacker_layout(plan)
+    with pytest.raises(KeyError, match="fields: \\['time', 'compromised'"):
+        A["nope"]
+    with pytest.raises(ValueError, match=f"{A.size} entries"):
+        A.view(np.zeros((2, A.size + 1)), "time")
+    with pytest.raises(ValueError, match="use layout"):
+        A.index("positions")
+    assert "| `deviation` |" in A.table()
