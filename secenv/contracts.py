@@ -15,8 +15,9 @@ class is needed. :mod:`secenv.registry` keeps them by name, so that ``secenv pla
   needs an argument on the command line (a model file: ``ppo:PATH``) is an
   :class:`AttackerFamily`.
 - **Defender**: a factory ``plan -> policy``; the policy gives the robots' nominal commands
-  each step (:class:`DefenderPolicy`) and may ask the core for run-time deviations; the core
-  certifies each one and runs its departure check (:meth:`secenv.sim.core.SimCore.deviate`).
+  each step and its run-time deviation requests (:class:`DefenderPolicy`,
+  :class:`DefenderCommands`); the environment certifies each request, runs its departure
+  check and applies it (:meth:`secenv.sim.core.SimCore.deviate`).
 """
 
 from __future__ import annotations
@@ -138,15 +139,42 @@ def as_attacker_policy(policy: Any) -> AttackerPolicy:
     )
 
 
+@dataclass
+class DeviationRequest:
+    """A defender asks that robot ``robot`` of batch entry ``entry`` leave its route now
+    until step ``regroup``, checked out and back by its team-mate ``verifier`` (Sec. 6.3).
+
+    The environment applies requests in order (:meth:`secenv.sim.core.SimCore.deviate`): it
+    certifies each on the robot's realized chain (an uncertified request is a defender bug:
+    ``ValueError``) and runs the departure check, then sets :attr:`granted`. A robot whose
+    departure check failed (an alarm) gets its tracking command back and stays on its route.
+    """
+
+    entry: int
+    robot: int
+    regroup: int
+    verifier: int
+    #: set by the environment when it applies the request
+    granted: bool | None = None
+
+
+@dataclass
+class DefenderCommands:
+    """A defender's step: the robots' commands ``(B, N, 2)`` in ``[-1, 1]`` and its deviation
+    requests (a robot sent away gets its command towards the task here)."""
+
+    commands: Array
+    deviations: list[DeviationRequest] = field(default_factory=list)
+
+
 @runtime_checkable
 class DefenderPolicy(Protocol):
     """The robots' nominal commands each step, before the CBF filter."""
 
-    def commands(self, core: SimCore, state: SimState, nominal: Array) -> Array:
-        """Commands ``(B, N, 2)`` in ``[-1, 1]`` (``nominal``: tracking the plan). A policy
-        that sends a robot away for an online task asks ``core.deviate(...)`` first: the core
-        certifies the deviation and runs its departure check, and the robot goes only when it
-        returns ``True``."""
+    def commands(self, core: SimCore, state: SimState, nominal: Array) -> DefenderCommands | Array:
+        """The step's commands (``nominal``: tracking the plan) and deviation requests; a
+        plain array is commands without requests. The policy reads ``core`` and ``state``
+        and changes neither: the environment applies its requests."""
         ...
 
     def reset(self) -> None:

@@ -180,10 +180,9 @@ def _run(plan: Plan, policy: Any, seeds: Sequence[int], defender: str = "assign"
     served = np.zeros(b)
     while True:
         action = np.asarray(policy(out.attacker_obs), dtype=np.float64)
-        drive = (action[:, 2] > 0) & (st.compromised >= 0)
-        drive &= st.t >= plan.scenario.attacker.from_time
-        first_attempt = np.where((first_attempt < 0) & drive, st.t, first_attempt)
+        t = st.t.copy()
         out = env.step(None, action)
+        first_attempt = np.where((first_attempt < 0) & out.driven, t, first_attempt)
         positions.append(st.pos.copy())
         alarms += [(a.batch, a.t, env.robot_ids.index(a.robot)) for a in out.alarms]
         served += out.served.sum(axis=1) if out.served is not None else 0.0

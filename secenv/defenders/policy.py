@@ -12,11 +12,11 @@ Every step, for every batch entry and every team with more than one robot:
 3. if some are eligible, the team's robots still on their routes assign the trajectory task
    ``P`` and those tasks by the distributed ADMM of Sec. 6.4 (:func:`assign`, agents linked in a
    complete graph: a sub-team travels together);
-4. a robot given an online task requests a deviation from the core (departure now, the latest
-   certified regroup step, checked by a team-mate that stays, the holder of ``P`` first). The
-   core certifies it again and runs the departure check; the monitor then enforces the regroup
-   like any other check, so an attacker posing as a task-serving robot is caught like any
-   other.
+4. a robot given an online task requests a deviation (departure now, the latest certified
+   regroup step, checked by a team-mate that stays, the holder of ``P`` first;
+   :class:`~secenv.contracts.DeviationRequest`). The environment certifies it again and runs
+   the departure check; the monitor then enforces the regroup like any other check, so an
+   attacker posing as a task-serving robot is caught like any other.
 
 Robots that cannot leave for any open task (no certified deviation, a team-mate's regroup to
 check, or co-observations of the plan still to make: the designated co-observers keep ``P``, as
@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.contracts import DefenderCommands, DeviationRequest
 from secenv.defenders.assignment import assign, square_problem
 from secenv.defenders.eligibility import robot_eligibility
 from secenv.plan import Plan
@@ -56,6 +57,12 @@ class Decision:
     regroup: int
     verifier: str
     iterations: int
+    request: DeviationRequest
+
+    @property
+    def granted(self) -> bool:
+        """The environment granted the deviation (its departure check passed)."""
+        return bool(self.request.granted)
 
 
 @dataclass
@@ -65,8 +72,8 @@ class AssignmentDefender:
     plan: Plan
     rho: float = 1.0
     inner: int = 5
-    #: the assignments made since the last :meth:`reset` (the newest 100,000)
-    decisions: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
+    #: the assignments requested since the last :meth:`reset` (the newest 100,000)
+    requested: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
     def __post_init__(self) -> None:
         sc = self.plan.scenario
@@ -80,10 +87,16 @@ class AssignmentDefender:
         #: (entry, robot) -> task index being served
         self.serving: dict[tuple[int, int], int] = {}
 
-    def commands(self, core: SimCore, state: SimState, nominal: Array) -> Array:
-        """Nominal commands ``(B, N, 2)`` (tracking by default), deviations declared in ``core``."""
+    @property
+    def decisions(self) -> list[Decision]:
+        """The assignments the environment granted (departure check passed), oldest first."""
+        return [d for d in self.requested if d.request.granted]
+
+    def commands(self, core: SimCore, state: SimState, nominal: Array) -> DefenderCommands:
+        """Commands ``(B, N, 2)`` (``nominal``: tracking) and the step's deviation requests."""
+        requests: list[DeviationRequest] = []
         if not self.teams:
-            return nominal
+            return DefenderCommands(nominal, requests)
         u = nominal.copy()
         tasks = state.tasks
         L = core.step_length
@@ -95,15 +108,15 @@ class AssignmentDefender:
                 u[b, i] = d / max(L, float(np.linalg.norm(d)))
         active = tasks.status == 1
         if not active.any():
-            return u
+            return DefenderCommands(u, requests)
         taken = {(b, m) for (b, _), m in self.serving.items()}
         for b in np.flatnonzero(active.any(axis=1)):
             t = int(state.t[b])
             if t >= core.horizon:
                 continue
             for p in self.teams:
-                self._team_step(core, state, int(b), t, p, taken, u)
-        return u
+                self._team_step(core, state, int(b), t, p, taken, u, requests)
+        return DefenderCommands(u, requests)
 
     def _team_step(
         self,
@@ -114,6 +127,7 @@ class AssignmentDefender:
         p: int,
         taken: set[tuple[int, int]],
         u: Array,
+        requests: list[DeviationRequest],
     ) -> None:
         tasks = state.tasks
         table = core.deviation_table
@@ -189,18 +203,19 @@ class AssignmentDefender:
             )
             if not e.eligible:
                 continue  # no team-mate that stays can check it: the task waits
-            v = self.ids.index(e.verifier)
-            if not core.deviate(state, b, i, e.t_regroup, v):
-                continue  # departure check failed: an alarm, and the robot stays
+            request = DeviationRequest(b, i, e.t_regroup, self.ids.index(e.verifier))
+            requests.append(request)
+            # the task is this robot's unless its departure check fails (an alarm); then the
+            # environment keeps it on its route and the task is open again next step
             self.serving[(b, i)] = m
             taken.add((b, m))
             d = tasks.position[b, m] - state.pos[b, i]
             u[b, i] = d / max(core.step_length, float(np.linalg.norm(d)))
-            self.decisions.append(
-                Decision(b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations)
+            self.requested.append(
+                Decision(b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations, request)
             )
 
     def reset(self) -> None:
         """Forget the tasks being served and the decision log (a new batch of episodes)."""
         self.serving.clear()
-        self.decisions.clear()
+        self.requested.clear()

@@ -62,7 +62,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import DefenderPolicy
+from secenv.contracts import DefenderCommands, DefenderPolicy
 from secenv.control.cbf import DeadlineFilter
 from secenv.env.layout import attacker_layout, robot_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
@@ -130,6 +130,9 @@ class StepOutput:
     served: NDArray[np.bool_] | None = None  # (B, M)
     cbf_intervened: NDArray[np.bool_] | None = None  # (B, N)
     cbf_infeasible: NDArray[np.bool_] | None = None  # (B, N)
+    #: (B,) the attacker drove its robot this step (the one rule of "driving": engage > 0,
+    #: a compromised robot, ``t >= attacker.from_time``)
+    driven: NDArray[np.bool_] | None = None
 
     @property
     def alarms(self) -> list[Alarm]:
@@ -211,6 +214,8 @@ class BatchedEnv:
         self.attacker_obs_dim = self.attacker_layout.size
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
+        self._no_drive = np.zeros(self.batch_size, dtype=bool)
+        self._no_drive.flags.writeable = False  # shared by every step without driving
         # the attacker's per-episode observation part, and the robots it was built for
         self._template: AttackerTemplate | None = None
         self._template_for: NDArray[np.int64] | None = None
@@ -276,7 +281,7 @@ class BatchedEnv:
         b = self.batch_size
         nominal = self.core.reference_commands(st)
         if self.defender is not None:
-            nominal = self.defender.commands(self.core, st, nominal)
+            nominal = self._defend(st, nominal)
         if ra is not None and complete:
             nominal = ra
         elif ra is not None:
@@ -288,6 +293,7 @@ class BatchedEnv:
         else:
             u = nominal
             intervened = infeasible = np.zeros((b, self.n), dtype=bool)
+        driven = self._no_drive
         if aa is not None and np.count_nonzero(drive := aa[:, 2] > 0.0):
             drive &= (st.compromised >= 0) & (st.t >= self.scenario.attacker.from_time)
             if np.count_nonzero(drive):
@@ -295,6 +301,7 @@ class BatchedEnv:
                 u = u.copy()
                 u[rows, st.compromised[rows]] = aa[rows, :2]
                 self.engaged |= drive
+                driven = drive
         res = self.core.step(st, u)
         robot_r = np.zeros((b, self.n))
         tasks = st.tasks
@@ -316,7 +323,21 @@ class BatchedEnv:
         out = self._output(robot_r, att_r)
         out.result, out.intruded, out.served = res, res.intruded, res.served
         out.cbf_intervened, out.cbf_infeasible = intervened, infeasible
+        out.driven = driven
         return out
+
+    def _defend(self, st: SimState, tracking: Array) -> Array:
+        """The defender's commands, with its deviation requests applied in order (a robot
+        whose departure check fails, an alarm, keeps its tracking command)."""
+        out = self.defender.commands(self.core, st, tracking)
+        if not isinstance(out, DefenderCommands):
+            return out
+        u = out.commands
+        for r in out.deviations:
+            r.granted = self.core.deviate(st, r.entry, r.robot, r.regroup, r.verifier)
+            if not r.granted:
+                u[r.entry, r.robot] = tracking[r.entry, r.robot]
+        return u
 
     # --- observations -------------------------------------------------------------------------
     def _forbidden_distance(self) -> Array:

@@ -199,3 +199,82 @@ def test_a_bold_attacker_posing_as_a_task_serving_robot_is_caught(secured_with_t
     assert intruded.sum() > 10
     assert np.array_equal(alarmed, tried)  # every attack is caught, nothing else alarms
     assert not env.core.undetected_intrusion(env.state).any()
+
+
+def test_the_env_applies_defender_requests_and_reports_them(plan_6_6):
+    """Defenders return commands and deviation requests; the env certifies, runs the
+    departure check and applies them (a failed check: an alarm, tracking command back)."""
+    import numpy as np
+
+    from secenv.contracts import DefenderCommands, DeviationRequest
+
+    probe = BatchedEnv(plan=plan_6_6, defender="track")
+    ids = probe.core.robot_ids
+    r11, r12, r13 = (ids.index(x) for x in ("robot_1_1", "robot_1_2", "robot_1_3"))
+    t_r = probe.core.deviation_table.latest_regroup(r12, r11, 0)
+
+    class Requester:
+        def __init__(self):
+            self.sent = []
+
+        def reset(self):
+            self.sent = []
+
+        def commands(self, core, state, nominal):
+            if int(state.t[0]) != 0:
+                return nominal
+            u = nominal.copy()
+            u[:, r12] = [1.0, 0.0]  # towards "its task"
+            u[:, r13] = [1.0, 0.0]
+            self.sent = [DeviationRequest(b, r12, t_r, r11) for b in range(2)]
+            self.sent.append(DeviationRequest(1, r13, t_r, r11))
+            return DefenderCommands(u, list(self.sent))
+
+    d = Requester()
+    env = BatchedEnv(plan=plan_6_6, defender=d, batch_size=2, cbf=False)
+    env.reset([0, 1])
+    st = env.state
+    st.pos[1, r13] += 5.0  # entry 1: robot_1_3 is off its plan, its departure check fails
+    tracking = env.core.reference_commands(st)
+    before = st.pos.copy()
+    out = env.step(None, None)
+    assert [r.granted for r in d.sent] == [True, True, False]
+    assert list(st.regroup_at[:, r12]) == [t_r, t_r] and st.regroup_at[1, r13] == -1
+    assert any(a.kind == "departure" and a.robot == "robot_1_3" for a in out.alarms)
+    moved = st.pos - before
+    a, b = moved[1, r13], tracking[1, r13]  # back towards its plan, not along +x
+    assert a @ b / (np.linalg.norm(a) * np.linalg.norm(b)) > 0.99
+    assert moved[0, r12, 0] > 0 and moved[0, r13, 0] > 0  # entry 0: no request for r13
+
+
+def test_the_assignment_defender_only_requests(plan_6_6, monkeypatch):
+    """The Ch. 6 defender never changes the core itself: every deviation goes through the env."""
+    from secenv.sim.core import SimCore
+
+    env = BatchedEnv(plan=plan_6_6, batch_size=8)
+    calls = []
+    real = SimCore.deviate
+
+    def spy(self, *args):
+        calls.append(args[1:])
+        return real(self, *args)
+
+    monkeypatch.setattr(SimCore, "deviate", spy)
+    env.reset(list(range(8)))
+    in_defender = []
+    commands = env.defender.commands
+
+    def watched(core, state, nominal):
+        n = len(calls)
+        out = commands(core, state, nominal)
+        in_defender.append(len(calls) - n)
+        return out
+
+    env.defender.commands = watched
+    while not env.step(None, None).done.all():
+        pass
+    assert calls, "the episode had deviations"
+    assert sum(in_defender) == 0
+    assert len(env.defender.decisions) == sum(
+        1 for d in env.defender.requested if d.request.granted
+    )
