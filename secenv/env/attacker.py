@@ -22,6 +22,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
+from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv
 from secenv.plan import Plan
 from secenv.scenario import Scenario
@@ -136,20 +137,14 @@ class AttackerVecEnv(InProcessVecEnv):
         return out.attacker_obs.copy()
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, 3):
-            raise ValueError(
-                f"actions must have shape ({self.num_envs}, 3) ([vx, vy, engage] per env), got "
-                f"{a.shape}"
-            )
-        self._actions = a
+        self._actions = check_batch_action(actions, (self.num_envs, 3), "attacker")
 
     def step_wait(
         self,
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         if self._actions is None:
             raise RuntimeError("step_async() first")
-        out = self._env.step(None, self._actions)
+        out = self._env._step(None, self._actions)  # checked and clipped by step_async
         self._actions = None
         obs = out.attacker_obs.copy()
         rew = out.attacker_reward.astype(np.float32)

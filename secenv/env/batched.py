@@ -64,6 +64,7 @@ from numpy.typing import NDArray
 
 from secenv.contracts import DefenderCommands, DefenderPolicy
 from secenv.control.cbf import DeadlineFilter
+from secenv.env.actions import check_batch_action
 from secenv.env.layout import attacker_layout, robot_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
@@ -268,9 +269,15 @@ class BatchedEnv:
             raise RuntimeError("call reset() first")
         b = self.batch_size
         ra = (
-            None if robot_actions is None else _check_action(robot_actions, (b, self.n, 2), "robot")
+            None
+            if robot_actions is None
+            else check_batch_action(robot_actions, (b, self.n, 2), "robot")
         )
-        aa = None if attacker_action is None else _check_action(attacker_action, (b, 3), "attacker")
+        aa = (
+            None
+            if attacker_action is None
+            else check_batch_action(attacker_action, (b, 3), "attacker")
+        )
         return self._step(ra, aa)
 
     def _step(self, ra: Array | None, aa: Array | None, complete: bool = False) -> StepOutput:
@@ -523,24 +530,6 @@ def _task_slots(tasks: TaskState, pos: Array, m: int) -> Array:
     out[..., :k, :2] = np.where(sel_ok[..., None], sel_pos, 0.0)
     out[..., :k, 2] = sel_ok
     return out.reshape(b, n, 3 * m)
-
-
-def _check_action(a: Any, shape: tuple[int, ...], who: str) -> Array:
-    """Validate an action array: right shape; NaN only as "no action" for robots; clip."""
-    raw = np.asarray(a)
-    if raw.dtype.kind not in "biuf":
-        raise ValueError(f"{who} actions must be real numbers, got dtype {raw.dtype}")
-    arr = raw.astype(np.float64)
-    if arr.shape != shape:
-        raise ValueError(f"{who} actions must have shape {shape}, got {arr.shape}")
-    finite = np.isfinite(arr)
-    if np.count_nonzero(finite) != arr.size:
-        bad = ~finite
-        if who == "robot":  # a whole-NaN row means "no action: track the reference"
-            bad &= ~np.all(np.isnan(arr), axis=-1, keepdims=True)
-        if bad.any():
-            raise ValueError(f"{who} action contains NaN or inf at {tuple(np.argwhere(bad)[0])}")
-    return np.minimum(np.maximum(arr, -1.0), 1.0)
 
 
 def _defender(option: str | DefenderPolicy, plan: Plan) -> DefenderPolicy | None:

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from secenv.env.actions import check_agent_action
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.plan import Plan
 from secenv.scenario import Scenario
@@ -166,8 +167,12 @@ class SecEnvParallel(ParallelEnv):
         ra = np.full((1, len(ids), 2), np.nan)
         for i, rid in enumerate(ids):
             if rid in actions and actions[rid] is not None:
-                ra[0, i] = _finite(actions[rid], rid, 2)
-        aa = None if att is None else np.minimum(np.maximum(_finite(att, ATTACKER, 3), -1.0), 1.0)
+                ra[0, i] = check_agent_action(actions[rid], rid, 2)
+        aa = (
+            None
+            if att is None
+            else np.minimum(np.maximum(check_agent_action(att, ATTACKER, 3), -1.0), 1.0)
+        )
         return np.minimum(np.maximum(ra, -1.0), 1.0), None if aa is None else aa[None], False
 
     def _compromised_id(self) -> str | None:
@@ -229,20 +234,6 @@ class SecEnvParallel(ParallelEnv):
         return infos
 
 
-def _finite(a: Any, who: str, dim: int) -> NDArray[np.float64]:
-    """One agent's action: exactly ``dim`` real, finite numbers (shape ``(dim,)``; a (1, 3)
-    or (3, 1) array, or complex values, are errors rather than reshaped or truncated)."""
-    raw = np.asarray(a)
-    if raw.shape != (dim,):
-        raise ValueError(f"action of {who} must have shape ({dim},), got {raw.shape}")
-    if raw.dtype.kind not in "biuf":
-        raise ValueError(f"action of {who} must be real numbers, got dtype {raw.dtype}")
-    arr = raw.astype(np.float64)
-    if np.count_nonzero(np.isfinite(arr)) != dim:
-        raise ValueError(f"action of {who} contains NaN or inf: {arr.tolist()}")
-    return arr
-
-
 def parallel_env(
     scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
 ) -> SecEnvParallel:
@@ -264,7 +255,7 @@ def env(
             agent = self.agent_selection
             dead = self.terminations.get(agent) or self.truncations.get(agent)
             if action is not None and not dead:
-                _finite(action, agent, 3 if agent == ATTACKER else 2)
+                check_agent_action(action, agent, 3 if agent == ATTACKER else 2)
             super().step(action)
 
     return CheckedAEC(parallel_to_aec(parallel_env(scenario, plan, **options)))
