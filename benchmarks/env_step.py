@@ -99,10 +99,10 @@ def main() -> None:
     env = BatchedEnv(batch_size=1024)
     env.reset(list(range(1024)))
     pos = env.state.pos.reshape(-1, 2)
-    target, budget, active = env.deadlines.deadlines(env.state.t)
+    target, budget, active = env.compiled.deadlines(env.state.t)
     target, budget, active = target.reshape(-1, 2), budget.ravel(), active.ravel()
     u_nom = rng.uniform(-1, 1, pos.shape)
-    obstacles, step = env.deadlines.obstacle_set, env.deadlines.step
+    obstacles, step = env.compiled.obstacle_set, env.compiled.step_length
     certify_commands(pos, u_nom, target, budget, active, step, obstacles)
     reps = 20
     t0 = time.perf_counter()

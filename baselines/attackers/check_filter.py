@@ -30,8 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.policies import _ObsLayout
-from secenv.control import DeadlineFilter, certify_commands
+from secenv.control import certify_commands
 from secenv.plan import Plan
+from secenv.sim.compiled import compile_plan
 
 Array = NDArray[np.float64]
 
@@ -53,7 +54,7 @@ class CheckFilter:
         self.time = np.full((n, T + 1), -1, dtype=np.int64)
         self.centre = np.zeros((n, T + 1, 2))
         self.radius = np.zeros((n, T + 1))
-        next_event = DeadlineFilter(plan).next_event  # (N, T+1): first event after t
+        next_event = compile_plan(plan).next_event  # (N, T+1): first event after t
         for i, r in enumerate(plan.robots):
             # several checks at one step: the smallest disk stands for them
             disk = {

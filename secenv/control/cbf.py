@@ -50,6 +50,7 @@ from secenv.control.scalar import FREE_LINE, SCALAR_ROWS, certify_rows
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet, first_min
 from secenv.plan import Plan
+from secenv.sim.compiled import compile_plan
 from secenv.sim.core import SimState
 
 Array = NDArray[np.float64]
@@ -384,54 +385,20 @@ def certify_cvxpy(
 
 
 class DeadlineFilter:
-    """The filter bound to a plan: each robot's next deadline comes from its event chain."""
+    """The filter bound to a plan: each robot's next deadline comes from its event chain
+    (the compiled plan's deadline tables, :mod:`secenv.sim.compiled`)."""
 
     def __init__(self, plan: Plan, gamma_obstacle: float = GAMMA_OBSTACLE) -> None:
-        sc = plan.scenario
-        self.step = sc.step_length
-        self.obstacles = sc.obstacle_polygons()
-        self.obstacle_set = PolygonSet(self.obstacles)
+        self.compiled = c = compile_plan(plan)
+        self.step = c.step_length
+        self.obstacle_set = c.obstacle_set
         self.gamma_obstacle = gamma_obstacle
-        self.reference = np.stack([plan.positions(r) for r in plan.robot_ids])  # (N, T+1, 2)
-        T = sc.horizon
-        nxt = np.full((len(plan.robots), T + 1), -1, dtype=np.int64)
-        for i, r in enumerate(plan.robots):
-            times = sorted({e.t for e in r.events})
-            for t in range(T + 1):
-                later = [tm for tm in times if tm > t]
-                nxt[i, t] = later[0] if later else -1
-        #: ``next_event[i, t]``: robot i's first event after step t (-1: none)
-        self.next_event = nxt
-        #: the same as ``(T+1, N)``; with the deadline points ``(T+1, N, 2)``, budgets and
-        #: activity ``(T+1, N)`` by step, a plan's deadlines are three gathers per call
-        self.next_event_by_t = np.ascontiguousarray(nxt.T)  # (T+1, N)
-        n = np.arange(len(plan.robots))[None, :]
-        self._target_by_t = self.reference[n, np.maximum(self.next_event_by_t, 0)]
-        self._budget_by_t = self.step * (self.next_event_by_t - np.arange(T + 1)[:, None] - 1)
-        self._active_by_t = self.next_event_by_t >= 0
 
     def deadlines(
         self, t: NDArray[np.int64], regroup_at: NDArray[np.int64] | None = None
     ) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """Targets ``(B, N, 2)``, budgets after the step ``(B, N)`` and activity ``(B, N)``.
-
-        ``regroup_at`` ``(B, N)``: a robot deviating for an online task (``>= 0``) has its
-        regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
-        deadline is the regroup on the reference).
-        """
-        if regroup_at is None or not np.count_nonzero(regroup_at >= 0):  # everyone on the plan
-            return (  # take: a third of the cost of fancy indexing for a single env
-                self._target_by_t.take(t, axis=0),
-                self._budget_by_t.take(t, axis=0),
-                self._active_by_t.take(t, axis=0),
-            )
-        away = regroup_at >= 0
-        tm = np.where(away, regroup_at, self.next_event_by_t[t])  # (B, N)
-        n = np.arange(self.reference.shape[0])[None, :]
-        target = np.where(
-            away[..., None], self.reference[n, np.maximum(tm, 0)], self._target_by_t[t]
-        )
-        return target, self.step * (tm - t[:, None] - 1), tm >= 0
+        """:meth:`secenv.sim.compiled.CompiledPlan.deadlines`."""
+        return self.compiled.deadlines(t, regroup_at)
 
     def certify(self, state: SimState, u_nominal: Array) -> tuple[Array, CBFInfo]:
         """Filtered commands ``(B, N, 2)`` for a simulator state (positions and steps)."""

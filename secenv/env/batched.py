@@ -189,7 +189,10 @@ class BatchedEnv:
             departure_window=departure_window,
             deviation_certificate=deviation_certificate,
         )
-        self.deadlines = DeadlineFilter(self.plan)  # next-event tables (and the filter)
+        #: the plan's tables (:mod:`secenv.sim.compiled`), shared with the core
+        self.compiled = self.core.compiled
+        #: the CBF safety filter (``None`` with ``cbf=False``)
+        self.cbf_filter = DeadlineFilter(self.plan) if cbf else None
         self.cbf = bool(cbf)
         self.batch_size = int(batch_size)
         self.attacker_view = attacker_view if attacker_view == "plan" else int(attacker_view)
@@ -207,7 +210,7 @@ class BatchedEnv:
         self.T = self.scenario.horizon
         self._events = self.core.events
         self._forbidden = self.core.forbidden
-        self._event_rows = _event_rows(self.core)
+        self._event_rows = self.compiled.event_rows
         #: named fields of the observations (:mod:`secenv.env.layout`)
         self.robot_layout = robot_layout(self.plan, self.max_tasks)
         self.attacker_layout = attacker_layout(self.plan, self.attacker_view)
@@ -222,7 +225,7 @@ class BatchedEnv:
         self._template_for: NDArray[np.int64] | None = None
         self._templates: dict[bytes, AttackerTemplate] = {}  # by compromised robots (B <= 16)
         #: planned positions by step ``(T+1, N, 2)``
-        self._reference_by_t = np.ascontiguousarray(self.core.reference.transpose(1, 0, 2))
+        self._reference_by_t = self.compiled.reference_by_t
         self._robot_rows_by_t, self._slack_by_t = self._plan_columns()
         self._time_by_t = np.arange(self.T + 1) / self.T  # t / T
 
@@ -295,7 +298,7 @@ class BatchedEnv:
             missing = np.isnan(ra[..., 0])
             nominal = np.where(missing[..., None], nominal, ra) if np.count_nonzero(missing) else ra
         if self.cbf:
-            u, info = self.deadlines.certify(st, nominal)
+            u, info = self.cbf_filter.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
         else:
             u = nominal
@@ -368,7 +371,7 @@ class BatchedEnv:
         and the deadline's slack, ``L`` times the steps to go ``(T+1, N)``."""
         L, T = self.core.step_length, self.T
         t = np.arange(T + 1)
-        target, budget, active = self.deadlines.deadlines(t)
+        target, budget, active = self.compiled.deadlines(t)
         togo = _steps_to_go(budget, active, L)
         R = self.robot_layout
         rows = np.zeros((T + 1, self.n, self.robot_obs_dim), dtype=np.float32)
@@ -385,7 +388,7 @@ class BatchedEnv:
         t = st.t
         # by-step tables are gathered with take: a third of the cost of indexing here
         out = self._robot_rows_by_t.take(t, axis=0)  # a copy, the plan's columns filled in
-        target, budget, active = self.deadlines.deadlines(t, st.regroup_at)
+        target, budget, active = self.compiled.deadlines(t, st.regroup_at)
         if np.count_nonzero(st.regroup_at >= 0):  # deviating robots: the regroup is the deadline
             togo = _steps_to_go(budget, active, L)
             out[..., R.index("next_event_steps")] = togo / T
@@ -490,19 +493,6 @@ def _check_options(**options: Any) -> None:
             ) from None
     for name in ("attacker_shaping", "info_reward"):
         check_number(name, options[name], 0.0)
-
-
-def _event_rows(core: SimCore) -> Array:
-    """Every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``.
-
-    Centres are the planned ones (a co-observer at its planned position); padding rows are 0.
-    """
-    ev = core.events
-    pair = ev.verifier >= 0
-    planned = core.reference[np.where(pair, ev.verifier, 0), np.maximum(ev.time, 0)]
-    centre = np.where(pair[..., None], planned, ev.centre)
-    rows = np.concatenate([ev.time[..., None] / core.horizon, centre, ev.radius[..., None]], -1)
-    return np.where((ev.time >= 0)[..., None], rows, 0.0)
 
 
 def _steps_to_go(budget: Array, active: NDArray[np.bool_], step: float) -> Array:

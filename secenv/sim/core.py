@@ -20,12 +20,12 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
 from secenv.runtime import Deviation, DeviationTable
 from secenv.scenario import PoissonTasks
+from secenv.sim.compiled import compile_plan
 from secenv.sim.dynamics import move
-from secenv.sim.monitor import CHECK_TOL, Alarm, EventTable, Failures, check_events
+from secenv.sim.monitor import CHECK_TOL, Alarm, Failures, check_events
 from secenv.sim.seeding import normalize_seeds, seed_uniform
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
@@ -98,29 +98,25 @@ class SimCore:
         self.deviation_certificate = deviation_certificate
         sc = plan.scenario
         self.scenario = sc
-        self.robot_ids = plan.robot_ids
-        self.n_robots = len(self.robot_ids)
-        self.horizon = sc.horizon
-        self.step_length = sc.step_length
-        self.bounds = np.asarray(sc.bounds, dtype=np.float64)
-        self.obstacles = sc.obstacle_polygons()
-        self.forbidden = sc.forbidden_polygons()
-        self.obstacle_set = PolygonSet(self.obstacles)
-        self.forbidden_set = PolygonSet(self.forbidden)
-        self.events = EventTable.from_plan(plan)
+        #: the plan's tables, shared by every env of the plan (:mod:`secenv.sim.compiled`)
+        self.compiled = c = compile_plan(plan)
+        self.robot_ids = list(c.robot_ids)
+        self.n_robots = c.n_robots
+        self.horizon = c.horizon
+        self.step_length = c.step_length
+        self.bounds = c.bounds
+        self.obstacles = list(c.obstacles)
+        self.forbidden = list(c.forbidden)
+        self.obstacle_set = c.obstacle_set
+        self.forbidden_set = c.forbidden_set
+        self.events = c.events
         self.team_watch = team_watch
         #: planned positions ``(N, T+1, 2)``
-        self.reference = np.stack([plan.positions(r) for r in self.robot_ids])
-        #: by step t: every robot's planned position at t + 1 (at T: at T), ``(T+1, N, 2)``
-        self._reference_next = np.ascontiguousarray(
-            self.reference[:, np.minimum(np.arange(self.horizon + 1) + 1, self.horizon)].transpose(
-                1, 0, 2
-            )
-        )
-        self.attackable = np.array([sc.attackable(r) for r in self.robot_ids])
+        self.reference = c.reference
+        self.attackable = c.attackable
         #: one episode's tasks when they are not random (the same in every episode)
         self._tasks = None if isinstance(sc.tasks, PoissonTasks) else sample_tasks(sc, [0])
-        self.team = np.array([r.team for r in plan.robots], dtype=np.int64)
+        self.team = c.team
 
     @cached_property
     def deviation_table(self) -> DeviationTable:
@@ -350,5 +346,5 @@ class SimCore:
 
     def reference_commands(self, state: SimState) -> NDArray[np.float64]:
         """Commands that make every robot track its planned position at the next step."""
-        nxt = self._reference_next.take(state.t, axis=0)  # (B, N, 2)
+        nxt = self.compiled.reference_next.take(state.t, axis=0)  # (B, N, 2)
         return (nxt - state.pos) / self.step_length

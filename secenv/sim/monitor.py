@@ -76,47 +76,18 @@ class EventTable:
     #: ``companions[t, i, j]``: j is i's team-mate and planned within ``d_max`` of it at t
     companions: NDArray[np.bool_]  # (T+1, N, N)
 
-    @property
-    def has_event(self) -> NDArray[np.bool_]:
-        """``has_event[t]``: some event is due at step ``t`` (the last entry, False, stands
-        for every later step)."""
-        table = self.__dict__.get("_has_event")
-        if table is None:
-            table = np.zeros(int(self.time.max(initial=0)) + 2, dtype=bool)
-            table[self.time[self.time >= 0]] = True
-            object.__setattr__(self, "_has_event", table)
-        return table
-
-    @property
-    def event_lists(self) -> tuple[list[list[str]], list[list[str]], list[list[float]]]:
-        """Kinds, verifier names and radii as nested Python lists ``[robot][event]`` (for
-        building readable alarms without numpy scalars)."""
-        lists = self.__dict__.get("_event_lists")
-        if lists is None:
-            lists = (self.kind.tolist(), self.verifier_name.tolist(), self.radius.tolist())
-            object.__setattr__(self, "_event_lists", lists)
-        return lists
+    #: ``has_event[t]``: some event is due at step ``t`` (the last entry, False, stands for
+    #: every later step)
+    has_event: NDArray[np.bool_]
+    #: kinds, verifier names and radii as nested Python lists ``[robot][event]`` (readable
+    #: alarms without numpy scalars)
+    event_lists: tuple[list[list[str]], list[list[str]], list[list[float]]]
+    #: the events due at each step ``0..T`` (``None``: none), robot-major
+    due_by_t: tuple[DueEvents | None, ...]
 
     def due(self, t: int) -> DueEvents | None:
-        """The events due at step ``t`` (``None``: none), built once per step and kept."""
-        cache = self.__dict__.setdefault("_due", {})
-        if t not in cache:
-            robot, event = np.nonzero(self.time == t)  # robot-major, as the batched path
-            if not len(robot):
-                cache[t] = None
-            else:
-                vi = self.verifier[robot, event]
-                pair = vi >= 0
-                cache[t] = DueEvents(
-                    robot=robot,
-                    event=event,
-                    centre_robot=np.maximum(vi, 0),
-                    pair=pair.astype(np.float64)[:, None],
-                    fixed=np.where(pair[:, None], 0.0, self.centre[robot, event]),
-                    limit=self.radius[robot, event] + CHECK_TOL,
-                    watcher=np.where(pair, vi, -2),
-                )
-        return cache[t]
+        """The events due at step ``t`` (``None``: none, and past the horizon)."""
+        return self.due_by_t[t] if 0 <= t < len(self.due_by_t) else None
 
     @classmethod
     def from_plan(cls, plan: Plan) -> EventTable:
@@ -143,17 +114,49 @@ class EventTable:
         ref = np.stack([plan.positions(r) for r in ids], axis=1)  # (T+1, N, 2)
         near = np.linalg.norm(ref[:, :, None] - ref[:, None], axis=-1) <= plan.scenario.d_max
         mates = (team[:, None] == team[None, :]) & ~np.eye(n, dtype=bool)
+        has_event = np.zeros(int(time.max(initial=0)) + 2, dtype=bool)
+        has_event[time[time >= 0]] = True
+        kind, vname = kind.astype(str), vname.astype(str)
         return cls(
             tuple(ids),
             time,
-            kind.astype(str),
+            kind,
             verifier,
-            vname.astype(str),
+            vname,
             centre,
             radius,
             team,
             near & mates[None],
+            has_event,
+            (kind.tolist(), vname.tolist(), radius.tolist()),
+            tuple(
+                _due(time, verifier, centre, radius, t) for t in range(plan.scenario.horizon + 1)
+            ),
         )
+
+
+def _due(
+    time: NDArray[np.int64],
+    verifier: NDArray[np.int64],
+    centre: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    t: int,
+) -> DueEvents | None:
+    """The events due at step ``t`` of padded event arrays (``None``: none)."""
+    robot, event = np.nonzero(time == t)  # robot-major, as the batched path
+    if not len(robot):
+        return None
+    vi = verifier[robot, event]
+    pair = vi >= 0
+    return DueEvents(
+        robot=robot,
+        event=event,
+        centre_robot=np.maximum(vi, 0),
+        pair=pair.astype(np.float64)[:, None],
+        fixed=np.where(pair[:, None], 0.0, centre[robot, event]),
+        limit=radius[robot, event] + CHECK_TOL,
+        watcher=np.where(pair, vi, -2),
+    )
 
 
 @dataclass(frozen=True)

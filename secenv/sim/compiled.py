@@ -1,0 +1,173 @@
+"""A plan compiled once: every table the simulation, the monitor, the CBF filter, the
+observations and the policies read, indexed by robot and step.
+
+:func:`compile_plan` builds it (and keeps the last few, by plan digest, so that the many envs
+and policies made for one plan share one copy). Everything here is derived from the plan
+alone and never changes; run-time state (positions, deviations) lives in
+:class:`secenv.sim.core.SimState`.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.geometry.polygon import ConvexPolygon
+from secenv.geometry.polygon_set import PolygonSet
+from secenv.plan import Plan
+from secenv.sim.monitor import EventTable
+
+Array = NDArray[np.float64]
+Index = NDArray[np.int64]
+
+#: compiled plans kept (by digest) for reuse
+CACHE_SIZE = 16
+_cache: OrderedDict[str, CompiledPlan] = OrderedDict()
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledPlan:
+    """The plan's tables (``N`` robots in ``plan.robots`` order, steps ``0..T``)."""
+
+    plan: Plan
+    robot_ids: tuple[str, ...]
+    team: Index  # (N,)
+    attackable: NDArray[np.bool_]  # (N,) the scenario's attacker may take this robot
+    horizon: int
+    step_length: float  # v_max dt
+    bounds: Array  # (2, 2)
+    obstacles: tuple[ConvexPolygon, ...]
+    forbidden: tuple[ConvexPolygon, ...]
+    obstacle_set: PolygonSet
+    forbidden_set: PolygonSet
+    #: verification events, padded ``(N, E)``, with the events due by step
+    events: EventTable
+    #: planned positions ``(N, T+1, 2)``; by step ``(T+1, N, 2)``; at the next step (at T: T)
+    reference: Array
+    reference_by_t: Array
+    reference_next: Array
+    #: ``next_event[i, t]``: robot i's first event after step t (-1: none), ``(N, T+1)``, and
+    #: the same by step ``(T+1, N)``
+    next_event: Index
+    next_event_by_t: Index
+    #: the deadline of the next event by step: its planned point ``(T+1, N, 2)``, the path
+    #: budget left after this step ``(T+1, N)``, and whether there is one ``(T+1, N)``
+    deadline_target_by_t: Array
+    deadline_budget_by_t: Array
+    deadline_active_by_t: NDArray[np.bool_]
+    #: every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``: a
+    #: co-observer's planned position as the centre, 0 for padding (the attacker's plan view)
+    event_rows: Array
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robot_ids)
+
+    def deadlines(
+        self, t: Index, regroup_at: Index | None = None
+    ) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """Targets ``(B, N, 2)``, budgets after the step ``(B, N)`` and activity ``(B, N)`` at
+        steps ``t`` ``(B,)``.
+
+        ``regroup_at`` ``(B, N)``: a robot deviating for an online task (``>= 0``) has its
+        regroup as the deadline instead of its next planned event (Sec. 6.5: the online task's
+        deadline is the regroup on the reference).
+        """
+        if regroup_at is None or not np.count_nonzero(regroup_at >= 0):  # everyone on the plan
+            return (  # take: a third of the cost of fancy indexing for a single env
+                self.deadline_target_by_t.take(t, axis=0),
+                self.deadline_budget_by_t.take(t, axis=0),
+                self.deadline_active_by_t.take(t, axis=0),
+            )
+        away = regroup_at >= 0
+        tm = np.where(away, regroup_at, self.next_event_by_t[t])  # (B, N)
+        n = np.arange(self.n_robots)[None, :]
+        target = np.where(
+            away[..., None], self.reference[n, np.maximum(tm, 0)], self.deadline_target_by_t[t]
+        )
+        return target, self.step_length * (tm - t[:, None] - 1), tm >= 0
+
+
+def compile_plan(plan: Plan) -> CompiledPlan:
+    """The compiled tables of ``plan``, built once per plan content (kept by digest)."""
+    key = plan.digest()
+    hit = _cache.get(key)
+    if hit is not None:
+        _cache.move_to_end(key)
+        return hit
+    compiled = _compile(plan)
+    _cache[key] = compiled
+    while len(_cache) > CACHE_SIZE:
+        _cache.popitem(last=False)
+    return compiled
+
+
+def _compile(plan: Plan) -> CompiledPlan:
+    sc = plan.scenario
+    ids = plan.robot_ids
+    T, L = sc.horizon, sc.step_length
+    steps = np.arange(T + 1)
+    reference = np.stack([plan.positions(r) for r in ids])  # (N, T+1, 2)
+    for a in (reference,):
+        a.flags.writeable = False
+    nxt = np.full((len(ids), T + 1), -1, dtype=np.int64)
+    for i, r in enumerate(plan.robots):
+        times = np.unique([e.t for e in r.events])
+        k = np.searchsorted(times, steps, side="right")  # first event strictly after t
+        nxt[i] = np.where(k < len(times), times[np.minimum(k, len(times) - 1)], -1)
+    nxt_t = np.ascontiguousarray(nxt.T)
+    n = np.arange(len(ids))[None, :]
+    events = EventTable.from_plan(plan)
+    obstacles = tuple(sc.obstacle_polygons())
+    forbidden = tuple(sc.forbidden_polygons())
+    out = CompiledPlan(
+        plan=plan,
+        robot_ids=tuple(ids),
+        team=np.array([r.team for r in plan.robots], dtype=np.int64),
+        attackable=np.array([sc.attackable(r) for r in ids]),
+        horizon=T,
+        step_length=L,
+        bounds=np.asarray(sc.bounds, dtype=np.float64),
+        obstacles=obstacles,
+        forbidden=forbidden,
+        obstacle_set=PolygonSet(list(obstacles)),
+        forbidden_set=PolygonSet(list(forbidden)),
+        events=events,
+        reference=reference,
+        reference_by_t=np.ascontiguousarray(reference.transpose(1, 0, 2)),
+        reference_next=np.ascontiguousarray(
+            reference[:, np.minimum(steps + 1, T)].transpose(1, 0, 2)
+        ),
+        next_event=nxt,
+        next_event_by_t=nxt_t,
+        deadline_target_by_t=reference[n, np.maximum(nxt_t, 0)],
+        deadline_budget_by_t=L * (nxt_t - steps[:, None] - 1),
+        deadline_active_by_t=nxt_t >= 0,
+        event_rows=_event_rows(events, reference, T),
+    )
+    for name in (
+        "team",
+        "attackable",
+        "bounds",
+        "reference_by_t",
+        "reference_next",
+        "next_event",
+        "next_event_by_t",
+        "deadline_target_by_t",
+        "deadline_budget_by_t",
+        "deadline_active_by_t",
+        "event_rows",
+    ):
+        getattr(out, name).flags.writeable = False  # shared by every env of the plan
+    return out
+
+
+def _event_rows(ev: EventTable, reference: Array, horizon: int) -> Array:
+    pair = ev.verifier >= 0
+    planned = reference[np.where(pair, ev.verifier, 0), np.maximum(ev.time, 0)]
+    centre = np.where(pair[..., None], planned, ev.centre)
+    rows = np.concatenate([ev.time[..., None] / horizon, centre, ev.radius[..., None]], -1)
+    return np.where((ev.time >= 0)[..., None], rows, 0.0)
