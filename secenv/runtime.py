@@ -329,11 +329,14 @@ class DeviationTable:
         self.horizon = T = sc.horizon
         self.d_max = sc.d_max
         self.step = sc.step_length
-        self.polys = sc.forbidden_polygons()
-        self.positions = np.stack([plan.positions(r) for r in self.ids])  # (N, T+1, 2)
+        from secenv.sim.compiled import compile_plan  # here: secenv.sim imports this module
+
+        c = compile_plan(plan)
+        self.polys = list(c.forbidden)
+        self.positions = c.reference  # (N, T+1, 2)
         n = len(self.ids)
-        team = np.array([r.team for r in plan.robots])
-        self.attackable = np.array([sc.attackable(r) for r in self.ids])
+        team = c.team
+        self.attackable = c.attackable
         gap = np.linalg.norm(self.positions[:, None] - self.positions[None], axis=-1)
         #: ``together[i, v, t]``: same team, ``i != v``, planned within ``d_max`` at ``t``
         self.together = (

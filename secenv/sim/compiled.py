@@ -111,8 +111,7 @@ def _compile(plan: Plan) -> CompiledPlan:
     T, L = sc.horizon, sc.step_length
     steps = np.arange(T + 1)
     reference = np.stack([plan.positions(r) for r in ids])  # (N, T+1, 2)
-    for a in (reference,):
-        a.flags.writeable = False
+    reference.flags.writeable = False
     nxt = np.full((len(ids), T + 1), -1, dtype=np.int64)
     for i, r in enumerate(plan.robots):
         times = np.unique([e.t for e in r.events])
@@ -120,7 +119,7 @@ def _compile(plan: Plan) -> CompiledPlan:
         nxt[i] = np.where(k < len(times), times[np.minimum(k, len(times) - 1)], -1)
     nxt_t = np.ascontiguousarray(nxt.T)
     n = np.arange(len(ids))[None, :]
-    events = EventTable.from_plan(plan)
+    events = EventTable.from_plan(plan, reference)
     obstacles = tuple(sc.obstacle_polygons())
     forbidden = tuple(sc.forbidden_polygons())
     out = CompiledPlan(

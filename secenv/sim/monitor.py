@@ -90,7 +90,9 @@ class EventTable:
         return self.due_by_t[t] if 0 <= t < len(self.due_by_t) else None
 
     @classmethod
-    def from_plan(cls, plan: Plan) -> EventTable:
+    def from_plan(cls, plan: Plan, reference: NDArray[np.float64] | None = None) -> EventTable:
+        """The table of ``plan``; ``reference``: its planned positions ``(N, T+1, 2)`` when
+        already stacked (the compiled plan passes its own)."""
         ids = plan.robot_ids
         n, e = len(ids), max(len(r.events) for r in plan.robots)
         time = np.full((n, e), -1, dtype=np.int64)
@@ -111,7 +113,9 @@ class EventTable:
                 else:
                     centre[i, j] = c
         team = np.array([r.team for r in plan.robots], dtype=np.int64)
-        ref = np.stack([plan.positions(r) for r in ids], axis=1)  # (T+1, N, 2)
+        if reference is None:
+            reference = np.stack([plan.positions(r) for r in ids])
+        ref = reference.transpose(1, 0, 2)  # (T+1, N, 2)
         near = np.linalg.norm(ref[:, :, None] - ref[:, None], axis=-1) <= plan.scenario.d_max
         mates = (team[:, None] == team[None, :]) & ~np.eye(n, dtype=bool)
         has_event = np.zeros(int(time.max(initial=0)) + 2, dtype=bool)
