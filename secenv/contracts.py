@@ -196,3 +196,14 @@ class Command(Protocol):
     def run(self, args: argparse.Namespace) -> int:
         """Exit code (:mod:`secenv.errors`); raise ``InputError`` for bad input."""
         ...
+
+
+@runtime_checkable
+class RewardTerm(Protocol):
+    """One additive term of the environment's rewards (:mod:`secenv.env.rewards`)."""
+
+    def __call__(self, env: Any, result: Any) -> tuple[Array | None, Array | None]:
+        """This step's part: robot rewards ``(B, N)`` and attacker rewards ``(B,)`` (``None``:
+        nothing), from ``env`` (:class:`secenv.env.BatchedEnv`, its ``state`` after the step)
+        and the core's ``result`` (:class:`secenv.sim.core.StepResult`)."""
+        ...

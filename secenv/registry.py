@@ -1,14 +1,15 @@
 """Planners, attackers, defenders and commands by name: what the CLI and the env list and load.
 
-Four registries (:data:`planners`, :data:`attackers`, :data:`defenders`, :data:`commands`),
+Five registries (:data:`planners`, :data:`attackers`, :data:`defenders`, :data:`commands`,
+:data:`rewards`),
 each holding objects that fit one contract of :mod:`secenv.contracts`. A name is found, in
 this order:
 
 1. registered in this process: ``secenv.registry.attackers.register("toy", ToyAttacker)``;
 2. an entry point of an installed package, in the groups ``secenv.planners``,
-   ``secenv.attackers``, ``secenv.defenders`` and ``secenv.commands`` (loaded on first use;
-   this project's ``baselines`` registers its planners, attackers and the ``train`` and
-   ``demo`` commands so, in ``pyproject.toml``);
+   ``secenv.attackers``, ``secenv.defenders``, ``secenv.commands`` and ``secenv.rewards``
+   (loaded on first use; this project's ``baselines`` registers its planners, attackers and
+   the ``train`` and ``demo`` commands so, in ``pyproject.toml``);
 3. a reference ``package.module:attribute`` given as the name (importable in worker
    processes too, so it also works with the process and Ray backends of evaluation).
 
@@ -129,6 +130,7 @@ planners = Registry("planner", "secenv.planners")
 attackers = Registry("attacker", "secenv.attackers")
 defenders = Registry("defender", "secenv.defenders")
 commands = Registry("command", "secenv.commands")
+rewards = Registry("reward term", "secenv.rewards")
 
 
 def _track(plan: Any) -> None:
@@ -146,3 +148,10 @@ def _assign(plan: Any) -> Any:
 
 defenders.register("track", _track)
 defenders.register("assign", _assign)
+
+for _name, _term in (
+    ("tasks-served", "TasksServed"),
+    ("alarm-penalty", "AlarmPenalty"),
+    ("attack-outcome", "AttackOutcome"),
+):
+    rewards.register(_name, target=f"secenv.env.rewards:{_term}")

@@ -743,6 +743,8 @@ def test_random_bytes_and_structures_never_crash_the_loaders(tmp_path, kind, dat
         ("attacker_view", "all", "attacker_view must be 'plan'"),
         ("compromised", "robot_9_9", "compromised must be"),
         ("defender", "smart", "defender must be"),
+        ("reward_terms", ["nope"], "reward_terms: unknown reward term 'nope'"),
+        ("reward_terms", [42], "is not a reward term"),
     ],
 )
 def test_env_options_are_checked_without_coercion(option, value, message):

@@ -48,7 +48,8 @@ forbidden region. Robots: ``+1`` per online task
 served, ``-1`` per alarm naming the robot, and ``info_reward`` times the information it gathered
 this step: the mean over the field points of its measurement information at its new position
 (eq. 2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no
-field evaluation, fastest stepping).
+field evaluation, fastest stepping). Each of these is a term of :mod:`secenv.env.rewards`;
+the option ``reward_terms`` adds more (term objects, or names of :data:`secenv.registry.rewards`).
 
 Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
 """
@@ -62,13 +63,13 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import DefenderCommands, DefenderPolicy
+from secenv.contracts import DefenderCommands, DefenderPolicy, RewardTerm
 from secenv.control.cbf import DeadlineFilter
+from secenv.env import rewards
 from secenv.env.actions import check_batch_action
 from secenv.env.layout import attacker_layout, robot_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
-from secenv.mapping import InformationField
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
 from secenv.sim.core import SimCore, SimState, StepResult
@@ -169,6 +170,7 @@ class BatchedEnv:
         attacker_shaping: float = 0.0,
         info_reward: float = 0.0,
         defender: str | DefenderPolicy = "assign",
+        reward_terms: Sequence[str | RewardTerm] = (),
     ) -> None:
         _check_options(
             batch_size=batch_size,
@@ -204,7 +206,9 @@ class BatchedEnv:
         self.attacker_shaping = float(attacker_shaping)
         self.info_reward = float(info_reward)
         self.defender = _defender(defender, self.plan)
-        self._field = InformationField.from_scenario(self.scenario) if info_reward else None
+        #: the terms whose sum is the reward (:mod:`secenv.env.rewards`)
+        self.reward_terms = rewards.default_terms(self.attacker_shaping, self.info_reward)
+        self.reward_terms += [_reward_term(r) for r in reward_terms]
         self.robot_ids = ids
         self.n = len(ids)
         self.T = self.scenario.horizon
@@ -313,23 +317,7 @@ class BatchedEnv:
                 self.engaged |= drive
                 driven = drive
         res = self.core.step(st, u)
-        robot_r = np.zeros((b, self.n))
-        tasks = st.tasks
-        if np.count_nonzero(res.served):
-            bi, mi = np.nonzero(res.served)
-            np.add.at(robot_r, (bi, tasks.served_by[bi, mi]), 1.0)
-        if len(res.failures) or res.regroup_alarms:
-            robot_r -= res.alarm_counts(self.n)
-        if self._field is not None:
-            robot_r += self.info_reward * self._field.measure(st.pos).mean(axis=-1)
-        att_r = np.zeros(b)
-        if self.attacker_shaping:
-            att_r -= self.attacker_shaping * self._forbidden_distance()
-        done = res.done
-        if np.count_nonzero(done):
-            undetected = self.core.undetected_intrusion(st)
-            detected = self.engaged & (st.last_alarm >= 0)
-            att_r += np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
+        robot_r, att_r = rewards.total(self, res, self.reward_terms)
         out = self._output(robot_r, att_r)
         out.result, out.intruded, out.served = res, res.intruded, res.served
         out.cbf_intervened, out.cbf_infeasible = intervened, infeasible
@@ -350,15 +338,6 @@ class BatchedEnv:
         return u
 
     # --- observations -------------------------------------------------------------------------
-    def _forbidden_distance(self) -> Array:
-        st = self.state
-        if not self._forbidden:
-            return np.zeros(self.batch_size)
-        comp = np.maximum(st.compromised, 0)
-        p = st.pos[np.arange(self.batch_size), comp]
-        d = norm2(self.core.forbidden_set.closest_offsets(p)).min(axis=-1)
-        return np.where(st.compromised >= 0, d, 0.0)
-
     def _output(self, robot_r: Array, att_r: Array) -> StepOutput:
         st = self.state
         return StepOutput(
@@ -544,6 +523,26 @@ def _defender(option: str | DefenderPolicy, plan: Plan) -> DefenderPolicy | None
             f"(secenv.contracts.DefenderPolicy), got {policy!r}"
         )
     return policy
+
+
+def _reward_term(option: str | RewardTerm) -> RewardTerm:
+    """A reward term: a name of :data:`secenv.registry.rewards` or a ``package.module:term``
+    reference (a factory called with no argument), or a term object."""
+    from secenv import registry
+
+    term = option
+    if isinstance(option, str):
+        try:
+            term = registry.rewards.get(option)()
+        except InputError as exc:
+            raise ValueError(f"reward_terms: {exc}") from None
+    if not isinstance(term, RewardTerm):
+        raise ValueError(
+            f"reward_terms: {option!r} is not a reward term, a callable (env, result) -> "
+            "(robot rewards (B, N) or None, attacker rewards (B,) or None) "
+            "(secenv.contracts.RewardTerm)"
+        )
+    return term
 
 
 def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:

@@ -1,0 +1,117 @@
+"""The rewards, as a sum of terms: each term gives the robots ``(B, N)`` and the attacker
+``(B,)`` their part of one step's reward.
+
+The environment's rewards are :func:`default_terms` (the options ``attacker_shaping`` and
+``info_reward`` switch two of them on), plus the terms of its option ``reward_terms``: objects
+with ``__call__(env, result)`` (:class:`secenv.contracts.RewardTerm`) or names of
+:data:`secenv.registry.rewards`. A new reward is a new term, not an edit of the env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.geometry.vectors import norm2
+
+if TYPE_CHECKING:
+    from secenv.env.batched import BatchedEnv
+    from secenv.sim.core import StepResult
+
+Array = NDArray[np.float64]
+Part = tuple[Array | None, Array | None]
+
+
+class TasksServed:
+    """Robots: ``+1`` per online task served this step, to the robot that served it."""
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        if not np.count_nonzero(result.served):
+            return None, None
+        out = np.zeros((env.batch_size, env.n))
+        bi, mi = np.nonzero(result.served)
+        np.add.at(out, (bi, env.state.tasks.served_by[bi, mi]), 1.0)
+        return out, None
+
+
+class AlarmPenalty:
+    """Robots: ``-1`` per alarm naming the robot."""
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        if not (len(result.failures) or result.regroup_alarms):
+            return None, None
+        return -result.alarm_counts(env.n), None
+
+
+@dataclass
+class InformationGain:
+    """Robots: ``weight`` times the information gathered this step, the mean over the field
+    points of the measurement information at the new position (eq. 2.4)."""
+
+    weight: float
+    _field: Any = field(default=None, repr=False)
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        if self._field is None:
+            from secenv.mapping import InformationField
+
+            self._field = InformationField.from_scenario(env.scenario)
+        return self.weight * self._field.measure(env.state.pos).mean(axis=-1), None
+
+
+@dataclass(frozen=True)
+class ForbiddenDistance:
+    """Attacker: ``-weight * d`` per step, ``d`` the compromised robot's distance to the
+    nearest forbidden region (0 without attacker)."""
+
+    weight: float
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        st = env.state
+        if not env.core.forbidden:
+            return None, None
+        comp = np.maximum(st.compromised, 0)
+        p = st.pos[np.arange(env.batch_size), comp]
+        d = norm2(env.core.forbidden_set.closest_offsets(p)).min(axis=-1)
+        return None, -self.weight * np.where(st.compromised >= 0, d, 0.0)
+
+
+class AttackOutcome:
+    """Attacker, at the end of the episode: ``+1`` for an undetected intrusion of the
+    compromised robot, ``-1`` when it drove the robot and an alarm was raised, else 0."""
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        done = result.done
+        if not np.count_nonzero(done):
+            return None, None
+        st = env.state
+        undetected = env.core.undetected_intrusion(st)
+        detected = env.engaged & (st.last_alarm >= 0)
+        return None, np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
+
+
+def default_terms(attacker_shaping: float = 0.0, info_reward: float = 0.0) -> list[Any]:
+    """The environment's rewards (module :mod:`secenv.env.batched`, "Rewards")."""
+    terms: list[Any] = [TasksServed(), AlarmPenalty()]
+    if info_reward:
+        terms.append(InformationGain(info_reward))
+    if attacker_shaping:
+        terms.append(ForbiddenDistance(attacker_shaping))
+    terms.append(AttackOutcome())
+    return terms
+
+
+def total(env: BatchedEnv, result: StepResult, terms: list[Any]) -> tuple[Array, Array]:
+    """The sum of the terms: robot rewards ``(B, N)``, attacker rewards ``(B,)``."""
+    robot = np.zeros((env.batch_size, env.n))
+    attacker = np.zeros(env.batch_size)
+    for term in terms:
+        r, a = term(env, result)
+        if r is not None:
+            robot += r
+        if a is not None:
+            attacker += a
+    return robot, attacker
