@@ -79,8 +79,8 @@ class Demo:
 
     def run(self, args: argparse.Namespace) -> int:
         """Audit the shipped plans, then evaluate them against the scripted attackers."""
-        from secenv.plotting import figure
         from secenv.security import audit
+        from secenv.viz.plotting import figure
 
         out = check_dir(args.out, "output folder (--out)")
         if args.episodes < 1 or args.ppo_steps < 0:

@@ -30,11 +30,11 @@ from baselines.attackers.deviation import DeviationAttacker
 from secenv.defenders.eligibility import eligibility
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, atomic_write_text, load_plan
-from secenv.plotting import TEAM_COLORS, draw_scenario
 from secenv.runtime import DeviationTable
 from secenv.scenario import CONFIG_DIR, Scenario
 from secenv.security import audit, regroup_table
 from secenv.sim.tasks import ACTIVE, EXPIRED, SERVED
+from secenv.viz.plotting import TEAM_COLORS, draw_scenario
 
 PLAN_6_6 = CONFIG_DIR / "plans" / "thesis_6_6_admm.json"
 SECURED = CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json"

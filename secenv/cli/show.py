@@ -18,8 +18,8 @@ class Show:
         parser.add_argument("--no-windows", action="store_true", help="do not draw window regions")
 
     def run(self, args: argparse.Namespace) -> int:
-        from secenv.plotting import figure
         from secenv.security import audit
+        from secenv.viz.plotting import figure
 
         check_file(args.output, IMAGE_SUFFIXES, "image file (-o)")
         obj = load_any(args.target)

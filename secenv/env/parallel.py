@@ -123,7 +123,7 @@ class SecEnvParallel(ParallelEnv):
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
             return None
-        from secenv.env.render import Renderer
+        from secenv.viz.render import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self._env, human=self.render_mode == "human")

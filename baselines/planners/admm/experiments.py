@@ -25,9 +25,9 @@ from pathlib import Path
 
 from baselines.planners.admm import ADMMSettings, plan_admm
 from secenv.plan import atomic_write_text
-from secenv.plotting import figure
 from secenv.scenario import load_scenario
 from secenv.security import audit
+from secenv.viz.plotting import figure
 
 #: (figure, scenario, secured, initialize from, initial penalty, thesis (max, min) of diag(Y_T))
 RUNS = [

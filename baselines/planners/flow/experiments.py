@@ -30,9 +30,9 @@ from baselines.planners.flow.graph import GraphBuild, build_graph, drive
 from baselines.planners.flow.planner import FlowSettings, plan_flow
 from baselines.planners.flow.problem import FlowSolution, solve_ip, solve_mcf
 from secenv.plan import Plan, atomic_write_text, load_plan
-from secenv.plotting import TEAM_COLORS, draw_scenario, figure
 from secenv.scenario import CONFIG_DIR, load_scenario
 from secenv.security import audit
+from secenv.viz.plotting import TEAM_COLORS, draw_scenario, figure
 
 INPUT = CONFIG_DIR / "plans" / "thesis_5_7_unsecured.json"
 FLOW_COLORS = ["tab:red", "tab:green", "tab:purple", "tab:orange", "tab:cyan", "tab:brown"]

@@ -30,7 +30,7 @@ class Renderer:
     def draw(self, out: StepOutput | None) -> NDArray[np.uint8]:
         from matplotlib.patches import Circle, Polygon
 
-        from secenv.plotting import TEAM_COLORS, draw_scenario
+        from secenv.viz.plotting import TEAM_COLORS, draw_scenario
 
         env, ax = self.env, self.ax
         st = env.state

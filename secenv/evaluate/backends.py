@@ -1,0 +1,234 @@
+"""Where the episodes run: in this process, a local process pool or Ray; the matrix of cells.
+
+Cells are split into chunks of contiguous seeds; chunks return per-episode outcomes, merged in
+seed order, so the metrics do not depend on the backend, the number of workers or the
+chunking (for policies whose actions in an episode depend on that episode only).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import sys
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from itertools import pairwise
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.errors import InputError
+from secenv.evaluate.metrics import Cell, cell_metrics
+from secenv.evaluate.rollout import Runs, merge, run_batch
+from secenv.plan import Plan
+from secenv.security import audit
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
+
+Policy = Callable[[NDArray[np.float32]], NDArray[np.float64]]
+
+PolicyFactory = Callable[[Plan], Policy]
+
+Backend = Literal["process", "ray", "serial"]
+
+BACKENDS = ("process", "ray", "serial")
+
+#: Smallest chunk a cell is split into for the pools (episodes).
+MIN_CHUNK = 50
+
+
+def evaluate_cell(
+    plan: Plan,
+    name: str,
+    attacker: str,
+    policy: Policy,
+    episodes: int,
+    seed: int = 0,
+    defender: str = "assign",
+) -> Cell:
+    """Run one cell in this process, in one batch (module docstring), and return its metrics."""
+    runs = run_batch(plan, policy, range(seed, seed + episodes), defender)
+    return cell_metrics(plan, name, attacker, runs, len(audit(plan).vulnerable))
+
+
+def _chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> Runs:
+    """A chunk in a worker: build the policy there, torch on one thread, run seeds."""
+    policy = factory(plan)
+    if "torch" in sys.modules:  # imported by the policy (PPO): one thread per worker
+        sys.modules["torch"].set_num_threads(1)
+    return run_batch(plan, policy, range(start, stop), defender)
+
+
+def _init_worker() -> None:
+    """Worker processes: numerical libraries imported later use one thread."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+
+
+@dataclass(frozen=True)
+class _Task:
+    cell: int
+    plan: Plan
+    factory: PolicyFactory
+    start: int
+    stop: int
+    defender: str
+
+
+def _chunks(n_cells: int, episodes: int, workers: int) -> int:
+    """Chunks per cell: enough tasks to keep ``workers`` busy, none under MIN_CHUNK episodes."""
+    want = math.ceil(workers / n_cells)
+    return max(1, min(want, episodes // MIN_CHUNK))
+
+
+def executor(workers: int) -> ProcessPoolExecutor:
+    """A local process pool safe with torch: forkserver (spawn where there is none)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+    ctx = mp.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload(["secenv.evaluate"])
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+
+
+def _process_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, Runs]]:
+    from concurrent.futures import as_completed
+
+    for t in tasks:
+        try:
+            pickle.dumps(t.factory)
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise InputError(
+                f"attacker factory {t.factory!r} cannot be sent to worker processes ({exc}); "
+                "use a class or a module-level function, or backend='serial'"
+            ) from None
+    with executor(min(workers, len(tasks))) as pool:
+        futures = {
+            pool.submit(_chunk, t.plan, t.factory, t.start, t.stop, t.defender): k
+            for k, t in enumerate(tasks)
+        }
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+def _ray_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, Runs]]:
+    try:
+        import ray
+    except ImportError:
+        raise InputError(
+            "backend 'ray' needs Ray, which is not installed: pip install -e '.[ray]'"
+        ) from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            num_cpus=workers,
+            include_dashboard=False,
+            ignore_reinit_error=True,
+            log_to_driver=False,
+        )
+    try:
+        remote = ray.remote(num_cpus=1)(_ray_chunk)
+        plans = {id(t.plan): ray.put(t.plan) for t in tasks}  # one copy per plan
+        refs = {
+            remote.remote(plans[id(t.plan)], t.factory, t.start, t.stop, t.defender): k
+            for k, t in enumerate(tasks)
+        }
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield refs[ref], ray.get(ref)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _ray_chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> Runs:
+    """:func:`_chunk` in a Ray worker (thread limits as in the process pool)."""
+    _init_worker()
+    return _chunk(plan, factory, start, stop, defender)
+
+
+def default_workers(backend: Backend) -> int:
+    """Workers when none are given: this machine's CPUs, or a running Ray cluster's."""
+    if backend == "ray" and "ray" in sys.modules and sys.modules["ray"].is_initialized():
+        return max(1, int(sys.modules["ray"].cluster_resources().get("CPU", 1)))
+    return os.cpu_count() or 1
+
+
+def evaluate(
+    plans: Mapping[str, Plan],
+    attackers: Mapping[str, PolicyFactory],
+    episodes: int = 1000,
+    seed: int = 0,
+    progress: Callable[[Cell], None] | None = None,
+    backend: Backend = "process",
+    workers: int | None = None,
+    chunk_size: int | None = None,
+    defender: str = "assign",
+) -> list[Cell]:
+    """The whole matrix, plan-major; ``progress`` is called after every cell (as it finishes).
+
+    ``backend`` and ``workers`` (default: :func:`default_workers`) as in the module
+    docstring; ``workers=1`` with the process backend runs in this process, like ``serial``.
+    ``chunk_size``: at most this many episodes per chunk for the pools, split evenly
+    (default: just enough chunks to give
+    every worker one, none under :data:`MIN_CHUNK` episodes; a cell is one batch otherwise,
+    which is fastest).
+    """
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    if seed < 0:
+        raise ValueError("seed must be >= 0 (episode seeds are seed .. seed + episodes - 1)")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    workers = default_workers(backend) if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError("workers must be >= 1")
+    keys = [(p, a) for p in plans for a in attackers]
+    vulnerable: dict[str, int] = {}
+
+    def finish(k: int, runs: Runs) -> Cell:
+        pname, aname = keys[k]
+        if pname not in vulnerable:
+            vulnerable[pname] = len(audit(plans[pname]).vulnerable)
+        cell = cell_metrics(plans[pname], pname, aname, runs, vulnerable[pname])
+        if progress is not None:
+            progress(cell)
+        return cell
+
+    if backend == "serial" or (backend == "process" and workers == 1):
+        return [
+            finish(
+                k,
+                run_batch(plans[p], attackers[a](plans[p]), range(seed, seed + episodes), defender),
+            )
+            for k, (p, a) in enumerate(keys)
+        ]
+    if chunk_size is not None and chunk_size < 1:
+        raise ValueError("chunk_size must be >= 1")
+    per_cell = (
+        _chunks(len(keys), episodes, workers)
+        if chunk_size is None
+        else math.ceil(episodes / chunk_size)
+    )
+    bounds = np.linspace(seed, seed + episodes, per_cell + 1).round().astype(int)
+    tasks = [
+        _Task(k, plans[p], attackers[a], int(lo), int(hi), defender)
+        for k, (p, a) in enumerate(keys)
+        for lo, hi in pairwise(bounds.tolist())
+    ]
+    pool = _ray_pool if backend == "ray" else _process_pool
+    parts: dict[int, dict[int, Runs]] = {k: {} for k in range(len(keys))}
+    cells: dict[int, Cell] = {}
+    for i, runs in pool(tasks, workers):
+        t = tasks[i]
+        parts[t.cell][t.start] = runs
+        if len(parts[t.cell]) == per_cell:
+            cells[t.cell] = finish(t.cell, merge([parts[t.cell][s] for s in sorted(parts[t.cell])]))
+    return [cells[k] for k in range(len(keys))]

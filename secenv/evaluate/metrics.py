@@ -1,0 +1,96 @@
+"""Metrics of a cell (a plan against an attacker) from its episodes' outcomes, with Wilson
+95% intervals for the proportions (the package docstring lists them)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from secenv.evaluate.rollout import Episode, Runs
+from secenv.plan import Plan
+
+
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``k / n`` (95% by default)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Metrics of one (plan, attacker) cell; see the module docstring.
+
+    ``example`` (not a metric: left out of comparisons and of the CSV) is the cell's example
+    episode.
+    """
+
+    plan: str
+    attacker: str
+    episodes: int
+    undetected: float
+    undetected_ci: tuple[float, float]
+    attempt: float
+    detected: float
+    detected_ci: tuple[float, float]
+    time_to_detection: float
+    false_alarm: float
+    false_alarm_ci: tuple[float, float]
+    info_softmin: float
+    info_min: float
+    tasks_served: float
+    vulnerable_windows: int
+    example: Episode | None = field(default=None, compare=False, repr=False)
+
+    def metrics(self) -> dict[str, Any]:
+        """The metric fields (everything but ``example``), in order."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "example"}
+
+
+def pick_example(runs: Runs) -> Episode:
+    """The first undetected intrusion, else detected attack, else attempt, else episode."""
+    ex = runs.examples
+    for good in (
+        lambda e: e.undetected,
+        lambda e: e.first_attempt >= 0 and bool(e.alarms),
+        lambda e: e.first_attempt >= 0,
+    ):
+        hit = next((e for e in ex if good(e)), None)
+        if hit is not None:
+            return hit
+    return ex[0]
+
+
+def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: int) -> Cell:
+    """A cell's metrics from its per-episode outcomes."""
+    n = len(runs.undetected)
+    any_alarm = runs.first_alarm >= 0
+    detected = runs.attempted & any_alarm
+    false_alarm = ~runs.attempted & any_alarm
+    ttd = (runs.first_alarm - runs.first_attempt)[detected]
+    undetected = runs.undetected
+    return Cell(
+        plan=name,
+        attacker=attacker,
+        episodes=n,
+        undetected=float(undetected.mean()),
+        undetected_ci=wilson(int(undetected.sum()), n),
+        attempt=float(runs.attempted.mean()),
+        detected=float(detected.mean()),
+        detected_ci=wilson(int(detected.sum()), n),
+        time_to_detection=float(ttd.mean()) if ttd.size else float("nan"),
+        false_alarm=float(false_alarm.mean()),
+        false_alarm_ci=wilson(int(false_alarm.sum()), n),
+        info_softmin=float(np.mean(runs.info_softmin)),
+        info_min=float(np.mean(runs.info_min)),
+        tasks_served=float(runs.served.mean()),
+        vulnerable_windows=vulnerable,
+        example=replace(pick_example(runs), plan=plan),
+    )

@@ -1,0 +1,134 @@
+"""Rollouts: one batch of seeded episodes of a plan against an attacker, to the horizon, and
+the per-episode outcomes the metrics are computed from."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from secenv.contracts import as_attacker_policy
+from secenv.env.batched import BatchedEnv
+from secenv.mapping import InformationField, softmin
+from secenv.plan import Plan
+
+
+@dataclass(frozen=True, eq=False)
+class Episode:
+    """One episode, kept to be drawn: the robots' actual paths and what happened when.
+
+    ``positions`` ``(T+1, N, 2)``; ``compromised`` robot index (-1: no attacker);
+    ``first_attempt`` the step the attacker first drove its robot (-1: never);
+    ``first_intrusion`` ``(N,)`` per robot the step ``k`` of the segment ``k -> k+1`` that
+    first entered a forbidden region (-1: none); ``alarms`` ``(step, robot index)`` of every
+    failed check. ``plan`` is attached by the evaluation (not shipped back by workers).
+    """
+
+    seed: int
+    compromised: int
+    positions: NDArray[np.float64]
+    first_attempt: int
+    first_intrusion: NDArray[np.int64]
+    alarms: tuple[tuple[int, int], ...]
+    undetected: bool
+    plan: Plan | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def outcome(self) -> str:
+        """What happened, in words."""
+        if self.undetected:
+            return "undetected intrusion"
+        attacked = self.first_attempt >= 0
+        if attacked and self.alarms:
+            return "attack detected"
+        if attacked:
+            return "attack without intrusion, no alarm"
+        return "no attack, alarm raised (false alarm)" if self.alarms else "no attack"
+
+
+@dataclass
+class Runs:
+    """Per-episode outcomes of a run of consecutive seeds, and its example candidates."""
+
+    undetected: NDArray[np.bool_]
+    attempted: NDArray[np.bool_]
+    first_alarm: NDArray[np.int64]
+    first_attempt: NDArray[np.int64]
+    info_softmin: NDArray[np.float64]
+    info_min: NDArray[np.float64]
+    served: NDArray[np.float64]
+    #: the run's first undetected / detected / attempted / any episode (distinct, seed order)
+    examples: list[Episode]
+
+
+def run_batch(plan: Plan, policy: Any, seeds: Sequence[int], defender: str = "assign") -> Runs:
+    """Run one batch of episodes, one per seed, to the horizon."""
+    policy = as_attacker_policy(policy)
+    policy.seed_episodes(list(seeds))
+    b = len(seeds)
+    env = BatchedEnv(plan=plan, batch_size=b, defender=defender)
+    out = env.reset(list(seeds))
+    st = env.state
+    first_attempt = np.full(b, -1)
+    positions = [st.pos.copy()]
+    alarms: list[tuple[int, int, int]] = []  # (entry, step, robot)
+    served = np.zeros(b)
+    while True:
+        action = np.asarray(policy(out.attacker_obs), dtype=np.float64)
+        t = st.t.copy()
+        out = env.step(None, action)
+        first_attempt = np.where((first_attempt < 0) & out.driven, t, first_attempt)
+        positions.append(st.pos.copy())
+        alarms += [(a.batch, a.t, env.robot_ids.index(a.robot)) for a in out.alarms]
+        served += out.served.sum(axis=1) if out.served is not None else 0.0
+        if out.done.all():
+            break
+    attempted = env.engaged.copy()
+    undetected = env.core.undetected_intrusion(st)
+    field_ = InformationField.from_scenario(plan.scenario)
+    traj = np.stack(positions, axis=1)  # (B, T+1, N, 2)
+    soft, mins = np.zeros(b), np.zeros(b)
+    for e in range(b):
+        y = field_.final_information(np.swapaxes(traj[e], 0, 1))
+        soft[e] = softmin(y, field_.beta)
+        mins[e] = float(y.min())
+    detected = attempted & (st.first_alarm >= 0)
+    picks = [np.flatnonzero(m)[:1] for m in (undetected, detected, attempted)]
+    chosen = sorted({int(i) for p in picks for i in p} | {0})
+    examples = [
+        Episode(
+            seed=int(seeds[e]),
+            compromised=int(st.compromised[e]),
+            positions=traj[e],
+            first_attempt=int(first_attempt[e]),
+            first_intrusion=st.first_intrusion[e].copy(),
+            alarms=tuple((t, r) for i, t, r in alarms if i == e),
+            undetected=bool(undetected[e]),
+        )
+        for e in chosen
+    ]
+    return Runs(
+        undetected,
+        attempted,
+        st.first_alarm.copy(),
+        first_attempt,
+        soft,
+        mins,
+        served,
+        examples,
+    )
+
+
+def merge(runs: Sequence[Runs]) -> Runs:
+    """Runs of consecutive seed ranges, in seed order, as one run."""
+    if len(runs) == 1:
+        return runs[0]
+    cat = {
+        f.name: np.concatenate([getattr(r, f.name) for r in runs])
+        for f in fields(Runs)
+        if f.name != "examples"
+    }
+    return Runs(**cat, examples=[e for r in runs for e in r.examples])
