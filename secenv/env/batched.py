@@ -226,7 +226,7 @@ class BatchedEnv:
         self._no_drive.flags.writeable = False  # shared by every step without driving
         # the attacker's per-episode observation part, and the robots it was built for
         self._template: AttackerTemplate | None = None
-        self._template_for: NDArray[np.int64] | None = None
+        self._template_for: bytes | None = None  # the compromised robots it was built for
         self._templates: dict[bytes, AttackerTemplate] = {}  # by compromised robots (B <= 16)
         #: planned positions by step ``(T+1, N, 2)``
         self._reference_by_t = self.compiled.reference_by_t
@@ -265,7 +265,6 @@ class BatchedEnv:
             raise RuntimeError("call reset() first")
         fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
         _scatter(self.state, idx, fresh)
-        self._template_for = None  # new compromised robots in these entries
         self.engaged[idx] = False
 
     # --- stepping -----------------------------------------------------------------------------
@@ -413,10 +412,12 @@ class BatchedEnv:
 
     def _attacker_obs(self, st: SimState) -> NDArray[np.float32]:
         b = self.batch_size
-        # fixed per episode: looked up when the state's compromised robots are new
-        if self._template_for is not st.compromised:
+        # fixed per episode: looked up when the compromised robots change (by content, so
+        # a reset of some entries or an edit of the state needs no invalidation)
+        key = st.compromised.tobytes()
+        if key != self._template_for:
             self._template = self._attacker_template(st.compromised)
-            self._template_for = st.compromised
+            self._template_for = key
         rows, comp, flat, every = self._template
         A = self.attacker_layout
         out = rows.copy()
