@@ -512,6 +512,28 @@ def _bad_outputs(tmp: Path) -> list[tuple[str, list[str], str]]:
             "unknown attacker 'sneaky'",
         ),
         (
+            "evaluate-seed-negative",
+            ["evaluate", plan, "--seed", "-1", "--out", str(tmp / "e")],
+            "--seed must be >= 0",
+        ),
+        (
+            "evaluate-defender-not-a-factory",
+            ["evaluate", plan, "--defender", "secenv.registry:defenders", "--out", str(tmp / "e")],
+            "is not a factory",
+        ),
+        (
+            "evaluate-family-reference",
+            [
+                "evaluate",
+                plan,
+                "--attackers",
+                f"baselines.attackers.registered:PPO:{tmp / 'nowhere'}",
+                "--out",
+                str(tmp / "e"),
+            ],
+            "no trained model",
+        ),
+        (
             "evaluate-episodes",
             ["evaluate", plan, "--episodes", "0", "--out", str(tmp / "e")],
             "--episodes",
@@ -866,3 +888,36 @@ def test_flow_planner_sizes_are_checked_before_work():
     M = small.graph.n_edges + 2 * len(small.graph.teams)
     with pytest.raises(InputError, match="binaries"):
         plan_flows(small.graph, method="ip", K_max=MAX_IP_BINARIES // M + 1)
+
+
+def test_a_broken_plugin_leaves_the_other_commands_working(capsys):
+    """A registered command or planner that cannot be imported is reported once; every other
+    command still runs (exit 0, not 1, which audit uses for "not secure")."""
+    from secenv import registry
+
+    registry.commands.register("broken", target="nosuch_pkg.cmds:X")
+    registry.planners.register("broken-planner", target="nosuch_pkg.planners:Y")
+    try:
+        assert main(["scenarios"]) == 0
+        err = capsys.readouterr().err
+        assert "command 'broken' is not available" in err
+        assert "planner 'broken-planner' is not available" in err
+        assert main(["list", "planners"]) == 0
+        assert "(not available" in capsys.readouterr().out
+    finally:
+        registry.commands.unregister("broken")
+        registry.planners.unregister("broken-planner")
+
+
+def test_the_flow_planner_passes_init_to_its_unsecured_first_step():
+    import argparse
+
+    from baselines.planners.registered import FLOW
+
+    parser = argparse.ArgumentParser()
+    from baselines.planners.registered import SECURED
+
+    SECURED.add_arguments(parser)
+    FLOW.add_arguments(parser)
+    settings = FLOW.settings_from_args(parser.parse_args(["--init", "x.json"]))
+    assert settings["init"] == "x.json"

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.paths import VisibilityGraph, inflate_polygon
-from secenv.env.layout import attacker_layout
+from secenv.env.layout import ObservationLayout, attacker_layout, attacker_layout_for
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.security import AuditReport, WindowAudit, audit
@@ -39,37 +39,46 @@ Array = NDArray[np.float64]
 
 class _ObsLayout:
     """Decoders of the attacker observation of a plan, through its named fields
-    (:func:`secenv.env.layout.attacker_layout`, ``attacker_view="plan"``)."""
+    (:func:`secenv.env.layout.attacker_layout_for`: any ``attacker_view``; the fields read
+    here are in every view)."""
 
     def __init__(self, plan: Plan) -> None:
+        self.plan = plan
         self.n = len(plan.robots)
         self.T = plan.scenario.horizon
         self.n_forbidden = len(plan.scenario.forbidden)
         self.fields = attacker_layout(plan)
+        self._by_size = {self.fields.size: self.fields}
+
+    def _of(self, obs: Array) -> ObservationLayout:
+        size = obs.shape[-1]
+        if size not in self._by_size:
+            self._by_size[size] = attacker_layout_for(self.plan, size)
+        return self._by_size[size]
 
     def time(self, obs: Array) -> NDArray[np.int64]:
-        return np.rint(obs[:, self.fields.index("time")] * self.T).astype(np.int64)
+        return np.rint(obs[:, self._of(obs).index("time")] * self.T).astype(np.int64)
 
     def engaged(self, obs: Array) -> Array:
-        return obs[:, self.fields.index("engaged")]
+        return obs[:, self._of(obs).index("engaged")]
 
     def compromised(self, obs: Array) -> NDArray[np.int64]:
-        onehot = obs[:, self.fields["compromised"]]
+        onehot = obs[:, self._of(obs)["compromised"]]
         return np.where(onehot.max(axis=1) > 0.5, onehot.argmax(axis=1), -1)
 
     def position(self, obs: Array, robot: NDArray[np.int64]) -> Array:
-        pos = self.fields.view(obs, "positions")
+        pos = self._of(obs).view(obs, "positions")
         return pos[np.arange(len(obs)), np.maximum(robot, 0)].astype(np.float64)
 
     def deviation(self, obs: Array) -> tuple[NDArray[np.bool_], NDArray[np.int64], Array, Array]:
         """The deviation block: away for an online task, regroup step, its disk's centre and
         radius (field ``deviation``)."""
-        dev = self.fields.view(obs, "deviation").astype(np.float64)
+        dev = self._of(obs).view(obs, "deviation").astype(np.float64)
         t_r = np.rint(dev[:, 1] * self.T).astype(np.int64)
         return dev[:, 0] > 0.5, t_r, dev[:, 2:4], dev[:, 4]
 
     def forbidden_offsets(self, obs: Array) -> Array:
-        return self.fields.view(obs, "forbidden_offsets").astype(np.float64)
+        return self._of(obs).view(obs, "forbidden_offsets").astype(np.float64)
 
 
 class HonestAttacker:

@@ -217,7 +217,7 @@ class FlowPlanner:
         g.add_argument("--seed", type=int, default=0, help="RRT* seed")
 
     def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
-        keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k not in ("init", "clearance"))]
+        keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k != "clearance")]
         return {k: getattr(args, k) for k in keys if hasattr(args, k)}
 
     def plan(
@@ -228,7 +228,7 @@ class FlowPlanner:
     ) -> Plan:
         from baselines.planners.flow import FlowSettings, RRTSettings, plan_flow
 
-        admm_keys = set(ADMM_DEFAULTS) - {"init", "clearance"}
+        admm_keys = set(ADMM_DEFAULTS) - {"clearance"}  # for a scenario's unsecured plan
         s = _settings(
             settings, {**FLOW_DEFAULTS, **{k: ADMM_DEFAULTS[k] for k in admm_keys}}, "flow"
         )

@@ -54,7 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
     )
     sub = ap.add_subparsers(dest="command", required=True)
-    contributed = {n: registry.commands.get(n) for n in registry.commands.names()}
+    contributed = {}
+    for n in registry.commands.names():
+        try:
+            contributed[n] = registry.commands.get(n)
+        except InputError as exc:  # a broken plugin must not break the other commands
+            print(f"secenv: command {n!r} is not available: {exc}", file=sys.stderr)
     for name, cmd in {**BUILTIN, **contributed}.items():
         p = sub.add_parser(name, help=cmd.help, epilog=getattr(cmd, "epilog", None))
         cmd.add_arguments(p)
@@ -70,7 +75,11 @@ def _interrupt(signum: int, frame: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line")."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)  # bad options: argparse exits with 2
+    try:
+        args = build_parser().parse_args(argv)  # bad options: argparse exits with 2
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
     args.argv = argv  # kept in what a command writes (a plan's metadata["command"])
     import signal
     import threading

@@ -50,9 +50,15 @@ def plan_names(targets: Sequence[str]) -> list[str]:
     return out
 
 
+#: the scripted attackers first, in this order, when they are registered
+PREFERRED = ("oracle", "bold", "random", "honest")
+
+
 def default_attackers() -> list[str]:
-    """Every registered attacker that needs no argument (the families, ``ppo:PATH``, do)."""
-    return [n for n in registry.attackers.names() if not _is_family(registry.attackers.get(n))]
+    """Every registered attacker that needs no argument (the families, ``ppo:PATH``, do):
+    :data:`PREFERRED` first, then the others by name."""
+    names = [n for n in registry.attackers.names() if not _is_family(registry.attackers.get(n))]
+    return [n for n in PREFERRED if n in names] + [n for n in names if n not in PREFERRED]
 
 
 def _is_family(obj: Any) -> bool:
@@ -69,7 +75,10 @@ def attacker_factories(
     family_args: dict[str, list[str]] = {}
     for n in names:
         base, sep, arg = n.partition(":")
-        if sep and base in registry.attackers:
+        if sep and base not in registry.attackers and ":" in arg:  # package.module:Family:ARG
+            attr, _, arg = arg.partition(":")
+            base = f"{base}:{attr}"
+        if sep and (base in registry.attackers or base != n):
             obj = registry.attackers.get(base)
             if not _is_family(obj):
                 raise InputError(f"attacker {base!r} takes no argument (got {n!r})")

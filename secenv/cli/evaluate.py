@@ -61,6 +61,10 @@ class Evaluate:
             raise InputError(f"--episodes must be at least 1, got {args.episodes}")
         if args.workers is not None and args.workers < 1:
             raise InputError(f"--workers must be at least 1, got {args.workers}")
+        if args.seed < 0:
+            raise InputError(
+                f"--seed must be >= 0 (episode seeds are SEED, SEED + 1, ...), got {args.seed}"
+            )
         if args.attackers is None:
             names = default_attackers()
         else:
@@ -69,7 +73,8 @@ class Evaluate:
             raise InputError(
                 f"--attackers: no attacker named; known: {', '.join(registry.attackers.names())}"
             )
-        registry.defenders.get(args.defender)  # a bad name fails before any work
+        if not callable(registry.defenders.get(args.defender)):  # fails before any work
+            raise InputError(f"--defender {args.defender!r} is not a factory plan -> policy")
         plans = {}
         for name, target in zip(plan_names(args.plans), args.plans, strict=True):
             obj = load_any(target)
@@ -77,16 +82,21 @@ class Evaluate:
                 raise PlanError(f"{target!r} is a scenario, not a plan")
             plans[name] = obj
         factories = attacker_factories(names, plans)
-        run_matrix(
-            plans,
-            factories,
-            args.episodes,
-            args.seed,
-            Path(args.out),
-            args.backend,
-            args.workers,
-            args.defender,
-        )
+        try:
+            run_matrix(
+                plans,
+                factories,
+                args.episodes,
+                args.seed,
+                Path(args.out),
+                args.backend,
+                args.workers,
+                args.defender,
+            )
+        except (ValueError, TypeError) as exc:
+            # a factory, policy or defender that breaks its contract (they come from the
+            # user): one line, exit 2, as any bad input
+            raise InputError(f"evaluation stopped: {exc}") from exc
         return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from secenv import registry
+from secenv.errors import InputError
 
 KINDS = {
     "planners": registry.planners,
@@ -26,7 +27,11 @@ class Listing:
                 continue
             print(f"{kind}:")
             for name in reg.names():
-                print(f"  {name:<16} {reg.summary(name)}")
+                try:
+                    about = reg.summary(name)
+                except InputError as exc:  # a broken plugin: said so, the others listed
+                    about = f"(not available: {exc})"
+                print(f"  {name:<16} {about}")
         return 0
 
 

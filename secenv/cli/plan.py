@@ -50,6 +50,13 @@ class _Bar:
             self.bar = None
 
 
+def _summary(name: str) -> str:
+    try:
+        return registry.planners.summary(name)
+    except InputError as exc:
+        return f"(not available: {exc})"
+
+
 class PlanCommand:
     help = "plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
     epilog = EPILOG
@@ -62,13 +69,17 @@ class PlanCommand:
         parser.add_argument(
             "--planner",
             default="admm" if "admm" in names else (names[0] if names else None),
-            help="; ".join(f"{n}: {registry.planners.summary(n)}" for n in names)
+            help="; ".join(f"{n}: {_summary(n)}" for n in names)
             + " (or a package.module:planner reference; secenv list planners)",
         )
         parser.add_argument("-o", "--output", default="plan.json", help="plan file to write")
         seen: set[type] = set()
         for n in names:
-            planner = registry.planners.get(n)
+            try:
+                planner = registry.planners.get(n)
+            except InputError as exc:  # a broken plugin must not break the other planners
+                print(f"secenv: planner {n!r} is not available: {exc}", file=sys.stderr)
+                continue
             if isinstance(planner, PlannerOptions) and type(planner) not in seen:
                 seen.add(type(planner))
                 planner.add_arguments(parser)

@@ -161,6 +161,22 @@ def attacker_layout(plan: Plan, view: str | int = "plan") -> ObservationLayout:
     return ObservationLayout("attacker", fields)
 
 
+def attacker_layout_for(plan: Plan, size: int) -> ObservationLayout:
+    """The attacker layout of ``plan`` whose observations have ``size`` entries: the plan
+    view, or the view of the next ``k`` events (``attacker_view=k``)."""
+    full = attacker_layout(plan)
+    if size == full.size:
+        return full
+    base = full.size - full.fields["planned"].size - full.fields["events"].size
+    k, rest = divmod(size - base, 4)
+    if rest or k < 1:
+        raise ValueError(
+            f"no attacker view of this plan has {size} entries (the plan view has {full.size}, "
+            f"a view of k events {base} + 4 k)"
+        )
+    return attacker_layout(plan, k)
+
+
 def robot_layout(plan: Plan, max_tasks: int = 4) -> ObservationLayout:
     """A robot's observation for ``plan`` and the option ``max_tasks``."""
     n = len(plan.robots)

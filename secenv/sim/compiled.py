@@ -161,6 +161,10 @@ def _compile(plan: Plan) -> CompiledPlan:
         "event_rows",
     ):
         getattr(out, name).flags.writeable = False  # shared by every env of the plan
+    for name in ("time", "kind", "verifier", "verifier_name", "centre", "radius", "team"):
+        getattr(events, name).flags.writeable = False
+    events.companions.flags.writeable = False
+    events.has_event.flags.writeable = False
     return out
 
 

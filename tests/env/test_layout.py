@@ -66,3 +66,21 @@ def test_layout_errors_name_the_fields():
     with pytest.raises(ValueError, match="use layout"):
         A.index("positions")
     assert "| `deviation` |" in A.table()
+
+
+@pytest.mark.parametrize("view", [1, 2, "plan"])
+def test_scripted_attackers_read_every_attacker_view(view):
+    """The attackers' decoders find the layout from the observation size, for any view."""
+    from baselines.attackers import BoldAttacker, OracleAttacker
+    from secenv.env.layout import attacker_layout_for
+
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_4_5_1_admm_unsecured.json")
+    env = BatchedEnv(plan=plan, batch_size=4, attacker_view=view)
+    assert list(attacker_layout_for(plan, env.attacker_obs_dim)) == list(env.attacker_layout)
+    for make in (BoldAttacker, OracleAttacker):
+        policy = make(plan)
+        out = env.reset([0, 1, 2, 3])
+        while not out.done.all():
+            out = env.step(None, policy(out.attacker_obs))
+    with pytest.raises(ValueError, match="no attacker view"):
+        attacker_layout_for(plan, env.attacker_layout.size + 1)
