@@ -3,8 +3,8 @@
 All in one run on this machine, random actions, CBF on, 3 robots + attacker (the default
 scenario and plan):
 
-* single env: ``secenv.parallel_env()`` vs MPE ``simple_spread_v3`` (package ``mpe2``, install
-  with ``pip install -e '.[bench]'``) with the same number of agents (4);
+* single env: ``secenv.parallel_env()`` vs MPE ``simple_spread_v4`` (``_v3`` with an older
+  ``mpe2``; ``pip install -e '.[bench]'``; the script stops without it) with 4 agents too;
 * vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
 * the attacker's SB3 vector env (robots on their plan, random attacker) at B = 1, 32, 1024;
 * the CBF filter's cost per robot vs the same QP through cvxpy: the vectorized kernels on
@@ -16,6 +16,8 @@ scenario and plan):
 from __future__ import annotations
 
 import argparse
+import importlib
+import sys
 import time
 
 import numpy as np
@@ -65,6 +67,23 @@ def time_attacker_vec(b: int, steps: int, rng: np.random.Generator) -> float:
     return b * steps / (time.perf_counter() - t0)
 
 
+def mpe_reference():
+    """MPE's ``simple_spread`` with 4 agents: the newest version ``mpe2`` ships (``v4`` since
+    mpe2 1.1; ``v3`` before). Stops the script when there is none: a missing reference must
+    fail loudly, not print ``nan``."""
+    try:
+        import mpe2
+    except ImportError:
+        sys.exit("mpe2 is not installed: pip install -e '.[bench]' (the MPE reference)")
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            module = importlib.import_module(f"mpe2.{name}")
+        except ImportError:
+            continue
+        return name, module.parallel_env(N=4, continuous_actions=True, max_cycles=25)
+    sys.exit(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_v4 or _v3")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
@@ -72,17 +91,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
 
     ours = time_parallel(secenv.parallel_env(), args.steps, rng)
-    try:
-        from mpe2 import simple_spread_v3
-
-        mpe_env = simple_spread_v3.parallel_env(N=4, continuous_actions=True, max_cycles=25)
-        mpe = time_parallel(mpe_env, args.steps, rng)
-    except ImportError:
-        mpe = float("nan")
-        print("mpe2 not installed: pip install -e '.[bench]' for the MPE reference")
+    name, mpe_env = mpe_reference()
+    mpe = time_parallel(mpe_env, args.steps, rng)
     print(f"{'single env (4 agents)':<34} {'steps/s':>12}")
     print(f"{'secenv parallel_env, CBF on':<34} {ours:>12,.0f}")
-    print(f"{'MPE simple_spread_v3 (N=4)':<34} {mpe:>12,.0f}")
+    print(f"{'MPE ' + name + ' (N=4)':<34} {mpe:>12,.0f}")
     print(f"ratio secenv / MPE: {ours / mpe:.2f}x (issue target: 3x)\n")
 
     print(f"{'vector env (BatchedEnv)':<34} {'env-steps/s':>12}")
