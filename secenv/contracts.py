@@ -1,4 +1,5 @@
-"""The extension points of secenv: what a planner, an attacker and a defender must provide.
+"""The extension points of secenv: what a planner, an attacker, a defender, a reward term and
+a command must provide.
 
 Each contract is a :class:`typing.Protocol`; an object that has the methods fits, no base
 class is needed. :mod:`secenv.registry` keeps them by name, so that ``secenv plan``,
@@ -18,6 +19,9 @@ class is needed. :mod:`secenv.registry` keeps them by name, so that ``secenv pla
   each step and its run-time deviation requests (:class:`DefenderPolicy`,
   :class:`DefenderCommands`); the environment certifies each request, runs its departure
   check and applies it (:meth:`secenv.sim.core.SimCore.deviate`).
+- **Reward term**: ``term(env, result) -> (robot rewards, attacker rewards)`` for a step
+  (:class:`RewardTerm`, :mod:`secenv.env.rewards`).
+- **Command**: a ``secenv`` sub-command (:class:`Command`).
 """
 
 from __future__ import annotations
