@@ -5,7 +5,8 @@ Scenarios (:mod:`secenv.scenario`), plans (:mod:`secenv.plan`), the security aud
 generated worlds (:mod:`secenv.worlds`) and the geometry they rest on (:mod:`secenv.geometry`).
 """
 
-from secenv.env import env, parallel_env
+import secenv.env as env  # the package, callable: env() is the AEC env
+from secenv.env import parallel_env
 from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
 from secenv.runtime import Certificate, Deviation, DeviationTable, certify
 from secenv.scenario import Scenario, ScenarioError, load_scenario

@@ -293,3 +293,15 @@ def test_human_render_mode_draws_every_step_and_returns_none(monkeypatch):
     assert env.render() is None and len(pauses) == 5  # reset, 3 steps, explicit render
     env.close()
     env.close()
+
+
+def test_secenv_env_is_both_the_aec_env_and_the_package():
+    """``secenv.env()`` is the AEC env (PettingZoo's convention) and ``secenv.env.BatchedEnv``
+    the vector env: the package is callable, no function hides it."""
+    import secenv
+    from secenv.env import BatchedEnv
+
+    assert secenv.env.BatchedEnv is BatchedEnv
+    aec = secenv.env()
+    aec.reset(seed=0)
+    assert aec.agent_selection in aec.possible_agents
