@@ -76,3 +76,31 @@ def test_the_library_imports_nothing_from_baselines():
         "assert not loaded, loaded\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
+
+
+def test_registry_lookup_order_and_errors():
+    """This process's registrations win over entry points; references resolve; errors name
+    what is known."""
+    from secenv.errors import InputError
+    from secenv.registry import Registry, resolve
+
+    reg = Registry("thing", "secenv.attackers")  # the attackers' entry points as installed
+    assert "oracle" in reg and reg.get("oracle").__name__ == "OracleAttacker"
+    reg.register("oracle", object)
+    assert reg.get("oracle") is object  # a local registration wins
+    reg.unregister("oracle")
+    assert reg.get("oracle").__name__ == "OracleAttacker"
+    assert reg.get("secenv.errors:InputError") is InputError
+    for bad, message in [
+        ("nope", "unknown thing 'nope'; known: "),
+        ("no_such_module_xyz:thing", "cannot import"),
+        ("secenv.errors:Nothing", "has no attribute"),
+    ]:
+        with pytest.raises(InputError, match=message):
+            reg.get(bad)
+    with pytest.raises(InputError, match="not a reference"):
+        resolve("secenv.errors")
+    with pytest.raises(ValueError, match="without ':'"):
+        reg.register("a:b", object)
+    with pytest.raises(ValueError, match="exactly one"):
+        reg.register("x")
