@@ -59,15 +59,17 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import cvxpy as cp
 import numpy as np
 from numpy.typing import NDArray
 
 from secenv.geometry.ellipse import min_disk_distance_sum
 from secenv.geometry.polygon import ConvexPolygon, halfspaces
 from secenv.plan import Plan, VerificationEvent
+
+if TYPE_CHECKING:
+    import cvxpy as cp  # imported where the exact attack search runs (0.5 s)
 
 Array = NDArray[np.float64]
 Status = Literal["safe", "vulnerable", "marginal", "not attackable"]
@@ -287,6 +289,8 @@ def _chain_program(
     such that the point at fraction ``lam`` of the step's segment lies in ``F``, every bound
     tightened by :data:`ROBUST`.
     """
+    import cvxpy as cp
+
     m = len(chain.times)
     a, b = halfspaces(poly.vertices)
     y = cp.Variable((m, 2))
@@ -319,6 +323,8 @@ def _chain_program(
 
 def _solve(prob: cp.Problem) -> bool:
     """Solve with Clarabel; inaccurate solutions are accepted here and verified by the caller."""
+    import cvxpy as cp
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "solution may be inaccurate"
