@@ -67,7 +67,7 @@ from secenv.contracts import DefenderCommands, DefenderPolicy, RewardTerm
 from secenv.control.cbf import DeadlineFilter
 from secenv.env import rewards
 from secenv.env.actions import check_batch_action
-from secenv.env.layout import attacker_layout, robot_layout
+from secenv.env.layout import attacker_layout, robot_layout, state_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
 from secenv.plan import Plan, load_plan
@@ -218,6 +218,7 @@ class BatchedEnv:
         #: named fields of the observations (:mod:`secenv.env.layout`)
         self.robot_layout = robot_layout(self.plan, self.max_tasks)
         self.attacker_layout = attacker_layout(self.plan, self.attacker_view)
+        self.state_layout = state_layout(self.plan, self.max_tasks)
         self.robot_obs_dim = self.robot_layout.size
         self.attacker_obs_dim = self.attacker_layout.size
         self.state: SimState | None = None
@@ -335,6 +336,39 @@ class BatchedEnv:
             if not r.granted:
                 u[r.entry, r.robot] = tracking[r.entry, r.robot]
         return u
+
+    def global_state(self) -> NDArray[np.float32]:
+        """The global state ``(B, Ds)`` of every entry (fields: :attr:`state_layout`)."""
+        if self.state is None:
+            raise RuntimeError("call reset() first")
+        st, S = self.state, self.state_layout
+        b, T = self.batch_size, self.T
+        out = np.zeros((b, S.size), dtype=np.float32)
+        out[:, S.index("time")] = st.t / T
+        out[:, S["positions"]] = st.pos.reshape(b, -1)
+        out[:, S["planned"]] = self._reference_by_t.take(st.t, axis=0).reshape(b, -1)
+        target, _, active = self.compiled.deadlines(st.t, st.regroup_at)
+        away = st.regroup_at >= 0
+        t_next = np.where(away, st.regroup_at, self.compiled.next_event_by_t[st.t])
+        nxt = np.concatenate([((t_next - st.t[:, None]) / T)[..., None], target], axis=-1)
+        out[:, S["next_event"]] = np.where(active[..., None], nxt, 0.0).reshape(b, -1)
+        dev = np.stack([away, np.where(away, st.regroup_at / T, 0.0)], axis=-1)
+        out[:, S["away"]] = dev.reshape(b, -1)
+        has = st.compromised >= 0
+        out[np.flatnonzero(has), S["compromised"].start + st.compromised[has]] = 1.0
+        out[:, S.index("engaged")] = self.engaged
+        m = self.max_tasks
+        if m and st.tasks.position.shape[1]:
+            live = st.tasks.status == ACTIVE  # (B, M_all)
+            order = np.argsort(~live, axis=1, kind="stable")[:, :m]
+            slots = np.zeros((b, m, 3))
+            k = order.shape[1]
+            keep = np.take_along_axis(live, order, axis=1)
+            pos = np.take_along_axis(st.tasks.position, order[..., None], axis=1)
+            slots[:, :k, :2] = np.where(keep[..., None], pos, 0.0)
+            slots[:, :k, 2] = keep
+            out[:, S["tasks"]] = slots.reshape(b, -1)
+        return out
 
     # --- observations -------------------------------------------------------------------------
     def _output(self, robot_r: Array, att_r: Array) -> StepOutput:

@@ -193,3 +193,30 @@ def robot_layout(plan: Plan, max_tasks: int = 4) -> ObservationLayout:
             ("tasks", (max_tasks, 3), "active online tasks (x, y, active), nearest first"),
         ],
     )
+
+
+def state_layout(plan: Plan, max_tasks: int = 4) -> ObservationLayout:
+    """The global state (``env.state()``): what a centralized critic needs, for every robot."""
+    n = len(plan.robots)
+    return ObservationLayout(
+        "state",
+        [
+            ("time", (1,), "t / T"),
+            ("positions", (n, 2), "every robot's position, plan order"),
+            ("planned", (n, 2), "every robot's planned position now"),
+            (
+                "next_event",
+                (n, 3),
+                "each robot's next check: (steps to it / T, its planned "
+                "point x, y); a deviating robot's is its regroup; zeros after its last",
+            ),
+            (
+                "away",
+                (n, 2),
+                "(1, regroup step / T) for a robot away for an online task, else zeros",
+            ),
+            ("compromised", (n,), "one-hot of the compromised robot (all zero without)"),
+            ("engaged", (1,), "1 once the attacker has driven its robot"),
+            ("tasks", (max_tasks, 3), "the first active online tasks (x, y, 1), zeros if fewer"),
+        ],
+    )

@@ -59,6 +59,7 @@ class SecEnvParallel(ParallelEnv):
             a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in self._env.robot_ids
         }
         self.action_spaces[ATTACKER] = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.state_space = spaces.Box(-bound, bound, (self._env.state_layout.size,), np.float32)
         self._renderer: Any = None
         self._last: StepOutput | None = None
 
@@ -111,14 +112,11 @@ class SecEnvParallel(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> NDArray[np.float32]:
-        """Global state: ``t/T``, every robot's position and the compromised robot's one-hot."""
-        st = self._env.state
-        onehot = np.zeros(self._env.n)
-        if st is not None and st.compromised[0] >= 0:
-            onehot[st.compromised[0]] = 1.0
-        t = 0.0 if st is None else st.t[0] / self._env.T
-        pos = np.zeros(2 * self._env.n) if st is None else st.pos[0].ravel()
-        return np.concatenate([[t], pos, onehot]).astype(np.float32)
+        """The global state for a centralized critic (fields, documented one by one:
+        ``env.state_layout``, :func:`secenv.env.layout.state_layout`; zeros before reset)."""
+        if self._env.state is None:
+            return np.zeros(self._env.state_layout.size, dtype=np.float32)
+        return self._env.global_state()[0]
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:

@@ -84,3 +84,52 @@ def test_scripted_attackers_read_every_attacker_view(view):
             out = env.step(None, policy(out.attacker_obs))
     with pytest.raises(ValueError, match="no attacker view"):
         attacker_layout_for(plan, env.attacker_layout.size + 1)
+
+
+def test_the_global_state_decodes_to_the_state():
+    """``state()`` fields against the simulator state, with online tasks and deviations."""
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_6_6_admm.json")
+    env = BatchedEnv(plan=plan, batch_size=8, max_tasks=3)
+    env.reset(list(range(8)))
+    T = plan.scenario.horizon
+    seen_away = seen_task = False
+    while True:
+        st = env.state
+        g = env.state_layout.as_dict(env.global_state())
+        np.testing.assert_allclose(g["time"][:, 0], st.t / T, rtol=1e-6)
+        np.testing.assert_allclose(g["positions"], st.pos, atol=1e-5)
+        np.testing.assert_allclose(
+            g["planned"], env.core.reference[:, st.t].transpose(1, 0, 2), atol=1e-5
+        )
+        away = st.regroup_at >= 0
+        np.testing.assert_array_equal(g["away"][..., 0] > 0.5, away)
+        np.testing.assert_allclose(
+            g["away"][..., 1], np.where(away, st.regroup_at / T, 0), atol=1e-6
+        )
+        for b in range(8):
+            for i, r in enumerate(plan.robots):
+                later = [e.t for e in r.events if e.t > st.t[b]]
+                t_n = st.regroup_at[b, i] if away[b, i] else (min(later) if later else -1)
+                want = 0.0 if t_n < 0 else (t_n - st.t[b]) / T
+                assert g["next_event"][b, i, 0] == pytest.approx(want, abs=1e-6)
+                if t_n >= 0:
+                    np.testing.assert_allclose(
+                        g["next_event"][b, i, 1:], env.core.reference[i, t_n], atol=1e-5
+                    )
+        live = st.tasks.status == 1
+        assert np.array_equal(g["tasks"][..., 2].sum(axis=1), np.minimum(live.sum(axis=1), 3))
+        seen_away |= bool(away.any())
+        seen_task |= bool(live.any())
+        if env.step(None, None).done.all():
+            break
+    assert seen_away and seen_task  # the checks above met deviations and tasks
+
+
+def test_pettingzoo_state_test_passes():
+    from pettingzoo.test import state_test
+
+    import secenv
+
+    env = secenv.parallel_env()
+    assert env.state_space.shape == (env._env.state_layout.size,)
+    state_test(secenv.env(), secenv.parallel_env())
