@@ -1,12 +1,15 @@
 """PettingZoo parallel environment: a batch-of-one view of :class:`BatchedEnv`.
 
-``secenv.parallel_env(scenario=..., plan=..., **options)``; with no arguments it runs the default
-scenario with its shipped plan. Agents, actions, observations and rewards are documented in
-:mod:`secenv.env.batched`. ``infos[agent]`` holds the step ``t``; the attacker's info also holds
-every alarm (robot, event, kind, verifier, distance, allowed), every intrusion and the
-compromised robot; a robot's info holds the alarms naming it, whether it intruded, the tasks it
-served and whether the CBF filter changed its command (``cbf_intervened``) or had to fall back
-(``cbf_infeasible``).
+``secenv.parallel_env(scenario=..., plan=..., render_mode=..., max_cycles=..., **options)``; with
+no arguments it runs the default scenario with its shipped plan. ``max_cycles=K`` truncates an
+episode after ``K`` steps (``truncations`` true; the mission ends at the horizon with
+``terminations`` otherwise). ``state()`` is the global state (``state_space``;
+:func:`secenv.env.layout.state_layout`). Agents, actions, observations and rewards are
+documented in :mod:`secenv.env.batched`. ``infos[agent]`` holds the step ``t``; the
+attacker's info also holds every alarm (robot, event, kind, verifier, distance, allowed), every
+intrusion and the compromised robot; a robot's info holds the alarms naming it, whether it
+intruded, the tasks it served and whether the CBF filter changed its command
+(``cbf_intervened``) or had to fall back (``cbf_infeasible``).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pettingzoo import ParallelEnv
 
 from secenv.env.actions import check_agent_action
 from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.errors import check_int
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
@@ -41,11 +45,17 @@ class SecEnvParallel(ParallelEnv):
         scenario: Scenario | str | None = None,
         plan: Plan | str | None = None,
         render_mode: str | None = None,
+        max_cycles: int | None = None,
         **options: Any,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        if max_cycles is not None:
+            check_int("max_cycles", max_cycles, 1)
         self.render_mode = render_mode
+        #: truncate episodes after this many steps (``None``: they end at the horizon only)
+        self.max_cycles = max_cycles
+        self._cycles = 0
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.possible_agents = [*self._env.robot_ids, ATTACKER]
         self._agent_set = frozenset(self.possible_agents)
@@ -81,6 +91,7 @@ class SecEnvParallel(ParallelEnv):
             seed = int(np.random.SeedSequence().entropy % (2**32))
         out = self._env.reset([seed])
         self.agents = list(self.possible_agents)
+        self._cycles = 0
         self._last = out
         infos = {a: {"t": 0} for a in self.agents}
         infos[ATTACKER]["compromised"] = self._compromised_id()
@@ -102,10 +113,12 @@ class SecEnvParallel(ParallelEnv):
         rewards = dict(zip(self._env.robot_ids, out.robot_reward[0].tolist(), strict=True))
         rewards[ATTACKER] = float(out.attacker_reward[0])
         done = bool(out.done[0])
+        self._cycles += 1
+        cut = not done and self.max_cycles is not None and self._cycles >= self.max_cycles
         terminations = dict.fromkeys(self.agents, done)
-        truncations = dict.fromkeys(self.agents, False)
+        truncations = dict.fromkeys(self.agents, cut)
         infos = self._infos(out)
-        if done:
+        if done or cut:
             self.agents = []
         if self.render_mode == "human":
             self.render()

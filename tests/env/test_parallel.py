@@ -305,3 +305,27 @@ def test_secenv_env_is_both_the_aec_env_and_the_package():
     aec = secenv.env()
     aec.reset(seed=0)
     assert aec.agent_selection in aec.possible_agents
+
+
+def test_max_cycles_truncates_and_passes_pettingzoos_test():
+    import pytest
+    from pettingzoo.test import max_cycles_test
+
+    import secenv
+
+    max_cycles_test(secenv)
+    env = secenv.parallel_env(max_cycles=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, term, trunc, _ = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert not any(term.values()) and all(trunc.values()) and env.agents == []
+    env.reset(seed=1)  # a new episode counts again
+    assert env.agents == env.possible_agents
+    long = secenv.parallel_env(max_cycles=10_000)  # beyond the horizon: ends by termination
+    long.reset(seed=0)
+    while long.agents:
+        _, _, term, trunc, _ = long.step({a: long.action_space(a).sample() for a in long.agents})
+    assert all(term.values()) and not any(trunc.values())
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="max_cycles must be an integer"):
+            secenv.parallel_env(max_cycles=bad)
