@@ -26,6 +26,8 @@ Index = NDArray[np.int64]
 #: compiled plans kept (by digest) for reuse
 CACHE_SIZE = 16
 _cache: OrderedDict[str, CompiledPlan] = OrderedDict()
+#: plan objects already looked up, by id (each entry keeps its plan alive, so ids stay unique)
+_known: OrderedDict[int, tuple[Plan, CompiledPlan]] = OrderedDict()
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,16 +94,25 @@ class CompiledPlan:
 
 
 def compile_plan(plan: Plan) -> CompiledPlan:
-    """The compiled tables of ``plan``, built once per plan content (kept by digest)."""
+    """The compiled tables of ``plan``, built once per plan content (kept by digest).
+
+    The same plan object is found without hashing it again (the digest serializes the whole
+    plan, about 2 ms for the Sec. 5.7 one, and an env asks three times).
+    """
+    known = _known.get(id(plan))
+    if known is not None and known[0] is plan:  # the entry holds the plan: its id is its own
+        return known[1]
     key = plan.digest()
-    hit = _cache.get(key)
-    if hit is not None:
-        _cache.move_to_end(key)
-        return hit
-    compiled = _compile(plan)
-    _cache[key] = compiled
+    compiled = _cache.get(key)
+    if compiled is None:
+        compiled = _compile(plan)
+        _cache[key] = compiled
+    _cache.move_to_end(key)
     while len(_cache) > CACHE_SIZE:
         _cache.popitem(last=False)
+    _known[id(plan)] = (plan, compiled)
+    while len(_known) > 4 * CACHE_SIZE:
+        _known.popitem(last=False)
     return compiled
 
 

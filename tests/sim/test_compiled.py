@@ -47,3 +47,17 @@ def test_one_copy_per_plan_shared_and_read_only():
         a.compiled.reference[0, 0] = 0.0
     with pytest.raises(ValueError, match="read-only"):
         a.compiled.deadline_budget_by_t[0] = 0.0
+
+
+def test_the_same_plan_object_is_found_without_hashing_it(monkeypatch):
+    from secenv.plan import Plan
+
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_6_6_admm.json")
+    first = compile_plan(plan)
+
+    def no_digest(self):
+        raise AssertionError("digest computed again")
+
+    monkeypatch.setattr(Plan, "digest", no_digest)
+    assert compile_plan(plan) is first
+    BatchedEnv(plan=plan, batch_size=2)  # core, filter and certifier: no digest either
