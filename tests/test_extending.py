@@ -104,3 +104,42 @@ def test_registry_lookup_order_and_errors():
         reg.register("a:b", object)
     with pytest.raises(ValueError, match="exactly one"):
         reg.register("x")
+
+
+def test_attackers_by_name_family_and_reference(tmp_path):
+    """Every spelling of ``--attackers``: a name, a family with its argument, a reference to a
+    factory, a reference to a family with its argument; and through ``secenv evaluate``."""
+    from baselines.attackers.policies import HonestAttacker
+    from baselines.attackers.registered import PPOFamily
+    from secenv.cli import main
+    from secenv.cli.common import _split, attacker_factories
+    from secenv.errors import InputError
+
+    assert _split("oracle") == ("oracle", None)
+    assert _split("ppo:runs/a") == ("ppo", "runs/a")
+    assert _split("a.b:C") == ("a.b:C", None)
+    assert _split("a.b:C:runs/a") == ("a.b:C", "runs/a")
+    ref = "baselines.attackers.policies:HonestAttacker"
+    assert attacker_factories([ref]) == {ref: HonestAttacker}
+    for spec in ("ppo:nowhere", "baselines.attackers.registered:PPO:nowhere"):
+        with pytest.raises(InputError, match="no trained model"):
+            attacker_factories([spec])
+    with pytest.raises(InputError, match="takes no argument"):
+        attacker_factories(["oracle:x"])
+    with pytest.raises(InputError, match="needs an argument"):
+        attacker_factories(["baselines.attackers.registered:PPO"])
+    assert isinstance(registry.attackers.get("ppo"), PPOFamily)
+    argv = [
+        "evaluate",
+        "thesis_4_5_1_admm",
+        "--attackers",
+        f"{ref},bold",
+        "--episodes",
+        "5",
+        "--backend",
+        "serial",
+        "--out",
+        str(tmp_path / "e"),
+    ]
+    assert main(argv) == 0
+    assert ref in (tmp_path / "e" / "matrix.csv").read_text()

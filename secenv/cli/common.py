@@ -65,34 +65,42 @@ def _is_family(obj: Any) -> bool:
     return isinstance(obj, AttackerFamily) and not callable(obj)
 
 
+def _split(spec: str) -> tuple[str, str | None]:
+    """``NAME``, ``FAMILY:ARG``, ``pkg.mod:attr`` or ``pkg.mod:Family:ARG`` as
+    ``(name or reference, argument or None)``."""
+    head, sep, rest = spec.partition(":")
+    if not sep:
+        return spec, None
+    if head in registry.attackers:  # a registered family and its argument
+        return head, rest
+    attr, sep, arg = rest.partition(":")
+    return f"{head}:{attr}", arg if sep else None
+
+
 def attacker_factories(
     names: Sequence[str], plans: Mapping[str, Plan] | None = None
 ) -> dict[str, Callable[[Plan], Any]]:
     """Attacker factories by column name, from :data:`secenv.registry.attackers`: a name, a
     family with its argument (``ppo:PATH``, repeatable: one column) or a
-    ``package.module:factory`` reference."""
-    out: dict[str, Callable[[Plan], Any]] = {}
+    ``package.module:factory`` reference (``package.module:Family:ARG`` for a family)."""
+    out: dict[str, Any] = {}
     family_args: dict[str, list[str]] = {}
     for n in names:
-        base, sep, arg = n.partition(":")
-        if sep and base not in registry.attackers and ":" in arg:  # package.module:Family:ARG
-            attr, _, arg = arg.partition(":")
-            base = f"{base}:{attr}"
-        if sep and (base in registry.attackers or base != n):
-            obj = registry.attackers.get(base)
+        name, arg = _split(n)
+        obj = registry.attackers.get(name)
+        if arg is not None:
             if not _is_family(obj):
-                raise InputError(f"attacker {base!r} takes no argument (got {n!r})")
-            family_args.setdefault(base, []).append(arg)
-            out.setdefault(base, obj)  # keeps the column order
-            continue
-        obj = registry.attackers.get(n)
-        if _is_family(obj):
+                raise InputError(f"attacker {name!r} takes no argument (got {n!r})")
+            family_args.setdefault(name, []).append(arg)
+            out.setdefault(name, obj)  # keeps the column order
+        elif _is_family(obj):
             raise InputError(f"attacker {n!r} needs an argument: {n}:PATH ({obj.summary})")
-        if not callable(obj):
+        elif not callable(obj):
             raise InputError(f"attacker {n!r} is not a factory plan -> policy: {obj!r}")
-        out[n] = obj
-    for base, args in family_args.items():
-        out[base] = out[base].factory(args, plans or {})
+        else:
+            out[n] = obj
+    for name, args in family_args.items():
+        out[name] = out[name].factory(args, plans or {})
     return out
 
 
