@@ -7,8 +7,9 @@ scenario and plan):
   ``mpe2``; ``pip install -e '.[bench]'``; the script stops without it) with 4 agents too;
 * vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
 * the attacker's SB3 vector env (robots on their plan, random attacker) at B = 1, 32, 1024;
-* the CBF filter's cost per robot vs the same QP through cvxpy: the vectorized kernels on
-  3,072 robots (B = 1,024) and the plain-Python path on the 3 robots of one env.
+* the CBF filter's cost per robot vs the same QP through cvxpy (the test reference in
+  ``tests/reference/cbf.py``): the compiled filter on 3,072 robots (B = 1,024) and on the 3
+  robots of one env.
 
     .venv/bin/python benchmarks/env_step.py [--steps 2000]
 """
@@ -19,12 +20,16 @@ import argparse
 import importlib
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 import secenv
-from secenv.control import certify_commands, certify_cvxpy
+from secenv.control import certify_commands
 from secenv.env import BatchedEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests/
+from tests.reference.cbf import certify_cvxpy
 
 
 def time_parallel(env, steps: int, rng: np.random.Generator) -> float:
@@ -136,18 +141,18 @@ def main() -> None:
             obstacles,
         )
     t_few = (time.perf_counter() - t0) / (reps_few * 3)
-    m = 50
+    m, polygons = 50, list(obstacles.polygons)
     t0 = time.perf_counter()
     for i in range(m):
         certify_cvxpy(
-            pos[i], u_nom[i], target[i], float(budget[i]), bool(active[i]), step, obstacles
+            pos[i], u_nom[i], target[i], float(budget[i]), bool(active[i]), step, polygons
         )
     t_cvx = (time.perf_counter() - t0) / m
     print(f"\n{'CBF filter, per robot':<34} {'us':>12}")
-    print(f"{'secenv vectorized (3072 robots)':<34} {t_ours * 1e6:>12.2f}")
-    print(f"{'secenv plain Python (3 robots)':<34} {t_few * 1e6:>12.2f}")
+    print(f"{'secenv, 3072 robots per call':<34} {t_ours * 1e6:>12.2f}")
+    print(f"{'secenv, 3 robots per call':<34} {t_few * 1e6:>12.2f}")
     print(f"{'cvxpy + Clarabel, one by one':<34} {t_cvx * 1e6:>12.1f}")
-    print(f"speed-up: vectorized {t_cvx / t_ours:,.0f}x, plain Python {t_cvx / t_few:,.0f}x")
+    print(f"speed-up: 3072 per call {t_cvx / t_ours:,.0f}x, 3 per call {t_cvx / t_few:,.0f}x")
 
 
 if __name__ == "__main__":

@@ -1,96 +1,35 @@
-"""One kernel for every batch size? The polygon-set kernels three ways, side by side.
+"""One kernel for every batch size: the compiled kernels against their numpy references.
 
-The library has two copies of its hot geometry kernels: vectorized numpy
-(:class:`secenv.geometry.PolygonSet`, fast for many points) and plain Python floats
-(``first_entry``, ``closest``: fast for the few points of a single env, where numpy's call
-overhead dominates), with switch-over thresholds tuned on one machine. This script measures a
-third option, one numba-compiled loop for every size, on the two kernels the env calls every
-step (the first contact of step segments, and the closest point of each forbidden region),
-for R = 3, 48 and 3,072 points, in one run. It checks that the three agree before timing.
+The library's hot kernels (the first contact of step segments, the closest point of each
+forbidden region, the CBF filter) are numba loops that serve every batch size
+(:mod:`secenv.geometry.kernels`, :mod:`secenv.control.kernels`). Before them the library kept a
+vectorized numpy copy of each (now the test reference in ``tests/reference/``) and a
+plain-Python copy for small batches, with switch-over thresholds. This script times the
+compiled kernel against the numpy reference for R = 3, 48 and 3,072 points (a single env, a
+small batch, B = 1,024 envs of 3 robots), in one run, after checking that they agree.
 
-    pip install -e '.[bench]'          # numba; the script stops when it is missing
     .venv/bin/python benchmarks/kernels.py
 """
 
 from __future__ import annotations
 
-import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from secenv.geometry.polygon_set import PolygonSet, closest, first_entry, first_min
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests/
+from secenv.control import certify_commands
+from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import load_plan
 from secenv.scenario import CONFIG_DIR
-
-try:
-    import numba
-except ImportError:  # a missing reference must not print a number
-    sys.exit("numba is not installed: pip install -e '.[bench]' (this comparison needs it)")
-
-
-def edge_table(ps) -> tuple[np.ndarray, np.ndarray]:
-    """``(P, m, 8)`` edges ``(nx, ny, offset, sx, sy, ex, ey, |e|^2)`` and counts ``(P,)``."""
-    tuples = ps.edge_tuples
-    m = max(len(e) for e in tuples)
-    out = np.zeros((len(tuples), m, 8))
-    for k, e in enumerate(tuples):
-        out[k, : len(e)] = e
-    return out, np.array([len(e) for e in tuples], dtype=np.int64)
-
-
-@numba.njit(cache=True)
-def first_contact_nb(edges, counts, x0, y0, x1, y1, reach):  # pragma: no cover - compiled
-    out = np.full(x0.shape[0], np.inf)
-    for r in range(x0.shape[0]):
-        dx, dy = x1[r] - x0[r], y1[r] - y0[r]
-        for k in range(edges.shape[0]):
-            near = True
-            for j in range(counts[k]):
-                if edges[k, j, 0] * x0[r] + edges[k, j, 1] * y0[r] - edges[k, j, 2] > reach:
-                    near = False
-                    break
-            if not near:
-                continue
-            lo, hi, miss = 0.0, 1.0, False
-            for j in range(counts[k]):
-                nx, ny, off = edges[k, j, 0], edges[k, j, 1], edges[k, j, 2]
-                num = off - (nx * x0[r] + ny * y0[r])
-                den = nx * dx + ny * dy
-                if den < 0:
-                    lo = max(lo, num / den)
-                elif den > 0:
-                    hi = min(hi, num / den)
-                elif num < 0:
-                    miss = True
-                    break
-            if not miss and lo <= hi and lo < out[r]:
-                out[r] = lo
-    return out
-
-
-@numba.njit(cache=True)
-def closest_nb(edges, counts, x, y):  # pragma: no cover - compiled
-    out = np.empty((x.shape[0], edges.shape[0], 2))
-    for r in range(x.shape[0]):
-        for k in range(edges.shape[0]):
-            inside, best, bx, by = True, math.inf, x[r], y[r]
-            for j in range(counts[k]):
-                nx, ny, off, sx, sy, ex, ey, esq = edges[k, j]
-                if nx * x[r] + ny * y[r] - off > 0.0:
-                    inside = False
-                s = min(max(((x[r] - sx) * ex + (y[r] - sy) * ey) / esq, 0.0), 1.0)
-                qx, qy = sx + s * ex, sy + s * ey
-                d2 = (x[r] - qx) ** 2 + (y[r] - qy) ** 2
-                if d2 < best:
-                    best, bx, by = d2, qx, qy
-            out[r, k, 0] = x[r] if inside else bx
-            out[r, k, 1] = y[r] if inside else by
-    return out
+from tests.reference.cbf import certify_numpy
+from tests.reference.polygon_set import NumpyPolygonSet
 
 
 def per_call(fn, reps: int) -> float:
+    """Microseconds per call (after one warm-up call, which compiles or loads the cache)."""
     fn()
     t0 = time.perf_counter()
     for _ in range(reps):
@@ -98,83 +37,61 @@ def per_call(fn, reps: int) -> float:
     return (time.perf_counter() - t0) / reps * 1e6
 
 
-def numpy_first_contact(ps, x0, y0, x1, y1):
-    """The vectorized kernel alone (no plain-Python path below a threshold)."""
-    hit, s_in = ps.segment_hits_xy(x0, y0, x1, y1)
+def numpy_first_contact(ref: NumpyPolygonSet, start, end):
+    hit, s_in = ref.segment_hits_xy(start[:, 0], start[:, 1], end[:, 0], end[:, 1])
     return np.where(hit, s_in, np.inf).min(axis=0)
 
 
-def numpy_closest(ps, x, y):
-    qx, qy, d2 = ps.edge_points_xy(x, y)
-    bx, by = first_min(d2, qx, qy)[1:]
-    inside = ps.depth_xy(x, y) <= 0.0
-    return np.stack([np.where(inside, x, bx), np.where(inside, y, by)], -1).transpose(1, 0, 2)
-
-
-def measure(ps, polys, edges, counts, start, end, reach) -> None:
-    R = len(start)
-    x0, y0 = start[:, 0].copy(), start[:, 1].copy()
-    x1, y1 = end[:, 0].copy(), end[:, 1].copy()
-    pairs = list(zip(start.tolist(), end.tolist(), strict=True))
-
-    def python_first(pairs=pairs):
-        return [first_entry(polys, *a, *b, reach) for a, b in pairs]
-
-    pts = start.tolist()
-
-    def python_closest():
-        return [[closest(e, a, b) for e in polys] for a, b in pts]
-
-    results = [
-        ps.first_contact(start, end, reach),
-        numpy_first_contact(ps, x0, y0, x1, y1),
-        np.array(python_first()),
-        first_contact_nb(edges, counts, x0, y0, x1, y1, reach),
-    ]
-    assert all(np.allclose(results[0], r) for r in results), "first contact: disagree"
-    results = [
-        ps.closest_points(start),
-        numpy_closest(ps, x0, y0),
-        np.array(python_closest()),
-        closest_nb(edges, counts, x0, y0),
-    ]
-    assert all(np.allclose(results[0], r) for r in results), "closest points: disagree"
-    reps = max(20, 20000 // R)
-    row = [
-        per_call(lambda s=start, e=end: ps.first_contact(s, e, reach), reps),
-        per_call(lambda: numpy_first_contact(ps, x0, y0, x1, y1), reps),
-        per_call(python_first, reps),
-        per_call(lambda: first_contact_nb(edges, counts, x0, y0, x1, y1, reach), reps),
-    ]
-    print(f"{'first contact':<16}{R:>6}" + "".join(f"{t:>10.1f}" for t in row))
-    row = [
-        per_call(lambda s=start: ps.closest_points(s), reps),
-        per_call(lambda: numpy_closest(ps, x0, y0), reps),
-        per_call(python_closest, reps),
-        per_call(lambda: closest_nb(edges, counts, x0, y0), reps),
-    ]
-    print(f"{'closest points':<16}{R:>6}" + "".join(f"{t:>10.1f}" for t in row))
+def numpy_closest(ref: NumpyPolygonSet, p):
+    qx, qy = ref.closest_xy(p[:, 0], p[:, 1])
+    return np.stack([qx.T, qy.T], axis=-1)
 
 
 def main() -> int:
     plan = load_plan(CONFIG_DIR / "plans" / "thesis_4_5_1_admm.json")
     sc = plan.scenario
-    ps = PolygonSet(sc.obstacle_polygons() + sc.forbidden_polygons())
-    polys = ps.edge_tuples
-    edges, counts = edge_table(ps)
+    polys = sc.obstacle_polygons() + sc.forbidden_polygons()
+    ps, ref = PolygonSet(polys), NumpyPolygonSet(polys)
+    obstacles = sc.obstacle_polygons()
+    obs = PolygonSet(obstacles)
     rng = np.random.default_rng(0)
-    reach = 0.75  # steps no longer than this (v_max dt = 0.5 here)
-    print(f"numba {numba.__version__}, {len(ps)} polygons; us per call, lower is better")
-    print(f"{'kernel':<16}{'R':>6}{'library':>10}{'numpy':>10}{'Python':>10}{'numba':>10}")
+    reach, step = 0.75, 0.5  # steps no longer than the reach (v_max dt = 0.5 here)
     lo, hi = np.asarray(sc.bounds)
+    print(f"{len(polys)} polygons ({len(obstacles)} obstacles); us per call, lower is better")
+    print(f"{'kernel':<16}{'R':>6}{'compiled':>10}{'numpy':>10}{'ratio':>8}")
     for R in (3, 48, 3072):
         start = rng.uniform(lo, hi, (R, 2))
-        measure(ps, polys, edges, counts, start, start + rng.uniform(-0.35, 0.35, (R, 2)), reach)
-    print(
-        "library: PolygonSet as the env calls it (plain Python below its threshold); numpy: "
-        "the vectorized kernel alone; Python: the plain-float twin alone; numba: one compiled "
-        "loop for every size (compiled once, cached on disk)"
-    )
+        end = start + rng.uniform(-0.35, 0.35, (R, 2))
+        target = start + rng.uniform(-2, 2, (R, 2))
+        budget, active = rng.uniform(0, 2, R), rng.uniform(size=R) < 0.85
+        u_nom = rng.uniform(-1.5, 1.5, (R, 2))
+        first = ps.first_contact(start, end, reach)
+        assert np.allclose(first, numpy_first_contact(ref, start, end))
+        assert np.allclose(ps.closest_points(start), numpy_closest(ref, start))
+        args = (start, u_nom, target, budget, active, step)
+        assert np.allclose(certify_commands(*args, obs)[0], certify_numpy(*args, obstacles)[0])
+        reps = max(20, 20000 // R)
+        rows = [
+            (
+                "first contact",
+                lambda s=start, e=end: ps.first_contact(s, e, reach),
+                lambda s=start, e=end: numpy_first_contact(ref, s, e),
+            ),
+            (
+                "closest points",
+                lambda s=start: ps.closest_points(s),
+                lambda s=start: numpy_closest(ref, s),
+            ),
+            (
+                "CBF filter",
+                lambda a=args: certify_commands(*a, obs),
+                lambda a=args: certify_numpy(*a, obstacles),
+            ),
+        ]
+        for name, ours, theirs in rows:
+            t_ours, t_ref = per_call(ours, reps), per_call(theirs, reps)
+            print(f"{name:<16}{R:>6}{t_ours:>10.1f}{t_ref:>10.1f}{t_ref / t_ours:>7.1f}x")
+    print("compiled: the library (numba, one loop for every size); numpy: tests/reference")
     return 0
 
 

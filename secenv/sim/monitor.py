@@ -28,7 +28,6 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.geometry.vectors import norm2
 from secenv.plan import Plan
 
 #: Slack (m) on every distance check: plans come from numerical optimizers.
@@ -50,12 +49,13 @@ class Alarm:
 
 
 class DueEvents(NamedTuple):
-    """The ``K`` events due at one step, robot-major, as arrays ready for a batch."""
+    """``K`` events as arrays ready for a batch: every event of a plan sorted by step, then
+    robot-major (:attr:`EventTable.due_all`), or the slice due at one step."""
 
     robot: NDArray[np.int64]  # (K,)
     event: NDArray[np.int64]  # (K,) index in the robot's chain
     centre_robot: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else 0
-    pair: NDArray[np.float64]  # (K, 1) 1.0 for coobs/regroup (centre: the verifier), else 0.0
+    pair: NDArray[np.bool_]  # (K,) coobs/regroup (the centre is the verifier)
     fixed: NDArray[np.float64]  # (K, 2) the fixed centre of camera/base events, else 0
     limit: NDArray[np.float64]  # (K,) radius + CHECK_TOL
     watcher: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else -2 (never a robot)
@@ -82,12 +82,17 @@ class EventTable:
     #: kinds, verifier names and radii as nested Python lists ``[robot][event]`` (readable
     #: alarms without numpy scalars)
     event_lists: tuple[list[list[str]], list[list[str]], list[list[float]]]
-    #: the events due at each step ``0..T`` (``None``: none), robot-major
-    due_by_t: tuple[DueEvents | None, ...]
+    #: every event sorted by step, then robot-major; those of step ``t`` (``0..T``) are rows
+    #: ``due_start[t]:due_start[t + 1]``
+    due_all: DueEvents
+    due_start: NDArray[np.int64]  # (T+2,)
 
     def due(self, t: int) -> DueEvents | None:
         """The events due at step ``t`` (``None``: none, and past the horizon)."""
-        return self.due_by_t[t] if 0 <= t < len(self.due_by_t) else None
+        if not 0 <= t < len(self.due_start) - 1 or self.due_start[t] == self.due_start[t + 1]:
+            return None
+        rows = slice(int(self.due_start[t]), int(self.due_start[t + 1]))
+        return DueEvents(*(a[rows] for a in self.due_all))
 
     @classmethod
     def from_plan(cls, plan: Plan, reference: NDArray[np.float64] | None = None) -> EventTable:
@@ -133,9 +138,7 @@ class EventTable:
             near & mates[None],
             has_event,
             (kind.tolist(), vname.tolist(), radius.tolist()),
-            tuple(
-                _due(time, verifier, centre, radius, t) for t in range(plan.scenario.horizon + 1)
-            ),
+            *_due(time, verifier, centre, radius, plan.scenario.horizon),
         )
 
 
@@ -144,23 +147,28 @@ def _due(
     verifier: NDArray[np.int64],
     centre: NDArray[np.float64],
     radius: NDArray[np.float64],
-    t: int,
-) -> DueEvents | None:
-    """The events due at step ``t`` of padded event arrays (``None``: none)."""
-    robot, event = np.nonzero(time == t)  # robot-major, as the batched path
-    if not len(robot):
-        return None
+    horizon: int,
+) -> tuple[DueEvents, NDArray[np.int64]]:
+    """Every event of padded event arrays at steps ``0..horizon``, sorted by step then
+    robot-major, and where each step's rows start."""
+    robot, event = np.nonzero((time >= 0) & (time <= horizon))  # robot-major
+    order = np.argsort(time[robot, event], kind="stable")  # by step, robot-major within
+    robot, event = robot[order], event[order]
     vi = verifier[robot, event]
     pair = vi >= 0
-    return DueEvents(
+    due = DueEvents(
         robot=robot,
         event=event,
         centre_robot=np.maximum(vi, 0),
-        pair=pair.astype(np.float64)[:, None],
-        fixed=np.where(pair[:, None], 0.0, centre[robot, event]),
+        pair=pair,
+        fixed=np.ascontiguousarray(np.where(pair[:, None], 0.0, centre[robot, event])),
         limit=radius[robot, event] + CHECK_TOL,
         watcher=np.where(pair, vi, -2),
     )
+    start = np.searchsorted(time[robot, event], np.arange(horizon + 2)).astype(np.int64)
+    for a in (*due, start):
+        a.flags.writeable = False
+    return due, start
 
 
 @dataclass(frozen=True)
@@ -224,16 +232,15 @@ class Failures:
         return out
 
 
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_ROWS.flags.writeable = False
+_NO_DISTANCES = np.zeros(0)
+_NO_DISTANCES.flags.writeable = False
+
+
 def _no_failures(table: EventTable, d_max: float) -> Failures:
-    """The empty :class:`Failures` (one per table and ``d_max``; its arrays are read-only)."""
-    cache = table.__dict__.setdefault("_no_failures", {})
-    if d_max not in cache:
-        empty = np.zeros(0, dtype=np.int64)
-        empty.flags.writeable = False
-        none = np.zeros(0)
-        none.flags.writeable = False
-        cache[d_max] = Failures(table, d_max, empty, empty, empty, empty, none)
-    return cache[d_max]
+    """An empty :class:`Failures` (its arrays are shared and read-only)."""
+    return Failures(table, d_max, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_DISTANCES)
 
 
 def check_events(
@@ -253,33 +260,26 @@ def check_events(
     ``away``) also fails when the nearest such companion is farther than ``d_max`` (event
     ``-1``; see the module docstring).
     """
+    from secenv.sim.kernels import failed_events
+
     out = _no_failures(table, d_max)
     if not len(t):
         return out
-    t0 = int(t[0])
-    if len(t) == 1 or np.count_nonzero(t != t0) == 0:  # lockstep (a vector env reset together)
-        due = table.due(t0)
-        if due is not None:
-            centre = pos.take(due.centre_robot, axis=1) * due.pair + due.fixed  # (B, K, 2)
-            gap = pos.take(due.robot, axis=1) - centre
-            dist = norm2(gap)  # (B, K)
-            failed = (dist > due.limit) & (due.watcher != compromised[:, None])
-            if np.count_nonzero(failed):
-                b, k = failed.nonzero()
-                out = Failures(table, d_max, b, due.robot[k], due.event[k], t[b], dist[b, k])
-    elif np.count_nonzero(table.has_event[np.minimum(t, len(table.has_event) - 1)]):
-        due = table.time[None] == t[:, None, None]  # (B, N, E)
-        bi, ri, ei = np.nonzero(due)
-        vi = table.verifier[ri, ei]
-        pair = vi >= 0
-        centre = np.where(pair[:, None], pos[bi, np.maximum(vi, 0)], table.centre[ri, ei])
-        gap = pos[bi, ri] - centre
-        dist = norm2(gap)
-        honest_verifier = ~pair | (vi != compromised[bi])
-        failed = honest_verifier & (dist > table.radius[ri, ei] + CHECK_TOL)
-        if np.count_nonzero(failed):
-            b = bi[failed]
-            out = Failures(table, d_max, b, ri[failed], ei[failed], t[b], dist[failed])
+    due = table.due_all
+    b, k, dist = failed_events(
+        table.due_start,
+        due.robot,
+        due.centre_robot,
+        due.pair,
+        due.fixed,
+        due.limit,
+        due.watcher,
+        np.ascontiguousarray(pos, dtype=np.float64),
+        np.asarray(t, dtype=np.int64),
+        np.asarray(compromised, dtype=np.int64),
+    )
+    if len(b):
+        out = Failures(table, d_max, b, due.robot[k], due.event[k], t[b], dist)
     if not team_watch:
         return out
     n = pos.shape[1]

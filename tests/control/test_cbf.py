@@ -5,12 +5,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from secenv.control import DeadlineFilter, certify_commands, certify_cvxpy, project, scalar
-from secenv.control.cbf import _obstacle_planes
+from secenv.control import DeadlineFilter, certify_commands, project
 from secenv.geometry import ConvexPolygon
 from secenv.plan import load_plan
 from secenv.sim import SimCore, move
 from tests.conftest import ROOT
+from tests.reference.cbf import _obstacle_planes, certify_cvxpy
+from tests.reference.cbf import project as project_numpy
 from tests.strategies import convex_polygons
 
 NAIVE = ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml"
@@ -30,12 +31,8 @@ def test_closed_form_projection_matches_cvxpy():
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         b = rng.normal(size=k)
         u, ok = project(u0, centres, radii, a, b)
-        sx, sy, s_ok = scalar.project(  # the plain-Python kernel agrees with the vectorized one
-            *u0,
-            [(*c, r) for c, r in zip(centres, radii, strict=True)],
-            [(*ai, bi) for ai, bi in zip(a, b, strict=True)],
-        )
-        assert s_ok == ok and (not ok or np.allclose([sx, sy], u, atol=1e-12))
+        ref, ref_ok = project_numpy(u0, centres, radii, a, b)  # the former numpy kernel agrees
+        assert ref_ok == ok and (not ok or np.allclose(ref, u, atol=1e-12))
         x = cp.Variable(2)
         cons = [cp.norm(x - centres[i]) <= radii[i] for i in range(d)]
         if k:
@@ -87,8 +84,8 @@ def polish(start, u0, pos, target, budget, step, obstacles, stage):
 
 
 def test_filter_matches_cvxpy_reference_on_random_instances():
-    """Both kernels against cvxpy: one robot at a time (the plain-Python path) and all 200
-    instances as one batch (the vectorized path)."""
+    """The filter against cvxpy, one robot at a time and all 200 instances as one batch (one
+    kernel serves both; they must agree)."""
     rng = np.random.default_rng(2)
     wall = ConvexPolygon.from_vertices("w", [[1.0, -1.0], [1.5, -1.0], [1.5, 1.0], [1.0, 1.0]])
     step, compared = 0.5, 0

@@ -1,4 +1,5 @@
-"""PolygonSet answers exactly what the per-polygon functions answer, for every polygon at once."""
+"""PolygonSet (compiled kernels) answers exactly what the per-polygon functions answer, for every
+polygon at once, and what the former vectorized numpy kernels (``tests/reference``) answer."""
 
 import numpy as np
 from hypothesis import given, settings
@@ -6,6 +7,7 @@ from hypothesis import strategies as st
 
 from secenv.geometry import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
+from tests.reference.polygon_set import NumpyPolygonSet
 
 
 def _random_polygon(rng: np.random.Generator, name: str) -> ConvexPolygon:
@@ -21,7 +23,7 @@ def _random_polygon(rng: np.random.Generator, name: str) -> ConvexPolygon:
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([(7, 3), (2, 2), (1,)]))
 def test_polygon_set_equals_per_polygon_queries(seed: int, lead: tuple[int, ...]) -> None:
-    """Both paths: 21 points (vectorized), 4 and 1 (point by point)."""
+    """21 points, 4 and 1: one kernel serves every size."""
     rng = np.random.default_rng(seed)
     polys = [_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))]
     ps = PolygonSet(polys)
@@ -74,25 +76,38 @@ def test_empty_polygon_set() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1))
-def test_reach_limited_hits_equal_full_clipping(seed: int) -> None:
-    """The broad phase (skip starts farther than the reach) changes no answer."""
+def test_compiled_kernels_equal_the_numpy_reference(seed: int) -> None:
+    """Against the former vectorized kernels: segment hits (full clipping) and first contact
+    (which skips polygons farther than the reach: that broad phase changes no answer), closest
+    points and depth, for 200 points and for 3."""
     rng = np.random.default_rng(seed)
-    ps = PolygonSet([_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))])
+    polys = [_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))]
+    ps, ref = PolygonSet(polys), NumpyPolygonSet(polys)
     x0, y0 = rng.uniform(-6, 6, (2, 200))
     ang, length = rng.uniform(0, 2 * np.pi, 200), rng.uniform(0, 0.8, 200)
     x1, y1 = x0 + length * np.cos(ang), y0 + length * np.sin(ang)
-    ref_hit, ref_s = ps.segment_hits_xy(x0, y0, x1, y1)
-    for rows in (slice(None), slice(0, 5), slice(7, 8)):  # vectorized, then point by point
-        hit, s_in = ps.reach_hits_xy(x0[rows], y0[rows], x1[rows], y1[rows], 0.8)
-        np.testing.assert_array_equal(hit, ref_hit[:, rows])
-        np.testing.assert_allclose(s_in, ref_s[:, rows], rtol=0, atol=1e-15)
+    ref_hit, ref_s = ref.segment_hits_xy(x0, y0, x1, y1)
+    ref_cx, ref_cy = ref.closest_xy(x0, y0)
+    for rows in (slice(None), slice(7, 10)):
+        start, end = np.c_[x0[rows], y0[rows]], np.c_[x1[rows], y1[rows]]
+        hit, s_in = ps.segment_hits(start, end)
+        np.testing.assert_array_equal(hit, ref_hit[:, rows].T)
+        np.testing.assert_allclose(s_in, ref_s[:, rows].T, rtol=0, atol=1e-15)
+        first = np.where(ref_hit[:, rows], ref_s[:, rows], np.inf).min(axis=0)
+        np.testing.assert_allclose(ps.first_contact(start, end, 0.8), first, rtol=0, atol=1e-15)
+        q = ps.closest_points(start)
+        np.testing.assert_allclose(q[..., 0], ref_cx[:, rows].T, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(q[..., 1], ref_cy[:, rows].T, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            ps.depth(start), ref.depth_xy(x0[rows], y0[rows]).T, rtol=0, atol=1e-15
+        )
 
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([(40,), (3,), (2, 2)]))
-def test_first_contact_and_offsets_on_both_paths(seed: int, lead: tuple[int, ...]) -> None:
+def test_first_contact_and_offsets(seed: int, lead: tuple[int, ...]) -> None:
     """``first_contact`` is the smallest entry fraction over the polygons (inf when clear) and
-    ``closest_offsets`` the offset to each closest point, point by point and vectorized."""
+    ``closest_offsets`` the offset to each closest point, at several batch shapes."""
     rng = np.random.default_rng(seed)
     ps = PolygonSet([_random_polygon(rng, f"p{i}") for i in range(int(rng.integers(1, 4)))])
     start = rng.uniform(-5, 5, (*lead, 2))

@@ -273,13 +273,15 @@ def test_bad_commands_never_reach_the_state():
 
 
 @pytest.mark.parametrize("team_watch", [False, True])
-def test_lockstep_event_checks_equal_the_general_path(team_watch):
-    """A batch whose entries share a step uses the events-by-step table; adding one entry at
-    another step forces the general path. Both report the same failures for the shared ones."""
-    from secenv.sim.monitor import check_events
+def test_event_checks_equal_a_direct_reading_of_the_plan(team_watch):
+    """Entries at one step (lockstep) and at mixed steps: the compiled check reports what a
+    loop over the plan's own events reports, and adding an entry at another step changes
+    nothing for the others."""
+    from secenv.sim.monitor import CHECK_TOL, check_events
 
     plan = load_plan(UNSECURED)
     core = SimCore(plan)
+    ids = plan.robot_ids
     rng = np.random.default_rng(1)
     ref = core.reference.transpose(1, 0, 2)  # (T+1, N, 2)
     b, n = 12, core.n_robots
@@ -292,8 +294,22 @@ def test_lockstep_event_checks_equal_the_general_path(team_watch):
         args = (core.scenario.d_max, team_watch)
         lock = check_events(core.events, pos[:b], steps[:b], comp[:b], *args)
         mixed = check_events(core.events, pos, steps, comp, *args)
-        mixed = mixed.select(mixed.batch < b)
-        assert lock.alarms() == mixed.alarms()
-        assert len(lock) == len(mixed)
+        assert lock.alarms() == mixed.select(mixed.batch < b).alarms()
+        want = set()
+        for e in range(b + 1):
+            for i, r in enumerate(plan.robots):
+                for j, ev in enumerate(r.events):
+                    if ev.t != steps[e]:
+                        continue
+                    centre, radius = plan.disk(r.id, ev)
+                    watcher = -2
+                    if ev.kind in ("coobs", "regroup"):
+                        watcher = ids.index(ev.verifier)
+                        centre = pos[e, watcher]
+                    gap = float(np.linalg.norm(pos[e, i] - centre))
+                    if gap > radius + CHECK_TOL and watcher != comp[e]:
+                        want.add((e, i, j))
+        got = {(a.batch, ids.index(a.robot), a.event) for a in mixed.alarms() if a.event >= 0}
+        assert got == want
         failed += len(lock)
     assert failed > 50  # the noise makes many checks fail: the comparison is not vacuous

@@ -1,18 +1,19 @@
-"""The plain-Python filter for a few robots equals the vectorized filter (its reference)."""
+"""The compiled filter equals the former vectorized numpy filter (its reference), at every
+batch size, and its closed-form pieces equal the general projection."""
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from secenv.control import scalar
-from secenv.control.cbf import _certify_few, certify_commands
-from secenv.control.qp2d import project, project_lens
-from secenv.control.scalar import SCALAR_ROWS
+from secenv.control import kernels
+from secenv.control.cbf import certify_commands
+from secenv.control.qp2d import project
 from secenv.geometry import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
+from tests.reference.cbf import certify_numpy, project_lens
 from tests.strategies import convex_polygons
 
-ROWS = 2 * SCALAR_ROWS  # above the threshold: certify_commands runs the vectorized kernels
+ROWS = 96  # robots per random instance
 
 
 def _instances(rng: np.random.Generator, polys: list[ConvexPolygon], step: float):
@@ -37,30 +38,31 @@ def _instances(rng: np.random.Generator, polys: list[ConvexPolygon], step: float
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(convex_polygons(), min_size=1, max_size=3), st.integers(0, 2**32 - 1))
-def test_scalar_filter_equals_vectorized_filter(polys, seed):
+def test_compiled_filter_equals_numpy_filter(polys, seed):
+    """All robots as one batch, and the first three alone (a single env's size)."""
     rng = np.random.default_rng(seed)
     obstacles = [ConvexPolygon(f"o{i}", p) for i, p in enumerate(polys)]
     step = float(rng.choice([0.3, 0.5, 0.9]))
     pos, u_nom, target, budget, active, ps = _instances(rng, obstacles, step)
-    if len(pos) <= SCALAR_ROWS:
-        return
-    u_vec, info_vec = certify_commands(pos, u_nom, target, budget, active, step, ps)
-    u_sc, info_sc = _certify_few(pos, u_nom, target, budget, active, step, ps, 0.5, (len(pos),))
-    np.testing.assert_allclose(u_sc, u_vec, rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(info_sc.stage, info_vec.stage)
-    np.testing.assert_array_equal(info_sc.infeasible, info_vec.infeasible)
-    np.testing.assert_array_equal(info_sc.intervened, info_vec.intervened)
-    np.testing.assert_allclose(info_sc.h, info_vec.h, rtol=0, atol=1e-12)
+    ref, ref_info = certify_numpy(pos, u_nom, target, budget, active, step, obstacles)
+    for rows in (slice(None), slice(0, 3)):
+        args = (pos[rows], u_nom[rows], target[rows], budget[rows], active[rows])
+        u, info = certify_commands(*args, step, ps)
+        np.testing.assert_allclose(u, ref[rows], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(info.stage, ref_info.stage[rows])
+        np.testing.assert_array_equal(info.infeasible, ref_info.infeasible[rows])
+        np.testing.assert_array_equal(info.intervened, ref_info.intervened[rows])
+        np.testing.assert_allclose(info.h, ref_info.h[rows], rtol=0, atol=1e-12)
 
 
-def test_scalar_path_covers_every_stage():
+def test_random_instances_cover_every_stage():
     """The random instances above reach all three stages (the comparison is not vacuous)."""
     rng = np.random.default_rng(5)
     wall = ConvexPolygon.from_vertices("w", [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
     seen = set()
     for _ in range(20):
         pos, u_nom, target, budget, active, ps = _instances(rng, [wall], 0.5)
-        _, info = _certify_few(pos, u_nom, target, budget, active, 0.5, ps, 0.5, (len(pos),))
+        _, info = certify_commands(pos, u_nom, target, budget, active, 0.5, ps)
         seen |= set(info.stage.tolist())
     assert seen == {0, 1, 2}
 
@@ -68,7 +70,8 @@ def test_scalar_path_covers_every_stage():
 @settings(max_examples=80, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_lens_projection_equals_the_general_projection(seed):
-    """``project_lens`` (and its plain-Python twin) against ``project`` with the same two disks."""
+    """The compiled ``lens`` and the numpy ``project_lens`` against the compiled general
+    ``project`` with the same two disks."""
     rng = np.random.default_rng(seed)
     n = 500
     ang, rad = rng.uniform(0, 2 * np.pi, n), np.sqrt(rng.uniform(0, 1, n))
@@ -83,5 +86,5 @@ def test_lens_projection_equals_the_general_projection(seed):
     np.testing.assert_array_equal(ok, ref_ok)
     np.testing.assert_allclose(u[ok], ref[ok], rtol=0, atol=1e-9)
     for i in range(0, n, 25):
-        x, y, s_ok = scalar.lens(*u0[i], *centre[i], radius[i])
+        x, y, s_ok = kernels.lens(*u0[i], *centre[i], radius[i])
         assert s_ok == ok[i] and np.allclose([x, y], u[i], rtol=0, atol=1e-12)

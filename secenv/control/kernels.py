@@ -1,0 +1,279 @@
+"""The CBF filter and its 2-D QP, compiled once by numba, robot by robot, for every batch size.
+
+:func:`certify` is the whole filter of :mod:`secenv.control.cbf` for ``R`` robots: the (D)
+disk, the (O) lines of the obstacles within a step, the closed-form projection and the
+documented stages and fallback. One loop serves a single env's three robots and a batch of
+3,072 (numba removes numpy's per-call overhead on the few and its temporaries on the many);
+the former vectorized numpy filter and its plain-Python twin are gone from the library, and
+the numpy version is the test reference in ``tests/reference/cbf.py`` (with the same QP
+through cvxpy beside it).
+
+Shapes: ``pos``, ``u_nom``, ``target`` ``(R, 2)``; ``budget`` ``(R,)``; ``active`` ``(R,)``
+bool; obstacles as the edge table of :mod:`secenv.geometry.kernels`. Disks are rows
+``(cx, cy, r)`` and lines rows ``(ax, ay, b)`` meaning ``ax ux + ay uy <= b``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from secenv.control.qp2d import FEAS_TOL
+from secenv.geometry.kernels import closest, entry, jit, within
+
+#: ``(ax, ay, b)``: a line no command with ``|u| <= 1`` can violate (an obstacle out of reach)
+FREE_LINE = (1.0, 0.0, 10.0)
+
+
+@jit
+def obstacle_line(edges, n, x, y, ux, uy, step, gamma):  # pragma: no cover - compiled
+    """(O) for one robot and one obstacle (see :mod:`secenv.control.cbf`): the supporting line
+    that separates the obstacle from the step ``x -> x + step u`` when that step is clear,
+    else the one at the obstacle point nearest ``x``; as ``(ax, ay, b)``."""
+    x1, y1 = x + step * ux, y + step * uy
+    hit = not math.isnan(entry(edges, n, x, y, x1, y1, 0.0))
+    c0x, c0y = closest(edges, n, x, y)
+    if hit:
+        px, py, rx, ry = c0x, c0y, x - c0x, y - c0y
+    else:  # closest pair: an end point against the polygon, or a vertex against the segment
+        dx, dy = x1 - x, y1 - y
+        dd = max(dx * dx + dy * dy, 1e-300)
+        dv, qvx, qvy, vx, vy = math.inf, x, y, x, y
+        for j in range(n):
+            sx, sy = edges[j, 3], edges[j, 4]
+            s = min(max(((sx - x) * dx + (sy - y) * dy) / dd, 0.0), 1.0)
+            qx, qy = x + s * dx, y + s * dy
+            g2 = (qx - sx) ** 2 + (qy - sy) ** 2
+            if g2 < dv:
+                dv, qvx, qvy, vx, vy = g2, qx, qy, sx, sy
+        c1x, c1y = closest(edges, n, x1, y1)
+        d0 = (x - c0x) ** 2 + (y - c0y) ** 2
+        d1 = (x1 - c1x) ** 2 + (y1 - c1y) ** 2
+        if d0 <= min(d1, dv):
+            qx, qy, px, py = x, y, c0x, c0y
+        elif d1 <= dv:
+            qx, qy, px, py = x1, y1, c1x, c1y
+        else:
+            qx, qy, px, py = qvx, qvy, vx, vy
+        rx, ry = qx - px, qy - py
+    gap = math.sqrt(rx * rx + ry * ry)
+    if gap > 1e-12:
+        nx, ny = rx / gap, ry / gap
+    else:  # touching: the normal of the (first) edge whose line the robot is on
+        best, jb = -math.inf, 0
+        for j in range(n):
+            v = edges[j, 0] * x + edges[j, 1] * y - edges[j, 2]
+            if v > best:
+                best, jb = v, j
+        nx, ny = edges[jb, 0], edges[jb, 1]
+    now = nx * (x - px) + ny * (y - py)
+    rhs = (1.0 - gamma) * now
+    if not hit:
+        rhs = min(rhs, nx * (x1 - px) + ny * (y1 - py))
+    return -nx, -ny, (now - rhs) / step
+
+
+@jit
+def _feasible(x, y, disks, nd, lines, nk):  # pragma: no cover - compiled
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return False
+    for i in range(nd):
+        gx, gy = x - disks[i, 0], y - disks[i, 1]
+        if gx * gx + gy * gy > (disks[i, 2] + FEAS_TOL) ** 2:
+            return False
+    for j in range(nk):
+        if x * lines[j, 0] + y * lines[j, 1] > lines[j, 2] + FEAS_TOL:
+            return False
+    return True
+
+
+@jit
+def _keep(x, y, ux, uy, disks, nd, lines, nk, best, bx, by):  # pragma: no cover - compiled
+    """The better of the incumbent ``(best, bx, by)`` and the candidate ``(x, y)`` (the
+    incumbent on ties, so the first candidate in order wins)."""
+    if _feasible(x, y, disks, nd, lines, nk):
+        cost = (x - ux) ** 2 + (y - uy) ** 2
+        if cost < best:
+            return cost, x, y
+    return best, bx, by
+
+
+@jit
+def project(ux, uy, disks, nd, lines, nk):  # pragma: no cover - compiled
+    """Closest point to ``(ux, uy)`` in the first ``nd`` disks and ``nk`` half-planes:
+    ``(x, y, feasible)``; ``(ux, uy, False)`` when the set is empty.
+
+    Active-set enumeration in closed form (2-D: at most two constraints are active at the
+    optimum): ``u0``, its projection on each constraint, then the pairwise boundary points
+    (circle-circle, circle-line, line-line); the closest feasible candidate is the
+    projection (it is unique). Candidates are taken in that order, the first on ties.
+    """
+    best, bx, by = _keep(ux, uy, ux, uy, disks, nd, lines, nk, math.inf, ux, uy)
+    for i in range(nd):  # projections onto the disks
+        cx, cy, r = disks[i, 0], disks[i, 1], disks[i, 2]
+        rx, ry = ux - cx, uy - cy
+        d = math.sqrt(rx * rx + ry * ry)
+        x, y = (cx + r / d * rx, cy + r / d * ry) if d > 0 else (cx + r, cy)
+        best, bx, by = _keep(x, y, ux, uy, disks, nd, lines, nk, best, bx, by)
+    for j in range(nk):  # projections onto the lines
+        ax, ay = lines[j, 0], lines[j, 1]
+        viol = max(ax * ux + ay * uy - lines[j, 2], 0.0)
+        best, bx, by = _keep(
+            ux - viol * ax, uy - viol * ay, ux, uy, disks, nd, lines, nk, best, bx, by
+        )
+    for sign in (-1.0, 1.0):  # circle-circle corners: every pair's first point, then second
+        for i in range(nd):
+            for j in range(i + 1, nd):
+                x1, y1, r1 = disks[i, 0], disks[i, 1], disks[i, 2]
+                dx, dy = disks[j, 0] - x1, disks[j, 1] - y1
+                d = math.sqrt(dx * dx + dy * dy)
+                if d == 0:
+                    continue
+                a = (r1 * r1 - disks[j, 2] ** 2 + d * d) / (2 * d)
+                h2 = r1 * r1 - a * a
+                if h2 < -FEAS_TOL:
+                    continue
+                h = sign * math.sqrt(max(h2, 0.0))
+                ex, ey = dx / d, dy / d
+                mx, my = x1 + a * ex, y1 + a * ey
+                best, bx, by = _keep(
+                    mx + h * ey, my - h * ex, ux, uy, disks, nd, lines, nk, best, bx, by
+                )
+    for sign in (-1.0, 1.0):  # circle-line corners
+        for i in range(nd):
+            cx, cy, r = disks[i, 0], disks[i, 1], disks[i, 2]
+            for j in range(nk):
+                ax, ay = lines[j, 0], lines[j, 1]
+                off = lines[j, 2] - (ax * cx + ay * cy)
+                fx, fy = cx + off * ax, cy + off * ay
+                h2 = r * r - off * off
+                if h2 < -FEAS_TOL:
+                    continue
+                h = sign * math.sqrt(max(h2, 0.0))
+                best, bx, by = _keep(
+                    fx + h * ay, fy - h * ax, ux, uy, disks, nd, lines, nk, best, bx, by
+                )
+    for i in range(nk):  # line-line corners
+        for j in range(i + 1, nk):
+            ax1, ay1, b1 = lines[i, 0], lines[i, 1], lines[i, 2]
+            ax2, ay2, b2 = lines[j, 0], lines[j, 1], lines[j, 2]
+            det = ax1 * ay2 - ay1 * ax2
+            if det != 0:
+                x, y = (b1 * ay2 - b2 * ay1) / det, (ax1 * b2 - ax2 * b1) / det
+                best, bx, by = _keep(x, y, ux, uy, disks, nd, lines, nk, best, bx, by)
+    return bx, by, best < math.inf
+
+
+@jit
+def project_rows(u0, centres, radii, a, b):  # pragma: no cover - compiled
+    """:func:`project` for ``n`` rows: ``u0 (n, 2)``, ``centres (n, D, 2)``, ``radii (n, D)``,
+    ``a (n, K, 2)``, ``b (n, K)``; returns ``(u (n, 2), feasible (n,))``."""
+    n, nd, nk = u0.shape[0], centres.shape[1], a.shape[1]
+    disks, lines = np.empty((nd, 3)), np.empty((nk, 3))
+    out, ok = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+    for r in range(n):
+        for i in range(nd):
+            disks[i, 0], disks[i, 1], disks[i, 2] = centres[r, i, 0], centres[r, i, 1], radii[r, i]
+        for j in range(nk):
+            lines[j, 0], lines[j, 1], lines[j, 2] = a[r, j, 0], a[r, j, 1], b[r, j]
+        out[r, 0], out[r, 1], ok[r] = project(u0[r, 0], u0[r, 1], disks, nd, lines, nk)
+    return out, ok
+
+
+@jit
+def lens(ux, uy, cx, cy, r):  # pragma: no cover - compiled
+    """Closest point to ``u`` (inside the unit disk) in the unit disk intersected with the
+    disk ``(c, r)``: ``u`` if it lies in the second disk; else its projection on that disk if
+    this lies in the unit disk; else the nearer corner of the lens. ``(ux, uy, False)`` when
+    the lens is empty. Equals :func:`project` with those two disks (tested)."""
+    rx, ry = ux - cx, uy - cy
+    d = math.sqrt(rx * rx + ry * ry)
+    if d <= r + FEAS_TOL:
+        return ux, uy, True
+    scale = r / d
+    px, py = cx + scale * rx, cy + scale * ry
+    if px * px + py * py <= (1.0 + FEAS_TOL) ** 2:
+        return px, py, True
+    dc = math.sqrt(cx * cx + cy * cy)
+    if not (dc > 0 and dc <= 1.0 + r + FEAS_TOL):
+        return ux, uy, False
+    along = (1.0 - r * r + dc * dc) / (2.0 * dc)
+    half = math.sqrt(max(1.0 - along * along, 0.0))
+    ex, ey = cx / dc, cy / dc
+    mx, my = along * ex, along * ey
+    side = half if (ux - mx) * -ey + (uy - my) * ex >= 0 else -half
+    return mx - side * ey, my + side * ex, True
+
+
+@jit
+def _lines_for(edges, counts, near, x, y, ux, uy, step, gamma, out):  # pragma: no cover
+    """(O) of every obstacle for one robot into ``out`` (``FREE_LINE`` for those out of reach)."""
+    for k in range(edges.shape[0]):
+        if near[k]:
+            out[k, 0], out[k, 1], out[k, 2] = obstacle_line(
+                edges[k], counts[k], x, y, ux, uy, step, gamma
+            )
+        else:
+            out[k, 0], out[k, 1], out[k, 2] = FREE_LINE
+
+
+@jit
+def certify(pos, u_nom, target, budget, active, step, edges, counts, gamma):  # pragma: no cover
+    """The filter for ``R`` robots. Returns ``(u (R, 2), infeasible, stage, intervened, h)``:
+    the command, whether the QP was infeasible (the fallback was used), the stage (0: (O) lines
+    around the nominal step, 1: around the direct drive, 2: fallback), whether the command
+    changed, and the deadline barrier ``h`` before the step (``inf`` without a deadline)."""
+    n_rob, n_obs = pos.shape[0], edges.shape[0]
+    u = np.empty((n_rob, 2))
+    infeasible = np.zeros(n_rob, dtype=np.bool_)
+    stage = np.zeros(n_rob, dtype=np.int8)
+    intervened = np.zeros(n_rob, dtype=np.bool_)
+    h = np.empty(n_rob)
+    disks, lines, near = np.empty((2, 3)), np.empty((n_obs, 3)), np.empty(n_obs, dtype=np.bool_)
+    for i in range(n_rob):
+        x, y = pos[i, 0], pos[i, 1]
+        norm = math.sqrt(u_nom[i, 0] ** 2 + u_nom[i, 1] ** 2)
+        s = 1.0 / norm if norm > 1.0 else 1.0
+        ux, uy = u_nom[i, 0] * s, u_nom[i, 1] * s
+        # (D) in u-space: |u - w| <= budget / step; robots without a deadline get a redundant disk
+        wx, wy = (target[i, 0] - x) / step, (target[i, 1] - y) / step
+        on = active[i]
+        cx, cy = (wx, wy) if on else (0.0, 0.0)
+        r = max(budget[i], 0.0) / step if on else 2.0
+        lx, ly, ok = lens(ux, uy, cx, cy, r)
+        lens_ok = ok
+        any_near = False
+        for k in range(n_obs):
+            near[k] = within(edges[k], counts[k], x, y, step + 1e-9)
+            any_near = any_near or near[k]
+        st = 0
+        if any_near:
+            disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
+            disks[1, 0], disks[1, 1], disks[1, 2] = cx, cy, r
+            _lines_for(edges, counts, near, x, y, ux, uy, step, gamma, lines)
+            if ok:
+                for k in range(n_obs):
+                    if lx * lines[k, 0] + ly * lines[k, 1] > lines[k, 2] + FEAS_TOL:
+                        lx, ly, ok = project(ux, uy, disks, 2, lines, n_obs)
+                        break
+            if not ok:  # lines around the direct drive, then the fallback without (D)
+                s = 1.0 / max(math.sqrt(wx * wx + wy * wy), 1.0)
+                _lines_for(edges, counts, near, x, y, wx * s, wy * s, step, gamma, lines)
+                ok2 = False
+                if lens_ok:
+                    lx, ly, ok2 = project(ux, uy, disks, 2, lines, n_obs)
+                if not ok2:
+                    lx, ly, _ = project(wx, wy, disks, 1, lines, n_obs)
+                st = 1 if ok2 else 2
+                ok = ok2
+        elif not ok:  # fallback: as close to the deadline target as the speed limit allows
+            s = 1.0 / max(math.sqrt(wx * wx + wy * wy), 1.0)
+            lx, ly, st = wx * s, wy * s, 2
+        u[i, 0], u[i, 1] = lx, ly
+        infeasible[i] = not ok
+        stage[i] = st
+        intervened[i] = (lx - ux) ** 2 + (ly - uy) ** 2 > 1e-18
+        gx, gy = x - target[i, 0], y - target[i, 1]
+        h[i] = budget[i] + step - math.sqrt(gx * gx + gy * gy) if on else math.inf
+    return u, infeasible, stage, intervened, h
