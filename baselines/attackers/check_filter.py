@@ -47,26 +47,13 @@ class CheckFilter:
         self.layout = _ObsLayout(plan)
         sc = plan.scenario
         self.step = sc.step_length
-        self.obstacles = sc.obstacle_polygons()
-        T = sc.horizon
-        n = len(plan.robots)
-        #: per robot and step: the next check's time, centre and radius (time -1: none)
-        self.time = np.full((n, T + 1), -1, dtype=np.int64)
-        self.centre = np.zeros((n, T + 1, 2))
-        self.radius = np.zeros((n, T + 1))
-        next_event = compile_plan(plan).next_event  # (N, T+1): first event after t
-        for i, r in enumerate(plan.robots):
-            # several checks at one step: the smallest disk stands for them
-            disk = {
-                tm: min((plan.disk(r.id, e) for e in r.events if e.t == tm), key=lambda d: d[1])
-                for tm in {e.t for e in r.events}
-            }
-            for t in range(T + 1):
-                t_m = int(next_event[i, t])
-                if t_m >= 0:
-                    c, rad = disk[t_m]
-                    self.time[i, t], self.centre[i, t] = t_m, c
-                    self.radius[i, t] = max(rad - margin, 0.0)
+        compiled = compile_plan(plan)
+        self.obstacles = compiled.obstacle_set
+        #: per robot and step: the next check's time (-1: none), centre and radius less the
+        #: margin (the compiled plan's next-check tables)
+        self.time = compiled.next_event
+        self.centre = compiled.next_check_centre
+        self.radius = np.maximum(compiled.next_check_radius - margin, 0.0)
 
     def __call__(self, obs: Array, action: Array) -> Array:
         """Actions whose commands keep the compromised robot able to pass its next check."""

@@ -54,6 +54,7 @@ from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
 from secenv.geometry.polygon import closest_point
 from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.sim.compiled import compile_plan
 from secenv.worlds import random_world, vulnerable_world
 
 Array = NDArray[np.float64]
@@ -75,16 +76,11 @@ class PlanFeatures:
         self.checks, self.regions = int(checks), int(regions)
         sc = plan.scenario
         self.L, self.T, self.from_time = sc.step_length, sc.horizon, sc.attacker.from_time
-        n = len(plan.robots)
-        e = max((len(r.events) for r in plan.robots), default=0)
-        #: per robot its planned events by time: times (-1 padding), centres, radii
-        self.ev_t = np.full((n, e), -1, dtype=np.int64)
-        self.ev_c = np.zeros((n, e, 2))
-        self.ev_r = np.zeros((n, e))
-        for i, r in enumerate(plan.robots):
-            for k, ev in enumerate(sorted(r.events, key=lambda ev: ev.t)):
-                c, rad = plan.disk(r.id, ev)
-                self.ev_t[i, k], self.ev_c[i, k], self.ev_r[i, k] = ev.t, c, rad
+        compiled = compile_plan(plan)
+        #: per robot its planned events (in time order): times (-1 padding), centres, radii
+        self.ev_t = compiled.events.time
+        self.ev_c = compiled.event_centres
+        self.ev_r = compiled.events.radius
         self.dim = 4 + 6 * self.checks + 4 + 6 + 4 * self.regions
 
     def __call__(self, obs: Array) -> NDArray[np.float32]:

@@ -60,8 +60,16 @@ class CompiledPlan:
     deadline_target_by_t: Array
     deadline_budget_by_t: Array
     deadline_active_by_t: NDArray[np.bool_]
-    #: every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``: a
-    #: co-observer's planned position as the centre, 0 for padding (the attacker's plan view)
+    #: every event's verification disk centre ``(N, E, 2)``: the co-observer's planned
+    #: position for coobs/regroup, else the fixed centre, 0 for padding (radii and times: in
+    #: :attr:`events`)
+    event_centres: Array
+    #: ``next_check_*[i, t]``: robot i's first check after step t, its time (-1: none), centre
+    #: ``(N, T+1, 2)`` and radius ``(N, T+1)``; the smallest disk where several fall on one step
+    next_check_centre: Array
+    next_check_radius: Array
+    #: every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``, 0 for
+    #: padding (the attacker's plan view)
     event_rows: Array
 
     @property
@@ -131,6 +139,12 @@ def _compile(plan: Plan) -> CompiledPlan:
     nxt_t = np.ascontiguousarray(nxt.T)
     n = np.arange(len(ids))[None, :]
     events = EventTable.from_plan(plan, reference)
+    pair = events.verifier >= 0
+    planned = reference[np.where(pair, events.verifier, 0), np.maximum(events.time, 0)]
+    centres = np.where((pair & (events.time >= 0))[..., None], planned, events.centre)
+    # the first smallest disk among the events at each robot's next check time
+    due = (events.time[:, None, :] == nxt[:, :, None]) & (nxt >= 0)[..., None]  # (N, T+1, E)
+    first = np.where(due, events.radius[:, None, :], np.inf).argmin(axis=-1)  # (N, T+1)
     obstacles = tuple(sc.obstacle_polygons())
     forbidden = tuple(sc.forbidden_polygons())
     out = CompiledPlan(
@@ -156,7 +170,16 @@ def _compile(plan: Plan) -> CompiledPlan:
         deadline_target_by_t=reference[n, np.maximum(nxt_t, 0)],
         deadline_budget_by_t=L * (nxt_t - steps[:, None] - 1),
         deadline_active_by_t=nxt_t >= 0,
-        event_rows=_event_rows(events, reference, T),
+        event_centres=centres,
+        next_check_centre=np.where(
+            (nxt >= 0)[..., None], np.take_along_axis(centres, first[..., None], axis=1), 0.0
+        ),
+        next_check_radius=np.where(nxt >= 0, np.take_along_axis(events.radius, first, axis=1), 0),
+        event_rows=np.where(
+            (events.time >= 0)[..., None],
+            np.concatenate([events.time[..., None] / T, centres, events.radius[..., None]], -1),
+            0.0,
+        ),
     )
     for name in (
         "team",
@@ -169,6 +192,9 @@ def _compile(plan: Plan) -> CompiledPlan:
         "deadline_target_by_t",
         "deadline_budget_by_t",
         "deadline_active_by_t",
+        "event_centres",
+        "next_check_centre",
+        "next_check_radius",
         "event_rows",
     ):
         getattr(out, name).flags.writeable = False  # shared by every env of the plan
@@ -177,11 +203,3 @@ def _compile(plan: Plan) -> CompiledPlan:
     events.companions.flags.writeable = False
     events.has_event.flags.writeable = False
     return out
-
-
-def _event_rows(ev: EventTable, reference: Array, horizon: int) -> Array:
-    pair = ev.verifier >= 0
-    planned = reference[np.where(pair, ev.verifier, 0), np.maximum(ev.time, 0)]
-    centre = np.where(pair[..., None], planned, ev.centre)
-    rows = np.concatenate([ev.time[..., None] / horizon, centre, ev.radius[..., None]], -1)
-    return np.where((ev.time >= 0)[..., None], rows, 0.0)

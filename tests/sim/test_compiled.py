@@ -33,6 +33,22 @@ def test_tables_equal_the_plan_read_directly(path):
         assert got == want
         assert bool(c.events.has_event[t]) == bool(want)
     np.testing.assert_array_equal(c.reference_next[T], c.reference[:, T])
+    for i, r in enumerate(plan.robots):
+        for j, e in enumerate(r.events):
+            centre, radius = plan.disk(r.id, e)
+            np.testing.assert_array_equal(c.event_centres[i, j], centre)
+            assert c.events.radius[i, j] == radius
+        for t in range(T + 1):
+            later = [e for e in r.events if e.t > t]
+            if not later:
+                assert c.next_event[i, t] == -1 and c.next_check_radius[i, t] == 0
+                continue
+            t_m = min(e.t for e in later)
+            centre, radius = min(
+                (plan.disk(r.id, e) for e in later if e.t == t_m), key=lambda d: d[1]
+            )
+            np.testing.assert_array_equal(c.next_check_centre[i, t], centre)
+            assert c.next_check_radius[i, t] == radius
 
 
 def test_one_copy_per_plan_shared_and_read_only():
