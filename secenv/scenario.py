@@ -17,6 +17,7 @@ Numbering: teams are numbered from 1 in the order they are listed (as in the the
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 import math
 import re
@@ -31,7 +32,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon, check_convex_polygon
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+#: The shipped scenarios, plans and training settings: package data (``secenv/configs``, also
+#: reachable as ``configs/`` from a source checkout), so an installed wheel has them too. An
+#: installed package is a directory on disk (not a zip), so this is a real path.
+CONFIG_DIR = Path(str(importlib.resources.files("secenv") / "configs"))
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
 DEFAULT_SCENARIO = "thesis_4_5_1"
 

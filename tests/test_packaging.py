@@ -1,0 +1,50 @@
+"""The built wheel works on its own: shipped scenarios, plans and training settings are package
+data, so an installed (not editable) secenv runs from any directory."""
+
+import os
+import subprocess
+import sys
+import zipfile
+
+from tests.conftest import ROOT
+
+CHECK = """
+import secenv
+from secenv.scenario import CONFIG_DIR
+assert secenv.__file__.startswith({target!r}), secenv.__file__
+assert str(CONFIG_DIR).startswith({target!r}), CONFIG_DIR
+env = secenv.parallel_env()
+obs, info = env.reset(seed=0)
+for _ in range(3):
+    obs, *_ = env.step({{a: env.action_space(a).sample() for a in env.agents}})
+print(sorted(p.name for p in (CONFIG_DIR / "plans").iterdir()))
+print(sorted(p.name for p in (CONFIG_DIR / "scenarios").iterdir()))
+print((CONFIG_DIR / "training" / "default.yaml").is_file())
+"""
+
+
+def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
+    wheels, target = tmp_path / "wheels", tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    build = [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(wheels), str(ROOT)]
+    subprocess.run(build, check=True, timeout=300, cwd=tmp_path)
+    (wheel,) = wheels.glob("secenv-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    data = ROOT / "secenv" / "configs"
+    shipped = {p.relative_to(data.parent).as_posix() for p in data.rglob("*.*")}
+    assert shipped <= {n.removeprefix("secenv/") for n in names}
+    install = [*pip, "install", "--no-deps", "--target", str(target), str(wheel)]
+    subprocess.run(install, check=True, timeout=300, cwd=tmp_path)
+    run = subprocess.run(
+        [sys.executable, "-c", CHECK.format(target=str(target))],
+        cwd=tmp_path,  # not the checkout: nothing may come from it
+        env={**os.environ, "PYTHONPATH": str(target)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    plans, scenarios, training = run.stdout.splitlines()
+    assert plans == str(sorted(p.name for p in (data / "plans").iterdir()))
+    assert scenarios == str(sorted(p.name for p in (data / "scenarios").iterdir()))
+    assert training == "True"
