@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from secenv.errors import InputError
 from secenv.scenario import (
+    CONFIG_DIR,
     Scenario,
     ScenarioError,
     check_nesting,
@@ -43,9 +44,12 @@ from secenv.scenario import (
     load_yaml,
     read_input,
     robot_id,
+    shipped_path,
 )
 
 FORMAT = "secenv.plan/1"
+#: file suffixes of shipped plans, in lookup order
+PLAN_SUFFIXES = (".json", ".yaml")
 EventKind = Literal["start", "goal", "coobs", "camera", "regroup"]
 EVENT_KINDS: tuple[str, ...] = ("start", "goal", "coobs", "camera", "regroup")
 BASE = "base"
@@ -673,14 +677,36 @@ def atomic_write_text(path: Path, text: str) -> None:
         os.close(dir_fd)
 
 
+def shipped_plans() -> list[str]:
+    """Names of the shipped plans (package data)."""
+    return sorted(p.stem for p in (CONFIG_DIR / "plans").iterdir() if p.suffix in PLAN_SUFFIXES)
+
+
+def resolve_plan_path(name_or_path: str | Path) -> Path:
+    """A plan file as given (see :func:`secenv.scenario.shipped_path`), or a shipped plan by
+    name; a path that names nothing is returned as is (reading it reports the error)."""
+    p = shipped_path(Path(name_or_path))
+    if p.exists() or p.suffix or len(p.parts) != 1:
+        return p
+    for suffix in PLAN_SUFFIXES:
+        candidate = CONFIG_DIR / "plans" / f"{p.name}{suffix}"
+        if candidate.exists():
+            return candidate
+    raise PlanError(
+        f"no plan file or shipped plan named {str(name_or_path)!r} (shipped: {shipped_plans()})"
+    )
+
+
 def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool = True) -> Plan:
     """Load a plan file (full JSON, or simple YAML/JSON) and validate it.
 
+    ``path``: a file, a ``configs/...`` path of the shipped data (from any directory), or the
+    name of a shipped plan (``thesis_6_6_admm_unsecured``; ``secenv scenarios`` lists them).
     ``scenario``: when given, the plan must have been made for exactly this scenario.
     ``strict``: raise on any inconsistency (default); otherwise the problems are stored in
     ``plan.metadata["violations"]``.
     """
-    path = Path(path)
+    path = resolve_plan_path(path)
     if path.suffix in (".yaml", ".yml"):
         try:
             data = load_yaml(path)  # reads and bounds the file itself

@@ -554,9 +554,20 @@ def _depth(node: yaml.Node) -> int:
     return best
 
 
+def shipped_path(path: Path) -> Path:
+    """``path`` itself, or, when it does not exist and is relative and starts with
+    ``configs/``, the same file in the shipped data (:data:`CONFIG_DIR`): the README's
+    ``configs/...`` paths work from any directory and from an installed package."""
+    if path.exists() or path.is_absolute() or path.parts[:1] != ("configs",):
+        return path
+    shipped = CONFIG_DIR.joinpath(*path.parts[1:])
+    return shipped if shipped.exists() else path
+
+
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A path as given, or a shipped scenario by name (``thesis_4_5_1``)."""
-    p = Path(name_or_path)
+    """A path as given (see :func:`shipped_path`), or a shipped scenario by name
+    (``thesis_4_5_1``)."""
+    p = shipped_path(Path(name_or_path))
     if p.suffix in (".yaml", ".yml", ".json") or p.exists():
         return p
     candidate = SCENARIO_DIR / f"{name_or_path}.yaml"

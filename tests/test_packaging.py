@@ -48,3 +48,33 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     assert plans == str(sorted(p.name for p in (data / "plans").iterdir()))
     assert scenarios == str(sorted(p.name for p in (data / "scenarios").iterdir()))
     assert training == "True"
+
+
+def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, monkeypatch):
+    import pytest
+
+    import secenv
+    from secenv.errors import InputError
+    from secenv.plan import load_plan, shipped_plans
+
+    monkeypatch.chdir(tmp_path)  # not the checkout: configs/ does not exist here
+    assert shipped_plans() == sorted(
+        p.stem for p in (ROOT / "secenv" / "configs" / "plans").iterdir()
+    )
+    by_name = load_plan("thesis_6_6_admm_unsecured")
+    by_path = load_plan("configs/plans/thesis_6_6_admm_unsecured.json")
+    assert by_name.digest() == by_path.digest()
+    with pytest.raises(InputError, match=r"no plan file or shipped plan named 'nope'.*thesis_6_6"):
+        load_plan("nope")
+    with pytest.raises(InputError, match="cannot read"):
+        load_plan("configs/plans/nope.json")  # a path: reading it reports the error
+    env = secenv.parallel_env(plan="thesis_6_6_admm_unsecured")
+    env.reset(seed=0)
+    # a scenario alone runs its shipped plan, the secured one where there is one
+    assert secenv.parallel_env(scenario="thesis_6_6").unwrapped.plan.digest() == (
+        load_plan("thesis_6_6_admm").digest()
+    )
+    with pytest.warns(UserWarning, match="not secured"):
+        secenv.parallel_env(scenario="thesis_5_7")
+    with pytest.raises(ValueError, match=r"no shipped plan.*secenv plan thesis_4_5"):
+        secenv.parallel_env(scenario="thesis_4_5")

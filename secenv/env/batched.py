@@ -56,6 +56,7 @@ Episodes end at the horizon ``T`` (terminations, the mission is over; no truncat
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
@@ -70,7 +71,7 @@ from secenv.env.actions import check_batch_action
 from secenv.env.layout import attacker_layout, robot_layout, state_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
-from secenv.plan import Plan, load_plan
+from secenv.plan import Plan, load_plan, shipped_plans
 from secenv.scenario import CONFIG_DIR, DEFAULT_SCENARIO, Scenario, load_scenario
 from secenv.sim.core import SimCore, SimState, StepResult
 from secenv.sim.monitor import Alarm
@@ -104,9 +105,29 @@ def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:
         if not isinstance(scenario, Scenario)
         else scenario
     )
-    if sc.name != DEFAULT_SCENARIO:
-        raise ValueError(f"scenario {sc.name!r} has no shipped plan: pass plan=...")
-    return load_plan(DEFAULT_PLAN, scenario=sc)
+    if sc.name == DEFAULT_SCENARIO and sc.digest() == load_scenario(DEFAULT_SCENARIO).digest():
+        return load_plan(DEFAULT_PLAN, scenario=sc)
+    return shipped_plan_for(sc)
+
+
+def shipped_plan_for(sc: Scenario) -> Plan:
+    """A shipped plan made for exactly this scenario: the secured one where there is one (a
+    name without ``unsecured`` or ``naive``), else any; ``ValueError`` when none was shipped."""
+    names = [n for n in shipped_plans() if n.startswith(f"{sc.name}_")]
+    secured = [n for n in names if "unsecured" not in n and "naive" not in n]
+    for name in secured + [n for n in names if n not in secured]:
+        plan = load_plan(name)
+        if plan.scenario.digest() == sc.digest():
+            if name not in secured:
+                warnings.warn(
+                    f"scenario {sc.name!r}: running its shipped plan {name!r} (not secured)",
+                    stacklevel=3,
+                )
+            return plan
+    raise ValueError(
+        f"scenario {sc.name!r} has no shipped plan: pass plan=..., or make one with "
+        f"`secenv plan {sc.name} -o PLAN.json` (shipped plans: {shipped_plans()})"
+    )
 
 
 class AttackerTemplate(NamedTuple):
