@@ -35,14 +35,9 @@ def normalize_seeds(seeds: Sequence[int | None]) -> list[int]:
 
 
 def seed_uniform(seeds: Sequence[int], stream: int) -> NDArray[np.float64]:
-    """One uniform draw in ``[0, 1)`` per seed for draw number ``stream`` (SplitMix64).
-
-    A few seeds (a single env's reset) are hashed in Python integers, the same arithmetic
-    modulo 2**64 without numpy's per-call cost; larger batches in ``uint64`` arrays.
-    """
+    """One uniform draw in ``[0, 1)`` per seed for draw number ``stream`` (SplitMix64, in
+    ``uint64`` arrays; the test reference hashes Python integers)."""
     offset = ((stream + 1) * _GOLDEN) & _MASK
-    if len(seeds) <= 8:
-        return np.array([_splitmix(s, offset) for s in seeds], dtype=np.float64)
     z = np.array([s & _MASK for s in seeds], dtype=np.uint64)
     z += np.uint64(offset)
     z = (z ^ (z >> np.uint64(30))) * _MIX1
@@ -50,11 +45,3 @@ def seed_uniform(seeds: Sequence[int], stream: int) -> NDArray[np.float64]:
     z ^= z >> np.uint64(31)
     return (z >> np.uint64(11)).astype(np.float64) * 2.0**-53
 
-
-def _splitmix(seed: int, offset: int) -> float:
-    """:func:`seed_uniform` for one seed, in Python integers."""
-    z = ((seed & _MASK) + offset) & _MASK
-    z = ((z ^ (z >> 30)) * int(_MIX1)) & _MASK
-    z = ((z ^ (z >> 27)) * int(_MIX2)) & _MASK
-    z ^= z >> 31
-    return (z >> 11) * 2.0**-53

@@ -19,8 +19,17 @@ def test_seed_uniform_is_a_function_of_each_seed_alone():
     assert not np.array_equal(seed_uniform(seeds, 1), u)  # streams differ
     counts = np.bincount((u[:1000] * 3).astype(int), minlength=3)
     assert counts.min() > 280  # roughly uniform over three robots (expected 333 each)
-    for k in range(0, len(seeds), 7):  # a few seeds take the Python-integer path: same draws
+    for k in range(0, len(seeds), 7):  # a few seeds at a time: the same draws
         np.testing.assert_array_equal(seed_uniform(seeds[k : k + 7], 0), u[k : k + 7])
+    mask = 2**64 - 1
+    for stream in (0, 1):  # SplitMix64 in Python integers (the reference)
+        offset = ((stream + 1) * 0x9E3779B97F4A7C15) & mask
+        for s, got in zip(seeds, seed_uniform(seeds, stream), strict=True):
+            z = ((s & mask) + offset) & mask
+            z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+            z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+            z ^= z >> 31
+            assert got == (z >> 11) * 2.0**-53
 
 
 def test_normalize_seeds_records_fresh_entropy_and_rejects_bad_seeds():
