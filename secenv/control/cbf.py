@@ -39,11 +39,12 @@ numpy filter and the same QP through cvxpy.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
@@ -70,13 +71,12 @@ class CBFInfo:
     stage: NDArray[np.int8]
 
 
-def _rows(x: ArrayLike, lead: tuple[int, ...], tail: tuple[int, ...], dtype: type) -> NDArray:
-    """``x`` as a C-contiguous ``(prod(lead), *tail)`` array of ``dtype`` (broadcast if needed;
-    no copy when it already is one: this runs every step)."""
-    a = np.asarray(x, dtype=dtype)
-    if a.shape != (*lead, *tail):
-        a = np.broadcast_to(a, (*lead, *tail))
-    return np.ascontiguousarray(a.reshape(-1, *tail))
+@functools.cache
+def _kernel() -> Callable[..., tuple]:
+    """The compiled filter, imported on first use (numba is a heavy import)."""
+    from secenv.control.kernels import certify
+
+    return certify
 
 
 def certify_commands(
@@ -99,17 +99,15 @@ def certify_commands(
     through the general QP (:func:`secenv.control.qp2d.project`). One compiled loop does
     every robot (:func:`secenv.control.kernels.certify`), whatever the batch size.
     """
-    from secenv.control.kernels import certify
-
     pos = np.asarray(pos, dtype=np.float64)
     lead = pos.shape[:-1]
     obs = obstacles if isinstance(obstacles, PolygonSet) else PolygonSet(obstacles)
-    u, infeasible, stage, intervened, h = certify(
-        _rows(pos, lead, (2,), np.float64),
-        _rows(u_nominal, lead, (2,), np.float64),
-        _rows(target, lead, (2,), np.float64),
-        _rows(budget, lead, (), np.float64),
-        _rows(active, lead, (), np.bool_),
+    u, infeasible, stage, intervened, h = _kernel()(
+        pos.reshape(-1, 2),
+        np.asarray(u_nominal, dtype=np.float64).reshape(-1, 2),
+        np.asarray(target, dtype=np.float64).reshape(-1, 2),
+        np.asarray(budget, dtype=np.float64).reshape(-1),
+        np.asarray(active, dtype=np.bool_).reshape(-1),
         float(step),
         obs.edges,
         obs.counts,

@@ -11,6 +11,7 @@ numpy kernels as a second reference in ``tests/reference/``).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from types import ModuleType
 
@@ -22,6 +23,7 @@ from secenv.geometry.polygon import ConvexPolygon
 Array = NDArray[np.float64]
 
 
+@functools.cache
 def kernels() -> ModuleType:
     """The compiled kernels, imported on first use (numba is a heavy import)."""
     from secenv.geometry import kernels as k
@@ -33,7 +35,7 @@ def _points(points: ArrayLike) -> tuple[Array, tuple[int, ...]]:
     p = np.asarray(points, dtype=np.float64)
     if p.shape[-1:] != (2,):
         raise ValueError(f"points must have shape (..., 2), got {p.shape}")
-    return np.ascontiguousarray(p.reshape(-1, 2)), p.shape[:-1]
+    return p.reshape(-1, 2), p.shape[:-1]
 
 
 class PolygonSet:

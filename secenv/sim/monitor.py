@@ -22,6 +22,8 @@ are all away has nobody to fail.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -243,6 +245,14 @@ def _no_failures(table: EventTable, d_max: float) -> Failures:
     return Failures(table, d_max, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_DISTANCES)
 
 
+@functools.cache
+def _kernel() -> Callable[..., tuple]:
+    """The compiled event check, imported on first use (numba is a heavy import)."""
+    from secenv.sim.kernels import failed_events
+
+    return failed_events
+
+
 def check_events(
     table: EventTable,
     pos: NDArray[np.float64],
@@ -260,13 +270,11 @@ def check_events(
     ``away``) also fails when the nearest such companion is farther than ``d_max`` (event
     ``-1``; see the module docstring).
     """
-    from secenv.sim.kernels import failed_events
-
     out = _no_failures(table, d_max)
     if not len(t):
         return out
     due = table.due_all
-    b, k, dist = failed_events(
+    b, k, dist = _kernel()(
         table.due_start,
         due.robot,
         due.centre_robot,
@@ -274,7 +282,7 @@ def check_events(
         due.fixed,
         due.limit,
         due.watcher,
-        np.ascontiguousarray(pos, dtype=np.float64),
+        np.asarray(pos, dtype=np.float64),
         np.asarray(t, dtype=np.int64),
         np.asarray(compromised, dtype=np.int64),
     )

@@ -44,4 +44,3 @@ def seed_uniform(seeds: Sequence[int], stream: int) -> NDArray[np.float64]:
     z = (z ^ (z >> np.uint64(27))) * _MIX2
     z ^= z >> np.uint64(31)
     return (z >> np.uint64(11)).astype(np.float64) * 2.0**-53
-
