@@ -7,6 +7,7 @@ generated worlds (:mod:`secenv.worlds`) and the geometry they rest on (:mod:`sec
 
 import secenv.env as env  # the package, callable: env() is the AEC env
 from secenv.env import parallel_env
+from secenv.env.ids import env_ids, make, register_gymnasium
 from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
 from secenv.runtime import Certificate, Deviation, DeviationTable, certify
 from secenv.scenario import Scenario, ScenarioError, load_scenario
@@ -25,8 +26,12 @@ __all__ = [
     "audit",
     "certify",
     "env",
+    "env_ids",
     "load_plan",
     "load_scenario",
+    "make",
     "parallel_env",
     "regroup_table",
 ]
+
+register_gymnasium()  # gym.make("secenv/attacker-v0", world=...)

@@ -63,35 +63,57 @@ def random_world(
     rate: float = 1.0,
     max_teams: int = 3,
     max_robots: int = 3,
+    teams: int | None = None,
+    robots_per_team: int | None = None,
 ) -> Plan:
     """A random secured plan with online tasks (see the module docstring).
 
     ``tasks``: ``"scripted"`` (2-5 items near the trajectories) or ``"poisson"`` (``rate`` per
-    step over the workspace, lifetime 5).
+    step over the workspace, lifetime 5). Sizes: ``1..max_teams`` teams of ``1..max_robots``
+    robots (at least one team of two when ``max_robots >= 2``), drawn from the seed, or exactly
+    ``teams`` teams and ``robots_per_team`` robots in each when given (1 to 8 each).
     """
     if tasks not in ("scripted", "poisson"):
         raise ValueError(f"tasks must be 'scripted' or 'poisson', got {tasks!r}")
-    if not (1 <= max_teams and 1 <= max_robots):
-        raise ValueError("max_teams and max_robots must be at least 1")
+    for name, value in (("max_teams", max_teams), ("max_robots", max_robots)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer of at least 1, got {value!r}")
+    for name, value in (("teams", teams), ("robots_per_team", robots_per_team)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 8
+        ):
+            raise ValueError(f"{name} must be an integer from 1 to 8, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
+    sizes = (teams, robots_per_team)
     for _ in range(50):  # a draw that does not validate is redrawn (rare)
         try:
-            return _draw(rng, seed, tasks, rate, max_teams, max_robots)
+            return _draw(rng, seed, tasks, rate, max_teams, max_robots, sizes)
         except (ScenarioError, PlanError):
             continue
     raise RuntimeError(f"no valid world for seed {seed} in 50 draws")  # pragma: no cover
 
 
 def _draw(
-    rng: np.random.Generator, seed: int, tasks: str, rate: float, max_teams: int, max_robots: int
+    rng: np.random.Generator,
+    seed: int,
+    tasks: str,
+    rate: float,
+    max_teams: int,
+    max_robots: int,
+    sizes: tuple[int | None, int | None] = (None, None),
 ) -> Plan:
     T = int(rng.integers(12, 25))
     L = 0.5  # v_max dt
     d_max = float(rng.uniform(0.6, 1.5))
-    n_teams = int(rng.integers(1, max_teams + 1))
-    robots = [int(rng.integers(1, max_robots + 1)) for _ in range(n_teams)]
-    if max_robots >= 2 and max(robots) < 2:
-        robots[int(rng.integers(n_teams))] = 2  # a spare robot to send to tasks
+    n_teams = int(rng.integers(1, max_teams + 1)) if sizes[0] is None else sizes[0]
+    if sizes[1] is None:
+        robots = [int(rng.integers(1, max_robots + 1)) for _ in range(n_teams)]
+        if max_robots >= 2 and max(robots) < 2:
+            robots[int(rng.integers(n_teams))] = 2  # a spare robot to send to tasks
+    else:
+        robots = [sizes[1]] * n_teams
     speed = 0.85 * L
     trajs: list[Array] = []
     schedule: list[dict[str, Any]] = []
@@ -174,7 +196,10 @@ def _draw(
         if np.min(vert) < 0.0 or np.max(vert) > SIZE:
             continue
         trial = {**base, "forbidden": [*base["forbidden"], {"name": f"F{k}", "vertices": vert}]}
-        cand = _plan(trial, traj)
+        try:
+            cand = _plan(trial, traj)
+        except (ScenarioError, PlanError):  # the box covers a start or a goal: skip it
+            continue
         if _stage1_secure(cand):
             base, plan = trial, cand
     if rng.uniform() < 0.5:  # an obstacle box clear of every planned segment

@@ -20,6 +20,15 @@ for _ in range(3):
 print(sorted(p.name for p in (CONFIG_DIR / "plans").iterdir()))
 print(sorted(p.name for p in (CONFIG_DIR / "scenarios").iterdir()))
 print((CONFIG_DIR / "training" / "default.yaml").is_file())
+import gymnasium as gym
+for env_id in secenv.env_ids():
+    env = secenv.make(env_id)
+    env.reset(seed=1)
+    env.step({{a: env.action_space(a).sample() for a in env.agents}})
+attacker = gym.make("secenv/attacker-v0")
+attacker.reset(seed=0)
+attacker.step(attacker.action_space.sample())
+print(len(secenv.env_ids()))
 """
 
 
@@ -44,7 +53,8 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
-    plans, scenarios, training = run.stdout.splitlines()
+    plans, scenarios, training, n_ids = run.stdout.splitlines()
+    assert int(n_ids) == len(plans.split(",")) + 4  # the plans, 3 scenarios, random-v0
     assert plans == str(sorted(p.name for p in (data / "plans").iterdir()))
     assert scenarios == str(sorted(p.name for p in (data / "scenarios").iterdir()))
     assert training == "True"

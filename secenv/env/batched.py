@@ -107,23 +107,24 @@ def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:
     )
     if sc.name == DEFAULT_SCENARIO and sc.digest() == load_scenario(DEFAULT_SCENARIO).digest():
         return load_plan(DEFAULT_PLAN, scenario=sc)
-    return shipped_plan_for(sc)
+    name, plan, secured = shipped_plan_for(sc)
+    if not secured:
+        warnings.warn(
+            f"scenario {sc.name!r}: running its shipped plan {name!r} (not secured)", stacklevel=3
+        )
+    return plan
 
 
-def shipped_plan_for(sc: Scenario) -> Plan:
-    """A shipped plan made for exactly this scenario: the secured one where there is one (a
-    name without ``unsecured`` or ``naive``), else any; ``ValueError`` when none was shipped."""
+def shipped_plan_for(sc: Scenario) -> tuple[str, Plan, bool]:
+    """A shipped plan made for exactly this scenario, as ``(name, plan, secured)``: the
+    secured one where there is one (a name without ``unsecured`` or ``naive``), else any;
+    ``ValueError`` when none was shipped."""
     names = [n for n in shipped_plans() if n.startswith(f"{sc.name}_")]
     secured = [n for n in names if "unsecured" not in n and "naive" not in n]
     for name in secured + [n for n in names if n not in secured]:
         plan = load_plan(name)
         if plan.scenario.digest() == sc.digest():
-            if name not in secured:
-                warnings.warn(
-                    f"scenario {sc.name!r}: running its shipped plan {name!r} (not secured)",
-                    stacklevel=3,
-                )
-            return plan
+            return name, plan, name in secured
     raise ValueError(
         f"scenario {sc.name!r} has no shipped plan: pass plan=..., or make one with "
         f"`secenv plan {sc.name} -o PLAN.json` (shipped plans: {shipped_plans()})"
