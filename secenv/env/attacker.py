@@ -164,8 +164,7 @@ class AttackerVecEnv(InProcessVecEnv):
                         "l": int(self._episode_len[i]),
                     },
                 }
-            self._env.reset_entries(dones, self._next_seeds(len(idx)))
-            fresh = self._env._attacker_obs(self._env.state)
+            _, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
             obs[idx] = fresh[idx]
             self._episode_return[idx] = 0
             self._episode_len[idx] = 0

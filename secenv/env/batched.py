@@ -273,8 +273,17 @@ class BatchedEnv:
             self.defender.reset()
         return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
 
-    def reset_entries(self, mask: NDArray[np.bool_], seeds: Sequence[int | None]) -> None:
-        """Start new episodes in the entries where ``mask`` is set (per-env reset)."""
+    def reset_entries(
+        self, mask: NDArray[np.bool_], seeds: Sequence[int | None]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Start new episodes in the entries where ``mask`` is set (per-env reset), and return
+        the observations of the whole batch afterwards, ``(robot (B, N, Dr), attacker (B,
+        Da))``: the first ones of the new episodes, the current ones elsewhere.
+
+        This env never resets an entry on its own (no autoreset: a finished entry stays at its
+        horizon, with ``done`` set, until it is reset here); :class:`secenv.env.attacker.
+        AttackerVecEnv` resets finished entries itself, SB3-style.
+        """
         mask = np.asarray(mask)
         if mask.shape != (self.batch_size,) or mask.dtype != bool:
             raise ValueError(
@@ -286,9 +295,17 @@ class BatchedEnv:
             raise ValueError("one seed per entry to reset")
         if self.state is None:
             raise RuntimeError("call reset() first")
-        fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
-        _scatter(self.state, idx, fresh)
-        self.engaged[idx] = False
+        if len(idx):
+            fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
+            _scatter(self.state, idx, fresh)
+            self.engaged[idx] = False
+        return self.observations()
+
+    def observations(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The observations of the current state: ``(robot (B, N, Dr), attacker (B, Da))``."""
+        if self.state is None:
+            raise RuntimeError("call reset() first")
+        return self._robot_obs(self.state), self._attacker_obs(self.state)
 
     # --- stepping -----------------------------------------------------------------------------
     def step(self, robot_actions: Array | None, attacker_action: Array | None) -> StepOutput:

@@ -145,12 +145,18 @@ def test_per_env_reset_matches_a_fresh_reset():
     vec.reset([1, 2])
     for _ in range(5):
         vec.step(None, None)
-    vec.reset_entries(np.array([False, True]), [9])
+    before = vec.observations()
+    robot_obs, attacker_obs = vec.reset_entries(np.array([False, True]), [9])
     fresh = BatchedEnv(plan=plan, batch_size=1)
     ref = fresh.reset([9])
-    got = vec._robot_obs(vec.state)
-    assert np.array_equal(got[1], ref.robot_obs[0])
-    assert np.array_equal(vec._attacker_obs(vec.state)[1], ref.attacker_obs[0])
+    assert np.array_equal(robot_obs[1], ref.robot_obs[0])
+    assert np.array_equal(attacker_obs[1], ref.attacker_obs[0])
+    assert np.array_equal(robot_obs[0], before[0][0])  # the other entry: as it was
+    assert np.array_equal(attacker_obs[0], before[1][0])
+    assert all(
+        np.array_equal(a, b)
+        for a, b in zip(vec.observations(), (robot_obs, attacker_obs), strict=True)
+    )
     assert vec.state.t.tolist() == [5, 0]
     vec.reset_entries(np.zeros(2, dtype=bool), [])  # nothing to reset: a no-op
     for _ in range(fresh.T):  # out of lockstep now: the entry still plays the fresh episode
