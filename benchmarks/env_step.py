@@ -7,6 +7,7 @@ scenario and plan):
   ``mpe2``; ``pip install -e '.[bench]'``; the script stops without it) with 4 agents too;
 * vector env (:class:`secenv.env.BatchedEnv`) at B = 1, 32, 1024, in env-steps per second;
 * the attacker's SB3 vector env (robots on their plan, random attacker) at B = 1, 32, 1024;
+* an ``rgb_array`` frame of the single env vs MPE's (pygame), the step's own time taken off;
 * the CBF filter's cost per robot vs the same QP through cvxpy (the test reference in
   ``tests/reference/cbf.py``): the compiled filter on 3,072 robots (B = 1,024) and on the 3
   robots of one env.
@@ -72,7 +73,25 @@ def time_attacker_vec(b: int, steps: int, rng: np.random.Generator) -> float:
     return b * steps / (time.perf_counter() - t0)
 
 
-def mpe_reference():
+def time_render(env, frames: int, rng: np.random.Generator) -> float:
+    """Seconds per ``rgb_array`` frame (a step and a render, minus the step alone)."""
+    env.reset(seed=0)
+    env.render()  # the first frame builds the figure
+    spaces = {a: env.action_space(a) for a in env.possible_agents}
+    t0 = time.perf_counter()
+    for k in range(frames):
+        if not env.agents:
+            env.reset(seed=k)
+        env.step(
+            {a: rng.uniform(spaces[a].low, spaces[a].high).astype(np.float32) for a in env.agents}
+        )
+        frame = env.render()
+    assert frame.ndim == 3 and frame.dtype == np.uint8
+    with_render = time.perf_counter() - t0
+    return with_render / frames - 1.0 / time_parallel(env, frames, rng)
+
+
+def mpe_reference(**options):
     """MPE's ``simple_spread`` with 4 agents: the newest version ``mpe2`` ships (``v4`` since
     mpe2 1.1; ``v3`` before). Stops the script when there is none: a missing reference must
     fail loudly, not print ``nan``."""
@@ -85,7 +104,7 @@ def mpe_reference():
             module = importlib.import_module(f"mpe2.{name}")
         except ImportError:
             continue
-        return name, module.parallel_env(N=4, continuous_actions=True, max_cycles=25)
+        return name, module.parallel_env(N=4, continuous_actions=True, max_cycles=25, **options)
     sys.exit(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_v4 or _v3")
 
 
@@ -102,6 +121,14 @@ def main() -> None:
     print(f"{'secenv parallel_env, CBF on':<34} {ours:>12,.0f}")
     print(f"{'MPE ' + name + ' (N=4)':<34} {mpe:>12,.0f}")
     print(f"ratio secenv / MPE: {ours / mpe:.2f}x (issue target: 3x)\n")
+
+    frames = 100
+    ours_r = time_render(secenv.parallel_env(render_mode="rgb_array"), frames, rng)
+    mpe_r = time_render(mpe_reference(render_mode="rgb_array")[1], frames, rng)
+    print(f"{'rgb_array frame, single env':<34} {'ms/frame':>12}")
+    print(f"{'secenv (matplotlib, blitted)':<34} {ours_r * 1e3:>12.1f}")
+    print(f"{'MPE ' + name + ' (pygame)':<34} {mpe_r * 1e3:>12.1f}")
+    print(f"ratio MPE / secenv: {mpe_r / ours_r:.2f}x (higher: secenv faster)\n")
 
     print(f"{'vector env (BatchedEnv)':<34} {'env-steps/s':>12}")
     for b in (1, 32, 1024):

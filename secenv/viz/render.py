@@ -1,4 +1,12 @@
-"""Frames of a running episode (matplotlib, off-screen unless ``human``)."""
+"""Frames of a running episode (matplotlib, off-screen unless ``human``).
+
+The world, the bases and the planned trajectories are drawn once per renderer; each frame
+updates only the moving artists (robots, the compromised robot's ring, each robot's current
+window, active tasks, alarms, the title). Off-screen (``rgb_array``) those artists are drawn
+over a saved copy of the static background (matplotlib's blitting), so a frame costs a few
+artist draws instead of a whole figure; in ``human`` mode the figure is redrawn in full, since
+the GUI's own redraws would drop blitted artists.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +20,9 @@ from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.geometry.ellipse import reach_boundary
 from secenv.sim.tasks import ACTIVE
 
+#: alarm lines shown (the latest)
+ALARM_LINES = 4
+
 
 class Renderer:
     """Draws regions, planned trajectories, robots, current windows, tasks and alarms."""
@@ -20,28 +31,70 @@ class Renderer:
         if not human:
             matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.patches import Circle, Polygon
+
+        from secenv.viz.plotting import TEAM_COLORS, draw_scenario
 
         self.plt = plt
         self.env = env
         self.human = human
         self.fig, self.ax = plt.subplots(figsize=(5, 5), dpi=80)
         self.alarm_log: list[str] = []
-
-    def draw(self, out: StepOutput | None) -> NDArray[np.uint8]:
-        from matplotlib.patches import Circle, Polygon
-
-        from secenv.viz.plotting import TEAM_COLORS, draw_scenario
-
-        env, ax = self.env, self.ax
-        st = env.state
-        ax.clear()
+        #: each robot's window outline, by (robot, its last event, its next event)
+        self._rings: dict[tuple[int, int, int], Any] = {}
+        ax, moving = self.ax, not human
         draw_scenario(ax, env.scenario)
-        ref = env.core.reference
-        t = int(st.t[0]) if st is not None else 0
         teams = env.core.events.team
+        colors = [TEAM_COLORS[(k - 1) % len(TEAM_COLORS)] for k in teams]
+        ref = env.core.reference
         for i in range(env.n):
-            c = TEAM_COLORS[(teams[i] - 1) % len(TEAM_COLORS)]
-            ax.plot(ref[i, :, 0], ref[i, :, 1], "-", color=c, alpha=0.35, lw=1)
+            ax.plot(ref[i, :, 0], ref[i, :, 1], "-", color=colors[i], alpha=0.35, lw=1)
+        limits = ax.get_xlim(), ax.get_ylim()
+        self.windows = [
+            ax.add_patch(
+                Polygon(np.zeros((3, 2)), closed=True, fill=False, ec="0.5", lw=0.6, visible=False)
+            )
+            for _ in range(env.n)
+        ]
+        self.robots = ax.scatter(
+            ref[:, 0, 0], ref[:, 0, 1], s=64, c=colors, edgecolors="k", zorder=5
+        )
+        self.ring = ax.add_patch(Circle((0.0, 0.0), 0.25, fill=False, ec="red", lw=2, zorder=6))
+        (self.tasks,) = ax.plot([], [], "P", color="tab:purple", ms=9, zorder=5)
+        self.texts = [
+            ax.text(
+                0.02,
+                0.97 - 0.05 * k,
+                "",
+                transform=ax.transAxes,
+                color="red",
+                fontsize=7,
+                va="top",
+            )
+            for k in range(ALARM_LINES)
+        ]
+        self.title = ax.set_title("", fontsize=9)
+        ax.set_xlim(*limits[0])
+        ax.set_ylim(*limits[1])
+        self.moving = [*self.windows, self.robots, self.ring, self.tasks, *self.texts, self.title]
+        for artist in self.moving:
+            artist.set_animated(moving)
+        self.background: Any = None
+        if moving:  # the static layer, saved after every full draw
+            self.fig.canvas.mpl_connect("draw_event", self._save_background)
+            self.fig.canvas.draw()
+
+    def _save_background(self, _event: Any = None) -> None:
+        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+
+    def _update(self, out: StepOutput | None) -> None:
+        env = self.env
+        st = env.state
+        t = int(st.t[0]) if st is not None else 0
+        for patch in self.windows:
+            patch.set_visible(False)
+        self.ring.set_visible(False)
+        self.tasks.set_data([], [])
         if st is not None:
             rows = env._event_rows  # current window of every robot: last event -> next event
             for i in range(env.n):
@@ -49,38 +102,42 @@ class Renderer:
                 past = np.flatnonzero((times >= 0) & (times <= t))
                 nxt = np.flatnonzero(times > t)
                 if len(past) and len(nxt):
-                    a, b = rows[i, past[-1]], rows[i, nxt[0]]
-                    budget = env.core.step_length * (times[nxt[0]] - times[past[-1]])
-                    ring = reach_boundary(a[1:3], a[3], b[1:3], b[3], budget, n=64)
+                    key = (i, int(past[-1]), int(nxt[0]))  # a window changes only at events
+                    if key not in self._rings:
+                        a, b = rows[i, key[1]], rows[i, key[2]]
+                        budget = env.core.step_length * (times[key[2]] - times[key[1]])
+                        self._rings[key] = reach_boundary(a[1:3], a[3], b[1:3], b[3], budget, n=64)
+                    ring = self._rings[key]
                     if ring is not None:
-                        ax.add_patch(Polygon(ring, closed=True, fill=False, ec="0.5", lw=0.6))
-            for i in range(env.n):
-                c = TEAM_COLORS[(teams[i] - 1) % len(TEAM_COLORS)]
-                ax.plot(*st.pos[0, i], "o", color=c, ms=8, mec="k")
-                if st.compromised[0] == i:
-                    ax.add_patch(Circle(st.pos[0, i], 0.25, fill=False, ec="red", lw=2))
-            tasks = st.tasks
-            for m in np.flatnonzero(tasks.status[0] == ACTIVE):
-                ax.plot(*tasks.position[0, m], "P", color="tab:purple", ms=9)
+                        self.windows[i].set_xy(ring)
+                        self.windows[i].set_visible(True)
+            self.robots.set_offsets(st.pos[0])
+            comp = int(st.compromised[0])
+            if comp >= 0:
+                self.ring.set_center(st.pos[0, comp])
+                self.ring.set_visible(True)
+            active = np.flatnonzero(st.tasks.status[0] == ACTIVE)
+            self.tasks.set_data(st.tasks.position[0, active, 0], st.tasks.position[0, active, 1])
         if out is not None:
             for a in out.alarms:
                 self.alarm_log.append(f"t={a.t} {a.robot}: {a.kind} ({a.distance:.2f} m)")
-        for k, line in enumerate(self.alarm_log[-4:]):
-            ax.text(
-                0.02,
-                0.97 - 0.05 * k,
-                "ALARM " + line,
-                transform=ax.transAxes,
-                color="red",
-                fontsize=7,
-                va="top",
-            )
-        ax.set_title(f"{env.scenario.name}  t={t}/{env.T}", fontsize=9)
-        self.fig.canvas.draw()
-        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        shown = self.alarm_log[-ALARM_LINES:]
+        for k, text in enumerate(self.texts):
+            text.set_text("ALARM " + shown[k] if k < len(shown) else "")
+        self.title.set_text(f"{env.scenario.name}  t={t}/{env.T}")
+
+    def draw(self, out: StepOutput | None) -> NDArray[np.uint8]:
+        """The frame ``(H, W, 3)`` of the current state (and the alarms of ``out``)."""
+        self._update(out)
+        canvas = self.fig.canvas
         if self.human:
+            canvas.draw()
             self.plt.pause(0.001)
-        return frame
+        else:
+            canvas.restore_region(self.background)
+            for artist in self.moving:
+                self.ax.draw_artist(artist)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
         self.plt.close(self.fig)

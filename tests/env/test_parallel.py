@@ -335,3 +335,26 @@ def test_max_cycles_truncates_and_passes_pettingzoos_test():
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="max_cycles must be an integer"):
             secenv.parallel_env(max_cycles=bad)
+
+
+def test_rgb_frames_blit_what_a_full_redraw_draws(monkeypatch):
+    """The off-screen renderer draws only the moving artists over a saved background; its
+    frames equal a full redraw of the same state (the human mode's path), step after step."""
+    import matplotlib.pyplot as plt
+
+    from secenv.viz.render import Renderer
+
+    monkeypatch.setattr(plt, "pause", lambda s: None)
+    env = secenv.parallel_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    full = Renderer(env.unwrapped._env, human=True)
+    frames = []
+    for _ in range(6):
+        env.step({ATTACKER: np.array([1.0, 0.3, 1.0])})
+        fast, slow = env.render(), full.draw(env.unwrapped._last)
+        assert fast.shape == slow.shape
+        assert np.mean(np.abs(fast.astype(int) - slow.astype(int))) < 0.5  # antialiasing only
+        frames.append(fast)
+    assert np.mean(np.abs(frames[0].astype(int) - frames[-1].astype(int))) > 0.05  # it moves
+    full.close()
+    env.close()
