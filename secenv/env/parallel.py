@@ -5,11 +5,19 @@ no arguments it runs the default scenario with its shipped plan. ``max_cycles=K`
 episode after ``K`` steps (``truncations`` true; the mission ends at the horizon with
 ``terminations`` otherwise). ``state()`` is the global state (``state_space``;
 :func:`secenv.env.layout.state_layout`). Agents, actions, observations and rewards are
-documented in :mod:`secenv.env.batched`. ``infos[agent]`` holds the step ``t``; the
-attacker's info also holds every alarm (robot, event, kind, verifier, distance, allowed), every
-intrusion and the compromised robot; a robot's info holds the alarms naming it, whether it
-intruded, the tasks it served and whether the CBF filter changed its command
-(``cbf_intervened``) or had to fall back (``cbf_infeasible``).
+documented in :mod:`secenv.env.batched`.
+
+Infos (``infos=`` option). ``"numeric"`` (default): fixed keys, the same at reset and at every
+step, every value an ``int`` or a ``bool``, so tensor libraries (TorchRL, BenchMARL) take them
+as they come. A robot: ``t``, ``alarms`` (failed checks naming it this step), ``intruded``,
+``tasks_served`` (this step), ``cbf_intervened`` (the CBF filter changed its command),
+``cbf_infeasible`` (it had to fall back). The attacker: ``t``, ``alarms`` (all this step),
+``compromised`` (the robot's index in ``possible_agents``, -1 for none), ``intrusions`` (robots
+that entered a forbidden region this step), ``engaged``. ``"readable"``: the same keys with
+lists instead of counts (each alarm a dict: robot, event, kind, verifier, distance, allowed;
+the tasks served by index; the intruding robots by name) and the compromised robot by name.
+Either way, :meth:`SecEnvParallel.alarms` gives this step's alarms in readable form and
+:meth:`SecEnvParallel.compromised_robot` the robot's name.
 """
 
 from __future__ import annotations
@@ -28,6 +36,8 @@ from secenv.plan import Plan
 from secenv.scenario import Scenario
 
 ATTACKER = "attacker"
+#: the ``infos=`` options (see the module docstring)
+INFO_MODES = ("numeric", "readable")
 
 
 class SecEnvParallel(ParallelEnv):
@@ -46,10 +56,15 @@ class SecEnvParallel(ParallelEnv):
         plan: Plan | str | None = None,
         render_mode: str | None = None,
         max_cycles: int | None = None,
+        infos: str = "numeric",
         **options: Any,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        if infos not in INFO_MODES:
+            raise ValueError(f"infos must be one of {INFO_MODES}, got {infos!r}")
+        #: the info format (see the module docstring)
+        self.infos = infos
         if max_cycles is not None:
             check_int("max_cycles", max_cycles, 1)
         self.render_mode = render_mode
@@ -93,8 +108,7 @@ class SecEnvParallel(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._cycles = 0
         self._last = out
-        infos = {a: {"t": 0} for a in self.agents}
-        infos[ATTACKER]["compromised"] = self._compromised_id()
+        infos = self._infos(out)
         if self.render_mode == "human":
             self.render()
         return self._obs(out), infos
@@ -195,51 +209,70 @@ class SecEnvParallel(ParallelEnv):
         obs[ATTACKER] = out.attacker_obs[0]
         return obs
 
+    def alarms(self) -> list[dict[str, Any]]:
+        """This step's alarms, readable: robot, event (its index in the robot's chain, -1 for
+        the team check), kind, verifier, distance and the distance allowed."""
+        out = self._last
+        if out is None or out.result is None:
+            return []
+        return [
+            {
+                "robot": a.robot,
+                "event": a.event,
+                "kind": a.kind,
+                "verifier": a.verifier,
+                "distance": a.distance,
+                "allowed": a.allowed,
+            }
+            for a in out.alarms
+        ]
+
+    def compromised_robot(self) -> str | None:
+        """The name of the robot the attacker holds this episode (``None``: no attacker)."""
+        return self._compromised_id()
+
     def _infos(self, out: StepOutput) -> dict[str, dict]:
+        """The infos of a step or a reset (see the module docstring)."""
         t = int(self._env.state.t[0])
         ids = self._env.robot_ids
+        n = len(ids)
         res = out.result
-        alarms = (
-            [
-                {
-                    "robot": a.robot,
-                    "event": a.event,
-                    "kind": a.kind,
-                    "verifier": a.verifier,
-                    "distance": a.distance,
-                    "allowed": a.allowed,
-                }
-                for a in out.alarms
-            ]
-            if res is not None and (len(res.failures) or res.regroup_alarms)
-            else []
-        )
+        stepped = res is not None
+        alarms = self.alarms() if stepped and (len(res.failures) or res.regroup_alarms) else []
         served = out.served[0] if out.served is not None else None
+        served_by: list[list[int]] = [[] for _ in ids]
         if served is not None and np.count_nonzero(served):
             by = self._env.state.tasks.served_by[0]
-            served_by = [
-                [m for m in served.nonzero()[0].tolist() if by[m] == i] for i in range(len(ids))
-            ]
-        else:
-            served_by = [[] for _ in ids]
-        intruded = out.intruded[0].tolist()
-        intervened = out.cbf_intervened[0].tolist()
-        infeasible = out.cbf_infeasible[0].tolist()
-        infos: dict[str, dict] = {}
-        for i, rid in enumerate(ids):
-            infos[rid] = {
+            for m in served.nonzero()[0].tolist():
+                served_by[int(by[m])].append(m)
+        none = [False] * n
+        intruded = out.intruded[0].tolist() if stepped else none
+        intervened = out.cbf_intervened[0].tolist() if stepped else none
+        infeasible = out.cbf_infeasible[0].tolist() if stepped else none
+        mine = [[a for a in alarms if a["robot"] == rid] for rid in ids] if alarms else [[]] * n
+        intrusions = [ids[i] for i, hit in enumerate(intruded) if hit]
+        comp = int(self._env.state.compromised[0])
+        readable = self.infos == "readable"
+
+        def count(x: list) -> list | int:
+            return x if readable else len(x)
+
+        infos: dict[str, dict] = {
+            rid: {
                 "t": t,
-                "alarms": [a for a in alarms if a["robot"] == rid] if alarms else [],
-                "intruded": intruded[i],
-                "tasks_served": served_by[i],
-                "cbf_intervened": intervened[i],
-                "cbf_infeasible": infeasible[i],
+                "alarms": count(mine[i]),
+                "intruded": bool(intruded[i]),
+                "tasks_served": count(served_by[i]),
+                "cbf_intervened": bool(intervened[i]),
+                "cbf_infeasible": bool(infeasible[i]),
             }
+            for i, rid in enumerate(ids)
+        }
         infos[ATTACKER] = {
             "t": t,
-            "alarms": alarms,
-            "compromised": self._compromised_id(),
-            "intrusions": [ids[i] for i, hit in enumerate(intruded) if hit],
+            "alarms": count(alarms),
+            "compromised": self._compromised_id() if readable else comp,
+            "intrusions": count(intrusions),
             "engaged": bool(self._env.engaged[0]),
         }
         return infos

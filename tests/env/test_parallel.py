@@ -232,15 +232,15 @@ def test_resets_do_not_grow_memory():
 def test_attacker_following_the_audit_wins_through_the_api():
     plan = load_plan(NAIVE)
     w = next(w for w in audit(plan).vulnerable if w.attack.realizable)
-    env = secenv.parallel_env(plan=plan, compromised=w.robot)
+    env = secenv.parallel_env(plan=plan, compromised=w.robot, infos="readable")
     _, infos = env.reset(seed=0)
-    assert infos[ATTACKER]["compromised"] == w.robot
+    assert infos[ATTACKER]["compromised"] == w.robot == env.compromised_robot()
     ts, ps = w.attack.steps()
     L = plan.scenario.step_length
     i = plan.robot_ids.index(w.robot)
     total, alarms = 0.0, []
     while env.agents:
-        t = infos[ATTACKER]["t"] if "t" in infos[ATTACKER] else 0
+        t = infos[ATTACKER]["t"]
         pos = env.state()[1 + 2 * i : 3 + 2 * i]
         if ts[0] <= t < ts[-1]:
             act = np.r_[(ps[t + 1 - ts[0]] - pos) / L, 1.0]
@@ -255,17 +255,18 @@ def test_attacker_following_the_audit_wins_through_the_api():
 def test_clumsy_attacker_is_detected_and_honest_plan_gives_no_reward():
     env = secenv.parallel_env(compromised="robot_3_1")
     env.reset(seed=0)
-    total, alarms = 0.0, []
+    total, alarms, counted = 0.0, [], 0
     while env.agents:
         _, rew, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
         total += rew[ATTACKER]
-        alarms += infos[ATTACKER]["alarms"]
-    assert alarms and total == -1.0
+        alarms += env.alarms()
+        counted += infos[ATTACKER]["alarms"]  # numeric infos: the count
+    assert alarms and total == -1.0 and counted == len(alarms)
     env = secenv.parallel_env(compromised=None)
     env.reset(seed=0)
     while env.agents:
         _, rew, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
-        assert rew[ATTACKER] == 0.0 and infos[ATTACKER]["alarms"] == []
+        assert rew[ATTACKER] == 0.0 and infos[ATTACKER]["alarms"] == 0 and env.alarms() == []
 
 
 def test_information_reward_is_the_mean_measurement_at_the_new_position():
@@ -358,3 +359,29 @@ def test_rgb_frames_blit_what_a_full_redraw_draws(monkeypatch):
     assert np.mean(np.abs(frames[0].astype(int) - frames[-1].astype(int))) > 0.05  # it moves
     full.close()
     env.close()
+
+
+@pytest.mark.parametrize("mode", ["numeric", "readable"])
+def test_infos_have_fixed_keys_and_numeric_values(mode):
+    """Same keys at reset and at every step; numeric infos hold only ints and bools (what a
+    tensor library takes); readable ones the same keys with lists and names."""
+    env = secenv.parallel_env(compromised="robot_3_1", infos=mode)
+    _, infos = env.reset(seed=0)
+    keys = {a: set(v) for a, v in infos.items()}
+    assert set(keys) == set(env.possible_agents)
+    seen_alarm = False
+    while env.agents:
+        _, _, _, _, infos = env.step({ATTACKER: np.array([1.0, 1.0, 1.0])})
+        assert {a: set(v) for a, v in infos.items()} == keys
+        seen_alarm |= bool(env.alarms())
+        if mode == "numeric":
+            for values in infos.values():
+                assert all(type(v) in (int, bool) for v in values.values()), values
+            assert infos[ATTACKER]["compromised"] == env.possible_agents.index("robot_3_1")
+            assert infos[ATTACKER]["alarms"] == len(env.alarms())
+        else:
+            assert infos[ATTACKER]["compromised"] == "robot_3_1"
+            assert infos[ATTACKER]["alarms"] == env.alarms()
+    assert seen_alarm  # the clumsy attacker is caught: alarms were counted, not only zeros
+    with pytest.raises(ValueError, match="infos must be one of"):
+        secenv.parallel_env(infos="dict")
