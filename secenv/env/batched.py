@@ -10,6 +10,8 @@ Actions (float32, clipped to ``[-1, 1]`` elementwise, then to unit norm by the d
 inf raise ``ValueError`` before anything moves):
 
 * robot: normalized velocity ``(2,)``; it passes the CBF safety filter (``cbf=True``). A robot
+  given an action is the trainer's for that step: the defender neither commands it nor sends it
+  on a deviation (when every robot acts, the defender is not asked at all). A robot
   without an action follows the defender policy (option ``defender``): ``"assign"`` (default,
   the Ch. 6 baseline of :mod:`secenv.defenders.policy`: robots of teams with spare robots
   leave for eligible online tasks under a regroup deadline the monitor checks, the others track
@@ -333,13 +335,14 @@ class BatchedEnv:
         st = self.state
         b = self.batch_size
         nominal = self.core.reference_commands(st)
-        if self.defender is not None:
-            nominal = self._defend(st, nominal)
-        if ra is not None and complete:
-            nominal = ra
-        elif ra is not None:
-            missing = np.isnan(ra[..., 0])
-            nominal = np.where(missing[..., None], nominal, ra) if np.count_nonzero(missing) else ra
+        missing = None if ra is None or complete else np.isnan(ra[..., 0])  # (B, N)
+        if ra is not None and (complete or not np.count_nonzero(missing)):
+            nominal = ra  # every robot acts: the defender commands nobody
+        else:
+            if self.defender is not None:
+                nominal = self._defend(st, nominal, None if ra is None else ~missing)
+            if ra is not None:
+                nominal = np.where(missing[..., None], nominal, ra)
         if self.cbf:
             u, info = self.cbf_filter.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
@@ -363,14 +366,19 @@ class BatchedEnv:
         out.driven = driven
         return out
 
-    def _defend(self, st: SimState, tracking: Array) -> Array:
+    def _defend(self, st: SimState, tracking: Array, acted: NDArray[np.bool_] | None) -> Array:
         """The defender's commands, with its deviation requests applied in order (a robot
-        whose departure check fails, an alarm, keeps its tracking command)."""
+        whose departure check fails, an alarm, keeps its tracking command). ``acted``
+        ``(B, N)``: robots given an action this step; the defender does not send them on a
+        deviation (their requests are not granted: the trainer controls them)."""
         out = self.defender.commands(self.core, st, tracking)
         if not isinstance(out, DefenderCommands):
             return out
         u = out.commands
         for r in out.deviations:
+            if acted is not None and acted[r.entry, r.robot]:
+                r.granted = False
+                continue
             r.granted = self.core.deviate(st, r.entry, r.robot, r.regroup, r.verifier)
             if not r.granted:
                 u[r.entry, r.robot] = tracking[r.entry, r.robot]

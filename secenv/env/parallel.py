@@ -11,7 +11,8 @@ Infos (``infos=`` option). ``"numeric"`` (default): fixed keys, the same at rese
 step, every value an ``int`` or a ``bool``, so tensor libraries (TorchRL, BenchMARL) take them
 as they come. A robot: ``t``, ``alarms`` (failed checks naming it this step), ``intruded``,
 ``tasks_served`` (this step), ``cbf_intervened`` (the CBF filter changed its command),
-``cbf_infeasible`` (it had to fall back). The attacker: ``t``, ``alarms`` (all this step),
+``cbf_infeasible`` (it had to fall back), ``driven`` (the attacker drove this robot this step,
+so the robot's own action was not applied). The attacker: ``t``, ``alarms`` (all this step),
 ``compromised`` (the robot's index in ``possible_agents``, -1 for none), ``intrusions`` (robots
 that entered a forbidden region this step), ``engaged``. ``"readable"``: the same keys with
 lists instead of counts (each alarm a dict: robot, event, kind, verifier, distance, allowed;
@@ -252,6 +253,7 @@ class SecEnvParallel(ParallelEnv):
         mine = [[a for a in alarms if a["robot"] == rid] for rid in ids] if alarms else [[]] * n
         intrusions = [ids[i] for i, hit in enumerate(intruded) if hit]
         comp = int(self._env.state.compromised[0])
+        driven = stepped and bool(out.driven[0])  # the attacker drove its robot this step
         readable = self.infos == "readable"
 
         def count(x: list) -> list | int:
@@ -265,6 +267,7 @@ class SecEnvParallel(ParallelEnv):
                 "tasks_served": count(served_by[i]),
                 "cbf_intervened": bool(intervened[i]),
                 "cbf_infeasible": bool(infeasible[i]),
+                "driven": bool(driven and i == comp),
             }
             for i, rid in enumerate(ids)
         }

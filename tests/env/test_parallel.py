@@ -385,3 +385,44 @@ def test_infos_have_fixed_keys_and_numeric_values(mode):
     assert seen_alarm  # the clumsy attacker is caught: alarms were counted, not only zeros
     with pytest.raises(ValueError, match="infos must be one of"):
         secenv.parallel_env(infos="dict")
+
+
+def test_a_robot_given_an_action_is_not_sent_on_a_deviation():
+    """The default defender sends spare robots to online tasks; a robot the trainer controls
+    stays the trainer's: its deviation requests are not granted and it moves as commanded."""
+    from secenv.worlds import random_world
+
+    for seed in range(40):  # a generated world where the defender deviates a robot
+        plan = random_world(seed)
+        env = BatchedEnv(plan=plan, batch_size=1, compromised=None)
+        env.reset([0])
+        for _ in range(env.T):
+            env.step(None, None)
+        if env.state.deviations[0]:
+            break
+    else:
+        pytest.fail("no generated world with a deviation")
+    r = plan.robot_ids.index(env.state.deviations[0][0].robot)
+    ctl = BatchedEnv(plan=plan, batch_size=1, compromised=None)
+    ctl.reset([0])
+    for _ in range(ctl.T):
+        ra = np.full((1, ctl.n, 2), np.nan)
+        ra[0, r] = ctl.core.reference_commands(ctl.state)[0, r]  # the trainer tracks the plan
+        ctl.step(ra, None)
+    assert all(d.robot != plan.robot_ids[r] for d in ctl.state.deviations[0])
+    mine = [d.request for d in ctl.defender.requested if d.request.robot == r]
+    assert mine and not any(q.granted for q in mine)  # asked, and refused for the trainer
+    everyone = BatchedEnv(plan=plan, batch_size=1, compromised=None)
+    everyone.reset([0])
+    for _ in range(everyone.T):  # every robot acts: the defender is not asked at all
+        everyone.step(everyone.core.reference_commands(everyone.state), None)
+    assert not everyone.state.deviations[0] and not everyone.defender.requested
+
+
+def test_robot_info_says_when_the_attacker_drives_it():
+    env = secenv.parallel_env(compromised="robot_3_1")
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({ATTACKER: np.array([1.0, 0.0, -1.0])})  # not engaged
+    assert not any(infos[r]["driven"] for r in env.possible_agents[:-1])
+    _, _, _, _, infos = env.step({ATTACKER: np.array([1.0, 0.0, 1.0])})
+    assert infos["robot_3_1"]["driven"] and not infos["robot_1_1"]["driven"]
