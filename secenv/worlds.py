@@ -198,8 +198,10 @@ def _draw(
         trial = {**base, "forbidden": [*base["forbidden"], {"name": f"F{k}", "vertices": vert}]}
         try:
             cand = _plan(trial, traj)
-        except (ScenarioError, PlanError):  # the box covers a start or a goal: skip it
-            continue
+        except (ScenarioError, PlanError):  # the box covers a start or a goal
+            if sizes == (None, None):
+                raise  # the drawn-size family redraws the world (its worlds stay as they were)
+            continue  # exact sizes: skip the box (with many teams such boxes are common)
         if _stage1_secure(cand):
             base, plan = trial, cand
     if rng.uniform() < 0.5:  # an obstacle box clear of every planned segment
