@@ -34,6 +34,7 @@ from baselines.attackers.policies import _ObsLayout
 from secenv.control import certify_commands
 from secenv.geometry.polygon import closest_point
 from secenv.plan import Plan
+from secenv.sim.compiled import compile_plan
 
 Array = NDArray[np.float64]
 
@@ -92,25 +93,24 @@ class ChainFilter:
         self.layout = _ObsLayout(plan)
         self.margin, self.sides = margin, sides
         self._regroups: dict[tuple, Array | None] = {}
-        sc = plan.scenario
-        self.step = sc.step_length
-        self.obstacles = sc.obstacle_polygons()
-        T = sc.horizon
-        n = len(plan.robots)
+        compiled = compile_plan(plan)
+        self.step = compiled.step_length
+        self.obstacles = compiled.obstacle_set
+        T, n = compiled.horizon, compiled.n_robots
+        ev_t, ev_c, ev_r = compiled.events.time, compiled.event_centres, compiled.events.radius
         #: per robot and step: the index of the next check in ``sets[i]`` (-1: none)
         self.next = np.full((n, T + 1), -1, dtype=np.int64)
         #: per robot: check times and the feasible-set polygons (None: nothing feasible)
         self.times: list[NDArray[np.int64]] = []
         self.sets: list[list[Array | None]] = []
-        for i, r in enumerate(plan.robots):
-            times = sorted({e.t for e in r.events})
+        for i in range(n):
+            times = sorted(set(ev_t[i][ev_t[i] >= 0].tolist()))
             polys: list[Array | None] = [None] * len(times)
             after: Array | None = None
             for k in range(len(times) - 1, -1, -1):
                 here: Array | None = None
-                for e in (e for e in r.events if e.t == times[k]):
-                    c, rad = plan.disk(r.id, e)
-                    d = disk_polygon(c, max(rad - margin, 0.0), sides)
+                for j in np.flatnonzero(ev_t[i] == times[k]):  # the checks at this step
+                    d = disk_polygon(ev_c[i, j], max(float(ev_r[i, j]) - margin, 0.0), sides)
                     here = d if here is None else clip(here, d)
                     if here is None:
                         break
@@ -227,7 +227,7 @@ class ChainFilter:
             target[rows] = closest_point(poly, xb + L * ub)
             budget[rows] = rho
             active[rows] = True
-        if self.obstacles and active.any():
+        if len(self.obstacles) and active.any():
             u, _ = certify_commands(x, u, target, budget, active, L, self.obstacles)
         act[:, :2] = np.where(has[:, None], u, act[:, :2])
         return act
