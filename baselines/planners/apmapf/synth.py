@@ -1,0 +1,216 @@
+"""Attack-proof plans with the fewest positions, from one SAT instance per horizon.
+
+The reference solves ``exists plan . forall attack . valid(plan) and not attack(plan)`` with an
+SMT solver. The universal quantifier is not needed: whether an attack exists is a reachability
+question (:func:`~baselines.planners.apmapf.grid.find_attack`), and reachability has a
+polynomial SAT encoding with the plan as the only free choice. For a horizon ``H``:
+
+* ``x[i,t,c]``: robot ``i`` is planned in cell ``c`` at time ``t`` (plan cells only), exactly
+  one per ``(i, t)``; the start at ``t = 0``; a step moves to a neighbour or waits; the goal at
+  some ``t``; at most one robot per cell and time.
+* ``adj[i,j,t]`` may be true only if ``plan_i[t]`` and ``plan_j[t]`` are within distance 1
+  (one clause per cell of ``i``: ``x[i,t,c] and adj -> some x[j,t,c']`` near ``c``).
+* ``ok[i,t,c]``, "the attacker of ``i`` may be in ``c`` at ``t``", is forced true whenever the
+  conditions hold: ``x[i,t,c] -> ok`` (no other robot can be there in a valid plan), and
+  ``ok`` or some ``adj[i,j,t]`` or some ``x[j,t,c']`` with ``c'`` within distance 1 of ``c``.
+* ``reach[i,t,c,f]`` (the attacker can be in ``c`` at ``t``, ``f``: has entered a safe) is
+  forced true along every allowed step from the start, and ``reach[i,H-1,c,1]`` is false.
+
+Every forcing clause is an implication towards "the attacker can", so in any model ``reach``
+contains the attacker's true reachable states: a model is an attack-proof plan. Conversely an
+attack-proof plan, with the exact ``adj``, ``ok`` and ``reach``, satisfies every clause. So the
+instance is satisfiable exactly when an attack-proof plan of ``H`` positions exists, and an
+UNSAT answer proves none does. :func:`synthesize` tries ``H`` upward from a lower bound; each
+plan found is checked again by the independent search of :func:`find_attack`.
+
+Secondary objective: none yet (the first plan the solver finds at the minimal ``H``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from baselines.planners.apmapf.grid import (
+    Cell,
+    GridInstance,
+    bfs_distances,
+    find_attack,
+    horizon_lower_bound,
+    manhattan,
+    plan_errors,
+)
+
+#: the SAT solver (python-sat's name)
+SOLVER = "cadical153"
+
+
+@dataclass
+class Synthesis:
+    """The outcome: the minimal horizon and its plan (``None``: none up to ``h_max``), the
+    horizons proven infeasible, and the time and size of each solve."""
+
+    horizon: int | None
+    plan: tuple[tuple[Cell, ...], ...] | None
+    unsat: list[int] = field(default_factory=list)
+    solves: list[dict] = field(default_factory=list)
+
+
+def reference_lower_bound(inst: GridInstance) -> int:
+    """The reference's starting horizon: the longest shortest start-goal distance with safe
+    cells passable (10 on ``small.dat``)."""
+    worst = 0
+    for i in range(inst.robots):
+        d = bfs_distances(inst, inst.starts[i], plan_cells=False).get(inst.goals[i])
+        if d is None:
+            raise ValueError(f"robot {i} cannot reach its goal {inst.goals[i]}")
+        worst = max(worst, d)
+    return worst
+
+
+def encode(inst: GridInstance, H: int) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
+    """The CNF of horizon ``H`` (see the module docstring) and a decoder from a model to the
+    plan."""
+    from pysat.card import CardEnc, EncType
+    from pysat.formula import IDPool
+
+    pool = IDPool()
+    cnf: list[list[int]] = []
+    R = inst.robots
+    plan_cells = inst.cells()
+    free = set(plan_cells)
+    every = [
+        (x, y) for x in range(inst.size) for y in range(inst.size) if (x, y) not in inst.obstacles
+    ]
+
+    def x(i: int, t: int, c: Cell) -> int:
+        return pool.id(("x", i, t, c))
+
+    def near(c: Cell) -> list[Cell]:  # plan cells within distance 1 of c
+        return [
+            d
+            for d in ((c[0] + a, c[1] + b) for a, b in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)))
+            if d in free
+        ]
+
+    # a valid plan
+    for i in range(R):
+        for t in range(H):
+            lits = [x(i, t, c) for c in plan_cells]
+            card = CardEnc.equals(lits, 1, vpool=pool, encoding=EncType.seqcounter)
+            cnf.extend(card.clauses)
+        cnf.append([x(i, 0, inst.starts[i])])
+        for t in range(H - 1):
+            for c in plan_cells:
+                cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
+        cnf.append([x(i, t, inst.goals[i]) for t in range(H)])
+    for t in range(H):
+        for c in plan_cells:
+            for i in range(R):
+                for j in range(i + 1, R):
+                    cnf.append([-x(i, t, c), -x(j, t, c)])
+    # no attack on any robot
+    for i in range(R):
+        others = [j for j in range(R) if j != i]
+        for t in range(H):
+            for j in others:
+                adj = pool.id(("adj", i, j, t))
+                for c in plan_cells:
+                    cnf.append([-x(i, t, c), -adj, *[x(j, t, d) for d in near(c)]])
+            for c in every:
+                ok = pool.id(("ok", i, t, c))
+                if c in free:
+                    cnf.append([-x(i, t, c), ok])
+                watched = [x(j, t, d) for j in others for d in near(c)]
+                cnf.append([ok, *[pool.id(("adj", i, j, t)) for j in others], *watched])
+
+        def reach(t: int, c: Cell, f: int, i: int = i) -> int:
+            return pool.id(("reach", i, t, c, f))
+
+        start = inst.starts[i]
+        cnf.append([reach(0, start, 0)])
+        for t in range(H - 1):
+            for c in every:
+                for f in (0, 1):
+                    for d in inst.steps(c, plan_cells=False):
+                        g = 1 if (f or d in inst.safes) else 0
+                        cnf.append(
+                            [-reach(t, c, f), -pool.id(("ok", i, t + 1, d)), reach(t + 1, d, g)]
+                        )
+        for c in every:
+            cnf.append([-reach(H - 1, c, 1)])
+
+    def decode(model: list[int]) -> tuple[tuple[Cell, ...], ...]:
+        true = {v for v in model if v > 0}
+        return tuple(
+            tuple(next(c for c in plan_cells if x(i, t, c) in true) for t in range(H))
+            for i in range(R)
+        )
+
+    return cnf, decode
+
+
+def solve_horizon(inst: GridInstance, H: int, solver: str = SOLVER) -> tuple[tuple | None, dict]:
+    """An attack-proof plan of ``H`` positions, or ``None`` (proven: none exists), and the
+    solve's statistics."""
+    from pysat.solvers import Solver
+
+    t0 = time.perf_counter()
+    cnf, decode = encode(inst, H)
+    t1 = time.perf_counter()
+    with Solver(name=solver, bootstrap_with=cnf) as s:
+        sat = s.solve()
+        plan = decode(s.get_model()) if sat else None
+    t2 = time.perf_counter()
+    stats = {
+        "H": H,
+        "sat": bool(sat),
+        "clauses": len(cnf),
+        "variables": max((abs(v) for cl in cnf for v in cl), default=0),
+        "encode_s": t1 - t0,
+        "solve_s": t2 - t1,
+    }
+    return plan, stats
+
+
+def synthesize(
+    inst: GridInstance,
+    h_min: int | None = None,
+    h_max: int | None = None,
+    solver: str = SOLVER,
+) -> Synthesis:
+    """The attack-proof plan with the fewest positions, trying ``H = h_min, h_min + 1, ...``
+    (default: :func:`reference_lower_bound`) up to ``h_max`` (default: twice the exact
+    reachability bound). Every horizon below the answer is proven infeasible; the plan found
+    is checked by :func:`plan_errors` and :func:`find_attack` (an independent algorithm) and a
+    failure there raises ``AssertionError``."""
+    lo = reference_lower_bound(inst) if h_min is None else h_min
+    hi = 2 * horizon_lower_bound(inst) if h_max is None else h_max
+    out = Synthesis(None, None)
+    for H in range(max(lo, 1), hi + 1):
+        plan, stats = solve_horizon(inst, H, solver)
+        out.solves.append(stats)
+        if plan is None:
+            out.unsat.append(H)
+            continue
+        errs = plan_errors(inst, plan)
+        attacks = [find_attack(inst, plan, i) for i in range(inst.robots)]
+        if errs or any(a is not None for a in attacks):
+            raise AssertionError(f"H={H}: the SAT plan is not attack-proof: {errs} {attacks}")
+        out.horizon, out.plan = H, plan
+        return out
+    return out
+
+
+def meetings(plan: tuple[tuple[Cell, ...], ...]) -> list[tuple[int, int, int]]:
+    """``(i, j, t)`` for every time two planned robots are within distance 1 (the
+    co-observation schedule a grid plan implies)."""
+    H = len(plan[0])
+    return [
+        (i, j, t)
+        for t in range(H)
+        for i in range(len(plan))
+        for j in range(i + 1, len(plan))
+        if manhattan(plan[i][t], plan[j][t]) <= 1
+    ]
