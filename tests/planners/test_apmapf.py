@@ -173,8 +173,11 @@ def test_synthesizer_equals_exhaustive_search_over_plans():
 
 
 def test_parity_with_the_reference_on_small_dat():
-    out = synthesize(SMALL)
-    assert out.unsat == [10, 11, 12, 13, 14] and out.horizon == 15
+    out = synthesize(SMALL)  # 10..14 by the reachability bound
+    assert out.unsat == out.unreachable == [10, 11, 12, 13, 14] and out.horizon == 15
+    solved = synthesize(SMALL, h_min=10)  # every horizon through the solver
+    assert solved.unsat == [10, 11, 12, 13, 14] and not solved.unreachable
+    assert [s["sat"] for s in solved.solves] == [False] * 5 + [True]
     assert not plan_errors(SMALL, out.plan)
     for i in range(SMALL.robots):
         assert find_attack(SMALL, out.plan, i) is None

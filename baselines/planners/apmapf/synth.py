@@ -55,6 +55,9 @@ class Synthesis:
     plan: tuple[tuple[Cell, ...], ...] | None
     unsat: list[int] = field(default_factory=list)
     solves: list[dict] = field(default_factory=list)
+    #: the horizons proven infeasible by reachability alone (a goal is farther than ``H - 1``
+    #: steps, off safes), without a SAT call; the others in :attr:`unsat` by the solver
+    unreachable: list[int] = field(default_factory=list)
 
 
 def reference_lower_bound(inst: GridInstance) -> int:
@@ -180,15 +183,25 @@ def synthesize(
     h_max: int | None = None,
     solver: str = SOLVER,
 ) -> Synthesis:
-    """The attack-proof plan with the fewest positions, trying ``H = h_min, h_min + 1, ...``
-    (default: :func:`reference_lower_bound`) up to ``h_max`` (default: twice the exact
-    reachability bound). Every horizon below the answer is proven infeasible; the plan found
-    is checked by :func:`plan_errors` and :func:`find_attack` (an independent algorithm) and a
-    failure there raises ``AssertionError``."""
+    """The attack-proof plan with the fewest positions.
+
+    Horizons from ``h_min`` (default: the reference's bound, :func:`reference_lower_bound`) up
+    to ``h_max`` (default: twice the exact reachability bound) are tried in order. By default
+    those below the exact reachability bound (:func:`horizon_lower_bound`: some goal is too
+    far for any valid plan) are proven infeasible by that bound alone; given ``h_min``, every
+    horizon goes to the solver. Either way every horizon below the answer is proven
+    infeasible, and the plan found is checked by :func:`plan_errors` and :func:`find_attack`
+    (an independent algorithm); a failure there raises ``AssertionError``.
+    """
+    reachable = horizon_lower_bound(inst)
     lo = reference_lower_bound(inst) if h_min is None else h_min
-    hi = 2 * horizon_lower_bound(inst) if h_max is None else h_max
+    hi = 2 * reachable if h_max is None else h_max
     out = Synthesis(None, None)
     for H in range(max(lo, 1), hi + 1):
+        if h_min is None and H < reachable:
+            out.unsat.append(H)
+            out.unreachable.append(H)
+            continue
         plan, stats = solve_horizon(inst, H, solver)
         out.solves.append(stats)
         if plan is None:
