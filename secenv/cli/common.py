@@ -113,8 +113,10 @@ def run_matrix(
     backend: str = "process",
     workers: int | None = None,
     defender: str = "assign",
-) -> None:
-    """The plans x attackers evaluation with a progress bar, its table and its report."""
+    examples: bool = True,
+) -> list:
+    """The plans x attackers evaluation with a progress bar, its table and its report
+    (``examples``: with an example figure and GIF per cell); returns the cells."""
     import time
 
     from tqdm import tqdm
@@ -142,8 +144,9 @@ def run_matrix(
     bar.close()
     print(markdown(cells))
     start = time.perf_counter()
-    files = write_report(cells, out, workers=1 if backend == "serial" else n)
+    files = write_report(cells, out, examples, workers=1 if backend == "serial" else n)
     print(
         f"wrote {', '.join(str(p) for p in files[:3])} and {len(files) - 3} example figures "
         f"in {out / 'examples'} ({time.perf_counter() - start:.1f} s)"
     )
+    return cells

@@ -22,7 +22,26 @@ class Evaluate:
     help = "plans x attackers matrix over seeded episodes"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("plans", nargs="+", help="plan files or names of shipped plans")
+        parser.add_argument(
+            "plans", nargs="*", help="plan files or names of shipped plans (or --suite)"
+        )
+        parser.add_argument(
+            "--suite",
+            default=None,
+            help="a suite of generated worlds instead of plans: a name of configs/suites "
+            "(small-50, mixed-40) or a suite file; adds rows pooled over the worlds",
+        )
+        parser.add_argument(
+            "--cache",
+            default="runs/cache/worlds",
+            help="where a suite's generated plans are kept (made once, by digest)",
+        )
+        parser.add_argument(
+            "--examples",
+            action=argparse.BooleanOptionalAction,
+            default=None,
+            help="an example figure and GIF per cell (default: yes for plans, no for a suite)",
+        )
         parser.add_argument(
             "--attackers",
             default=None,
@@ -75,15 +94,28 @@ class Evaluate:
             )
         if not callable(registry.defenders.get(args.defender)):  # fails before any work
             raise InputError(f"--defender {args.defender!r} is not a factory plan -> policy")
-        plans = {}
-        for name, target in zip(plan_names(args.plans), args.plans, strict=True):
-            obj = load_any(target)
-            if not isinstance(obj, Plan):
-                raise PlanError(f"{target!r} is a scenario, not a plan")
-            plans[name] = obj
+        if bool(args.plans) == (args.suite is not None):
+            raise InputError("give plans or --suite NAME, not both and not neither")
+        suite = None
+        if args.suite is not None:
+            from tqdm import tqdm
+
+            from secenv.suites import load_suite, suite_plans
+
+            suite = load_suite(args.suite)
+            with tqdm(total=len(suite), desc=f"worlds of {suite.name}", unit="world") as bar:
+                plans = suite_plans(suite, args.cache, progress=lambda _name: bar.update(1))
+        else:
+            plans = {}
+            for name, target in zip(plan_names(args.plans), args.plans, strict=True):
+                obj = load_any(target)
+                if not isinstance(obj, Plan):
+                    raise PlanError(f"{target!r} is a scenario, not a plan")
+                plans[name] = obj
         factories = attacker_factories(names, plans)
+        examples = suite is None if args.examples is None else args.examples
         try:
-            run_matrix(
+            cells = run_matrix(
                 plans,
                 factories,
                 args.episodes,
@@ -92,11 +124,24 @@ class Evaluate:
                 args.backend,
                 args.workers,
                 args.defender,
+                examples,
             )
         except (ValueError, TypeError) as exc:
             # a factory, policy or defender that breaks its contract (they come from the
             # user): one line, exit 2, as any bad input
             raise InputError(f"evaluation stopped: {exc}") from exc
+        if suite is not None:
+            from secenv.evaluate.metrics import pooled
+            from secenv.evaluate.report import markdown
+
+            table = markdown(pooled(cells, f"{suite.name} ({len(plans)} worlds)"))
+            print(f"\npooled over the {len(plans)} worlds of {suite.name}:\n{table}")
+            path = Path(args.out) / "aggregate.md"
+            path.write_text(
+                f"# {suite.name}: {suite.description}\n\nPooled over {len(plans)} worlds, "
+                f"{args.episodes} episodes per world and attacker.\n\n{table}"
+            )
+            print(f"wrote {path}")
         return 0
 
 

@@ -94,3 +94,44 @@ def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: i
         vulnerable_windows=vulnerable,
         example=replace(pick_example(runs), plan=plan),
     )
+
+
+def pooled(cells: list[Cell], label: str) -> list[Cell]:
+    """One cell per attacker over every plan of ``cells``: episodes pooled, rates and Wilson
+    intervals of the pooled counts, means weighted by episodes (time to detection by detected
+    episodes), vulnerable windows summed; ``plan`` is ``label``."""
+    out = []
+    for attacker in dict.fromkeys(c.attacker for c in cells):
+        mine = [c for c in cells if c.attacker == attacker]
+        n = sum(c.episodes for c in mine)
+
+        def count(rate: str, mine: list[Cell] = mine) -> int:
+            return sum(round(getattr(c, rate) * c.episodes) for c in mine)
+
+        def mean(metric: str, mine: list[Cell] = mine, n: int = n) -> float:
+            return sum(getattr(c, metric) * c.episodes for c in mine) / n
+
+        k_und, k_det, k_fa = count("undetected"), count("detected"), count("false_alarm")
+        det = [(c.time_to_detection, round(c.detected * c.episodes)) for c in mine]
+        det = [(t, k) for t, k in det if k and not math.isnan(t)]
+        ttd = sum(t * k for t, k in det) / sum(k for _, k in det) if det else float("nan")
+        out.append(
+            Cell(
+                plan=label,
+                attacker=attacker,
+                episodes=n,
+                undetected=k_und / n,
+                undetected_ci=wilson(k_und, n),
+                attempt=mean("attempt"),
+                detected=k_det / n,
+                detected_ci=wilson(k_det, n),
+                time_to_detection=ttd,
+                false_alarm=k_fa / n,
+                false_alarm_ci=wilson(k_fa, n),
+                info_softmin=mean("info_softmin"),
+                info_min=mean("info_min"),
+                tasks_served=mean("tasks_served"),
+                vulnerable_windows=sum(c.vulnerable_windows for c in mine),
+            )
+        )
+    return out

@@ -1,0 +1,85 @@
+"""Benchmark suites: strict suite files, worlds made once and read back from the cache, pooled
+metrics equal to the per-world counts, and ``secenv evaluate --suite`` end to end."""
+
+import pytest
+
+from secenv import worlds
+from secenv.cli import main
+from secenv.errors import InputError
+from secenv.evaluate.metrics import pooled, wilson
+from secenv.suites import load_suite, suite_names, suite_plans
+
+TINY = """description: two secured and one vulnerable generated worlds
+worlds:
+  - {generator: random_world, seeds: [3, 5]}
+  - {generator: vulnerable_world, seeds: [0, 1]}
+"""
+
+
+def test_shipped_suites_load():
+    assert {"small-50", "mixed-40"} <= set(suite_names())
+    assert len(load_suite("small-50")) == 50 and len(load_suite("mixed-40")) == 40
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("worlds: []", "non-empty list 'worlds'"),
+        ("worlds: [{generator: nope, seeds: [0, 2]}]", "generator must be one of"),
+        ("worlds: [{generator: random_world, seeds: [3, 1]}]", "seeds must be"),
+        ("worlds: [{generator: random_world, seeds: [0, 2], extra: 1}]", "keys are"),
+        ("worlds: [{generator: random_world, seeds: [0, 2]}]\nname: x", "unknown keys"),
+    ],
+)
+def test_bad_suite_files_name_the_field(tmp_path, text, match):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    with pytest.raises(InputError, match=match):
+        load_suite(p)
+    with pytest.raises(InputError, match="no suite file or shipped suite named 'nope'"):
+        load_suite("nope")
+
+
+def test_worlds_are_made_once_and_read_back(tmp_path, monkeypatch):
+    p = tmp_path / "tiny.yaml"
+    p.write_text(TINY)
+    suite = load_suite(p)
+    made = suite_plans(suite, tmp_path / "cache")
+    assert list(made) == ["random_world/3", "random_world/4", "vulnerable_world/0"]
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 3
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the cache was not used")
+
+    monkeypatch.setattr(worlds, "random_world", refuse)
+    monkeypatch.setattr(worlds, "vulnerable_world", refuse)
+    again = suite_plans(suite, tmp_path / "cache")
+    assert {k: v.digest() for k, v in again.items()} == {k: v.digest() for k, v in made.items()}
+
+
+def test_evaluate_a_suite_pools_the_worlds(tmp_path, capsys):
+    p = tmp_path / "tiny.yaml"
+    p.write_text(TINY)
+    out = tmp_path / "out"
+    args = ["evaluate", "--suite", str(p), "--episodes", "40", "--backend", "serial"]
+    assert main([*args, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
+    text = (out / "aggregate.md").read_text()
+    assert "tiny (3 worlds)" in text and "| oracle | 120 |" in text
+    assert not (out / "examples").exists() or not any((out / "examples").iterdir())
+    assert main(["evaluate", "thesis_4_5_1_admm", "--suite", str(p), "--out", str(out)]) == 2
+    assert "not both" in capsys.readouterr().err
+
+
+def test_pooled_rates_are_the_pooled_counts():
+    from baselines.attackers.policies import OracleAttacker
+    from secenv.evaluate import evaluate_cell
+
+    plans = [worlds.random_world(3), worlds.vulnerable_world(0)]
+    cells = [
+        evaluate_cell(p, f"w{k}", "oracle", OracleAttacker(p), 50) for k, p in enumerate(plans)
+    ]
+    (agg,) = pooled(cells, "both")
+    k = sum(round(c.undetected * c.episodes) for c in cells)
+    assert agg.episodes == 100 and agg.undetected == k / 100
+    assert agg.undetected_ci == wilson(k, 100)
+    assert cells[0].undetected == 0 and cells[1].undetected > 0  # secured, then vulnerable
