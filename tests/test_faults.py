@@ -884,7 +884,9 @@ def test_flow_planner_sizes_are_checked_before_work():
     start = time.perf_counter()
     with pytest.raises(InputError, match="too large for the flow planner"):
         build_graph(plan, huge)
-    assert time.perf_counter() - start < 2.0
+    # refused after checkpoint placement, before any tree grows (1.4 s here, 2.2 s under load;
+    # growing the trees would take more than 17 minutes)
+    assert time.perf_counter() - start < 10.0
     M = small.graph.n_edges + 2 * len(small.graph.teams)
     with pytest.raises(InputError, match="binaries"):
         plan_flows(small.graph, method="ip", K_max=MAX_IP_BINARIES // M + 1)

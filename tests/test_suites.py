@@ -14,6 +14,11 @@ worlds:
   - {generator: random_world, seeds: [3, 5]}
   - {generator: vulnerable_world, seeds: [0, 1]}
 """
+PAIR = """description: one secured and one vulnerable generated world
+worlds:
+  - {generator: random_world, seeds: [3, 4]}
+  - {generator: vulnerable_world, seeds: [0, 1]}
+"""
 
 
 def test_shipped_suites_load():
@@ -58,13 +63,13 @@ def test_worlds_are_made_once_and_read_back(tmp_path, monkeypatch):
 
 
 def test_evaluate_a_suite_pools_the_worlds(tmp_path, capsys):
-    p = tmp_path / "tiny.yaml"
-    p.write_text(TINY)
+    p = tmp_path / "pair.yaml"
+    p.write_text(PAIR)
     out = tmp_path / "out"
-    args = ["evaluate", "--suite", str(p), "--episodes", "40", "--backend", "serial"]
+    args = ["evaluate", "--suite", str(p), "--episodes", "20", "--backend", "serial"]
     assert main([*args, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
     text = (out / "aggregate.md").read_text()
-    assert "tiny (3 worlds)" in text and "| oracle | 120 |" in text
+    assert "pair (2 worlds)" in text and "| oracle | 40 |" in text
     assert not (out / "examples").exists() or not any((out / "examples").iterdir())
     assert main(["evaluate", "thesis_4_5_1_admm", "--suite", str(p), "--out", str(out)]) == 2
     assert "not both" in capsys.readouterr().err

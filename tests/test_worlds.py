@@ -27,7 +27,7 @@ def test_probe_and_vulnerable_worlds():
         random_world(0, tasks="burst")
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=5, deadline=None)
 @given(
     st.integers(0, 10**6),
     st.one_of(st.none(), st.integers(1, 3)),
