@@ -60,11 +60,7 @@ def main() -> int:
         for ax, plan in zip(axes.ravel(), plans, strict=True):
             report = audit(plan)
             draw_scenario(ax, plan.scenario)
-            draw_plan(ax, plan, report)
-            (x0, y0), (x1, y1) = plan.scenario.bounds
-            ax.set_xlim(x0 - 0.2, x1 + 0.2)
-            ax.set_ylim(y0 - 0.2, y1 + 0.2)
-            ax.set_aspect("equal")
+            draw_plan(ax, plan, report)  # draw_scenario set the limits: the whole workspace
             kind = "secure" if report.secure else f"{len(report.vulnerable)} vulnerable"
             ax.set_title(f"{plan.scenario.name}: {len(plan.robots)} robots, {kind}", fontsize=9)
             if ax.get_legend() is not None:

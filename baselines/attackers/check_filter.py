@@ -45,9 +45,8 @@ class CheckFilter:
 
     def __init__(self, plan: Plan, margin: float = MARGIN) -> None:
         self.layout = _ObsLayout(plan)
-        sc = plan.scenario
-        self.step = sc.step_length
         compiled = compile_plan(plan)
+        self.step = compiled.step_length
         self.obstacles = compiled.obstacle_set
         #: per robot and step: the next check's time (-1: none), centre and radius less the
         #: margin (the compiled plan's next-check tables)

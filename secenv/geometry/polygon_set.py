@@ -44,7 +44,7 @@ class PolygonSet:
     def __init__(self, polygons: Sequence[ConvexPolygon]) -> None:
         self.polygons = tuple(polygons)
         self.size = len(self.polygons)
-        self.width = m = max((len(p.vertices) for p in self.polygons), default=1)
+        m = max((len(p.vertices) for p in self.polygons), default=1)
         #: ``(P, m, 8)``: per polygon, rows ``(nx, ny, offset, sx, sy, ex, ey, |e|^2)``
         self.edges = np.zeros((self.size, m, 8))
         #: ``(P,)``: edges of each polygon (rows past it are padding)

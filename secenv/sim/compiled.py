@@ -201,5 +201,4 @@ def _compile(plan: Plan) -> CompiledPlan:
     for name in ("time", "kind", "verifier", "verifier_name", "centre", "radius", "team"):
         getattr(events, name).flags.writeable = False
     events.companions.flags.writeable = False
-    events.has_event.flags.writeable = False
     return out

@@ -78,9 +78,6 @@ class EventTable:
     #: ``companions[t, i, j]``: j is i's team-mate and planned within ``d_max`` of it at t
     companions: NDArray[np.bool_]  # (T+1, N, N)
 
-    #: ``has_event[t]``: some event is due at step ``t`` (the last entry, False, stands for
-    #: every later step)
-    has_event: NDArray[np.bool_]
     #: kinds, verifier names and radii as nested Python lists ``[robot][event]`` (readable
     #: alarms without numpy scalars)
     event_lists: tuple[list[list[str]], list[list[str]], list[list[float]]]
@@ -125,8 +122,6 @@ class EventTable:
         ref = reference.transpose(1, 0, 2)  # (T+1, N, 2)
         near = np.linalg.norm(ref[:, :, None] - ref[:, None], axis=-1) <= plan.scenario.d_max
         mates = (team[:, None] == team[None, :]) & ~np.eye(n, dtype=bool)
-        has_event = np.zeros(int(time.max(initial=0)) + 2, dtype=bool)
-        has_event[time[time >= 0]] = True
         kind, vname = kind.astype(str), vname.astype(str)
         return cls(
             tuple(ids),
@@ -138,7 +133,6 @@ class EventTable:
             radius,
             team,
             near & mates[None],
-            has_event,
             (kind.tolist(), vname.tolist(), radius.tolist()),
             *_due(time, verifier, centre, radius, plan.scenario.horizon),
         )

@@ -31,7 +31,7 @@ def test_tables_equal_the_plan_read_directly(path):
             [] if due is None else sorted(zip(due.robot.tolist(), due.event.tolist(), strict=True))
         )
         assert got == want
-        assert bool(c.events.has_event[t]) == bool(want)
+        assert (due is None) == (not want)  # a step without events has no table
     np.testing.assert_array_equal(c.reference_next[T], c.reference[:, T])
     for i, r in enumerate(plan.robots):
         for j, e in enumerate(r.events):
