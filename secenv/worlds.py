@@ -65,6 +65,7 @@ def random_world(
     max_robots: int = 3,
     teams: int | None = None,
     robots_per_team: int | None = None,
+    clearance: float = 0.0,
 ) -> Plan:
     """A random secured plan with online tasks (see the module docstring).
 
@@ -72,7 +73,16 @@ def random_world(
     step over the workspace, lifetime 5). Sizes: ``1..max_teams`` teams of ``1..max_robots``
     robots (at least one team of two when ``max_robots >= 2``), drawn from the seed, or exactly
     ``teams`` teams and ``robots_per_team`` robots in each when given (1 to 8 each).
+
+    ``clearance`` (metres, default 0: boxes as near as the audit allows) keeps every region
+    box at least that far from the plan: each planned position's largest half-plane distance
+    to the box, and every window's audit margin (all robots and all windows, also those the
+    attacker model leaves out), must reach it. With a clearance above a planner's safety
+    margins the generated trajectories are a witness that the planner's problem has a solution
+    (the worlds on which ``benchmarks/admm_worlds.py`` measures the ADMM planner).
     """
+    if not (isinstance(clearance, int | float) and 0.0 <= clearance < SIZE):
+        raise ValueError(f"clearance must be metres in [0, {SIZE:g}), got {clearance!r}")
     if tasks not in ("scripted", "poisson"):
         raise ValueError(f"tasks must be 'scripted' or 'poisson', got {tasks!r}")
     for name, value in (("max_teams", max_teams), ("max_robots", max_robots)):
@@ -89,7 +99,7 @@ def random_world(
     sizes = (teams, robots_per_team)
     for _ in range(50):  # a draw that does not validate is redrawn (rare)
         try:
-            return _draw(rng, seed, tasks, rate, max_teams, max_robots, sizes)
+            return _draw(rng, seed, tasks, rate, max_teams, max_robots, sizes, float(clearance))
         except (ScenarioError, PlanError):
             continue
     raise RuntimeError(f"no valid world for seed {seed} in 50 draws")  # pragma: no cover
@@ -103,6 +113,7 @@ def _draw(
     max_teams: int,
     max_robots: int,
     sizes: tuple[int | None, int | None] = (None, None),
+    clearance: float = 0.0,
 ) -> Plan:
     T = int(rng.integers(12, 25))
     L = 0.5  # v_max dt
@@ -184,7 +195,9 @@ def _draw(
     }
     plan = _plan(base, traj)
     want = int(rng.integers(1, 4))
-    for k in range(40):  # forbidden boxes as near as the audit allows
+    # forbidden boxes as near as the audit (and the clearance) allows; with a clearance fewer
+    # boxes fit, so more are tried (the default family keeps its 40 tries and its worlds)
+    for k in range(40 if clearance == 0.0 else 400):
         if len(base["forbidden"]) >= want:
             break
         p, t = int(rng.integers(n_teams)), int(rng.integers(T + 1))
@@ -202,14 +215,15 @@ def _draw(
             if sizes == (None, None):
                 raise  # the drawn-size family redraws the world (its worlds stay as they were)
             continue  # exact sizes: skip the box (with many teams such boxes are common)
-        if _stage1_secure(cand):
+        if _stage1_secure(cand, clearance) and _clear(traj, vert, clearance):
             base, plan = trial, cand
     if rng.uniform() < 0.5:  # an obstacle box clear of every planned segment
         c = rng.uniform(1.0, SIZE - 1.0, 2)
         w, h = rng.uniform(0.3, 1.2, 2)
         trial = {**base, "obstacles": [{"name": "O", "vertices": _box(c, float(w), float(h))}]}
         cand = _plan(trial, traj)
-        if not cand.check() and not _inside_any(cand):
+        clear = _clear(traj, trial["obstacles"][0]["vertices"], clearance)
+        if not cand.check() and not _inside_any(cand) and clear:
             base, plan = trial, cand
     if tasks == "scripted":
         items = []
@@ -234,18 +248,30 @@ def _draw(
     return plan
 
 
-def _stage1_secure(plan: Plan) -> bool:
+def _clear(traj: Array, box: list[list[float]], clearance: float) -> bool:
+    """Every planned position lies at least ``clearance`` outside one side of the box."""
+    if clearance <= 0.0:
+        return True
+    (x0, y0), (x1, y1) = box[0], box[2]
+    q = traj.reshape(-1, 2)
+    side = np.stack([x0 - q[:, 0], q[:, 0] - x1, y0 - q[:, 1], q[:, 1] - y1], axis=1)
+    return bool(side.max(axis=1).min() >= clearance)
+
+
+def _stage1_secure(plan: Plan, clearance: float = 0.0) -> bool:
     """Every attackable window is safe by the audit's closed-form test (stage 1), and no
-    planned path touches a forbidden region: secure, and cheap to decide."""
+    planned path touches a forbidden region: secure, and cheap to decide. With a positive
+    ``clearance`` every window of every robot must be safe by that margin."""
     if plan_intrusions(plan):
         return False
     sc, t_c = plan.scenario, plan.scenario.attacker.from_time
+    every = clearance > 0.0
     rows = []
     for r in plan.robots:
-        if not sc.attackable(r.id):
+        if not (every or sc.attackable(r.id)):
             continue
         for a, b in itertools.pairwise(r.events):
-            if b.t > t_c:
+            if every or b.t > t_c:
                 (c1, r1), (c2, r2) = plan.disk(r.id, a), plan.disk(r.id, b)
                 rows.append((c1, r1, c2, r2, sc.step_length * (b.t - a.t)))
     if not rows:
@@ -258,7 +284,7 @@ def _stage1_secure(plan: Plan) -> bool:
         np.array([w[3] for w in rows], dtype=float),
         np.array([w[4] for w in rows], dtype=float),
     )
-    return bool(np.all(m > 0.0))
+    return bool(np.all(m > clearance))
 
 
 def _inside_any(plan: Plan) -> bool:

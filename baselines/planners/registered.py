@@ -26,6 +26,7 @@ ADMM_DEFAULTS: dict[str, Any] = {
     "time_budget": None,
     "rho": 1.0,
     "clearance": None,  # metres kept from regions beyond v_max dt / 2 (Margins.region)
+    "strategy": "continuation",  # or "single" (baselines.planners.admm.STRATEGIES)
 }
 #: settings of :class:`FlowPlanner` (a scenario source is planned admm-unsecured first, with
 #: the ADMM settings above)
@@ -88,7 +89,18 @@ class ADMMPlanner:
             help="an extra co-observation of teams A and B at step T, added to the "
             "scenario's schedule (repeatable); kept in the plan's verification events",
         )
-        g.add_argument("--max-iter", type=int, default=400, help="ADMM iteration limit")
+        g.add_argument(
+            "--strategy",
+            choices=("continuation", "single"),
+            default="continuation",
+            help="continuation (default): velocity only, then regions, waypoints and "
+            "co-observations, then reachability, each stage warm-started from the last (a "
+            "single-shot solve follows if the last stage fails); single: one solve of the "
+            "whole problem",
+        )
+        g.add_argument(
+            "--max-iter", type=int, default=400, help="ADMM iteration limit (of each stage)"
+        )
         g.add_argument(
             "--time-budget",
             type=float,
@@ -138,17 +150,22 @@ class ADMMPlanner:
                 init = load_plan(init, scenario=scenario)
         schedule = _schedule(scenario, s["coobs"])
         margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
+        if s["strategy"] not in ("continuation", "single"):
+            raise InputError(f"--strategy must be continuation or single, got {s['strategy']!r}")
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=budget)
         on_iteration: Callable[[dict[str, float]], None] | None = None
         if progress is not None:
-            counter = iter(range(1, cfg.max_iter + 1))
+            stage = {"k": 0}
 
             def on_iteration(entry: dict[str, float]) -> None:
+                if entry["stage"] != stage["k"]:  # a new stage: a new bar
+                    stage["k"] = entry["stage"]
+                    progress(Progress(0, None, f"stage {entry['stage']:g} of {entry['stages']:g}"))
                 progress(
                     Progress(
-                        next(counter),
+                        int(entry["iter"]),
                         cfg.max_iter,
-                        f"{name} {scenario.name}",
+                        f"{name} {scenario.name} stage {entry['stage']:g}/{entry['stages']:g}",
                         {
                             "obj": f"{entry['objective']:.3f}",
                             "r": f"{entry['primal']:.1e}",
@@ -167,6 +184,7 @@ class ADMMPlanner:
                 settings=cfg,
                 margins=margins,
                 progress=on_iteration,
+                strategy=s["strategy"],
             )
         except ADMMError as exc:
             if exc.result is not None and exc.partial is None:  # keep the last iterate
@@ -185,9 +203,21 @@ class ADMMPlanner:
             f"{m['planner']}: objective {m['objective']:.4f}, diag(Y_T) min {m['info_min']:.3f} "
             f"max {m['info_max']:.3f}, {m['iterations']} iterations, {m['solve_time_s']:.1f} s"
         ]
+        for st in m.get("stages", ()):
+            if "error" in st:
+                lines.append(f"  stage {st['stage']}: failed ({st['time_s']:.1f} s), went on")
+            else:
+                lines.append(
+                    f"  stage {st['stage']} ({', '.join(st['families'])}): {st['iterations']} "
+                    f"iterations, objective {st['objective']:.4f}, {st['time_s']:.1f} s"
+                    + ("" if st["converged"] else f", not converged ({st['stop']})")
+                )
         if not m["converged"]:
             why = "time budget" if m["stop"] == "time_budget" else "iteration limit"
-            lines.append(f"not converged: a feasible iterate at the {why} (stop = {m['stop']})")
+            lines.append(
+                f"not converged: the best feasible iterate (iteration {m['kept_iteration']}) at "
+                f"the {why} (stop = {m['stop']})"
+            )
         lines.append(
             "max violation per constraint: "
             + ", ".join(f"{k} {v:.2e}" for k, v in m["max_violation"].items())

@@ -44,7 +44,8 @@ def test_plans_satisfy_every_constraint_to_1e_6(small_plans):
         assert m["info_min"] <= m["info_max"] and m["iterations"] > 0
         assert set(m["max_violation"]) >= {"velocity", "region", "coobservation"}
         log = np.array(m["log"])  # iteration log: iter, objective, primal, dual, rho, feasible
-        assert log.shape == (m["iterations"], len(m["log_columns"])) and log[-1, -1] == 1.0
+        feasible = m["log_columns"].index("feasible")
+        assert log.shape == (m["iterations"], len(m["log_columns"])) and log[-1, feasible] == 1.0
 
 
 def test_secured_plan_has_no_vulnerable_window_and_unsecured_has(small_plans):
@@ -76,12 +77,13 @@ def test_infeasible_problem_raises_with_the_last_iterate():
         teams=[{"start": [1.0, 0.5], "goal": [1.0, 3.5]}],
     )
     sc = Scenario.from_dict(d)
-    with pytest.raises(ADMMError, match="no convergence in 15 iterations") as info:
+    with pytest.raises(ADMMError, match="failed: no convergence in 15 iterations") as info:
         plan_admm(sc, secured=False, settings=ADMMSettings(max_iter=15))
     msg = str(info.value)
     # the iterate is stretched against the wall: speed and wall both violated, each named
     assert re.search(r"most violated constraint family: (velocity|region \(wall\)) \(", msg)
-    assert re.search(r"\(most violated: (velocity|region)\)$", msg)
+    assert re.search(r"\(most violated: (velocity|region)\); to try: (velocity|region): ", msg)
+    assert msg.startswith("stage constraints and a single-shot restart both failed: ")
     assert info.value.result is not None and np.isfinite(info.value.result.X).all()
     assert info.value.result.stop == "max_iter"
 

@@ -17,6 +17,7 @@ the forbidden regions therefore makes every window safe for :func:`secenv.securi
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -40,6 +41,7 @@ from baselines.planners.admm.solver import (
     ADMMError,
     ADMMResult,
     ADMMSettings,
+    BudgetError,
     solve,
 )
 from secenv.errors import InputError
@@ -49,8 +51,31 @@ from secenv.scenario import Scenario
 
 Array = NDArray[np.float64]
 
-LOG_COLUMNS = ("iter", "objective", "primal", "dual", "rho", "feasible")
-"""Columns of the iteration log kept in ``plan.metadata["log"]``."""
+LOG_COLUMNS = ("iter", "objective", "primal", "dual", "rho", "feasible", "stage")
+"""Columns of the iteration log kept in ``plan.metadata["log"]`` (``stage``: 1-based)."""
+
+STRATEGIES = ("continuation", "single")
+"""How :func:`plan_admm` reaches a plan (the default first; see :data:`STAGES`)."""
+
+STAGES: tuple[tuple[str, frozenset[str]], ...] = (
+    ("velocity", frozenset({"velocity", "bounds"})),
+    ("constraints", frozenset({"region", "waypoint", "coobservation"})),
+    ("reachability", frozenset({"reachability"})),
+)
+"""The stages of the ``continuation`` strategy, each adding constraint families (by
+``Constraint.kind``) to those of the stages before and warm-started from the last stage's
+iterate. Sec. 3.4 and 4.5 build their figures the same way (Fig. 3-1 -> 3-2 -> 4-5): the
+velocity-only stage lets the objective spread the robots out before the regions, waypoints and
+co-observations bind, which is what a small initial penalty did by hand (thesis_4_5_1: objective
+0.59 with ``rho = 1`` in one shot, 1.75 with ``rho = 0.01``, 1.74 staged with ``rho = 1``); the
+secured problem starts from the unsecured plan. A stage that adds no family is skipped."""
+
+#: violation types of :func:`~.check.violations` each stage's families answer for
+_CHECKED = {
+    "velocity": ("velocity", "start_goal"),
+    "constraints": ("region", "waypoint", "coobservation"),
+    "reachability": ("reachability",),
+}
 
 FEASIBILITY_TOL = 1e-6
 """Largest violation (metres) of a true constraint a returned plan may have."""
@@ -204,6 +229,7 @@ def plan_admm(
     beta: float = DEFAULT_BETA,
     margins: Margins | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
+    strategy: str = "continuation",
 ) -> Plan:
     """Plan trajectories maximizing the smooth-min map information under the constraints.
 
@@ -211,17 +237,29 @@ def plan_admm(
     trajectories ``(P, T+1, 2)`` (default: :func:`straight_lines`; a plan's own
     co-observations are not taken over, pass them as ``schedule``).
 
+    ``strategy``: ``"continuation"`` (default) solves the :data:`STAGES` in turn, each
+    warm-started from the last; with a given ``init``, the stages whose constraints it already
+    meets are taken as done. When its last stage fails, one single-shot solve of the whole
+    problem from the initialization follows (``metadata["fallback"]``). ``"single"`` is that
+    solve alone. ``settings.max_iter`` bounds each stage; ``settings.time_budget`` the whole
+    call. ``progress`` gets every iteration's log entry, with its ``stage`` and ``stages``.
+
     Before iterating, :func:`~.feasibility.check_feasible` looks for proofs that no plan exists
     (a goal out of reach, a waypoint or camera that cannot be visited in time, teams that cannot
     meet for a co-observation, a window attackable in every plan, ...) and raises
     :class:`InfeasibleError` naming them. Raises :class:`ADMMError` (with the last iterate
-    attached) when the solver does not reach a feasible point, :class:`BudgetError` (a
-    subclass) when ``settings.time_budget`` ran out first; a feasible point at the iteration
-    limit or the time budget is returned with ``metadata["converged"] = False`` and
-    ``metadata["stop"]`` saying which.
+    attached; the message names the violated constraint families and what to try) when no
+    feasible point is found, :class:`BudgetError` (a subclass) when ``settings.time_budget`` ran
+    out first; the best feasible iterate at the iteration limit or the time budget is returned
+    with ``metadata["converged"] = False`` and ``metadata["stop"]`` saying which.
     """
     settings = settings or ADMMSettings()
     margins = margins or Margins()
+    budget = settings.time_budget
+    if budget is not None and not budget > 0:
+        raise ValueError(f"time_budget must be positive seconds or None, got {budget}")
+    if strategy not in STRATEGIES:
+        raise InputError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
     check_size(scenario)
     items = _schedule(scenario, schedule)
     check_feasible(scenario, items, secured, margins)
@@ -245,25 +283,155 @@ def plan_admm(
     free = np.zeros_like(X0, dtype=bool)
     free[:, 1:T] = True
 
-    def feasible(X: Array) -> bool:
-        return max(violations(scenario, X, items, secured).values()) <= FEASIBILITY_TOL
+    def feasible_for(checked: tuple[str, ...]) -> Callable[[Array], bool]:
+        def feasible(X: Array) -> bool:
+            v = violations(scenario, X, items, secured)
+            return max(v.get(k, 0.0) for k in checked) <= FEASIBILITY_TOL
 
+        return feasible
+
+    stages = _stages(cons, strategy)
+    if strategy == "continuation" and init is not None:  # stages the init already meets are done
+        while len(stages) > 1 and feasible_for(stages[0][2])(X0):
+            stages = stages[1:]  # (each stage checks the families of the stages before it too)
+    start = time.perf_counter()
+    log: list[dict[str, float]] = []
+    records: list[dict[str, Any]] = []
+    fallback = False
+
+    def run(k: int, name: str, sub: list[Constraint], checked: tuple[str, ...], X: Array):
+        budget = settings.time_budget
+        elapsed = time.perf_counter() - start
+        if budget is not None and elapsed >= budget:
+            its = f"{len(log)} iteration" + "s" * (len(log) != 1)
+            raise BudgetError(
+                f"time budget of {budget:g} s ran out after {its} ({elapsed:.2f} s), before "
+                f"stage {name}",
+                ADMMResult(X, float("nan"), 0, False, np.inf, np.inf, settings.rho, 0.0, []),
+            )
+
+        def report(entry: dict[str, float]) -> None:
+            entry["stage"], entry["stages"] = k, len(stages)
+            log.append(entry)
+            if progress is not None:
+                progress(entry)
+
+        t0, offset = time.perf_counter(), len(log)
+        try:
+            feasible = feasible_for(checked)
+            res = solve(field.value_and_gradient, sub, X, free, feasible, settings, report, start)
+        except ADMMError as exc:
+            records.append({"stage": name, "error": str(exc), "time_s": time.perf_counter() - t0})
+            raise
+        if res.kept:
+            res.kept += offset
+        records.append(
+            {
+                "stage": name,
+                "families": sorted({c.kind for c in sub}),
+                "iterations": res.iterations,
+                "converged": res.converged,
+                "stop": res.stop,
+                "objective": res.objective,
+                "time_s": time.perf_counter() - t0,
+            }
+        )
+        return res
+
+    X = X0
+    result: ADMMResult | None = None
     try:
-        result = solve(field.value_and_gradient, cons, X0, free, feasible, settings, progress)
+        for k, (name, sub, checked) in enumerate(stages, 1):
+            last = k == len(stages)
+            try:
+                result = run(k, name, sub, checked, X)
+            except BudgetError:
+                raise
+            except ADMMError as exc:
+                if exc.result is None or (last and strategy == "single"):
+                    raise
+                if not last:  # go on from the last iterate: the next stage holds these too
+                    X = exc.result.X
+                    continue
+                fallback = True  # the staged path failed: one single-shot solve, as a restart
+                every = _stages(cons, "single")[0]
+                stages.append(("single (fallback)", every[1], every[2]))
+                result = run(k + 1, *stages[-1], X0)
+                break
+            X = result.X
     except ADMMError as exc:
         if exc.result is None:
             raise
-        worst = violations(scenario, exc.result.X, items, secured)
-        detail = ", ".join(f"{k} {v:.2e}" for k, v in worst.items())
-        top = max(worst, key=worst.__getitem__)
-        raise type(exc)(
-            f"{exc}; largest violations of the true constraints (m): {detail} "
-            f"(most violated: {top})",
-            exc.result,
-        ) from None
+        exc.result.log = log
+        msg = _failure(scenario, items, secured, exc)
+        if fallback:
+            msg = f"stage {stages[-2][0]} and a single-shot restart both failed: {msg}"
+        raise type(exc)(msg, exc.result) from None
+    assert result is not None
+    result.log = log
+    result.iterations = len(log)
+    result.solve_time = time.perf_counter() - start
     plan = _as_plan(scenario, items, result, field, secured, settings, beta, margins)
-    plan.metadata["init"] = init_name
+    plan.metadata.update(
+        init=init_name,
+        strategy=strategy,
+        stages=records,
+        fallback=fallback,
+    )
     return plan
+
+
+def _stages(
+    cons: list[Constraint], strategy: str
+) -> list[tuple[str, list[Constraint], tuple[str, ...]]]:
+    """``(name, constraints, checked violation types)`` of each stage of ``strategy``."""
+    if strategy == "single":
+        checked = tuple(k for name, _ in STAGES for k in _CHECKED[name])
+        return [("single", list(cons), checked)]
+    out: list[tuple[str, list[Constraint], tuple[str, ...]]] = []
+    kinds: set[str] = set()
+    checked: tuple[str, ...] = ()
+    for name, families in STAGES:
+        kinds |= families
+        checked += _CHECKED[name]
+        sub = [c for c in cons if c.kind in kinds]
+        if out and len(sub) == len(out[-1][1]):
+            out[-1] = (out[-1][0], sub, checked)  # nothing new: the stage is skipped
+            continue
+        out.append((name, sub, checked))
+    return out
+
+
+#: what to try when a constraint family stays violated (the failure message names it)
+HINTS = {
+    "velocity": "a longer horizon, or an --init plan that reaches the goals in time",
+    "start_goal": "check the starts and goals",
+    "region": "a smaller --clearance, --strategy single, or an --init plan that goes around "
+    "the regions",
+    "coobservation": "a co-observation time the two teams can both reach (--coobs), or a "
+    "larger d_max",
+    "waypoint": "a wider waypoint window or radius, or a camera nearer the trajectory",
+    "reachability": "extra co-observations inside the violated windows (--coobs A,B,T), or "
+    "the flow planner (Ch. 5)",
+}
+
+
+def _failure(scenario: Scenario, items: list[dict[str, Any]], secured: bool, exc: ADMMError) -> str:
+    """The solver's message, the true violations per family and what to try."""
+    assert exc.result is not None
+    worst = violations(scenario, exc.result.X, items, secured)
+    detail = ", ".join(f"{k} {v:.2e}" for k, v in worst.items())
+    bad = [k for k, v in sorted(worst.items(), key=lambda kv: -kv[1]) if v > FEASIBILITY_TOL]
+    if not bad:  # only the planner's safety margins are not met yet
+        return (
+            f"{exc}; the true constraints hold ({detail}) but not yet with the planner's "
+            "safety margins; to try: a larger --max-iter / --time-budget"
+        )
+    tries = "; ".join(f"{k}: {HINTS[k]}" for k in bad)
+    return (
+        f"{exc}; largest violations of the true constraints (m): {detail} "
+        f"(most violated: {bad[0]}); to try: {tries}; or a larger --max-iter / --time-budget"
+    )
 
 
 def _as_plan(
@@ -294,6 +462,7 @@ def _as_plan(
         "max_violation": violations(scenario, result.X, items, secured),
         "log_columns": list(LOG_COLUMNS),
         "log": [[float(e[k]) for k in LOG_COLUMNS] for e in result.log],
+        "kept_iteration": result.kept or result.iterations,
         "settings": asdict(settings),
         "margins": asdict(margins),
     }

@@ -72,6 +72,7 @@ class ADMMResult:
     solve_time: float
     log: list[dict[str, float]] = field(default_factory=list)
     stop: str = "converged"  # or "max_iter", "time_budget"
+    kept: int = 0  # iteration of the returned iterate (0: the last one)
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,13 @@ class ADMMSettings:
     window: int = 10
     stall_raise: float = 0.9  # raise rho when infeasible and r > stall_raise * r a window ago
     time_budget: float | None = None  # wall-clock seconds for the whole solve (None: no limit)
+    settle_after: int | None = 100  # from this iteration on, rho only grows (None: never)
+
+
+def _kept(best: ADMMResult, iterations: int, elapsed: float, stop: str) -> ADMMResult:
+    """The best feasible iterate, returned when the solver stops before converging."""
+    best.iterations, best.solve_time, best.stop = iterations, elapsed, stop
+    return best
 
 
 def _evaluate(constraints: Sequence[Constraint], X: Array) -> list[Linearization]:
@@ -129,14 +137,17 @@ def solve(
     feasible: Callable[[Array], bool],
     settings: ADMMSettings | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
+    started: float | None = None,
 ) -> ADMMResult:
     """Run ADMM from ``X0``; only coordinates with ``free`` (same shape as ``X0``) move.
 
     ``objective(X) -> (Phi, dPhi/dX)`` is maximized. ``feasible(X)`` is the caller's
-    independent check of the true constraints, required for convergence.
+    independent check of the true constraints, required for convergence. ``started``: the
+    ``time.perf_counter()`` the time budget counts from (default: now; a staged caller passes
+    its own start, so the budget covers all its stages).
     """
     settings = settings or ADMMSettings()
-    start = time.perf_counter()
+    start = time.perf_counter() if started is None else started
     budget = settings.time_budget
     if budget is not None and not budget > 0:
         raise ValueError(f"time_budget must be positive seconds or None, got {budget}")
@@ -175,6 +186,7 @@ def solve(
         return val, grad[mask]
 
     r_norm = s_norm = np.inf
+    best: ADMMResult | None = None  # the feasible iterate of the highest objective so far
     for k in range(1, settings.max_iter + 1):
         opt = minimize(
             augmented,
@@ -221,13 +233,15 @@ def solve(
             return ADMMResult(
                 X, phi, k, True, r_norm, s_norm, rho, time.perf_counter() - start, log
             )
+        if ok and (best is None or phi > best.objective):
+            best = ADMMResult(X, phi, k, False, r_norm, s_norm, rho, 0.0, log, kept=k)
         if out_of_time():
             elapsed = time.perf_counter() - start
             result = ADMMResult(
                 X, phi, k, False, r_norm, s_norm, rho, elapsed, log, stop="time_budget"
             )
-            if ok:  # feasible but still moving: usable, reported as not converged
-                return result
+            if best is not None:  # feasible but still moving: usable, reported as not converged
+                return _kept(best, k, elapsed, "time_budget")
             its = f"{k} iteration" + "s" * (k != 1)
             raise BudgetError(
                 f"time budget of {budget:g} s ran out after {its} ({elapsed:.2f} s) "
@@ -236,32 +250,25 @@ def solve(
                 result,
             )
         factor = 1.0
+        settling = settings.settle_after is not None and k >= settings.settle_after
         stuck = (
-            not ok
+            (settling or not ok)
             and k % settings.window == 0
-            and r_norm > settings.stall_raise * log[-settings.window]["primal"]
+            and (settling or r_norm > settings.stall_raise * log[-settings.window]["primal"])
         )
         if r_norm > settings.mu * s_norm or stuck:
             factor = settings.tau if rho * settings.tau <= settings.rho_max else 1.0
-        elif s_norm > settings.mu * r_norm and ok:
+        elif s_norm > settings.mu * r_norm and ok and not settling:
             factor = 1.0 / settings.tau
         if factor != 1.0:
             rho *= factor
             u = [ui / factor for ui in u]
+    elapsed = time.perf_counter() - start
     result = ADMMResult(
-        X,
-        objective(X)[0],
-        settings.max_iter,
-        False,
-        r_norm,
-        s_norm,
-        rho,
-        time.perf_counter() - start,
-        log,
-        stop="max_iter",
+        X, objective(X)[0], settings.max_iter, False, r_norm, s_norm, rho, elapsed, log, "max_iter"
     )
-    if feasible(X):  # feasible but still moving: usable, reported as not converged
-        return result
+    if best is not None:  # feasible but still moving: usable, reported as not converged
+        return _kept(best, settings.max_iter, elapsed, "max_iter")
     raise ADMMError(
         f"no convergence in {settings.max_iter} iterations (primal residual {r_norm:.3g}, "
         f"dual residual {s_norm:.3g}, rho {rho:.3g}, feasible False; "
