@@ -55,13 +55,23 @@ THESIS = {
     "thesis_3_4_forbidden": (7.2, 1.4),
     "thesis_4_5": (10.0, 1.3),
 }
-STRATEGIES = ("continuation", "single")
+#: (label, strategy, settle_after): the default, the single-shot solve with today's solver,
+#: and the single-shot solve as it was before (the penalty free to fall at any iteration, and
+#: a plan only when the last iterate is feasible)
+STRATEGIES = (
+    ("continuation", "continuation", 100),
+    ("single", "single", 100),
+    ("single, before", "single", None),
+)
 CLEARANCE = 0.35
 BUDGET = 600.0  # seconds per solve
 
 
 def solve(
-    sc: Scenario, secured: bool, strategy: str, schedule: list[dict[str, Any]] | None = None
+    sc: Scenario,
+    secured: bool,
+    how: tuple[str, str, int | None],
+    schedule: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """One planner call, checked independently and audited."""
     items = (
@@ -75,8 +85,8 @@ def solve(
             sc,
             schedule=items,
             secured=secured,
-            strategy=strategy,
-            settings=ADMMSettings(time_budget=BUDGET),
+            strategy=how[1],
+            settings=ADMMSettings(time_budget=BUDGET, settle_after=how[2]),
         )
     except ADMMError as exc:
         return {
@@ -90,6 +100,9 @@ def solve(
     worst = max(violations(sc, np.array(plan.trajectories), items, secured).values())
     rep = audit(plan)
     clean = worst <= FEASIBILITY_TOL and (not secured or rep.secure)
+    if how[2] is None:  # before: a feasible iterate that was not the last was no plan
+        last_feasible = m["log"][-1][m["log_columns"].index("feasible")] == 1.0
+        clean = clean and (m["converged"] or last_feasible)
     return {
         "ok": clean,
         "time": elapsed,
@@ -152,8 +165,9 @@ def shipped(lines: list[str]) -> None:
                 )
                 print(lines[-1], flush=True)
                 continue
-        for strategy in STRATEGIES:
-            r = solve(sc, secured, strategy, schedule)
+        for how in STRATEGIES:
+            strategy = how[0]
+            r = solve(sc, secured, how, schedule)
             info = f"{r['info'][0]:.2f} / {r['info'][1]:.2f}" if r["ok"] else "-"
             th = "{} / {}".format(*THESIS[name]) if name in THESIS else "-"
             sec = "yes" if secured else "no"
@@ -178,8 +192,9 @@ def generated(lines: list[str], first: int, count: int) -> None:
             continue
         sc = world.scenario
         for secured in (False, True):
-            for strategy in STRATEGIES:
-                r = solve(sc, secured, strategy)
+            for how in STRATEGIES:
+                strategy = how[0]
+                r = solve(sc, secured, how)
                 tally.setdefault((secured, strategy), []).append(r)
                 lines.append(
                     f"| {seed} | {sc.horizon} | {len(sc.forbidden)} | {len(sc.schedule)} | "

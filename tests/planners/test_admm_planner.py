@@ -12,25 +12,9 @@ from secenv.plan import load_plan
 from secenv.scenario import Scenario, load_scenario
 from secenv.security import audit
 from tests.conftest import ROOT
+from tests.planners.conftest import SMALL
 
 PLANS = ROOT / "configs" / "plans"
-
-SMALL = {
-    "name": "small",
-    "bounds": [[0, 0], [5, 4]],
-    "horizon": 16,
-    "v_max": 0.5,
-    "d_max": 0.4,
-    "forbidden": [{"name": "F", "vertices": [[2.2, 3.1], [2.8, 3.1], [2.8, 3.7], [2.2, 3.7]]}],
-    "teams": [{"start": [0.5, 1.5], "goal": [4.5, 1.5]}, {"start": [0.5, 2.5], "goal": [4.5, 2.5]}],
-    "schedule": [{"teams": [1, 2], "t": 4}, {"teams": [1, 2], "t": 8}, {"teams": [1, 2], "t": 12}],
-}
-
-
-@pytest.fixture(scope="module")
-def small_plans():
-    sc = Scenario.from_dict(SMALL)
-    return sc, plan_admm(sc, secured=False), plan_admm(sc, secured=True)
 
 
 def test_plans_satisfy_every_constraint_to_1e_6(small_plans):
