@@ -2,15 +2,15 @@
 
     python -m baselines.planners.admm.experiments [--out runs/admm]
 
-Runs, in order (each initialized as in the thesis):
+Runs, each from the planner's defaults (straight lines, the ``continuation`` strategy, whose
+stages follow the thesis's own chain Fig. 3-1 -> 3-2 -> 4-5 inside one call, so no run needs
+another's result):
 
-- Fig. 3-1: ``thesis_3_4_free``, velocity only, from straight lines;
-- Fig. 3-2: ``thesis_3_4_forbidden``, forbidden regions added, from the Fig. 3-1 result;
-- Fig. 4-5: ``thesis_4_5``, waypoint and co-observations added, from the Fig. 3-2 result;
-- Fig. 4-7: ``thesis_4_5_1``, schedule + camera with reachability constraints (secured), from
-  straight lines, and the same without reachability (unsecured) for comparison. These two start
-  with the penalty ``rho = 0.01`` (the others with 1): on this problem a small initial penalty
-  lets the first iterations spread the robots out and gives a much better local optimum.
+- Fig. 3-1: ``thesis_3_4_free``, velocity only;
+- Fig. 3-2: ``thesis_3_4_forbidden``, forbidden regions added;
+- Fig. 4-5: ``thesis_4_5``, waypoint and co-observations added;
+- Fig. 4-7: ``thesis_4_5_1``, schedule + camera with reachability constraints (secured), and
+  the same without reachability (unsecured) for comparison.
 
 Writes one figure per run (trajectories, regions, information contour and, where there is a
 co-observation schedule, the window regions: safe outlined, vulnerable filled red) and a
@@ -23,19 +23,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from baselines.planners.admm import ADMMSettings, plan_admm
+from baselines.planners.admm import plan_admm
 from secenv.plan import atomic_write_text
 from secenv.scenario import load_scenario
 from secenv.security import audit
 from secenv.viz.plotting import figure
 
-#: (figure, scenario, secured, initialize from, initial penalty, thesis (max, min) of diag(Y_T))
+#: (figure, scenario, secured, thesis (max, min) of diag(Y_T))
 RUNS = [
-    ("fig_3_1", "thesis_3_4_free", False, None, 1.0, (5.5, 1.8)),
-    ("fig_3_2", "thesis_3_4_forbidden", False, "fig_3_1", 1.0, (7.2, 1.4)),
-    ("fig_4_5", "thesis_4_5", False, "fig_3_2", 1.0, (10.0, 1.3)),
-    ("fig_4_7", "thesis_4_5_1", True, None, 0.01, None),
-    ("fig_4_7_unsecured", "thesis_4_5_1", False, None, 0.01, None),
+    ("fig_3_1", "thesis_3_4_free", False, (5.5, 1.8)),
+    ("fig_3_2", "thesis_3_4_forbidden", False, (7.2, 1.4)),
+    ("fig_4_5", "thesis_4_5", False, (10.0, 1.3)),
+    ("fig_4_7", "thesis_4_5_1", True, None),
+    ("fig_4_7_unsecured", "thesis_4_5_1", False, None),
 ]
 
 
@@ -44,16 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="runs/admm", help="output folder")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    plans = {}
     rows = [
-        "| figure | scenario | secured | rho0 | diag(Y_T) max / min | thesis max / min | "
+        "| figure | scenario | secured | stages | diag(Y_T) max / min | thesis max / min | "
         "vulnerable windows | iterations | time [s] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, scen, secured, init, rho, thesis in RUNS:
+    for name, scen, secured, thesis in RUNS:
         sc = load_scenario(scen)
-        plan = plan_admm(sc, init=plans.get(init), secured=secured, settings=ADMMSettings(rho=rho))
-        plans[name] = plan
+        plan = plan_admm(sc, secured=secured)
         rep = audit(plan)
         m = plan.metadata
         plan.save(out / f"{name}.json")
@@ -67,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         th = f"{thesis[0]} / {thesis[1]}" if thesis else "-"
         rows.append(
-            f"| {name} | {scen} | {secured} | {rho:g} | {m['info_max']:.2f} / {m['info_min']:.2f} "
+            f"| {name} | {scen} | {secured} | {' -> '.join(st['stage'] for st in m['stages'])} "
+            f"| {m['info_max']:.2f} / {m['info_min']:.2f} "
             f"| {th} | "
             f"{len(rep.vulnerable)} of {len(rep.windows)} | {m['iterations']} | "
             f"{m['solve_time_s']:.1f} |"

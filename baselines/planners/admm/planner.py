@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -68,7 +68,13 @@ iterate. Sec. 3.4 and 4.5 build their figures the same way (Fig. 3-1 -> 3-2 -> 4
 velocity-only stage lets the objective spread the robots out before the regions, waypoints and
 co-observations bind, which is what a small initial penalty did by hand (thesis_4_5_1: objective
 0.59 with ``rho = 1`` in one shot, 1.75 with ``rho = 0.01``, 1.74 staged with ``rho = 1``); the
-secured problem starts from the unsecured plan. A stage that adds no family is skipped."""
+secured problem starts from the unsecured plan. A stage that adds no family is skipped.
+
+Every warm-started solve (a later stage, or the first from a given ``init``) starts at
+``settings.warm_rho`` times the initial penalty (0.1): its iterate already meets the earlier
+families, and a stiff start freezes it where it stands (``thesis_6_6`` with the two extra
+co-observations of its shipped plan, secured: objective -0.115 with the full penalty, 0.736
+with a tenth; the shipped plan, chained by hand with ``--rho 0.1``, has 0.738)."""
 
 #: violation types of :func:`~.check.violations` each stage's families answer for
 _CHECKED = {
@@ -319,7 +325,9 @@ def plan_admm(
         t0, offset = time.perf_counter(), len(log)
         try:
             feasible = feasible_for(checked)
-            res = solve(field.value_and_gradient, sub, X, free, feasible, settings, report, start)
+            warm = X is not X0 or init is not None  # a stage after the first, or a given init
+            cfg = replace(settings, rho=settings.rho * settings.warm_rho) if warm else settings
+            res = solve(field.value_and_gradient, sub, X, free, feasible, cfg, report, start)
         except ADMMError as exc:
             records.append({"stage": name, "error": str(exc), "time_s": time.perf_counter() - t0})
             raise

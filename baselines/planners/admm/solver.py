@@ -18,6 +18,12 @@ conditions swapped, which would *lower* the penalty while the constraints are vi
 (3.4a) as printed evaluates ``Phi`` at ``q^k``, which would drop the objective from the
 ``q``-update; we minimize over ``Phi(q)``.
 
+From iteration ``settle_after`` on (100) the penalty is never lowered and is raised every
+``window`` iterations: the adaptive rule alone can cycle on these nonconvex problems (a
+generated world went in and out of feasibility for 400 iterations with ``rho`` between 0.2 and
+2), while a growing penalty freezes the iterate and the objective stalls. An unconverged solve
+returns the feasible iterate of the highest objective seen, not the last one (``kept``).
+
 The solver stops when the caller's feasibility test passes, the primal residual is below its
 tolerance and either the dual residual is too or the objective has stopped moving (relative
 change below ``tol_objective`` over ``window`` iterations). NaN or inf anywhere raises
@@ -92,6 +98,7 @@ class ADMMSettings:
     stall_raise: float = 0.9  # raise rho when infeasible and r > stall_raise * r a window ago
     time_budget: float | None = None  # wall-clock seconds for the whole solve (None: no limit)
     settle_after: int | None = 100  # from this iteration on, rho only grows (None: never)
+    warm_rho: float = 0.1  # a warm-started solve (a later stage, a given init) starts at rho x this
 
 
 def _kept(best: ADMMResult, iterations: int, elapsed: float, stop: str) -> ADMMResult:
