@@ -72,9 +72,12 @@ def reference_lower_bound(inst: GridInstance) -> int:
     return worst
 
 
-def encode(inst: GridInstance, H: int) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
+def encode(
+    inst: GridInstance, H: int, end_at_goal: bool = False
+) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
     """The CNF of horizon ``H`` (see the module docstring) and a decoder from a model to the
-    plan."""
+    plan. ``end_at_goal``: every robot is at its goal at ``t = H - 1`` (not only at some time;
+    the continuous pipeline needs it, :mod:`~baselines.planners.apmapf.pipeline`)."""
     from pysat.card import CardEnc, EncType
     from pysat.formula import IDPool
 
@@ -107,7 +110,10 @@ def encode(inst: GridInstance, H: int) -> tuple[list[list[int]], Callable[[list[
         for t in range(H - 1):
             for c in plan_cells:
                 cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
-        cnf.append([x(i, t, inst.goals[i]) for t in range(H)])
+        if end_at_goal:
+            cnf.append([x(i, H - 1, inst.goals[i])])
+        else:
+            cnf.append([x(i, t, inst.goals[i]) for t in range(H)])
     for t in range(H):
         for c in plan_cells:
             for i in range(R):
@@ -154,13 +160,15 @@ def encode(inst: GridInstance, H: int) -> tuple[list[list[int]], Callable[[list[
     return cnf, decode
 
 
-def solve_horizon(inst: GridInstance, H: int, solver: str = SOLVER) -> tuple[tuple | None, dict]:
+def solve_horizon(
+    inst: GridInstance, H: int, solver: str = SOLVER, end_at_goal: bool = False
+) -> tuple[tuple | None, dict]:
     """An attack-proof plan of ``H`` positions, or ``None`` (proven: none exists), and the
-    solve's statistics."""
+    solve's statistics (``end_at_goal``: see :func:`encode`)."""
     from pysat.solvers import Solver
 
     t0 = time.perf_counter()
-    cnf, decode = encode(inst, H)
+    cnf, decode = encode(inst, H, end_at_goal)
     t1 = time.perf_counter()
     with Solver(name=solver, bootstrap_with=cnf) as s:
         sat = s.solve()

@@ -1,0 +1,191 @@
+"""From a continuous scenario to a grid, an attack-proof grid plan, and back (Sec. 4.5.1).
+
+The thesis's pipeline: the APMAPF solver runs on a grid version of the world (Fig. 4-6); its plan
+gives the co-observation schedule (the times two robots are within one cell of each other) and
+the initial trajectories, and the ADMM planner makes them continuous, information-optimal and
+secured by reachability constraints (Fig. 4-7).
+
+* :func:`discretize`: square cells of side ``cell`` over the workspace (one robot per team). A
+  cell is an obstacle when its square overlaps an obstacle (positive area, separating-axis test
+  on the convex polygons) or lies outside the bounds, and *safe* (forbidden) when it overlaps a
+  forbidden region; conservative, so a grid plan never crosses a region the scenario has. A
+  start or goal in a blocked cell is an error.
+* Times are kept one to one, as in the thesis: grid time ``t`` is step ``t`` of the scenario
+  (Sec. 4.5.1 uses 1 m cells and 0.5 m steps: the grid plan is no speed-feasible trajectory, it
+  is an initialization, and the ADMM's velocity constraints take over). A grid plan of ``H``
+  positions needs ``H <= T + 1``; its robots then wait at their goals.
+* :func:`schedule_from_plan`: for each pair of robots, each maximal run of consecutive times at
+  Manhattan distance <= 1 becomes one co-observation at the run's last time (the latest check
+  before they part; a run's earlier times verify nothing the last one does not). Meetings at
+  ``t = 0`` (the starts, checked anyway) are dropped.
+
+The grid's attacker moves one cell per step and the continuous one ``v_max dt``: a grid plan
+being attack-proof does not make the continuous plan secure. The ADMM's reachability constraints
+and the audit decide that; the grid supplies where and when robots meet.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from baselines.planners.apmapf.grid import Cell, GridInstance, manhattan
+from secenv.errors import InputError
+from secenv.geometry.polygon import ConvexPolygon
+from secenv.scenario import Scenario
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GridMap:
+    """Where the grid lies in the workspace: cell ``(i, j)`` is the square
+    ``origin + [i, i + 1] x [j, j + 1] * cell``."""
+
+    origin: tuple[float, float]
+    cell: float
+    size: int
+
+    def cell_of(self, p) -> Cell:
+        i = math.floor((p[0] - self.origin[0]) / self.cell)
+        j = math.floor((p[1] - self.origin[1]) / self.cell)
+        return (min(max(i, 0), self.size - 1), min(max(j, 0), self.size - 1))
+
+    def centre(self, c: Cell) -> tuple[float, float]:
+        return (
+            self.origin[0] + (c[0] + 0.5) * self.cell,
+            self.origin[1] + (c[1] + 0.5) * self.cell,
+        )
+
+    def square(self, c: Cell) -> Array:
+        x0, y0 = self.origin[0] + c[0] * self.cell, self.origin[1] + c[1] * self.cell
+        s = self.cell
+        return np.array([[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]])
+
+
+def overlaps(square: Array, poly: ConvexPolygon, eps: float = 1e-9) -> bool:
+    """Two convex polygons share interior (separating-axis theorem; touching is no overlap)."""
+    for shape in (square, poly.vertices):
+        edges = np.roll(shape, -1, axis=0) - shape
+        for n in np.stack([edges[:, 1], -edges[:, 0]], axis=1):
+            a, b = square @ n, poly.vertices @ n
+            if a.max() <= b.min() + eps * np.linalg.norm(n) or b.max() <= a.min() + eps * (
+                np.linalg.norm(n)
+            ):
+                return False
+    return True
+
+
+def discretize(scenario: Scenario, cell: float | None = None) -> tuple[GridInstance, GridMap]:
+    """The grid instance of a scenario (module docstring); ``cell`` defaults to ``2 v_max dt``
+    (1 m on the thesis worlds, as in Fig. 4-6)."""
+    cell = 2.0 * scenario.step_length if cell is None else float(cell)
+    if not cell > 0:
+        raise InputError(f"cell size must be positive metres, got {cell}")
+    (x0, y0), (x1, y1) = scenario.bounds
+    size = max(math.ceil((x1 - x0) / cell - 1e-9), math.ceil((y1 - y0) / cell - 1e-9))
+    if size > 64:
+        raise InputError(f"a {size} x {size} grid is too large for APMAPF; use a larger cell")
+    grid = GridMap((float(x0), float(y0)), cell, size)
+    obstacles, safes = set(), set()
+    blocking = scenario.obstacle_polygons()
+    forbidden = scenario.forbidden_polygons()
+    for i in range(size):
+        for j in range(size):
+            sq = grid.square((i, j))
+            if sq[:, 0].max() > x1 + 1e-9 or sq[:, 1].max() > y1 + 1e-9:
+                obstacles.add((i, j))  # a cell reaching beyond the bounds
+            elif any(overlaps(sq, p) for p in blocking):
+                obstacles.add((i, j))
+            elif any(overlaps(sq, p) for p in forbidden):
+                safes.add((i, j))
+    starts = tuple(grid.cell_of(t.start) for t in scenario.teams)
+    goals = tuple(grid.cell_of(t.goal) for t in scenario.teams)
+    for k, (s, g) in enumerate(zip(starts, goals, strict=True), 1):
+        for what, c in (("start", s), ("goal", g)):
+            if c in obstacles or c in safes:
+                raise InputError(
+                    f"team {k}'s {what} lies in grid cell {c}, which overlaps an obstacle or a "
+                    f"forbidden region at cell size {cell:g} m; use a smaller cell"
+                )
+    if len(set(starts)) < len(starts) or len(set(goals)) < len(goals):
+        raise InputError(f"two teams share a start or goal cell at cell size {cell:g} m")
+    inst = GridInstance(size, starts, goals, frozenset(obstacles), frozenset(safes))
+    return inst, grid
+
+
+def schedule_from_plan(plan: tuple[tuple[Cell, ...], ...]) -> list[dict]:
+    """Co-observations ``{"teams": [a, b], "t": t}`` (1-based teams) of a grid plan."""
+    H = len(plan[0])
+    out = []
+    for i in range(len(plan)):
+        for j in range(i + 1, len(plan)):
+            near = [manhattan(plan[i][t], plan[j][t]) <= 1 for t in range(H)]
+            for t in range(1, H):
+                if near[t] and (t == H - 1 or not near[t + 1]):
+                    out.append({"teams": [i + 1, j + 1], "t": t})
+    return sorted(out, key=lambda c: (c["t"], c["teams"]))
+
+
+def initial_trajectories(
+    plan: tuple[tuple[Cell, ...], ...], grid: GridMap, scenario: Scenario
+) -> Array:
+    """Cell centres of the grid plan, one per step, waiting at the goal after it ends; the
+    scenario's exact starts and goals at both ends."""
+    T = scenario.horizon
+    H = len(plan[0])
+    if H > T + 1:
+        raise InputError(f"the grid plan has {H} positions, more than the {T + 1} steps of T = {T}")
+    X = np.array([[grid.centre(path[min(t, H - 1)]) for t in range(T + 1)] for path in plan])
+    X[:, 0] = [t.start for t in scenario.teams]
+    X[:, -1] = [t.goal for t in scenario.teams]
+    return X
+
+
+def plan_apmapf_admm(
+    scenario: Scenario,
+    cell: float | None = None,
+    settings=None,
+    progress=None,
+):
+    """Sec. 4.5.1 end to end: grid, attack-proof grid plan of ``T + 1`` positions ending at the
+    goals, its co-observation schedule and initial trajectories, then the secured ADMM planner
+    (default strategy). The scenario's own schedule is not used. Raises ``InputError`` when no
+    attack-proof grid plan exists (the SAT answer proves it) and the ADMM planner's errors
+    otherwise (an ``InfeasibleError`` when the continuous problem of that schedule is proven to
+    have no secure plan)."""
+    from baselines.planners.admm import plan_admm
+    from baselines.planners.apmapf.grid import find_attack
+    from baselines.planners.apmapf.synth import solve_horizon
+
+    cell = scenario.step_length if cell is None else cell
+    inst, grid = discretize(scenario, cell)
+    H = scenario.horizon + 1
+    plan, stats = solve_horizon(inst, H, end_at_goal=True)
+    if plan is None:
+        raise InputError(
+            f"no attack-proof grid plan of {H} positions ends at the goals on the {inst.size} x "
+            f"{inst.size} grid of {cell:g} m cells (proved by the SAT solver in "
+            f"{stats['solve_s']:.1f} s); try another cell size"
+        )
+    assert all(find_attack(inst, plan, i) is None for i in range(inst.robots))
+    schedule = schedule_from_plan(plan)
+    X0 = initial_trajectories(plan, grid, scenario)
+    out = plan_admm(
+        scenario, schedule=schedule, init=X0, secured=True, settings=settings, progress=progress
+    )
+    out.metadata["apmapf"] = {
+        "cell": cell,
+        "grid": inst.size,
+        "positions": H,
+        "obstacle_cells": sorted(inst.obstacles),
+        "safe_cells": sorted(inst.safes),
+        "grid_plan": [list(p) for p in plan],
+        "schedule": schedule,
+        "sat_s": stats["encode_s"] + stats["solve_s"],
+    }
+    out.metadata["planner"] = "apmapf+admm"
+    return out
