@@ -1,6 +1,9 @@
 import json
 
+import pytest
+
 from secenv.cli import main
+from secenv.plan import load_plan
 from tests.conftest import ROOT
 
 NAIVE = str(ROOT / "configs" / "plans" / "thesis_4_5_1_naive.yaml")
@@ -87,8 +90,17 @@ def test_plan_command_writes_a_secured_plan_and_reports_failure(tmp_path, write,
     sc = write("tiny.yaml", TINY.format(T=10, t=5))
     out = tmp_path / "p.json"
     assert main(["plan", str(sc), "--planner", "admm", "-o", str(out)]) == 0
-    assert "0 vulnerable windows" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "0 vulnerable windows" in text and "stage 1 of 3" in text
+    assert "  stage velocity (bounds, velocity): " in text and "  stage reachability (" in text
     assert main(["audit", str(out)]) == 0
+    assert load_plan(out).metadata["strategy"] == "continuation"
+    single = tmp_path / "single.json"
+    assert main(["plan", str(sc), "--strategy", "single", "-o", str(single)]) == 0
+    assert "  stage single (" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as info:  # argparse refuses an unknown strategy
+        main(["plan", str(sc), "--strategy", "greedy", "-o", str(single)])
+    assert info.value.code == 2 and "invalid choice: 'greedy'" in capsys.readouterr().err
     bad = write("bad.yaml", TINY.format(T=4, t=2))  # 3 m in 4 steps of 0.5 m: infeasible
     # proved before iterating since issue 14: an input error (2), nothing written
     assert main(["plan", str(bad), "--max-iter", "12", "-o", str(tmp_path / "b.json")]) == 2
