@@ -289,10 +289,14 @@ def polygon_ellipse(
     n = len(a)
     out = np.zeros((n, 2 * m + 1))
     jac = np.zeros((n, 2 * m + 1, 4))
-    for k in range(m):
-        s1 = np.broadcast_to(v[k], (n, 2))
-        s2 = np.broadcast_to(v[(k + 1) % m], (n, 2))
-        out[:, 2 * k : 2 * k + 2], jac[:, 2 * k : 2 * k + 2] = _segment(fr, s1, s2)
+    # every (ellipse, edge) pair in one batch, ellipse-major: row i * m + k is edge k of i
+    rep = np.repeat(np.arange(n), m)
+    pairs = _Frame(fr.R[rep], fr.dR[rep], fr.o[rep], fr.do, fr.a[rep], fr.b[rep], fr.db[rep])
+    s1 = np.tile(v, (n, 1))
+    s2 = np.tile(np.roll(v, -1, axis=0), (n, 1))
+    D, J = _segment(pairs, s1, s2)
+    out[:, : 2 * m] = D.reshape(n, 2 * m)
+    jac[:, : 2 * m] = J.reshape(n, 2 * m, 4)
     e = np.roll(v, -1, axis=0) - v
     normals = np.stack([e[:, 1], -e[:, 0]], axis=1)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
