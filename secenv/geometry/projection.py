@@ -66,15 +66,11 @@ COINCIDENT_FOCI = 1e-9
 
 def _frame(f1: Array, f2: Array, a: Array) -> _Frame:
     R, o = canonical_frame(f1, f2)
-    dR = np.stack(
-        [
-            canonical_frame_differential(
-                f1, f2, np.broadcast_to(e[:2], f1.shape), np.broadcast_to(e[2:], f2.shape)
-            )[0]
-            for e in _BASIS
-        ],
-        axis=1,
-    )
+    n = len(f1)
+    # the four directions theta_k in one batch, direction-major: row k * n + i
+    e = np.repeat(_BASIS, n, axis=0)
+    dR = canonical_frame_differential(np.tile(f1, (4, 1)), np.tile(f2, (4, 1)), e[:, :2], e[:, 2:])
+    dR = dR[0].reshape(4, n, 2, 2).transpose(1, 0, 2, 3)
     do = np.concatenate([0.5 * np.eye(2), 0.5 * np.eye(2)], axis=0)  # rows: theta_k
     v = f2 - f1
     length = np.linalg.norm(v, axis=-1)

@@ -291,8 +291,13 @@ def plan_admm(
 
     def feasible_for(checked: tuple[str, ...]) -> Callable[[Array], bool]:
         def feasible(X: Array) -> bool:
-            v = violations(scenario, X, items, secured)
-            return max(v.get(k, 0.0) for k in checked) <= FEASIBILITY_TOL
+            # reachability (an audit of every window) only once the cheaper families hold
+            v = violations(scenario, X, items, secured=False)
+            if max(v.get(k, 0.0) for k in checked) > FEASIBILITY_TOL:
+                return False
+            if not (secured and "reachability" in checked):
+                return True
+            return violations(scenario, X, items, True)["reachability"] <= FEASIBILITY_TOL
 
         return feasible
 
