@@ -181,7 +181,7 @@ def compare(sc, maxiter: int, secured: bool) -> None:
         notes += f", audit: {len(vuln)} vulnerable windows"
     print(f"{'SLSQP':<8} {t_slsqp:>9.2f} {phi_s:>10.4f} {viol_s:>9.1e}  {notes}")
     print(
-        f"time ratio SLSQP/ADMM = {t_slsqp / t_admm:.1f}x; "
+        f"time ratio SLSQP/ADMM = {t_slsqp / t_admm:.3g}x; "
         f"objective ADMM/SLSQP = {phi_a / phi_s:.4f} ({100 * (phi_a / phi_s - 1):+.2f}%)"
     )
 
