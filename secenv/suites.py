@@ -7,10 +7,16 @@ A suite file (``configs/suites/NAME.yaml``, or any path) names generators of
     worlds:
       - {generator: random_world, seeds: [0, 20]}          # seeds 0..19
       - {generator: vulnerable_world, seeds: [0, 20], options: {}}
+      - {generator: random_world, seeds: [0, 10], options: {clearance: 0.35},
+         planner: admm, planner_options: {}}              # the world's scenario, replanned
 
 :func:`suite_plans` makes each world's plan, or reads it from the cache (``cache_dir``, one
-JSON file per world, keyed by a digest of the generator, its seed, its options and
-:data:`WORLDS_VERSION`), so a suite is generated once. ``secenv evaluate --suite NAME`` runs the
+JSON file per world, keyed by a digest of the generator, its seed, its options, the planner
+and its options, and :data:`WORLDS_VERSION`), so a suite is generated and planned once. With
+``planner`` (a name of :data:`secenv.registry.planners`, e.g. ``admm``, ``admm-unsecured``,
+``flow``), the generated world's scenario is planned by it instead of taking the generator's
+own trajectories; a world the planner cannot plan stops the run with its error, and the worlds
+planned before it stay in the cache. ``secenv evaluate --suite NAME`` runs the
 planners x attackers matrix over a suite, with per-world rows and pooled rows per attacker.
 """
 
@@ -39,6 +45,8 @@ class SuitePart:
     generator: str
     seeds: range
     options: dict[str, Any]
+    planner: str | None = None
+    planner_options: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -77,8 +85,9 @@ def load_suite(name_or_path: str | Path) -> Suite:
     parts = []
     for k, w in enumerate(data["worlds"]):
         at = f"{where}: worlds[{k}]"
-        if not isinstance(w, dict) or set(w) - {"generator", "seeds", "options"}:
-            raise InputError(f"{at}: keys are generator, seeds, options")
+        keys = {"generator", "seeds", "options", "planner", "planner_options"}
+        if not isinstance(w, dict) or set(w) - keys:
+            raise InputError(f"{at}: keys are {', '.join(sorted(keys))}")
         gen = w.get("generator")
         if gen not in GENERATORS:
             raise InputError(f"{at}.generator must be one of {list(GENERATORS)}, got {gen!r}")
@@ -96,16 +105,38 @@ def load_suite(name_or_path: str | Path) -> Suite:
         options = w.get("options") or {}
         if not isinstance(options, dict):
             raise InputError(f"{at}.options must be a mapping, got {options!r}")
-        parts.append(SuitePart(gen, range(seeds[0], seeds[1]), dict(options)))
+        planner = w.get("planner")
+        if planner is not None:
+            from secenv import registry
+
+            if planner not in registry.planners.names():
+                raise InputError(
+                    f"{at}.planner must be one of {registry.planners.names()}, got {planner!r}"
+                )
+        popts = w.get("planner_options") or {}
+        if not isinstance(popts, dict) or (popts and planner is None):
+            raise InputError(f"{at}.planner_options must be a mapping, with a planner")
+        parts.append(SuitePart(gen, range(seeds[0], seeds[1]), dict(options), planner, dict(popts)))
     return Suite(p.stem, str(data.get("description", "")), tuple(parts))
 
 
-def world_key(generator: str, seed: int, options: dict[str, Any]) -> str:
-    """The cache key of one world."""
-    blob = json.dumps(
-        {"generator": generator, "seed": seed, "options": options, "version": WORLDS_VERSION},
-        sort_keys=True,
-    )
+def world_key(
+    generator: str,
+    seed: int,
+    options: dict[str, Any],
+    planner: str | None = None,
+    planner_options: dict[str, Any] | None = None,
+) -> str:
+    """The cache key of one world (and of its plan, with a planner)."""
+    key: dict[str, Any] = {
+        "generator": generator,
+        "seed": seed,
+        "options": options,
+        "version": WORLDS_VERSION,
+    }
+    if planner is not None:  # (keys without a planner stay as they were: old caches hold)
+        key["planner"] = [planner, planner_options or {}]
+    blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -128,11 +159,10 @@ def suite_plans(
             name = f"{part.generator}/{seed}"
             if part.options:
                 name += "/" + ",".join(f"{k}={v}" for k, v in sorted(part.options.items()))
-            path = (
-                None
-                if cache is None
-                else cache / f"{world_key(part.generator, seed, part.options)}.json"
-            )
+            if part.planner is not None:
+                name += f"/{part.planner}"
+            key = world_key(part.generator, seed, part.options, part.planner, part.planner_options)
+            path = None if cache is None else cache / f"{key}.json"
             if path is not None and path.exists():
                 plan = load_plan(path)
             else:
@@ -140,9 +170,27 @@ def suite_plans(
                     plan = make(seed, **part.options)
                 except (TypeError, ValueError) as exc:
                     raise InputError(f"suite {suite.name}: {name}: {exc}") from None
+                if part.planner is not None:
+                    plan = _replan(suite.name, name, plan, part.planner, part.planner_options)
                 if path is not None:
                     plan.save(path)
             out[name] = plan
             if progress is not None:
                 progress(name)
     return out
+
+
+def _replan(
+    suite: str, name: str, world: Plan, planner: str, options: dict[str, Any] | None
+) -> Plan:
+    """The world's scenario planned by a registered planner; its errors name the world."""
+    from secenv import registry
+    from secenv.errors import SolverError
+
+    try:
+        plan = registry.planners.get(planner).plan(world.scenario, options or {})
+    except (InputError, SolverError) as exc:
+        exc.args = (f"suite {suite}: {name}: {exc}", *exc.args[1:])
+        raise
+    plan.metadata["generator"] = world.metadata.get("generator")
+    return plan

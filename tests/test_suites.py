@@ -34,6 +34,8 @@ def test_shipped_suites_load():
         ("worlds: [{generator: random_world, seeds: [3, 1]}]", "seeds must be"),
         ("worlds: [{generator: random_world, seeds: [0, 2], extra: 1}]", "keys are"),
         ("worlds: [{generator: random_world, seeds: [0, 2]}]\nname: x", "unknown keys"),
+        ("worlds: [{generator: random_world, seeds: [0, 2], planner: nope}]", "planner must"),
+        ("worlds: [{generator: random_world, seeds: [0, 2], planner_options: {a: 1}}]", "with a"),
     ],
 )
 def test_bad_suite_files_name_the_field(tmp_path, text, match):
@@ -88,3 +90,33 @@ def test_pooled_rates_are_the_pooled_counts():
     assert agg.episodes == 100 and agg.undetected == k / 100
     assert agg.undetected_ci == wilson(k, 100)
     assert cells[0].undetected == 0 and cells[1].undetected > 0  # secured, then vulnerable
+
+
+PLANNED = """description: a generated world replanned by the secured ADMM planner
+worlds:
+  - {generator: random_world, seeds: [0, 1], options: {teams: 3, robots_per_team: 1,
+     clearance: 0.35}, planner: admm, planner_options: {max_iter: 300}}
+"""
+
+
+def test_a_suite_replans_its_worlds_with_a_planner_once(tmp_path, monkeypatch):
+    from secenv import registry
+    from secenv.security import audit
+
+    p = tmp_path / "planned.yaml"
+    p.write_text(PLANNED)
+    suite = load_suite(p)
+    ((name, plan),) = suite_plans(suite, tmp_path / "cache").items()
+    assert name == "random_world/0/clearance=0.35,robots_per_team=1,teams=3/admm"
+    world = worlds.random_world(0, teams=3, robots_per_team=1, clearance=0.35)
+    assert plan.metadata["planner"] == "admm" and plan.scenario == world.scenario
+    assert plan.metadata["generator"]["seed"] == 0 and audit(plan).secure
+    assert plan.trajectories.shape == world.trajectories.shape
+    assert not (plan.trajectories == world.trajectories).all()  # planned, not the witness
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the cache was not used")
+
+    monkeypatch.setattr(registry.planners, "get", refuse)
+    again = suite_plans(suite, tmp_path / "cache")
+    assert again[name].digest() == plan.digest()
