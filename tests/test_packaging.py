@@ -1,6 +1,7 @@
 """The built wheel works on its own: shipped scenarios, plans and training settings are package
 data, so an installed (not editable) secenv runs from any directory."""
 
+import json
 import os
 import subprocess
 import sys
@@ -54,7 +55,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     )
     assert run.returncode == 0, run.stderr
     plans, scenarios, training, n_ids = run.stdout.splitlines()
-    assert int(n_ids) == len(plans.split(",")) + 4  # the plans, 3 scenarios, random-v0
+    assert int(n_ids) == len(plans.split(",")) + 7  # the plans, 6 scenarios, random-v0
     assert plans == str(sorted(p.name for p in (data / "plans").iterdir()))
     assert scenarios == str(sorted(p.name for p in (data / "scenarios").iterdir()))
     assert training == "True"
@@ -86,5 +87,12 @@ def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, 
     )
     with pytest.warns(UserWarning, match="not secured"):
         secenv.parallel_env(scenario="thesis_5_7")
-    with pytest.raises(ValueError, match=r"no shipped plan.*secenv plan thesis_4_5"):
+    # a scenario of one's own has no shipped plan: the error says how to make one
+    mine = secenv.scenario.load_scenario("thesis_4_5").to_dict()
+    mine.update(name="mine", d_max=0.9)
+    path = tmp_path / "mine.yaml"  # (JSON is YAML)
+    path.write_text(json.dumps(mine))
+    with pytest.raises(ValueError, match=r"no shipped plan.*secenv plan mine"):
+        secenv.parallel_env(scenario=str(path))
+    with pytest.warns(UserWarning, match="not secured"):  # planned since issue 21
         secenv.parallel_env(scenario="thesis_4_5")

@@ -13,8 +13,8 @@
   (``"scripted"`` or ``"poisson"``) and ``rate``.
 
 Other keyword options go to the env (:mod:`secenv.env.batched`). The version suffix changes
-when an id's world or dynamics change in a way that changes results. Shipped scenarios with no
-shipped plan (the Sec. 3.4 and 4.5 worlds) need a plan first (``secenv plan NAME``).
+when an id's world or dynamics change in a way that changes results. Every shipped scenario has
+a shipped plan; a scenario file of one's own needs a plan first (``secenv plan NAME``).
 
 The attacker's single-agent view is registered with Gymnasium as ``secenv/attacker-v0``
 (``gym.make("secenv/attacker-v0", world="secenv/random-v0", seed=3)``; the default world is the

@@ -10,13 +10,17 @@ from gymnasium.utils.env_checker import check_env
 
 import secenv
 from secenv.plan import shipped_plans
+from secenv.scenario import SCENARIO_DIR
 
 
 def test_every_id_runs_and_the_list_is_what_is_shipped():
     ids = secenv.env_ids()
     assert {f"secenv/{p}-v0" for p in shipped_plans()} <= set(ids)
     assert {"secenv/thesis_4_5_1-v0", "secenv/thesis_6_6-v0", "secenv/random-v0"} <= set(ids)
-    assert "secenv/thesis_4_5-v0" not in ids  # no shipped plan: it needs planning first
+    # every shipped scenario has an id now: the Sec. 3.4 and 4.5 worlds got plans (issue 21)
+    names = [p.stem for p in SCENARIO_DIR.glob("*.yaml")]
+    assert len(names) == 6 and {f"secenv/{n}-v0" for n in names} <= set(ids)
+    assert "secenv/thesis_3_4_free-v0" in ids and "secenv/thesis_4_5-v0" in ids
     for env_id in ids:
         env = secenv.make(env_id)
         obs, _ = env.reset(seed=2)
