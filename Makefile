@@ -17,15 +17,15 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/ruff check secenv baselines tests benchmarks
+	$(BIN)/ruff check secenv baselines tests benchmarks examples
 	$(BIN)/python -m pytest
 
 demo: $(STAMP)
 	$(BIN)/secenv demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check secenv baselines tests benchmarks
-	$(BIN)/ruff format --check secenv baselines tests benchmarks
+	$(BIN)/ruff check secenv baselines tests benchmarks examples
+	$(BIN)/ruff format --check secenv baselines tests benchmarks examples
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis

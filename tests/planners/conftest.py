@@ -17,7 +17,6 @@ SMALL = {
 }
 
 
-
 @pytest.fixture(scope="session")
 def small_plans():
     """``(scenario, unsecured plan, secured plan)`` of :data:`SMALL` from the defaults."""

@@ -1,0 +1,39 @@
+"""The scripts of ``examples/`` run with tiny budgets and print what they trained (each is
+skipped cleanly when its optional stack is missing)."""
+
+import importlib.util
+
+import pytest
+
+from tests.conftest import ROOT
+
+
+def _example(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sb3_attacker(capsys):
+    pytest.importorskip("stable_baselines3")
+    out = _example("sb3_attacker").main(["--timesteps", "256", "--envs", "4", "--episodes", "8"])
+    assert out["episodes"] >= 8 and 0.0 <= out["undetected"] <= 1.0
+    assert "PPO attacker on thesis_4_5_1_admm_unsecured: 256 timesteps" in capsys.readouterr().out
+
+
+def test_cleanrl_loop_over_batched_env(capsys):
+    pytest.importorskip("torch")
+    rows = _example("cleanrl_batched").main(["--iterations", "2", "--batch", "8"])
+    assert [r["iteration"] for r in rows] == [0, 1]
+    assert all(0.0 <= r["undetected"] <= 1.0 for r in rows)
+    assert "iteration   1: mean return" in capsys.readouterr().out
+
+
+def test_torchrl_groups(capsys):
+    pytest.importorskip("torchrl")
+    shapes = _example("torchrl_groups").main(["--steps", "3"])
+    (robots_obs, robots_act), (att_obs, att_act) = shapes["robots"], shapes["attacker"]
+    assert robots_obs[:2] == (3, 5) and robots_act == (3, 5, 2)  # 5 robots share one group
+    assert att_obs[:2] == (3, 1) and att_act == (3, 1, 3)
+    assert "check_env_specs passed" in capsys.readouterr().out
