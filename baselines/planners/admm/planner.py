@@ -42,6 +42,7 @@ from baselines.planners.admm.solver import (
     ADMMResult,
     ADMMSettings,
     BudgetError,
+    family_violations,
     solve,
 )
 from secenv.errors import InputError
@@ -245,10 +246,11 @@ def plan_admm(
 
     ``strategy``: ``"continuation"`` (default) solves the :data:`STAGES` in turn, each
     warm-started from the last; with a given ``init``, the stages whose constraints it already
-    meets are taken as done. When its last stage fails, one single-shot solve of the whole
-    problem from the initialization follows (``metadata["fallback"]``). ``"single"`` is that
-    solve alone. ``settings.max_iter`` bounds each stage; ``settings.time_budget`` the whole
-    call. ``progress`` gets every iteration's log entry, with its ``stage`` and ``stages``.
+    meets are taken as done. When its last stage fails after earlier ones, one single-shot
+    solve of the whole problem from the initialization follows (``metadata["fallback"]``).
+    ``"single"`` is that solve alone. ``settings.max_iter`` bounds each stage and
+    ``settings.time_budget`` the whole call. ``progress`` gets every iteration's log entry,
+    with its ``stage`` and ``stages``.
 
     Before iterating, :func:`~.feasibility.check_feasible` looks for proofs that no plan exists
     (a goal out of reach, a waypoint or camera that cannot be visited in time, teams that cannot
@@ -315,10 +317,26 @@ def plan_admm(
         elapsed = time.perf_counter() - start
         if budget is not None and elapsed >= budget:
             its = f"{len(log)} iteration" + "s" * (len(log) != 1)
+            last = log[-1] if log else {"primal": np.inf, "dual": np.inf}
+            fam = family_violations(cons, X)
+            top = max(fam, key=fam.__getitem__)
             raise BudgetError(
                 f"time budget of {budget:g} s ran out after {its} ({elapsed:.2f} s), before "
-                f"stage {name}",
-                ADMMResult(X, float("nan"), 0, False, np.inf, np.inf, settings.rho, 0.0, []),
+                f"stage {name} (the last stage's primal residual {last['primal']:.3g}, dual "
+                f"residual {last['dual']:.3g}); most violated constraint family: {top} "
+                f"({fam[top]:.3g})",
+                ADMMResult(
+                    X,
+                    float("nan"),
+                    0,
+                    False,
+                    np.inf,
+                    np.inf,
+                    settings.rho,
+                    elapsed,
+                    [],
+                    stop="time_budget",
+                ),
             )
 
         def report(entry: dict[str, float]) -> None:
@@ -353,6 +371,7 @@ def plan_admm(
 
     X = X0
     result: ADMMResult | None = None
+    staged = len(stages) > 1  # else the restart would repeat the very same solve
     try:
         for k, (name, sub, checked) in enumerate(stages, 1):
             last = k == len(stages)
@@ -361,7 +380,7 @@ def plan_admm(
             except BudgetError:
                 raise
             except ADMMError as exc:
-                if exc.result is None or (last and strategy == "single"):
+                if exc.result is None or (last and not staged):
                     raise
                 if not last:  # go on from the last iterate: the next stage holds these too
                     X = exc.result.X
