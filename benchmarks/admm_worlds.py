@@ -12,9 +12,10 @@ checked independently (:func:`~baselines.planners.admm.check.violations`: speed,
 co-observations, waypoints and cameras, reachability) and audited; ``diag(Y_T)`` is shown next to
 the thesis's figures where it gives them.
 
-Generated worlds: :func:`secenv.worlds.random_world` with three teams and a clearance of 0.35 m
-(above the planner's 0.27 m region margin). Its trajectories are a witness that the planner's
-own problem, margins included, has a solution: a world counts only when every constraint map of
+Generated worlds: :func:`secenv.worlds.random_world` with three teams (``--teams``) and a
+clearance of 0.35 m (``--clearance``; above the planner's 0.27 m region margin). Its
+trajectories are a witness that the planner's own problem, margins included, has a solution: a
+world counts only when every constraint map of
 :func:`~baselines.planners.admm.planner.build_constraints` holds at the witness (checked here).
 A solve succeeds when it returns a plan that meets every true constraint (and, secured, audits
 with no vulnerable window). Prints a Markdown table per part and the success rates with 95%
@@ -175,7 +176,14 @@ def shipped(lines: list[str]) -> None:
             print(lines[-1], flush=True)
 
 
-def generated(lines: list[str], first: int, count: int) -> None:
+def generated(
+    lines: list[str],
+    first: int,
+    count: int,
+    teams: int = 3,
+    clearance: float = CLEARANCE,
+    modes: tuple[bool, ...] = (False, True),
+) -> None:
     lines += [
         "",
         "| world | T | forbidden | co-obs | cameras | secured | strategy | result | objective | "
@@ -185,13 +193,13 @@ def generated(lines: list[str], first: int, count: int) -> None:
     tally: dict[tuple[bool, str], list[dict[str, Any]]] = {}
     seed, used, skipped = first, 0, []
     while used < count:
-        world = random_world(seed, teams=3, robots_per_team=1, clearance=CLEARANCE)
+        world = random_world(seed, teams=teams, robots_per_team=1, clearance=clearance)
         if not witness_holds(world):
             skipped.append(seed)
             seed += 1
             continue
         sc = world.scenario
-        for secured in (False, True):
+        for secured in modes:
             for how in STRATEGIES:
                 strategy = how[0]
                 r = solve(sc, secured, how)
@@ -230,12 +238,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--worlds", type=int, default=30, help="generated worlds to plan")
     ap.add_argument("--first", type=int, default=0, help="first seed")
     ap.add_argument("--skip-shipped", action="store_true", help="only the generated worlds")
+    ap.add_argument("--teams", type=int, default=3, help="teams per generated world")
+    ap.add_argument("--clearance", type=float, default=CLEARANCE, help="metres (above 0.27)")
+    ap.add_argument("--secured-only", action="store_true", help="generated: secured solves only")
     ap.add_argument("--out", default="runs/admm_worlds", help="output folder")
     args = ap.parse_args(argv)
     lines: list[str] = []
     if not args.skip_shipped:
         shipped(lines)
-    generated(lines, args.first, args.worlds)
+    modes = (True,) if args.secured_only else (False, True)
+    generated(lines, args.first, args.worlds, args.teams, args.clearance, modes)
     out = Path(args.out)
     atomic_write_text(out / "table.md", "\n".join(lines) + "\n")
     print(f"wrote {out}/table.md")
