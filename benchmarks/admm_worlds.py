@@ -100,10 +100,16 @@ def solve(
     m = plan.metadata
     worst = max(violations(sc, np.array(plan.trajectories), items, secured).values())
     rep = audit(plan)
-    clean = worst <= FEASIBILITY_TOL and (not secured or rep.secure)
-    if how[2] is None:  # before: a feasible iterate that was not the last was no plan
+    why = ""
+    if worst > FEASIBILITY_TOL:
+        why = f"a true constraint violated by {worst:.2e} m"
+    elif secured and not rep.secure:
+        why = f"{len(rep.vulnerable)} vulnerable windows"
+    if how[2] is None and not why:  # before: a feasible iterate that was not the last was no plan
         last_feasible = m["log"][-1][m["log_columns"].index("feasible")] == 1.0
-        clean = clean and (m["converged"] or last_feasible)
+        if not (m["converged"] or last_feasible):
+            why = f"the last iterate (of {m['iterations']}) infeasible: no plan before"
+    clean = not why
     return {
         "ok": clean,
         "time": elapsed,
@@ -114,6 +120,7 @@ def solve(
         "violation": worst,
         "vulnerable": f"{len(rep.vulnerable)} of {len(rep.windows)}",
         "fallback": m["fallback"],
+        "why": why,
     }
 
 
