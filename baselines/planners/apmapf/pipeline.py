@@ -27,14 +27,17 @@ and the audit decide that; the grid supplies where and when robots meet.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from baselines.planners.admm.solver import ADMMSettings
 from baselines.planners.apmapf.grid import Cell, GridInstance, manhattan
 from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon
+from secenv.plan import Plan
 from secenv.scenario import Scenario
 
 Array = NDArray[np.float64]
@@ -49,7 +52,7 @@ class GridMap:
     cell: float
     size: int
 
-    def cell_of(self, p) -> Cell:
+    def cell_of(self, p: tuple[float, float]) -> Cell:
         i = math.floor((p[0] - self.origin[0]) / self.cell)
         j = math.floor((p[1] - self.origin[1]) / self.cell)
         return (min(max(i, 0), self.size - 1), min(max(j, 0), self.size - 1))
@@ -148,9 +151,9 @@ def initial_trajectories(
 def plan_apmapf_admm(
     scenario: Scenario,
     cell: float | None = None,
-    settings=None,
-    progress=None,
-):
+    settings: ADMMSettings | None = None,
+    progress: Callable[[dict[str, float]], None] | None = None,
+) -> Plan:
     """Sec. 4.5.1 end to end: grid, attack-proof grid plan of ``T + 1`` positions ending at the
     goals, its co-observation schedule and initial trajectories, then the secured ADMM planner
     (default strategy). The scenario's own schedule is not used. Raises ``InputError`` when no
