@@ -28,23 +28,14 @@ from scipy.optimize import minimize
 from baselines.planners.admm import Margins, plan_admm, straight_lines
 from baselines.planners.admm.check import violations
 from baselines.planners.admm.planner import reachability_windows
+from baselines.planners.admm.problems import SMALL_SECURED
 from secenv.mapping import InformationField
 from secenv.plan import Plan
 from secenv.scenario import Scenario, load_scenario
 from secenv.security import audit
 
-#: the secured problem: two teams crossing a 5 x 4 m field side by side, co-observing at
-#: t = 4, 8, 12, with a forbidden square 0.6 m beside team 2's straight line
-SECURED = {
-    "name": "secured_small",
-    "bounds": [[0, 0], [5, 4]],
-    "horizon": 16,
-    "v_max": 0.5,
-    "d_max": 0.4,
-    "forbidden": [{"name": "F", "vertices": [[2.2, 3.1], [2.8, 3.1], [2.8, 3.7], [2.2, 3.7]]}],
-    "teams": [{"start": [0.5, 1.5], "goal": [4.5, 1.5]}, {"start": [0.5, 2.5], "goal": [4.5, 2.5]}],
-    "schedule": [{"teams": [1, 2], "t": 4}, {"teams": [1, 2], "t": 8}, {"teams": [1, 2], "t": 12}],
-}
+#: the secured problem (a copy with its own name: the tests plan the same one)
+SECURED = {**SMALL_SECURED, "name": "secured_small"}
 
 
 def _boundary(vertices: np.ndarray, n: int = 64) -> np.ndarray:

@@ -150,8 +150,6 @@ class ADMMPlanner:
                 init = load_plan(init, scenario=scenario)
         schedule = _schedule(scenario, s["coobs"])
         margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
-        if s["strategy"] not in ("continuation", "single"):
-            raise InputError(f"--strategy must be continuation or single, got {s['strategy']!r}")
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=budget)
         on_iteration: Callable[[dict[str, float]], None] | None = None
         if progress is not None:

@@ -122,7 +122,9 @@ def test_clearance_keeps_regions_off_the_witness_and_zero_keeps_the_default_fami
         for poly in world.scenario.forbidden_polygons() + world.scenario.obstacle_polygons():
             side = X @ poly.normals.T - poly.offsets
             assert side.max(axis=1).min() >= 0.4 - 1e-9
-    a, b = random_world(4), random_world(4, clearance=0.0)
-    assert a.digest() == b.digest()
+    # the default family is the one of before the clearance knob (digests of that code's
+    # worlds, 0c18787): the security tests' generated worlds stay what they were
+    before = {0: "2d59cef93a61db23", 4: "6e27fbbf783903ca", 7: "2bbaf00da209795c"}
+    assert {s: random_world(s).digest()[:16] for s in before} == before
     with pytest.raises(ValueError, match="clearance must be metres"):
         random_world(0, clearance=-1.0)

@@ -74,9 +74,17 @@ def violations(
         wp = max(wp, _distance_to_path(X[team - 1, t1 : max(t2, t1 + 1) + 1], point) - radius)
     out["waypoint"] = max(wp, 0.0)
     if secured:
-        margins = reach_margins(Plan.from_simple(scenario, X, items))
-        out["reachability"] = float(max(0.0, -margins.min(initial=np.inf)))
+        out["reachability"] = reachability_violation(scenario, X, items)
     return out
+
+
+def reachability_violation(
+    scenario: Scenario, X: Array, coobservations: list[Mapping[str, Any]]
+) -> float:
+    """How far (metres) the worst window of trajectories ``X`` with these co-observations is
+    from safe by the audit's stage-1 margin (0 when every window is safe)."""
+    margins = reach_margins(Plan.from_simple(scenario, X, coobservations))
+    return float(max(0.0, -margins.min(initial=np.inf)))
 
 
 def _distance_to_path(points: Array, target: Any) -> float:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from baselines.planners.admm.check import violations
+from baselines.planners.admm.check import reachability_violation, violations
 from baselines.planners.admm.constraints import (
     Bounds,
     Constraint,
@@ -299,7 +299,7 @@ def plan_admm(
                 return False
             if not (secured and "reachability" in checked):
                 return True
-            return violations(scenario, X, items, True)["reachability"] <= FEASIBILITY_TOL
+            return reachability_violation(scenario, X, items) <= FEASIBILITY_TOL
 
         return feasible
 
