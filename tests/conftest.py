@@ -7,6 +7,13 @@ from hypothesis import settings
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Tests marked ``first`` (the long ones, mostly waiting on pip) run first, so that under
+    ``pytest -n auto`` they overlap the rest instead of trailing it."""
+    items.sort(key=lambda item: item.get_closest_marker("first") is None)
+
+
 # Property tests draw the same examples on every run ("ci", the default), so a suite that
 # passed here passes on a clean clone. Two of this project's property tests failed three
 # times between them on fresh draws, each time because a reference (cvxpy, dense sampling)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 import zipfile
 
+import pytest
+
 from tests.conftest import ROOT
 
 CHECK = """
@@ -33,22 +35,31 @@ print(len(secenv.env_ids()))
 """
 
 
-def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
-    wheels, target = tmp_path / "wheels", tmp_path / "site"
-    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    build = [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(wheels), str(ROOT)]
-    subprocess.run(build, check=True, timeout=300, cwd=tmp_path)
+@pytest.mark.first
+def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path):
+    """Issue 18's wheel test: the built wheel, installed with its dependencies from the index
+    into a new virtualenv (torch pinned to the CPU build first, as the Makefile does), runs
+    every registered id from a directory outside the checkout (about 100 s, most of it pip)."""
+    wheels, venv = tmp_path / "wheels", tmp_path / "venv"
+    quiet = ["--disable-pip-version-check", "-q"]
+    build = [sys.executable, "-m", "pip", *quiet, "wheel", "--no-deps", "--no-build-isolation"]
+    subprocess.run([*build, "-w", str(wheels), str(ROOT)], check=True, timeout=300, cwd=tmp_path)
     (wheel,) = wheels.glob("secenv-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     data = ROOT / "secenv" / "configs"
     shipped = {p.relative_to(data.parent).as_posix() for p in data.rglob("*.*")}
     assert shipped <= {n.removeprefix("secenv/") for n in names}
-    install = [*pip, "install", "--no-deps", "--target", str(target), str(wheel)]
-    subprocess.run(install, check=True, timeout=300, cwd=tmp_path)
+    assert not any(n.startswith(("tests/", "benchmarks/", "examples/")) for n in names)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    python = venv / "bin" / "python"
+    pip = [str(python), "-m", "pip", *quiet, "install"]
+    subprocess.run([*pip, "torch==2.13.0"], check=True, timeout=900, cwd=tmp_path)
+    subprocess.run([*pip, str(wheel)], check=True, timeout=900, cwd=tmp_path)
+    clean = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     run = subprocess.run(
-        [sys.executable, "-c", CHECK.format(target=str(target))],
+        [str(python), "-c", CHECK.format(target=str(venv))],
         cwd=tmp_path,  # not the checkout: nothing may come from it
-        env={**os.environ, "PYTHONPATH": str(target)},
+        env=clean,
         capture_output=True,
         text=True,
         timeout=300,
@@ -59,6 +70,15 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     assert plans == str(sorted(p.name for p in (data / "plans").iterdir()))
     assert scenarios == str(sorted(p.name for p in (data / "scenarios").iterdir()))
     assert training == "True"
+    cli = subprocess.run(
+        [str(venv / "bin" / "secenv"), "audit", "thesis_4_5_1_admm_unsecured"],
+        cwd=tmp_path,
+        env=clean,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert cli.returncode == 1 and "NOT SECURE" in cli.stdout, (cli.returncode, cli.stdout)
 
 
 def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, monkeypatch):
