@@ -24,6 +24,7 @@ How a world is made:
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -45,11 +46,11 @@ def _interp(keys: list[tuple[int, Array]], T: int) -> Array:
     return np.stack([np.interp(t, kt, pts[:, 0]), np.interp(t, kt, pts[:, 1])], axis=1)
 
 
-def _step_from(rng: np.random.Generator, p: Array, reach: float) -> Array:
+def _step_from(rng: np.random.Generator, p: Array, reach: float, size: float = SIZE) -> Array:
     """A random point at most ``reach`` from ``p``, inside the workspace margin."""
     ang = rng.uniform(0, 2 * np.pi)
     r = reach * np.sqrt(rng.uniform(0, 1))
-    return np.clip(p + r * np.array([np.cos(ang), np.sin(ang)]), 0.5, SIZE - 0.5)
+    return np.clip(p + r * np.array([np.cos(ang), np.sin(ang)]), 0.5, size - 0.5)
 
 
 def _box(c: Array, w: float, h: float) -> list[list[float]]:
@@ -66,6 +67,13 @@ def random_world(
     teams: int | None = None,
     robots_per_team: int | None = None,
     clearance: float = 0.0,
+    *,
+    size: float = SIZE,
+    horizon: int | None = None,
+    forbidden: int | None = None,
+    obstacles: int | None = None,
+    cameras: bool = True,
+    meet: float = 0.7,
 ) -> Plan:
     """A random secured plan with online tasks (see the module docstring).
 
@@ -80,7 +88,20 @@ def random_world(
     attacker model leaves out), must reach it. With a clearance above a planner's safety
     margins the generated trajectories are a witness that the planner's problem has a solution
     (the worlds on which ``benchmarks/admm_worlds.py`` measures the ADMM planner).
+
+    The other knobs (keyword only; their defaults give the family as it always was):
+
+    * ``size``: the workspace is ``[0, size]^2`` metres (4 to 50; default 10);
+    * ``horizon``: steps ``T`` (6 to 200; default drawn from 12..24);
+    * ``forbidden``: forbidden boxes wanted (0 to 12; default drawn from 1..3). Boxes are kept
+      only where the plan stays secure, so a world may get fewer (``len(scenario.forbidden)``);
+    * ``obstacles``: obstacle boxes tried (0 to 6; default one with probability 1/2), each kept
+      only when clear of every planned segment, camera, start and goal;
+    * ``cameras``: ``False`` for no cameras (default: cameras on about 60% of the trajectories);
+    * ``meet``: the probability that a team is routed to meet an earlier one, which gives a
+      scheduled co-observation (0 to 1; default 0.7).
     """
+    _check_knobs(size, horizon, forbidden, obstacles, cameras, meet)
     if not (isinstance(clearance, int | float) and 0.0 <= clearance < SIZE):
         raise ValueError(f"clearance must be metres in [0, {SIZE:g}), got {clearance!r}")
     if tasks not in ("scripted", "poisson"):
@@ -97,12 +118,50 @@ def random_world(
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     sizes = (teams, robots_per_team)
+    knobs = _Knobs(float(size), horizon, forbidden, obstacles, bool(cameras), float(meet))
     for _ in range(50):  # a draw that does not validate is redrawn (rare)
         try:
-            return _draw(rng, seed, tasks, rate, max_teams, max_robots, sizes, float(clearance))
+            return _draw(
+                rng, seed, tasks, rate, max_teams, max_robots, sizes, float(clearance), knobs
+            )
         except (ScenarioError, PlanError):
             continue
     raise RuntimeError(f"no valid world for seed {seed} in 50 draws")  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class _Knobs:
+    """The keyword knobs of :func:`random_world` (``None``: drawn as always)."""
+
+    size: float = SIZE
+    horizon: int | None = None
+    forbidden: int | None = None
+    obstacles: int | None = None
+    cameras: bool = True
+    meet: float = 0.7
+
+
+def _check_knobs(
+    size: Any, horizon: Any, forbidden: Any, obstacles: Any, cameras: Any, meet: Any
+) -> None:
+    """A ``ValueError`` naming the first knob out of range."""
+
+    def integer(value: Any) -> bool:
+        return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+    if not (isinstance(size, int | float) and not isinstance(size, bool) and 4.0 <= size <= 50.0):
+        raise ValueError(f"size must be metres in [4, 50], got {size!r}")
+    for name, value, lo, hi in (
+        ("horizon", horizon, 6, 200),
+        ("forbidden", forbidden, 0, 12),
+        ("obstacles", obstacles, 0, 6),
+    ):
+        if value is not None and not (integer(value) and lo <= value <= hi):
+            raise ValueError(f"{name} must be an integer from {lo} to {hi}, got {value!r}")
+    if not isinstance(cameras, bool):
+        raise ValueError(f"cameras must be True or False, got {cameras!r}")
+    if not (isinstance(meet, int | float) and not isinstance(meet, bool) and 0.0 <= meet <= 1.0):
+        raise ValueError(f"meet must be a probability in [0, 1], got {meet!r}")
 
 
 def _draw(
@@ -114,8 +173,11 @@ def _draw(
     max_robots: int,
     sizes: tuple[int | None, int | None] = (None, None),
     clearance: float = 0.0,
+    knobs: _Knobs = _Knobs(),
 ) -> Plan:
-    T = int(rng.integers(12, 25))
+    W = knobs.size
+    T = int(rng.integers(12, 25))  # drawn even when set, so the other draws stay as they were
+    T = T if knobs.horizon is None else knobs.horizon
     L = 0.5  # v_max dt
     d_max = float(rng.uniform(0.6, 1.5))
     n_teams = int(rng.integers(1, max_teams + 1)) if sizes[0] is None else sizes[0]
@@ -130,29 +192,29 @@ def _draw(
     schedule: list[dict[str, Any]] = []
     half = T // 2
     for p in range(n_teams):
-        if p > 0 and rng.uniform() < 0.7:  # meet an earlier team at t_m
+        if p > 0 and rng.uniform() < knobs.meet:  # meet an earlier team at t_m
             a = int(rng.integers(p))
             t_m = int(rng.integers(2, T - 1))
             meet = trajs[a][t_m] + (0.85 * d_max) * rng.uniform(-1, 1, 2) / np.sqrt(2)
             keys = [
-                (0, _step_from(rng, meet, speed * t_m)),
+                (0, _step_from(rng, meet, speed * t_m, W)),
                 (t_m, meet),
-                (T, _step_from(rng, meet, speed * (T - t_m))),
+                (T, _step_from(rng, meet, speed * (T - t_m), W)),
             ]
             q = _interp(keys, T)
             if np.linalg.norm(q[t_m] - trajs[a][t_m]) <= 0.9 * d_max:
                 schedule.append({"teams": [a + 1, p + 1], "t": t_m})
         else:
-            start = rng.uniform(1.0, SIZE - 1.0, 2)
-            mid = _step_from(rng, start, speed * half)
-            keys = [(0, start), (half, mid), (T, _step_from(rng, mid, speed * (T - half)))]
+            start = rng.uniform(1.0, W - 1.0, 2)
+            mid = _step_from(rng, start, speed * half, W)
+            keys = [(0, start), (half, mid), (T, _step_from(rng, mid, speed * (T - half), W))]
             q = _interp(keys, T)
         if np.any(np.linalg.norm(np.diff(q, axis=0), axis=1) > speed + 1e-9):
             raise ScenarioError("too fast")  # clipping at the border can lengthen a leg
         trajs.append(q)
     traj = np.stack(trajs)
     cameras = []
-    for p in range(n_teams):
+    for p in range(n_teams if knobs.cameras else 0):
         if rng.uniform() < 0.4:
             continue  # no cameras on this trajectory
         t = int(rng.integers(2, 6))
@@ -174,7 +236,7 @@ def _draw(
     base: dict[str, Any] = {
         "name": f"generated_{seed}",
         "description": f"secenv.worlds.random_world({seed})",
-        "bounds": [[0.0, 0.0], [SIZE, SIZE]],
+        "bounds": [[0.0, 0.0], [W, W]],
         "horizon": T,
         "dt": 1.0,
         "v_max": L,
@@ -195,9 +257,11 @@ def _draw(
     }
     plan = _plan(base, traj)
     want = int(rng.integers(1, 4))
-    # forbidden boxes as near as the audit (and the clearance) allows; with a clearance fewer
-    # boxes fit, so more are tried (the default family keeps its 40 tries and its worlds)
-    for k in range(40 if clearance == 0.0 else 400):
+    want = want if knobs.forbidden is None else knobs.forbidden
+    # forbidden boxes as near as the audit (and the clearance) allows; with a clearance or a
+    # number of boxes asked for, more are tried (the default family keeps its 40 tries and its
+    # worlds)
+    for k in range(40 if clearance == 0.0 and knobs.forbidden is None else 400):
         if len(base["forbidden"]) >= want:
             break
         p, t = int(rng.integers(n_teams)), int(rng.integers(T + 1))
@@ -206,30 +270,33 @@ def _draw(
         c = traj[p, t] + dist * np.array([np.cos(ang), np.sin(ang)])
         w, h = rng.uniform(0.2, 1.5, 2)
         vert = _box(c, float(w), float(h))
-        if np.min(vert) < 0.0 or np.max(vert) > SIZE:
+        if np.min(vert) < 0.0 or np.max(vert) > W:
             continue
         trial = {**base, "forbidden": [*base["forbidden"], {"name": f"F{k}", "vertices": vert}]}
         try:
             cand = _plan(trial, traj)
         except (ScenarioError, PlanError):  # the box covers a start or a goal
-            if sizes == (None, None):
-                raise  # the drawn-size family redraws the world (its worlds stay as they were)
-            continue  # exact sizes: skip the box (with many teams such boxes are common)
+            if sizes == (None, None) and knobs == _Knobs():
+                raise  # the default family redraws the world (its worlds stay as they were)
+            continue  # exact sizes or knobs: skip the box (with many boxes they are common)
         if _stage1_secure(cand, clearance) and _clear(traj, vert, clearance):
             base, plan = trial, cand
-    if rng.uniform() < 0.5:  # an obstacle box clear of every planned segment
-        c = rng.uniform(1.0, SIZE - 1.0, 2)
+    tries = int(rng.uniform() < 0.5)  # one obstacle box clear of every planned segment, or none
+    tries = tries if knobs.obstacles is None else knobs.obstacles
+    for k in range(tries):
+        c = rng.uniform(1.0, W - 1.0, 2)
         w, h = rng.uniform(0.3, 1.2, 2)
-        trial = {**base, "obstacles": [{"name": "O", "vertices": _box(c, float(w), float(h))}]}
+        box = {"name": "O" if k == 0 else f"O{k}", "vertices": _box(c, float(w), float(h))}
+        trial = {**base, "obstacles": [*base["obstacles"], box]}
         cand = _plan(trial, traj)
-        clear = _clear(traj, trial["obstacles"][0]["vertices"], clearance)
+        clear = _clear(traj, box["vertices"], clearance)
         if not cand.check() and not _inside_any(cand) and clear:
             base, plan = trial, cand
     if tasks == "scripted":
         items = []
         for _ in range(int(rng.integers(2, 6))):
             p, t = int(rng.integers(n_teams)), int(rng.integers(1, T - 2))
-            pos = _step_from(rng, traj[p, t], 2.5)
+            pos = _step_from(rng, traj[p, t], 2.5, W)
             items.append(
                 {
                     "t": t,
@@ -245,6 +312,9 @@ def _draw(
     if not audit(plan).secure:  # pragma: no cover - every box was checked
         raise RuntimeError(f"world {seed} does not audit secure")
     plan.metadata["generator"] = {"function": "secenv.worlds.random_world", "seed": seed}
+    changed = {k: v for k, v in vars(knobs).items() if v != getattr(_Knobs(), k)}
+    if changed:  # (the default family's metadata, and so its digests, stay as they were)
+        plan.metadata["generator"]["knobs"] = changed
     return plan
 
 
@@ -375,11 +445,13 @@ def departure_probe_world(seed: int) -> Plan:
     raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
 
 
-def vulnerable_world(seed: int, tries: int = 200) -> Plan:
+def vulnerable_world(seed: int, tries: int = 200, **knobs: Any) -> Plan:
     """A generated world (:func:`random_world`, no online tasks) with one more forbidden box,
     placed so that the audit finds at least one ``vulnerable`` window (a per-step attack) while
-    no planned path touches it: a target for learned attackers."""
-    plan = random_world(seed)
+    no planned path touches it: a target for learned attackers. ``knobs`` go to
+    :func:`random_world` (sizes and the keyword knobs)."""
+    plan = random_world(seed, **knobs)
+    W = float(plan.scenario.bounds[1][0])
     rng = np.random.default_rng(10**6 + seed)
     spec = plan.scenario.to_dict()
     spec["tasks"] = None
@@ -393,7 +465,7 @@ def vulnerable_world(seed: int, tries: int = 200) -> Plan:
         c = traj[p, t] + rng.uniform(0.6, 2.0) * np.array([np.cos(ang), np.sin(ang)])
         w, h = (float(x) for x in rng.uniform(0.3, 1.0, 2))
         vert = _box(c, w, h)
-        if np.min(vert) < 0.0 or np.max(vert) > SIZE:
+        if np.min(vert) < 0.0 or np.max(vert) > W:
             continue
         trial = {**spec, "forbidden": [*spec["forbidden"], {"name": "target", "vertices": vert}]}
         try:
@@ -407,6 +479,7 @@ def vulnerable_world(seed: int, tries: int = 200) -> Plan:
             cand.metadata["generator"] = {
                 "function": "secenv.worlds.vulnerable_world",
                 "seed": seed,
+                **({"knobs": knobs} if knobs else {}),
             }
             return cand
     raise RuntimeError(f"no vulnerable world for seed {seed} in {tries} tries")

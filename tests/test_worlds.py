@@ -1,5 +1,6 @@
 """Generated worlds: valid, secure (or vulnerable) as promised, the same for the same seed."""
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -60,3 +61,70 @@ def test_generated_worlds_validate_repeat_and_audit_like_brute_force(seed, teams
     assert bool(labelled) == vul  # random worlds are secure, vulnerable ones are not
     if vul:
         assert found, "the brute-force search found none of the audit's attacks"
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    st.integers(0, 10**6),
+    st.sampled_from([6.0, 10.0, 16.0]),
+    st.one_of(st.none(), st.integers(6, 30)),
+    st.one_of(st.none(), st.integers(0, 5)),
+    st.one_of(st.none(), st.integers(0, 3)),
+    st.booleans(),
+    st.sampled_from([0.0, 0.7, 1.0]),
+)
+def test_world_knobs_are_honoured_and_the_fast_plan_is_valid(
+    seed, size, horizon, forbidden, obstacles, cameras, meet
+):
+    """Any knobs: the world has the bounds, horizon and at most the boxes asked for, no
+    cameras when asked, no co-observation when teams never meet; its plan (the generator's
+    keyframe plan, the fast one) keeps speed and bounds and touches no region; it audits
+    secure, and the brute-force attack search agrees; the same knobs give the same world."""
+    from secenv.security import plan_intrusions
+    from tests.brute_force import grid_attack
+
+    knobs = dict(size=size, horizon=horizon, forbidden=forbidden, obstacles=obstacles)
+    knobs.update(cameras=cameras, meet=meet)
+    plan = random_world(seed, teams=2, **knobs)
+    assert random_world(seed, teams=2, **knobs).digest() == plan.digest()
+    sc = plan.scenario
+    assert [list(b) for b in sc.bounds] == [[0.0, 0.0], [size, size]]
+    if horizon is not None:
+        assert sc.horizon == horizon
+    if forbidden is not None:
+        assert len(sc.forbidden) <= forbidden
+    assert len(sc.obstacles) <= (1 if obstacles is None else obstacles)
+    if not cameras:
+        assert not sc.cameras
+    if meet == 0.0:
+        assert not sc.schedule
+    X = plan.trajectories
+    steps = np.linalg.norm(np.diff(X, axis=1), axis=2)
+    assert steps.max() <= sc.step_length + 1e-9
+    assert X.min() >= 0.0 and X.max() <= size
+    assert not plan.check() and not plan_intrusions(plan)
+    assert audit(plan).secure
+    assert all(grid_attack(plan, r) is None for r in plan.robot_ids)
+    assert plan.metadata["generator"].get("knobs", {}).keys() <= set(knobs)
+
+
+def test_world_knobs_refuse_bad_values_and_ask_for_more_boxes():
+    for bad, match in (
+        ({"size": 2.0}, "size"),
+        ({"horizon": 3}, "horizon"),
+        ({"forbidden": -1}, "forbidden"),
+        ({"obstacles": True}, "obstacles"),
+        ({"cameras": 1}, "cameras"),
+        ({"meet": 1.5}, "meet"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            random_world(0, **bad)
+    # asking for boxes gives more of them than the default draw (1 to 3), on the same seeds
+    # (seed 1 draws none; a world whose windows reach everywhere takes none however asked)
+    assert len(random_world(1).scenario.forbidden) == 0
+    assert len(random_world(1, forbidden=5).scenario.forbidden) == 5
+    none = random_world(1, forbidden=0, obstacles=0, cameras=False)
+    assert not none.scenario.forbidden and not none.scenario.obstacles
+    vul = vulnerable_world(2, size=14.0, horizon=16)
+    assert vul.scenario.horizon == 16 and vul.scenario.bounds[1][0] == 14.0
+    assert any(w.status == "vulnerable" for w in audit(vul).windows)

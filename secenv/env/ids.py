@@ -10,7 +10,10 @@
   adds robots);
 * ``secenv/random-v0``: a generated secured world (:func:`secenv.worlds.random_world`) with
   world options ``seed`` (which world), ``teams``, ``robots_per_team``, ``tasks``
-  (``"scripted"`` or ``"poisson"``) and ``rate``.
+  (``"scripted"`` or ``"poisson"``), ``rate``, and the generator's knobs ``size``,
+  ``horizon``, ``forbidden``, ``obstacles``, ``cameras``, ``meet`` and ``clearance``;
+  ``vulnerable=True`` adds a forbidden box some window reaches
+  (:func:`secenv.worlds.vulnerable_world`: a plan with an attack to find).
 
 Other keyword options go to the env (:mod:`secenv.env.batched`). The version suffix changes
 when an id's world or dynamics change in a way that changes results. Every shipped scenario has
@@ -35,7 +38,10 @@ ATTACKER_ID = "secenv/attacker-v0"
 #: the attacker view's default world
 ATTACKER_WORLD = "secenv/thesis_4_5_1_admm_unsecured-v0"
 #: the options of ``secenv/random-v0`` that choose the world (the rest go to the env)
-RANDOM_OPTIONS = ("seed", "teams", "robots_per_team", "tasks", "rate")
+RANDOM_OPTIONS = (
+    *("seed", "teams", "robots_per_team", "tasks", "rate", "vulnerable"),
+    *("size", "horizon", "forbidden", "obstacles", "cameras", "meet", "clearance"),
+)
 
 
 @dataclass(frozen=True)
@@ -67,7 +73,8 @@ def _ids() -> dict[str, EnvId]:
         )
     out["secenv/random-v0"] = EnvId(
         "secenv/random-v0",
-        "generated secured world: seed, teams, robots_per_team, tasks, rate",
+        "generated world: seed, teams, robots_per_team, tasks, rate, size, horizon, "
+        "forbidden, obstacles, cameras, meet, clearance; vulnerable=True for one with an attack",
     )
     return out
 
@@ -85,10 +92,16 @@ def _world(env_id: str, **options: Any) -> tuple[Plan, dict[str, Any]]:
     spec = ids[env_id]
     if spec.plan is not None:
         return load_plan(spec.plan), options
-    from secenv.worlds import random_world
+    from secenv.worlds import random_world, vulnerable_world
 
     mine = {k: options.pop(k) for k in RANDOM_OPTIONS if k in options}
-    return random_world(mine.pop("seed", 0), **mine), options
+    seed, vulnerable = mine.pop("seed", 0), mine.pop("vulnerable", False)
+    if not isinstance(vulnerable, bool):
+        raise ValueError(f"vulnerable must be True or False, got {vulnerable!r}")
+    if vulnerable:
+        mine.pop("tasks", None), mine.pop("rate", None)  # a vulnerable world has no tasks
+        return vulnerable_world(seed, **mine), options
+    return random_world(seed, **mine), options
 
 
 def make(env_id: str, **options: Any) -> Any:

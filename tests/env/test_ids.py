@@ -49,6 +49,25 @@ def test_random_family_sizes_and_seeds():
     assert all(trunc.values())  # an env option passes through
 
 
+def test_random_family_knobs_and_vulnerable_worlds():
+    knobs = {"size": 12.0, "horizon": 14, "forbidden": 2, "cameras": False, "meet": 0.0}
+    env = secenv.make("secenv/random-v0", seed=2, teams=2, **knobs)
+    sc = env.unwrapped.plan.scenario
+    assert sc.horizon == 14 and sc.bounds[1][0] == 12.0 and not sc.cameras and not sc.schedule
+    assert env.unwrapped.plan.metadata["generator"]["knobs"] == {
+        "size": 12.0,
+        "horizon": 14,
+        "forbidden": 2,
+        "cameras": False,
+        "meet": 0.0,
+    }
+    vul = secenv.make("secenv/random-v0", seed=3, vulnerable=True).unwrapped.plan
+    assert not secenv.audit(vul).secure
+    assert vul.digest() == secenv.worlds.vulnerable_world(3).digest()
+    with pytest.raises(ValueError, match="vulnerable must be True or False"):
+        secenv.make("secenv/random-v0", vulnerable="yes")
+
+
 @pytest.mark.parametrize(
     ("env_id", "options", "match"),
     [
