@@ -6,7 +6,13 @@ Times :func:`secenv.worlds.random_world` (default sizes, and 3 teams of 2 robots
 percentile. ``--figure PATH`` draws twelve worlds (six secured, six vulnerable) with their
 plans and audited windows (vulnerable windows in red).
 
-    .venv/bin/python benchmarks/worlds.py [--seeds 30] [--figure docs/results/worlds.png]
+``--secured K`` also times the secured plans of K worlds per planner, as the shipped suites
+make them: the secured ADMM planner on the scenario of ``random_world(seed, teams=3,
+robots_per_team=1, clearance=0.35)`` (suite ``admm-20``), and the flow planner on the plan of
+``vulnerable_world(seed, securable=True)`` (suite ``flow-20``). Every plan is audited; a
+planner error counts as a failure and is printed.
+
+    .venv/bin/python benchmarks/worlds.py [--seeds 30] [--secured 10] [--figure PATH]
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--figure", default=None)
+    ap.add_argument("--secured", type=int, default=0, metavar="K")
     args = ap.parse_args()
     makers = [
         ("random_world(seed)", random_world),
@@ -47,6 +54,8 @@ def main() -> int:
     for name, make in makers:
         t = np.array(timed(make, args.seeds))
         print(f"{name:<50}{np.median(t):>10.2f}{np.quantile(t, 0.9):>8.2f}{t.max():>8.2f}")
+    if args.secured:
+        secured_plans(args.secured)
     if args.figure:
         import matplotlib
 
@@ -69,6 +78,41 @@ def main() -> int:
         fig.savefig(args.figure, dpi=70)
         print(f"wrote {args.figure}")
     return 0
+
+
+def secured_plans(k: int) -> None:
+    """Time and audit the secured plans of ``k`` worlds per planner (module docstring)."""
+    from secenv import registry
+
+    cases = [
+        (
+            "admm (secured) on random_world(seed, teams=3, clearance=0.35)",
+            "admm",
+            lambda s: random_world(s, teams=3, robots_per_team=1, clearance=0.35).scenario,
+        ),
+        (
+            "flow on vulnerable_world(seed, securable=True)",
+            "flow",
+            lambda s: vulnerable_world(s, securable=True),
+        ),
+    ]
+    print(f"\n{'secured plans':<62}{'ok':>6}{'median s':>10}{'p90 s':>8}{'max s':>8}")
+    for name, planner, source in cases:
+        times, ok = [], 0
+        for s in range(k):
+            start = source(s)
+            t0 = time.perf_counter()
+            try:
+                plan = registry.planners.get(planner).plan(start, {})
+            except Exception as exc:  # a failure is a result here: print it and go on
+                print(f"  seed {s}: {type(exc).__name__}: {str(exc)[:160]}")
+                continue
+            finally:
+                times.append(time.perf_counter() - t0)
+            ok += audit(plan).secure
+        t = np.array(times)
+        row = f"{np.median(t):>10.2f}{np.quantile(t, 0.9):>8.2f}{t.max():>8.2f}"
+        print(f"{name:<62}{f'{ok}/{k}':>6}{row}")
 
 
 if __name__ == "__main__":

@@ -9,14 +9,18 @@ A suite file (``configs/suites/NAME.yaml``, or any path) names generators of
       - {generator: vulnerable_world, seeds: [0, 20], options: {}}
       - {generator: random_world, seeds: [0, 10], options: {clearance: 0.35},
          planner: admm, planner_options: {}}              # the world's scenario, replanned
+      - {generator: vulnerable_world, seeds: [0, 10], options: {securable: true},
+         planner: flow, source: plan}                     # the world's plan, secured
 
 :func:`suite_plans` makes each world's plan, or reads it from the cache (``cache_dir``, one
 JSON file per world, keyed by a digest of the generator, its seed, its options, the planner
 and its options, and :data:`WORLDS_VERSION`), so a suite is generated and planned once. With
 ``planner`` (a name of :data:`secenv.registry.planners`, e.g. ``admm``, ``admm-unsecured``,
 ``flow``), the generated world's scenario is planned by it instead of taking the generator's
-own trajectories; a world the planner cannot plan stops the run with its error, and the worlds
-planned before it stay in the cache. ``secenv evaluate --suite NAME`` runs the
+own trajectories; with ``source: plan`` the planner starts from the generator's plan instead
+(the flow planner then adds cross-trajectory robots to it; the ADMM planners start from it). A
+world the planner cannot plan stops the run with its error, and the worlds planned before it
+stay in the cache. ``secenv evaluate --suite NAME`` runs the
 planners x attackers matrix over a suite, with per-world rows and pooled rows per attacker.
 """
 
@@ -47,6 +51,11 @@ class SuitePart:
     options: dict[str, Any]
     planner: str | None = None
     planner_options: dict[str, Any] | None = None
+    source: str = "scenario"  # what the planner plans: the world's "scenario" or its "plan"
+
+
+#: what a suite part's planner may start from
+SOURCES = ("scenario", "plan")
 
 
 @dataclass(frozen=True)
@@ -85,7 +94,7 @@ def load_suite(name_or_path: str | Path) -> Suite:
     parts = []
     for k, w in enumerate(data["worlds"]):
         at = f"{where}: worlds[{k}]"
-        keys = {"generator", "seeds", "options", "planner", "planner_options"}
+        keys = {"generator", "seeds", "options", "planner", "planner_options", "source"}
         if not isinstance(w, dict) or set(w) - keys:
             raise InputError(f"{at}: keys are {', '.join(sorted(keys))}")
         gen = w.get("generator")
@@ -116,7 +125,11 @@ def load_suite(name_or_path: str | Path) -> Suite:
         popts = w.get("planner_options") or {}
         if not isinstance(popts, dict) or (popts and planner is None):
             raise InputError(f"{at}.planner_options must be a mapping, with a planner")
-        parts.append(SuitePart(gen, range(seeds[0], seeds[1]), dict(options), planner, dict(popts)))
+        source = w.get("source", "scenario")
+        if source not in SOURCES or (source != "scenario" and planner is None):
+            raise InputError(f"{at}.source must be one of {list(SOURCES)}, with a planner")
+        rng = range(seeds[0], seeds[1])
+        parts.append(SuitePart(gen, rng, dict(options), planner, dict(popts), source))
     return Suite(p.stem, str(data.get("description", "")), tuple(parts))
 
 
@@ -126,6 +139,7 @@ def world_key(
     options: dict[str, Any],
     planner: str | None = None,
     planner_options: dict[str, Any] | None = None,
+    source: str = "scenario",
 ) -> str:
     """The cache key of one world (and of its plan, with a planner)."""
     key: dict[str, Any] = {
@@ -136,6 +150,8 @@ def world_key(
     }
     if planner is not None:  # (keys without a planner stay as they were: old caches hold)
         key["planner"] = [planner, planner_options or {}]
+    if source != "scenario":
+        key["source"] = source
     blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -160,8 +176,10 @@ def suite_plans(
             if part.options:
                 name += "/" + ",".join(f"{k}={v}" for k, v in sorted(part.options.items()))
             if part.planner is not None:
-                name += f"/{part.planner}"
-            key = world_key(part.generator, seed, part.options, part.planner, part.planner_options)
+                name += f"/{part.planner}" + ("(plan)" if part.source == "plan" else "")
+            key = world_key(
+                part.generator, seed, part.options, part.planner, part.planner_options, part.source
+            )
             path = None if cache is None else cache / f"{key}.json"
             if path is not None and path.exists():
                 plan = load_plan(path)
@@ -171,7 +189,9 @@ def suite_plans(
                 except (TypeError, ValueError) as exc:
                     raise InputError(f"suite {suite.name}: {name}: {exc}") from None
                 if part.planner is not None:
-                    plan = _replan(suite.name, name, plan, part.planner, part.planner_options)
+                    plan = _replan(
+                        suite.name, name, plan, part.planner, part.planner_options, part.source
+                    )
                 if path is not None:
                     plan.save(path)
             out[name] = plan
@@ -181,14 +201,21 @@ def suite_plans(
 
 
 def _replan(
-    suite: str, name: str, world: Plan, planner: str, options: dict[str, Any] | None
+    suite: str,
+    name: str,
+    world: Plan,
+    planner: str,
+    options: dict[str, Any] | None,
+    source: str = "scenario",
 ) -> Plan:
-    """The world's scenario planned by a registered planner; its errors name the world."""
+    """The world's scenario (or, with ``source="plan"``, its plan) planned by a registered
+    planner; its errors name the world."""
     from secenv import registry
     from secenv.errors import SolverError
 
+    start = world if source == "plan" else world.scenario
     try:
-        plan = registry.planners.get(planner).plan(world.scenario, options or {})
+        plan = registry.planners.get(planner).plan(start, options or {})
     except (InputError, SolverError) as exc:
         exc.args = (f"suite {suite}: {name}: {exc}", *exc.args[1:])
         raise

@@ -445,13 +445,40 @@ def departure_probe_world(seed: int) -> Plan:
     raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
 
 
-def vulnerable_world(seed: int, tries: int = 200, **knobs: Any) -> Plan:
+def vulnerable_world(
+    seed: int, tries: int = 200, securable: bool = False, **knobs: Any
+) -> Plan:
     """A generated world (:func:`random_world`, no online tasks) with one more forbidden box,
     placed so that the audit finds at least one ``vulnerable`` window (a per-step attack) while
     no planned path touches it: a target for learned attackers. ``knobs`` go to
-    :func:`random_world` (sizes and the keyword knobs)."""
-    plan = random_world(seed, **knobs)
+    :func:`random_world` (sizes and the keyword knobs).
+
+    ``securable``: the box also leaves every single-step window of every team (with a
+    co-observation disk of radius ``d_max`` at both ends, as checkpoints have) at least
+    :data:`STEP_CLEARANCE` clear, so that more checks, such as the cross-trajectory robots of the
+    flow planner (Ch. 5), can secure the plan; the box is drawn ``d_max + v_max dt`` farther
+    out. (Without it the box may lie within one step's reach, which no checks can fix.)"""
+    if not isinstance(securable, bool):
+        raise ValueError(f"securable must be True or False, got {securable!r}")
+    # a securable box does not fit every base world: up to 4 more are drawn, from the seeds
+    # seed + k 10^7 (recorded as ``base_seed``); the plain family uses its seed's world only
+    for base in [seed, *(seed + k * 10**7 for k in range(1, 5) if securable)]:
+        cand = _with_target(random_world(base, **knobs), seed, tries, securable)
+        if cand is not None:
+            cand.metadata["generator"] = {
+                "function": "secenv.worlds.vulnerable_world",
+                "seed": seed,
+                **({"knobs": knobs} if knobs else {}),
+                **({"securable": True, "base_seed": base} if securable else {}),
+            }
+            return cand
+    raise RuntimeError(f"no vulnerable world for seed {seed} in {tries} tries")
+
+
+def _with_target(plan: Plan, seed: int, tries: int, securable: bool) -> Plan | None:
+    """The plan with the ``target`` box of :func:`vulnerable_world`, or None."""
     W = float(plan.scenario.bounds[1][0])
+    out = plan.scenario.d_max + plan.scenario.step_length if securable else 0.0
     rng = np.random.default_rng(10**6 + seed)
     spec = plan.scenario.to_dict()
     spec["tasks"] = None
@@ -462,7 +489,7 @@ def vulnerable_world(seed: int, tries: int = 200, **knobs: Any) -> Plan:
     for _ in range(tries):
         p, t = int(rng.integers(n_teams)), int(rng.integers(1, T))
         ang = rng.uniform(0, 2 * np.pi)
-        c = traj[p, t] + rng.uniform(0.6, 2.0) * np.array([np.cos(ang), np.sin(ang)])
+        c = traj[p, t] + (out + rng.uniform(0.6, 2.0)) * np.array([np.cos(ang), np.sin(ang)])
         w, h = (float(x) for x in rng.uniform(0.3, 1.0, 2))
         vert = _box(c, w, h)
         if np.min(vert) < 0.0 or np.max(vert) > W:
@@ -474,12 +501,30 @@ def vulnerable_world(seed: int, tries: int = 200, **knobs: Any) -> Plan:
             continue
         if plan_intrusions(cand) or _inside_any(cand):
             continue
-        rep = audit(cand)
-        if any(w.status == "vulnerable" for w in rep.windows):
-            cand.metadata["generator"] = {
-                "function": "secenv.worlds.vulnerable_world",
-                "seed": seed,
-                **({"knobs": knobs} if knobs else {}),
-            }
+        if securable and _step_margin(cand) <= STEP_CLEARANCE:
+            continue
+        if any(w.status == "vulnerable" for w in audit(cand).windows):
             return cand
-    raise RuntimeError(f"no vulnerable world for seed {seed} in {tries} tries")
+    return None
+
+
+#: metres every single-step window keeps from the regions in a ``securable`` vulnerable world
+STEP_CLEARANCE = 0.05
+
+
+def _step_margin(plan: Plan) -> float:
+    """The smallest audit margin of any single-step window ``(t, t + 1)`` of any team, with
+    the checkpoint disks of the flow planner: the exact start, ``d_max`` around planned points,
+    the goal base's disk at ``T``."""
+    sc = plan.scenario
+    X, T = plan.trajectories, sc.horizon
+    c1, c2 = X[:, :-1].reshape(-1, 2), X[:, 1:].reshape(-1, 2)
+    t = np.tile(np.arange(T), len(sc.teams))
+    r1 = np.where(t == 0, 0.0, sc.d_max)
+    r2 = np.where(t + 1 == T, sc.goal_radius, sc.d_max)
+    starts = np.repeat([tm.start for tm in sc.teams], T, axis=0)
+    goals = np.repeat([tm.goal for tm in sc.teams], T, axis=0)
+    c1 = np.where((t == 0)[:, None], starts, c1)
+    c2 = np.where((t + 1 == T)[:, None], goals, c2)
+    m, _, _ = window_margins(plan, c1, r1, c2, r2, np.full(len(t), sc.step_length))
+    return float(np.min(m))

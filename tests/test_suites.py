@@ -7,7 +7,7 @@ from secenv import worlds
 from secenv.cli import main
 from secenv.errors import InputError
 from secenv.evaluate.metrics import pooled, wilson
-from secenv.suites import load_suite, suite_names, suite_plans
+from secenv.suites import load_suite, suite_names, suite_plans, world_key
 
 TINY = """description: two secured and one vulnerable generated worlds
 worlds:
@@ -22,7 +22,8 @@ worlds:
 
 
 def test_shipped_suites_load():
-    assert {"small-50", "mixed-40"} <= set(suite_names())
+    assert {"small-50", "mixed-40", "admm-20", "flow-20"} <= set(suite_names())
+    assert load_suite("flow-20").parts[0].source == "plan"
     assert len(load_suite("small-50")) == 50 and len(load_suite("mixed-40")) == 40
 
 
@@ -36,6 +37,8 @@ def test_shipped_suites_load():
         ("worlds: [{generator: random_world, seeds: [0, 2]}]\nname: x", "unknown keys"),
         ("worlds: [{generator: random_world, seeds: [0, 2], planner: nope}]", "planner must"),
         ("worlds: [{generator: random_world, seeds: [0, 2], planner_options: {a: 1}}]", "with a"),
+        ("worlds: [{generator: random_world, seeds: [0, 2], source: plan}]", "source must"),
+        ("worlds: [{generator: random_world, seeds: [0, 2], planner: flow, source: x}]", "source"),
     ],
 )
 def test_bad_suite_files_name_the_field(tmp_path, text, match):
@@ -120,3 +123,24 @@ def test_a_suite_replans_its_worlds_with_a_planner_once(tmp_path, monkeypatch):
     monkeypatch.setattr(registry.planners, "get", refuse)
     again = suite_plans(suite, tmp_path / "cache")
     assert again[name].digest() == plan.digest()
+
+
+def test_a_suite_secures_its_vulnerable_worlds_with_the_flow_planner(tmp_path):
+    """``source: plan``: the flow planner starts from the generator's (vulnerable) plan, adds
+    cross-trajectory robots, and the result audits secure; the cache key tells it apart."""
+    from secenv.security import audit
+
+    p = tmp_path / "flow.yaml"
+    p.write_text(
+        "worlds:\n  - {generator: vulnerable_world, seeds: [2, 3], options: {securable: true},"
+        " planner: flow, source: plan}\n"
+    )
+    ((name, plan),) = suite_plans(load_suite(p), tmp_path / "cache").items()
+    assert name == "vulnerable_world/2/securable=True/flow(plan)"
+    world = worlds.vulnerable_world(2, securable=True)
+    assert not audit(world).secure and audit(plan).secure
+    assert plan.metadata["planner"] == "flow"
+    assert plan.metadata["generator"]["function"] == "secenv.worlds.vulnerable_world"
+    assert world_key("vulnerable_world", 2, {}, "flow", {}, "plan") != world_key(
+        "vulnerable_world", 2, {}, "flow", {}
+    )
