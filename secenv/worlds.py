@@ -445,9 +445,7 @@ def departure_probe_world(seed: int) -> Plan:
     raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
 
 
-def vulnerable_world(
-    seed: int, tries: int = 200, securable: bool = False, **knobs: Any
-) -> Plan:
+def vulnerable_world(seed: int, tries: int = 200, securable: bool = False, **knobs: Any) -> Plan:
     """A generated world (:func:`random_world`, no online tasks) with one more forbidden box,
     placed so that the audit finds at least one ``vulnerable`` window (a per-step attack) while
     no planned path touches it: a target for learned attackers. ``knobs`` go to
