@@ -29,7 +29,8 @@ class Evaluate:
             "--suite",
             default=None,
             help="a suite of generated worlds instead of plans: a name of configs/suites "
-            "(small-50, mixed-40, admm-20) or a suite file; adds rows pooled over the worlds",
+            "(small-50, mixed-40, admm-20, flow-20) or a suite file; adds rows pooled over the "
+            "worlds",
         )
         parser.add_argument(
             "--cache",
