@@ -23,6 +23,7 @@ search over ``H x cells x 2`` states finds one (the counterexample) or proves th
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -236,3 +237,87 @@ def horizon_lower_bound(inst: GridInstance) -> int:
             raise ValueError(f"robot {i} cannot reach its goal {inst.goals[i]}")
         worst = max(worst, d)
     return worst + 1
+
+
+# --- the grid attacker that covers the continuous one (for the continuous pipeline) ---------
+
+#: the attacker's moves in the covering model: wait and the eight neighbours
+KING: tuple[Cell, ...] = tuple((a, b) for a in (-1, 0, 1) for b in (-1, 0, 1))
+
+
+def disk_offsets(radius: float, cell: float) -> frozenset[Cell]:
+    """Offsets ``(dx, dy)`` of the cells whose square meets the disk of ``radius`` metres about
+    the centre of cell ``(0, 0)`` (cells of side ``cell``): where a robot checked within
+    ``radius`` of a planned cell centre may be."""
+    k = math.ceil(radius / cell + 0.5)
+    out = set()
+    for dx in range(-k, k + 1):
+        for dy in range(-k, k + 1):
+            # the nearest point of the square [dx - 1/2, dx + 1/2] x [dy - 1/2, dy + 1/2]
+            gx, gy = max(abs(dx) - 0.5, 0.0), max(abs(dy) - 0.5, 0.0)
+            if math.hypot(gx, gy) * cell <= radius + 1e-12:
+                out.add((dx, dy))
+    return frozenset(out)
+
+
+def entered(inst: GridInstance, c: Cell, d: Cell) -> bool:
+    """Can a straight move from a point of cell ``c`` to a point of cell ``d`` (neighbours or
+    equal) touch a safe cell? Its segment lies in the cells of the box spanned by ``c`` and
+    ``d``: both ends, and for a diagonal move the two side cells."""
+    if c in inst.safes or d in inst.safes:
+        return True
+    if c[0] != d[0] and c[1] != d[1]:
+        return (d[0], c[1]) in inst.safes or (c[0], d[1]) in inst.safes
+    return False
+
+
+def checked_times(plan: Sequence[Sequence[Cell]], i: int) -> list[bool]:
+    """Is robot ``i`` checked at each time: co-observed (another robot's planned cell within
+    Manhattan distance 1), or at the end (its goal check)?"""
+    H = len(plan[0])
+    return [
+        t == H - 1 or any(manhattan(plan[i][t], p[t]) <= 1 for j, p in enumerate(plan) if j != i)
+        for t in range(H)
+    ]
+
+
+def find_covering_attack(
+    inst: GridInstance, plan: Sequence[Sequence[Cell]], i: int, offsets: frozenset[Cell]
+) -> Path_ | None:
+    """An attack on robot ``i`` in the covering model, or ``None`` (exact for that model).
+
+    The covering attacker is at least as strong as a continuous attacker of speed ``cell /
+    dt`` that the continuous audit checks only at co-observations, within ``d_max`` of the
+    planned point (``offsets``: :func:`disk_offsets`): it starts at the start cell; moves to
+    any of the eight neighbours or waits, obstacles and safes included (a continuous step of at
+    most one cell length ends in a neighbouring cell); "enters" on a move that can touch a safe
+    cell (:func:`entered`); at each checked time (:func:`checked_times`) it must be in a cell
+    of ``plan_i[t] + offsets``; nothing else detects it (no area denial, no collisions)."""
+    plan = [tuple(tuple(c) for c in p) for p in plan]
+    H = len(plan[0])
+    check = checked_times(plan, i)
+    start = inst.starts[i]
+    layer: dict[tuple[Cell, bool], tuple[Cell, bool] | None] = {(start, start in inst.safes): None}
+    parents = [layer]
+    for t in range(1, H):
+        mine = plan[i][t]
+        nxt: dict[tuple[Cell, bool], tuple[Cell, bool] | None] = {}
+        for c, flag in layer:
+            for dx, dy in KING:
+                d = (c[0] + dx, c[1] + dy)
+                if not inst.on_grid(d):
+                    continue
+                if check[t] and (d[0] - mine[0], d[1] - mine[1]) not in offsets:
+                    continue
+                state = (d, flag or entered(inst, c, d))
+                if state not in nxt:
+                    nxt[state] = (c, flag)
+        parents.append(nxt)
+        layer = nxt
+    end = next((s for s in layer if s[1]), None)
+    if end is None:
+        return None
+    path = [end]
+    for t in range(H - 1, 0, -1):
+        path.append(parents[t][path[-1]])
+    return tuple(s[0] for s in reversed(path))

@@ -24,6 +24,15 @@ UNSAT answer proves none does. :func:`synthesize` tries ``H`` upward from a lowe
 plan found is checked again by the independent search of :func:`find_attack`.
 
 Secondary objective: none yet (the first plan the solver finds at the minimal ``H``).
+
+:func:`encode_covering` is the same construction for the covering attacker of
+:func:`~baselines.planners.apmapf.grid.find_covering_attack` (the continuous pipeline's model):
+``chk[i,t]`` may be true only if some ``adj[i,j,t]`` is (always at ``t = H - 1``, the goal
+check); ``ok[i,t,d]`` is forced true when ``chk[i,t]`` is false, and for every ``d`` in
+``plan_i[t] + offsets``; ``reach`` follows the eight moves over every cell, its flag set by
+:func:`~baselines.planners.apmapf.grid.entered`. ``hold_ends`` makes every robot wait one step
+at its start and at its goal, so that the exact start and goal are one short step from a cell
+centre.
 """
 
 from __future__ import annotations
@@ -33,9 +42,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from baselines.planners.apmapf.grid import (
+    KING,
     Cell,
     GridInstance,
     bfs_distances,
+    entered,
     find_attack,
     horizon_lower_bound,
     manhattan,
@@ -160,15 +171,113 @@ def encode(
     return cnf, decode
 
 
+def encode_covering(
+    inst: GridInstance, H: int, offsets: frozenset[Cell], hold_ends: bool = True
+) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
+    """The CNF of horizon ``H`` for the covering attacker (module docstring): a model is a
+    valid plan that ends at the goals with no covering attack, and a decoder to the plan."""
+    from pysat.card import CardEnc, EncType
+    from pysat.formula import IDPool
+
+    pool = IDPool()
+    cnf: list[list[int]] = []
+    R = inst.robots
+    plan_cells = inst.cells()
+    free = set(plan_cells)
+    every = [(x, y) for x in range(inst.size) for y in range(inst.size)]
+
+    def x(i: int, t: int, c: Cell) -> int:
+        return pool.id(("x", i, t, c))
+
+    def near(c: Cell) -> list[Cell]:  # plan cells within distance 1 of c
+        return [
+            d
+            for d in ((c[0] + a, c[1] + b) for a, b in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)))
+            if d in free
+        ]
+
+    for i in range(R):
+        for t in range(H):
+            lits = [x(i, t, c) for c in plan_cells]
+            cnf.extend(CardEnc.equals(lits, 1, vpool=pool, encoding=EncType.seqcounter).clauses)
+        cnf.append([x(i, 0, inst.starts[i])])
+        for t in range(H - 1):
+            for c in plan_cells:
+                cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
+        cnf.append([x(i, H - 1, inst.goals[i])])
+        if hold_ends and H >= 3:
+            cnf.append([x(i, 1, inst.starts[i])])
+            cnf.append([x(i, H - 2, inst.goals[i])])
+    for t in range(H):
+        for c in plan_cells:
+            for i in range(R):
+                for j in range(i + 1, R):
+                    cnf.append([-x(i, t, c), -x(j, t, c)])
+    for i in range(R):
+        others = [j for j in range(R) if j != i]
+        for t in range(1, H):
+            chk = pool.id(("chk", i, t))
+            if t < H - 1:  # (the goal check at H - 1 is always there)
+                adj = [pool.id(("adj", i, j, t)) for j in others]
+                cnf.append([-chk, *adj])
+                for j, a in zip(others, adj, strict=True):
+                    for c in plan_cells:
+                        cnf.append([-x(i, t, c), -a, *[x(j, t, d) for d in near(c)]])
+                for d in every:
+                    cnf.append([pool.id(("ok", i, t, d)), chk])
+            for c in plan_cells:
+                for dx, dy in offsets:
+                    d = (c[0] + dx, c[1] + dy)
+                    if inst.on_grid(d):
+                        cnf.append([-x(i, t, c), pool.id(("ok", i, t, d))])
+
+        def reach(t: int, c: Cell, f: int, i: int = i) -> int:
+            return pool.id(("reach", i, t, c, f))
+
+        start = inst.starts[i]
+        cnf.append([reach(0, start, int(start in inst.safes))])
+        for t in range(H - 1):
+            for c in every:
+                for dx, dy in KING:
+                    d = (c[0] + dx, c[1] + dy)
+                    if not inst.on_grid(d):
+                        continue
+                    ok = pool.id(("ok", i, t + 1, d))
+                    hit = entered(inst, c, d)
+                    for f in (0, 1):
+                        g = 1 if (f or hit) else 0
+                        cnf.append([-reach(t, c, f), -ok, reach(t + 1, d, g)])
+        for c in every:
+            cnf.append([-reach(H - 1, c, 1)])
+
+    def decode(model: list[int]) -> tuple[tuple[Cell, ...], ...]:
+        true = {v for v in model if v > 0}
+        return tuple(
+            tuple(next(c for c in plan_cells if x(i, t, c) in true) for t in range(H))
+            for i in range(R)
+        )
+
+    return cnf, decode
+
+
 def solve_horizon(
-    inst: GridInstance, H: int, solver: str = SOLVER, end_at_goal: bool = False
+    inst: GridInstance,
+    H: int,
+    solver: str = SOLVER,
+    end_at_goal: bool = False,
+    covering: frozenset[Cell] | None = None,
 ) -> tuple[tuple | None, dict]:
     """An attack-proof plan of ``H`` positions, or ``None`` (proven: none exists), and the
-    solve's statistics (``end_at_goal``: see :func:`encode`)."""
+    solve's statistics (``end_at_goal``: see :func:`encode`). With ``covering`` (the check
+    offsets of :func:`~baselines.planners.apmapf.grid.disk_offsets`), proof against the
+    covering attacker instead (:func:`encode_covering`, ends held at start and goal)."""
     from pysat.solvers import Solver
 
     t0 = time.perf_counter()
-    cnf, decode = encode(inst, H, end_at_goal)
+    if covering is None:
+        cnf, decode = encode(inst, H, end_at_goal)
+    else:
+        cnf, decode = encode_covering(inst, H, covering)
     t1 = time.perf_counter()
     with Solver(name=solver, bootstrap_with=cnf) as s:
         sat = s.solve()
