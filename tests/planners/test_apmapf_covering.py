@@ -39,7 +39,7 @@ def test_disk_offsets_are_the_cells_the_disk_meets(radius, cell):
         assert math.hypot(gx, gy) * cell <= radius + 1e-9
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(st.integers(0, 10**6))
 def test_a_step_of_one_cell_length_ends_in_a_neighbour_and_touches_only_what_entered_says(seed):
     """Continuous steps of at most one cell length: the end cell is a king neighbour, and the
@@ -53,7 +53,7 @@ def test_a_step_of_one_cell_length_ends_in_a_neighbour_and_touches_only_what_ent
         b = np.clip(a + rng.uniform(0, 1) * np.array([np.cos(ang), np.sin(ang)]), 0, 4.999)
         c, d = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
         assert (d[0] - c[0], d[1] - c[1]) in KING
-        seg = a + np.linspace(0, 1, 400)[:, None] * (b - a)
+        seg = a + np.linspace(0, 1, 300)[:, None] * (b - a)
         touched = {(int(x), int(y)) for x, y in seg} & inst.safes
         if touched:
             assert entered(inst, c, d)

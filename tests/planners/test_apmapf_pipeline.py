@@ -3,13 +3,15 @@ plan implies, plans that end at their goals, and the end-to-end pipeline's hones
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from baselines.planners.admm import InfeasibleError
 from baselines.planners.apmapf import SMALL, find_attack, plan_errors, solve_horizon
 from baselines.planners.apmapf.pipeline import (
     discretize,
     initial_trajectories,
     plan_apmapf_admm,
+    plan_grid,
     schedule_from_plan,
 )
 from secenv.errors import InputError
@@ -90,16 +92,64 @@ def test_initial_trajectories_follow_the_grid_and_keep_exact_ends():
         initial_trajectories(tuple(p + p for p in plan), grid, sc)
 
 
-def test_pipeline_refuses_with_the_proof_where_the_grid_schedule_cannot_be_secured():
-    # the grid's attacker is slower than the continuous one (Manhattan moves, one cell per
-    # step): the schedule of an attack-proof grid plan leaves a continuous window that every
-    # plan exposes, and the ADMM planner proves it before iterating
-    sc = Scenario.from_dict(dict(SMALL_SCENARIO, schedule=[]))
-    with pytest.raises(InfeasibleError, match="is attackable in every plan"):
-        plan_apmapf_admm(sc, cell=0.5)
-    # thesis_4_5_1 at its own step length: no attack-proof grid plan ends at the goals
-    with pytest.raises(InputError, match="no attack-proof grid plan of 21 positions"):
-        plan_apmapf_admm(load_scenario("thesis_4_5_1"))
+def test_pipeline_secures_a_generated_world_from_no_schedule_end_to_end():
+    """A generated world with three regions, its schedule dropped: the covering grid plan
+    gives a schedule and a continuous plan that audits secure by itself, and the secured ADMM
+    planner from it gives a plan that audits secure and keeps every constraint. Mutation: the
+    same trajectories without the grid's co-observations are attackable."""
+    from secenv.plan import Plan
+    from secenv.security import audit
+    from secenv.worlds import random_world
+
+    world = random_world(
+        6, teams=2, robots_per_team=1, cameras=False, meet=1.0, forbidden=3, clearance=0.5
+    )
+    sc = world.scenario
+    assert len(sc.forbidden) == 3
+    g = plan_grid(sc)
+    assert g.schedule and g.instance.safes
+    assert not g.plan.check() and audit(g.plan).secure
+    assert not audit(Plan.from_simple(sc, g.plan.trajectories, [])).secure  # checks matter
+    out = plan_apmapf_admm(sc)
+    assert out.metadata["planner"] == "apmapf+admm" and out.metadata["converged"]
+    assert not out.check() and audit(out).secure
+    assert out.metadata["apmapf"]["schedule"] == g.schedule
+    events = {(e.t, e.kind) for r in out.robots for e in r.events}
+    assert {(c["t"], "coobs") for c in g.schedule} <= events
+
+
+@settings(max_examples=4, deadline=None)
+@given(st.integers(0, 10**6))
+def test_every_covering_grid_plan_audits_secure(seed):
+    """The covering argument, on small generated worlds (6 m, 12 steps): whenever the SAT
+    solver finds a grid plan, the continuous plan it makes keeps every constraint and the
+    exact audit finds no vulnerable window."""
+    from secenv.security import audit
+    from secenv.worlds import random_world
+
+    world = random_world(
+        seed,
+        size=6.0,
+        horizon=12,
+        teams=2,
+        robots_per_team=1,
+        cameras=False,
+        meet=1.0,
+        forbidden=2,
+        clearance=0.4,
+    )
+    try:
+        g = plan_grid(world.scenario)
+    except InputError as exc:
+        assert "proved by the SAT solver" in str(exc) or "share a start or goal" in str(exc)
+        return
+    assert not g.plan.check() and audit(g.plan).secure
+
+
+def test_pipeline_refuses_with_the_proof_where_no_covering_plan_exists():
+    # thesis_4_5_1 at its own step length: 20 steps are too few for the meetings it needs
+    with pytest.raises(InputError, match="no grid plan of 21 positions"):
+        plan_grid(load_scenario("thesis_4_5_1"))
     bad = Scenario.from_dict(dict(SMALL_SCENARIO, schedule=[]))
     with pytest.raises(InputError, match="cell size must be positive"):
         discretize(bad, cell=0.0)

@@ -282,7 +282,11 @@ def checked_times(plan: Sequence[Sequence[Cell]], i: int) -> list[bool]:
 
 
 def find_covering_attack(
-    inst: GridInstance, plan: Sequence[Sequence[Cell]], i: int, offsets: frozenset[Cell]
+    inst: GridInstance,
+    plan: Sequence[Sequence[Cell]],
+    i: int,
+    offsets: frozenset[Cell],
+    goal_offsets: frozenset[Cell] | None = None,
 ) -> Path_ | None:
     """An attack on robot ``i`` in the covering model, or ``None`` (exact for that model).
 
@@ -292,9 +296,11 @@ def find_covering_attack(
     any of the eight neighbours or waits, obstacles and safes included (a continuous step of at
     most one cell length ends in a neighbouring cell); "enters" on a move that can touch a safe
     cell (:func:`entered`); at each checked time (:func:`checked_times`) it must be in a cell
-    of ``plan_i[t] + offsets``; nothing else detects it (no area denial, no collisions)."""
+    of ``plan_i[t] + offsets`` (at the end, ``+ goal_offsets`` when given: the goal check's
+    disk); nothing else detects it (no area denial, no collisions)."""
     plan = [tuple(tuple(c) for c in p) for p in plan]
     H = len(plan[0])
+    goal_offsets = offsets if goal_offsets is None else goal_offsets
     check = checked_times(plan, i)
     start = inst.starts[i]
     layer: dict[tuple[Cell, bool], tuple[Cell, bool] | None] = {(start, start in inst.safes): None}
@@ -307,7 +313,8 @@ def find_covering_attack(
                 d = (c[0] + dx, c[1] + dy)
                 if not inst.on_grid(d):
                     continue
-                if check[t] and (d[0] - mine[0], d[1] - mine[1]) not in offsets:
+                where = goal_offsets if t == H - 1 else offsets
+                if check[t] and (d[0] - mine[0], d[1] - mine[1]) not in where:
                     continue
                 state = (d, flag or entered(inst, c, d))
                 if state not in nxt:

@@ -148,47 +148,101 @@ def initial_trajectories(
     return X
 
 
+def meeting_schedule(plan: tuple[tuple[Cell, ...], ...]) -> list[dict]:
+    """Co-observations ``{"teams": [a, b], "t": t}`` (1-based) at every time ``t >= 1`` two
+    robots of the grid plan are within Manhattan distance 1: the checks the covering attacker
+    is held to (:func:`~baselines.planners.apmapf.grid.checked_times`)."""
+    H = len(plan[0])
+    return [
+        {"teams": [i + 1, j + 1], "t": t}
+        for t in range(1, H)
+        for i in range(len(plan))
+        for j in range(i + 1, len(plan))
+        if manhattan(plan[i][t], plan[j][t]) <= 1
+    ]
+
+
+@dataclass(frozen=True)
+class GridPlan:
+    """The grid stage of the pipeline: the instance, where it lies, its covering plan, the
+    schedule and the continuous plan it makes (cell centres, exact start and goal), and the
+    SAT statistics."""
+
+    instance: GridInstance
+    grid: GridMap
+    cells: tuple[tuple[Cell, ...], ...]
+    schedule: list[dict]
+    plan: Plan
+    stats: dict
+
+
+def plan_grid(scenario: Scenario) -> GridPlan:
+    """An attack-proof grid plan against the covering attacker, as a continuous plan.
+
+    Cells are ``v_max dt`` wide, so a plan step (one cell, four-connected) keeps the speed
+    limit and a continuous attacker's step ends in a neighbouring cell. The covering attacker
+    (:func:`~baselines.planners.apmapf.grid.find_covering_attack`) is held at every meeting to
+    the cells within ``d_max`` of the planned cell centre, and at the end to those within the
+    goal radius of the exact goal (``goal_radius + cell / sqrt 2`` about the goal cell's
+    centre). So with the meetings as the schedule, every window of the continuous plan (cell
+    centres; the robots wait one step at the exact start and goal) is safe: a continuous
+    intrusion would be a covering attack. The audit checks this again. Raises ``InputError``
+    when the SAT solver proves that no such plan of ``T + 1`` positions exists."""
+    from baselines.planners.apmapf.grid import disk_offsets, find_covering_attack
+    from baselines.planners.apmapf.synth import solve_horizon
+
+    cell = scenario.step_length
+    inst, grid = discretize(scenario, cell)
+    offsets = disk_offsets(scenario.d_max, cell)
+    goal = disk_offsets(scenario.goal_radius + cell / math.sqrt(2), cell)
+    H = scenario.horizon + 1
+    cells, stats = solve_horizon(inst, H, covering=offsets, goal_offsets=goal)
+    if cells is None:
+        raise InputError(
+            f"no grid plan of {H} positions on the {inst.size} x {inst.size} grid of {cell:g} m "
+            "cells ends at the goals with no covering attack (proved by the SAT solver in "
+            f"{stats['solve_s']:.1f} s): the horizon is too short for the meetings the "
+            "forbidden regions need"
+        )
+    if any(find_covering_attack(inst, cells, i, offsets, goal) for i in range(inst.robots)):
+        raise AssertionError("the SAT plan has a covering attack")  # pragma: no cover
+    schedule = meeting_schedule(cells)
+    X0 = initial_trajectories(cells, grid, scenario)
+    plan = Plan.from_simple(scenario, X0, schedule)
+    plan.metadata["planner"] = "apmapf"
+    return GridPlan(inst, grid, cells, schedule, plan, stats)
+
+
 def plan_apmapf_admm(
     scenario: Scenario,
-    cell: float | None = None,
     settings: ADMMSettings | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
 ) -> Plan:
-    """Sec. 4.5.1 end to end: grid, attack-proof grid plan of ``T + 1`` positions ending at the
-    goals, its co-observation schedule and initial trajectories, then the secured ADMM planner
-    (default strategy). The scenario's own schedule is not used. Raises ``InputError`` when no
-    attack-proof grid plan exists (the SAT answer proves it) and the ADMM planner's errors
-    otherwise (an ``InfeasibleError`` when the continuous problem of that schedule is proven to
-    have no secure plan)."""
+    """Sec. 4.5.1 end to end: the grid plan of :func:`plan_grid` (its schedule and initial
+    trajectories; the scenario's own schedule is not used), then the secured ADMM planner from
+    it (default strategy), which makes it information-optimal under reachability constraints.
+    The ADMM keeps its best feasible iterate; when it finds none, its error is raised (the grid
+    plan, secure by itself, is in :func:`plan_grid`)."""
     from baselines.planners.admm import plan_admm
-    from baselines.planners.apmapf.grid import find_attack
-    from baselines.planners.apmapf.synth import solve_horizon
 
-    cell = scenario.step_length if cell is None else cell
-    inst, grid = discretize(scenario, cell)
-    H = scenario.horizon + 1
-    plan, stats = solve_horizon(inst, H, end_at_goal=True)
-    if plan is None:
-        raise InputError(
-            f"no attack-proof grid plan of {H} positions ends at the goals on the {inst.size} x "
-            f"{inst.size} grid of {cell:g} m cells (proved by the SAT solver in "
-            f"{stats['solve_s']:.1f} s); try another cell size"
-        )
-    assert all(find_attack(inst, plan, i) is None for i in range(inst.robots))
-    schedule = schedule_from_plan(plan)
-    X0 = initial_trajectories(plan, grid, scenario)
+    g = plan_grid(scenario)
     out = plan_admm(
-        scenario, schedule=schedule, init=X0, secured=True, settings=settings, progress=progress
+        scenario,
+        schedule=g.schedule,
+        init=g.plan,
+        secured=True,
+        settings=settings,
+        progress=progress,
     )
     out.metadata["apmapf"] = {
-        "cell": cell,
-        "grid": inst.size,
-        "positions": H,
-        "obstacle_cells": sorted(inst.obstacles),
-        "safe_cells": sorted(inst.safes),
-        "grid_plan": [list(p) for p in plan],
-        "schedule": schedule,
-        "sat_s": stats["encode_s"] + stats["solve_s"],
+        "cell": g.grid.cell,
+        "grid": g.instance.size,
+        "positions": len(g.cells[0]),
+        "obstacle_cells": sorted(g.instance.obstacles),
+        "safe_cells": sorted(g.instance.safes),
+        "grid_plan": [list(p) for p in g.cells],
+        "schedule": g.schedule,
+        "sat_s": g.stats["encode_s"] + g.stats["solve_s"],
     }
     out.metadata["planner"] = "apmapf+admm"
     return out

@@ -172,10 +172,15 @@ def encode(
 
 
 def encode_covering(
-    inst: GridInstance, H: int, offsets: frozenset[Cell], hold_ends: bool = True
+    inst: GridInstance,
+    H: int,
+    offsets: frozenset[Cell],
+    hold_ends: bool = True,
+    goal_offsets: frozenset[Cell] | None = None,
 ) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
     """The CNF of horizon ``H`` for the covering attacker (module docstring): a model is a
-    valid plan that ends at the goals with no covering attack, and a decoder to the plan."""
+    valid plan that ends at the goals with no covering attack, and a decoder to the plan
+    (``goal_offsets``: the goal check's cells at ``H - 1``, default ``offsets``)."""
     from pysat.card import CardEnc, EncType
     from pysat.formula import IDPool
 
@@ -226,7 +231,7 @@ def encode_covering(
                 for d in every:
                     cnf.append([pool.id(("ok", i, t, d)), chk])
             for c in plan_cells:
-                for dx, dy in offsets:
+                for dx, dy in offsets if t < H - 1 or goal_offsets is None else goal_offsets:
                     d = (c[0] + dx, c[1] + dy)
                     if inst.on_grid(d):
                         cnf.append([-x(i, t, c), pool.id(("ok", i, t, d))])
@@ -266,6 +271,7 @@ def solve_horizon(
     solver: str = SOLVER,
     end_at_goal: bool = False,
     covering: frozenset[Cell] | None = None,
+    goal_offsets: frozenset[Cell] | None = None,
 ) -> tuple[tuple | None, dict]:
     """An attack-proof plan of ``H`` positions, or ``None`` (proven: none exists), and the
     solve's statistics (``end_at_goal``: see :func:`encode`). With ``covering`` (the check
@@ -277,7 +283,7 @@ def solve_horizon(
     if covering is None:
         cnf, decode = encode(inst, H, end_at_goal)
     else:
-        cnf, decode = encode_covering(inst, H, covering)
+        cnf, decode = encode_covering(inst, H, covering, goal_offsets=goal_offsets)
     t1 = time.perf_counter()
     with Solver(name=solver, bootstrap_with=cnf) as s:
         sat = s.solve()
