@@ -141,6 +141,35 @@ def test_plan_command_flow_secures_a_plan(tmp_path, capsys):
     assert not (tmp_path / "g.json").exists()
 
 
+def test_plan_command_apmapf_admm_synthesizes_the_schedule(tmp_path, capsys):
+    """``--planner apmapf+admm`` on a generated world with no schedule: the grid plan's
+    meetings become the co-observations, and the written plan audits secure."""
+    from secenv.security import audit
+    from secenv.worlds import random_world
+
+    world = random_world(
+        2,
+        size=6.0,
+        horizon=12,
+        teams=2,
+        robots_per_team=1,
+        cameras=False,
+        meet=1.0,
+        forbidden=2,
+        clearance=0.4,
+    )
+    spec = {**world.scenario.to_dict(), "schedule": []}
+    (tmp_path / "w.yaml").write_text(json.dumps(spec))
+    out = tmp_path / "p.json"
+    args = ["plan", str(tmp_path / "w.yaml"), "--planner", "apmapf+admm", "-o", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "apmapf: 12 x 12 grid of 0.5 m cells" in text and "co-observations" in text
+    plan = load_plan(out)
+    assert plan.metadata["planner"] == "apmapf+admm" and audit(plan).secure
+    assert not plan.scenario.schedule and plan.metadata["apmapf"]["schedule"]
+
+
 def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
     bad = write("bad.yaml", TINY.format(T=4, t=2))  # 3 m in 4 steps of 0.5 m: proved up front
     assert (

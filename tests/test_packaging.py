@@ -3,6 +3,7 @@ data, so an installed (not editable) secenv runs from any directory."""
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -40,10 +41,14 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
     """Issue 18's wheel test: the built wheel, installed with its dependencies from the index
     into a new virtualenv (torch pinned to the CPU build first, as the Makefile does), runs
     every registered id from a directory outside the checkout (about 100 s, most of it pip)."""
-    wheels, venv = tmp_path / "wheels", tmp_path / "venv"
+    wheels, venv, src = tmp_path / "wheels", tmp_path / "venv", tmp_path / "src"
+    # built from a copy, so that the build's egg-info and build/ never land in the checkout
+    # (an egg-info there would shadow the installed entry points for tests run from it)
+    skip = (".venv", ".git", "runs", "build", "*.egg-info", ".hypothesis", "__pycache__")
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*skip, ".pytest_cache"))
     quiet = ["--disable-pip-version-check", "-q"]
     build = [sys.executable, "-m", "pip", *quiet, "wheel", "--no-deps", "--no-build-isolation"]
-    subprocess.run([*build, "-w", str(wheels), str(ROOT)], check=True, timeout=300, cwd=tmp_path)
+    subprocess.run([*build, "-w", str(wheels), str(src)], check=True, timeout=300, cwd=tmp_path)
     (wheel,) = wheels.glob("secenv-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     data = ROOT / "secenv" / "configs"

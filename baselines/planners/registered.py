@@ -297,6 +297,69 @@ class FlowPlanner:
         return lines
 
 
+#: settings of :class:`APMAPFPlanner` (the ADMM stage's; the grid stage has none)
+APMAPF_DEFAULTS: dict[str, Any] = {
+    k: ADMM_DEFAULTS[k] for k in ("max_iter", "time_budget", "rho", "strategy")
+}
+
+
+@dataclass(frozen=True)
+class APMAPFPlanner:
+    """Sec. 4.5.1's pipeline: an attack-proof grid plan (APMAPF, against the covering
+    attacker) gives the co-observation schedule and the initialization; the secured ADMM makes
+    it continuous and information-optimal. The scenario's own schedule is not used."""
+
+    summary: str = (
+        "APMAPF grid plan -> its schedule and initialization -> secured ADMM (Sec. 4.5.1; the "
+        "scenario's schedule is not used)"
+    )
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """None of its own: the admm group's --max-iter, --time-budget, --rho and --strategy
+        set its ADMM stage."""
+
+    def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        return {k: getattr(args, k) for k in APMAPF_DEFAULTS if hasattr(args, k)}
+
+    def plan(
+        self,
+        source: Scenario | Plan,
+        settings: Mapping[str, Any] | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Plan:
+        from baselines.planners.admm import ADMMSettings
+        from baselines.planners.apmapf.pipeline import plan_apmapf_admm
+
+        s = _settings(settings, APMAPF_DEFAULTS, "apmapf+admm")
+        scenario = source.scenario if isinstance(source, Plan) else source
+        cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=s["time_budget"])
+        on_iteration: Callable[[dict[str, float]], None] | None = None
+        if progress is not None:
+            progress(Progress(0, None, f"apmapf {scenario.name}: grid plan (SAT)"))
+
+            def on_iteration(entry: dict[str, float]) -> None:
+                progress(
+                    Progress(
+                        int(entry["iter"]),
+                        cfg.max_iter,
+                        f"apmapf+admm {scenario.name} stage {entry['stage']:g}/{entry['stages']:g}",
+                        {"obj": f"{entry['objective']:.3f}", "r": f"{entry['primal']:.1e}"},
+                    )
+                )
+
+        return plan_apmapf_admm(scenario, cfg, on_iteration, strategy=s["strategy"])
+
+    def summary_lines(self, plan: Plan) -> list[str]:
+        a = plan.metadata["apmapf"]
+        head = (
+            f"apmapf: {a['grid']} x {a['grid']} grid of {a['cell']:g} m cells, "
+            f"{len(a['safe_cells'])} safe cells, {len(a['schedule'])} co-observations, "
+            f"SAT {a['sat_s']:.1f} s"
+        )
+        return [head, *SECURED.summary_lines(plan)]
+
+
 SECURED = ADMMPlanner(secured=True)
 UNSECURED = ADMMPlanner(secured=False)
 FLOW = FlowPlanner()
+APMAPF = APMAPFPlanner()

@@ -19,9 +19,16 @@ secured by reachability constraints (Fig. 4-7).
   before they part; a run's earlier times verify nothing the last one does not). Meetings at
   ``t = 0`` (the starts, checked anyway) are dropped.
 
-The grid's attacker moves one cell per step and the continuous one ``v_max dt``: a grid plan
-being attack-proof does not make the continuous plan secure. The ADMM's reachability constraints
-and the audit decide that; the grid supplies where and when robots meet.
+Wardega's grid attacker (Manhattan moves, seen by any robot nearby) is weaker than the
+continuous one, so a plan proof against it need not be secure in the continuous world (the
+Sec. 4.5.1 world at 0.5 m cells has none ending at its goals, and the small test world's
+schedule leaves a window every plan exposes). :func:`plan_grid` therefore plans against the
+*covering* attacker (:func:`~baselines.planners.apmapf.grid.find_covering_attack`: eight moves,
+checked only at co-observations, within ``d_max``), which can do whatever the continuous attacker
+can: its plan, with every meeting as a co-observation (:func:`meeting_schedule`), is secure in
+the continuous world as it is, and :func:`plan_apmapf_admm` hands it to the secured ADMM as
+initialization and schedule. (:func:`schedule_from_plan`, one co-observation per run of
+meetings, is the sparser schedule of a plan against Wardega's attacker.)
 """
 
 from __future__ import annotations
@@ -217,6 +224,7 @@ def plan_apmapf_admm(
     scenario: Scenario,
     settings: ADMMSettings | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
+    strategy: str = "continuation",
 ) -> Plan:
     """Sec. 4.5.1 end to end: the grid plan of :func:`plan_grid` (its schedule and initial
     trajectories; the scenario's own schedule is not used), then the secured ADMM planner from
@@ -233,6 +241,7 @@ def plan_apmapf_admm(
         secured=True,
         settings=settings,
         progress=progress,
+        strategy=strategy,
     )
     out.metadata["apmapf"] = {
         "cell": g.grid.cell,
