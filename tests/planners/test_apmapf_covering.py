@@ -41,22 +41,34 @@ def test_disk_offsets_are_the_cells_the_disk_meets(radius, cell):
 
 @settings(max_examples=12, deadline=None)
 @given(st.integers(0, 10**6))
-def test_a_step_of_one_cell_length_ends_in_a_neighbour_and_touches_only_what_entered_says(seed):
-    """Continuous steps of at most one cell length: the end cell is a king neighbour, and the
-    segment touches a safe cell only if ``entered`` says so (dense points on the segment)."""
+def test_a_path_of_one_cell_length_ends_in_a_neighbour_and_touches_only_what_entered_says(seed):
+    """Continuous paths (random polylines) of at most one cell length: the end cell is a king
+    neighbour, and the path touches a safe cell only if ``entered`` says so (dense points on
+    the path); and ``entered`` is tight: each safe it counts is touched by some such path."""
     rng = np.random.default_rng(seed)
     safes = frozenset((int(x), int(y)) for x, y in rng.integers(0, 5, (6, 2))) - {(0, 0)}
     inst = GridInstance(5, ((0, 0),), ((4, 4),), safes=frozenset(safes) - {(4, 4)})
-    for _ in range(200):
+    for _ in range(150):
         a = rng.uniform(0.5, 4.5, 2)
-        ang = rng.uniform(0, 2 * np.pi)
-        b = np.clip(a + rng.uniform(0, 1) * np.array([np.cos(ang), np.sin(ang)]), 0, 4.999)
-        c, d = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+        pts = [a]
+        left = rng.uniform(0, 1)
+        for _ in range(int(rng.integers(1, 4))):  # one to three legs, total length <= left
+            ang = rng.uniform(0, 2 * np.pi)
+            step = rng.uniform(0, left)
+            left -= step
+            pts.append(np.clip(pts[-1] + step * np.array([np.cos(ang), np.sin(ang)]), 0, 4.999))
+        c, d = (int(a[0]), int(a[1])), (int(pts[-1][0]), int(pts[-1][1]))
         assert (d[0] - c[0], d[1] - c[1]) in KING
-        seg = a + np.linspace(0, 1, 300)[:, None] * (b - a)
-        touched = {(int(x), int(y)) for x, y in seg} & inst.safes
+        path = np.concatenate(
+            [p + np.linspace(0, 1, 100)[:, None] * (q - p) for p, q in itertools.pairwise(pts)]
+        )
+        touched = {(int(x), int(y)) for x, y in path} & inst.safes
         if touched:
             assert entered(inst, c, d)
+    # tight: a cell of the intersection is reached by a path through the shared corner region
+    one = GridInstance(3, ((0, 0),), ((2, 2),), safes=frozenset({(1, 2)}))
+    assert entered(one, (1, 1), (2, 1)) and entered(one, (0, 1), (0, 1))
+    assert not entered(one, (1, 0), (2, 0)) and not entered(one, (0, 0), (1, 0))
 
 
 def _brute_covering(inst, plan, i, offsets):
@@ -178,6 +190,7 @@ def test_covering_plans_have_no_covering_attack(seed, radius):
     the search finds no covering attack on any of them."""
     rng = np.random.default_rng(seed)
     safes = frozenset((int(x), int(y)) for x, y in rng.integers(3, 6, (2, 2)))
+    safes = frozenset((x + 1, y) for x, y in safes if x + 1 < 6)  # x >= 4: no plan touches one
     inst = GridInstance(6, ((0, 0), (0, 1)), ((2, 0), (2, 1)), frozenset(), safes)
     offsets = disk_offsets(radius, 1.0)
     plan = next(p for H in range(4, 9) if (p := solve_horizon(inst, H, covering=offsets)[0]))

@@ -261,14 +261,16 @@ def disk_offsets(radius: float, cell: float) -> frozenset[Cell]:
 
 
 def entered(inst: GridInstance, c: Cell, d: Cell) -> bool:
-    """Can a straight move from a point of cell ``c`` to a point of cell ``d`` (neighbours or
-    equal) touch a safe cell? Its segment lies in the cells of the box spanned by ``c`` and
-    ``d``: both ends, and for a diagonal move the two side cells."""
-    if c in inst.safes or d in inst.safes:
-        return True
-    if c[0] != d[0] and c[1] != d[1]:
-        return (d[0], c[1]) in inst.safes or (c[0], d[1]) in inst.safes
-    return False
+    """Can a continuous path of at most one cell length, from a point of cell ``c`` to a point
+    of cell ``d``, touch a safe cell? Every point of such a path lies within one cell length of
+    both ends, so in the 3 x 3 blocks about ``c`` and about ``d``: the path can touch exactly
+    the safe cells of their intersection (for a wait, ``c = d``, the whole block: a robot next
+    to a forbidden region can dip into it and come back within one step)."""
+    return any(
+        (x, y) in inst.safes
+        for x in range(max(c[0], d[0]) - 1, min(c[0], d[0]) + 2)
+        for y in range(max(c[1], d[1]) - 1, min(c[1], d[1]) + 2)
+    )
 
 
 def checked_times(plan: Sequence[Sequence[Cell]], i: int) -> list[bool]:
