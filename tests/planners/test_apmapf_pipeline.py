@@ -1,6 +1,8 @@
 """Grid to continuous (Sec. 4.5.1): discretization against dense sampling, the schedule a grid
 plan implies, plans that end at their goals, and the end-to-end pipeline's honest refusal."""
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -153,3 +155,25 @@ def test_pipeline_refuses_with_the_proof_where_no_covering_plan_exists():
     bad = Scenario.from_dict(dict(SMALL_SCENARIO, schedule=[]))
     with pytest.raises(InputError, match="cell size must be positive"):
         discretize(bad, cell=0.0)
+
+
+def test_pipeline_figure_draws_the_grid_plan_and_the_continuous_plan(tmp_path):
+    from baselines.planners.apmapf.figure import main
+    from secenv.worlds import random_world
+
+    world = random_world(
+        2,
+        size=6.0,
+        horizon=12,
+        teams=2,
+        robots_per_team=1,
+        cameras=False,
+        meet=1.0,
+        forbidden=2,
+        clearance=0.4,
+    )
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps({**world.scenario.to_dict(), "schedule": []}))
+    out = tmp_path / "fig.png"
+    assert main(["--scenario", str(path), "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
