@@ -6,7 +6,7 @@ generated worlds (:mod:`secenv.worlds`) and the geometry they rest on (:mod:`sec
 """
 
 import secenv.env as env  # the package, callable: env() is the AEC env
-from secenv.env import parallel_env
+from secenv.env import parallel_env, robots_env
 from secenv.env.ids import env_ids, make, register_gymnasium
 from secenv.plan import Plan, PlanError, VerificationEvent, load_plan
 from secenv.runtime import Certificate, Deviation, DeviationTable, certify
@@ -32,6 +32,7 @@ __all__ = [
     "make",
     "parallel_env",
     "regroup_table",
+    "robots_env",
 ]
 
 register_gymnasium()  # gym.make("secenv/attacker-v0", world=...)

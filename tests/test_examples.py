@@ -37,3 +37,11 @@ def test_torchrl_groups(capsys):
     assert robots_obs[:2] == (3, 5) and robots_act == (3, 5, 2)  # 5 robots share one group
     assert att_obs[:2] == (3, 1) and att_act == (3, 1, 3)
     assert "check_env_specs passed" in capsys.readouterr().out
+
+
+def test_supersuit_robots_share_one_policy(capsys):
+    pytest.importorskip("supersuit")
+    out = _example("supersuit_robots").main(["--timesteps", "256", "--episodes", "1"])
+    assert set(out) == {"learned", "defender"}
+    assert all(row["intrusions"] == 0 for row in out.values())  # the honest attacker
+    assert "trained with one shared PPO policy for 256 timesteps" in capsys.readouterr().out

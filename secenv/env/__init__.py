@@ -11,8 +11,18 @@ from typing import Any
 
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.parallel import ATTACKER, SecEnvParallel, env, parallel_env
+from secenv.env.robots import RobotsParallel, robots_env
 
-__all__ = ["ATTACKER", "BatchedEnv", "SecEnvParallel", "StepOutput", "env", "parallel_env"]
+__all__ = [
+    "ATTACKER",
+    "BatchedEnv",
+    "RobotsParallel",
+    "SecEnvParallel",
+    "StepOutput",
+    "env",
+    "parallel_env",
+    "robots_env",
+]
 
 
 class _CallablePackage(types.ModuleType):
