@@ -16,7 +16,8 @@ secured by reachability constraints (Fig. 4-7).
   positions needs ``H <= T + 1``; its robots then wait at their goals.
 * :func:`schedule_from_plan`: for each pair of robots, each maximal run of consecutive times at
   Manhattan distance <= 1 becomes one co-observation at the run's last time (the latest check
-  before they part; a run's earlier times verify nothing the last one does not). Meetings at
+  before they part; a sparse schedule, which leaves the window inside a run unchecked: the
+  covering pipeline uses every meeting instead, :func:`meeting_schedule`). Meetings at
   ``t = 0`` (the starts, checked anyway) are dropped.
 
 Wardega's grid attacker (Manhattan moves, seen by any robot nearby) is weaker than the
