@@ -153,5 +153,6 @@ for _name, _term in (
     ("tasks-served", "TasksServed"),
     ("alarm-penalty", "AlarmPenalty"),
     ("attack-outcome", "AttackOutcome"),
+    ("filter-interventions", "FilterInterventions"),
 ):
     rewards.register(_name, target=f"secenv.env.rewards:{_term}")

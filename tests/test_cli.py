@@ -213,3 +213,19 @@ def test_evaluate_takes_trained_models_checked_against_the_plan(tmp_path, capsys
     assert main(["evaluate", secured, "--attackers", f"ppo:{tmp_path / 'run'}", *args]) == 2
     assert "no PPO model given was trained on" in capsys.readouterr().err
     assert main(["evaluate", naive, "--attackers", "ppo:/no/such/run", *args]) == 2
+
+
+def test_a_reader_that_leaves_is_no_internal_error(tmp_path, monkeypatch, capsys):
+    """``secenv list | head -1``: the pipe breaks while the command prints; exit 0, quietly."""
+    import sys
+
+    from secenv.cli.listing import Listing
+
+    def broken(self, args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(Listing, "run", broken)
+    with open(tmp_path / "out", "w") as out:
+        monkeypatch.setattr(sys, "stdout", out)
+        assert main(["list"]) == 0
+    assert "internal error" not in capsys.readouterr().err

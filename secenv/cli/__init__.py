@@ -98,6 +98,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SolverError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_SOLVER
+    except BrokenPipeError:  # the reader left (``secenv list | head``): no traceback
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (no flush error)
+        return 0
     except Exception:
         import traceback
 

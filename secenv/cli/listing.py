@@ -1,4 +1,5 @@
-"""``secenv list``: the planners, attackers, defenders and commands the registries know."""
+"""``secenv list``: the planners, attackers, defenders, reward terms and commands the registries
+know."""
 
 from __future__ import annotations
 
@@ -11,12 +12,13 @@ KINDS = {
     "planners": registry.planners,
     "attackers": registry.attackers,
     "defenders": registry.defenders,
+    "rewards": registry.rewards,
     "commands": registry.commands,
 }
 
 
 class Listing:
-    help = "list the registered planners, attackers, defenders and commands"
+    help = "list the registered planners, attackers, defenders, reward terms and commands"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("kind", nargs="?", choices=sorted(KINDS), help="only this kind")
@@ -26,12 +28,13 @@ class Listing:
             if args.kind not in (None, kind):
                 continue
             print(f"{kind}:")
+            width = max([16, *(len(n) + 1 for n in reg.names())])
             for name in reg.names():
                 try:
                     about = reg.summary(name)
                 except InputError as exc:  # a broken plugin: said so, the others listed
                     about = f"(not available: {exc})"
-                print(f"  {name:<16} {about}")
+                print(f"  {name:<{width}} {about}")
         return 0
 
 

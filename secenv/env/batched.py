@@ -51,7 +51,8 @@ served, ``-1`` per alarm naming the robot, and ``info_reward`` times the informa
 this step: the mean over the field points of its measurement information at its new position
 (eq. 2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no
 field evaluation, fastest stepping). Each of these is a term of :mod:`secenv.env.rewards`;
-the option ``reward_terms`` adds more (term objects, or names of :data:`secenv.registry.rewards`).
+the option ``reward_terms`` adds more (term objects, or names of :data:`secenv.registry.rewards`,
+e.g. ``"filter-interventions"``: ``-0.1`` per step the CBF filter changed a robot's command).
 
 Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
 """
@@ -244,6 +245,8 @@ class BatchedEnv:
         self.attacker_obs_dim = self.attacker_layout.size
         self.state: SimState | None = None
         self.engaged = np.zeros(self.batch_size, dtype=bool)
+        #: ``(B, N)`` the CBF filter changed the robot's command in the last step (None before)
+        self.last_intervened: NDArray[np.bool_] | None = None
         self._no_drive = np.zeros(self.batch_size, dtype=bool)
         self._no_drive.flags.writeable = False  # shared by every step without driving
         # the attacker's per-episode observation part, and the robots it was built for
@@ -356,6 +359,7 @@ class BatchedEnv:
                 self.engaged |= drive
                 driven = drive
         res = self.core.step(st, u)
+        self.last_intervened = intervened
         robot_r, att_r = rewards.total(self, res, self.reward_terms)
         out = self._output(robot_r, att_r)
         out.result, out.intruded, out.served = res, res.intruded, res.served

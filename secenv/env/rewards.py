@@ -93,6 +93,20 @@ class AttackOutcome:
         return None, np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
 
 
+@dataclass(frozen=True)
+class FilterInterventions:
+    """Robots: ``-weight`` per step the CBF filter changed the robot's command (a learned policy
+    that leans on the safety filter pays for it; the filter keeps it safe either way)."""
+
+    weight: float = 0.1
+
+    def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
+        hit = env.last_intervened
+        if hit is None or not np.count_nonzero(hit):
+            return None, None
+        return -self.weight * hit.astype(np.float64), None
+
+
 def default_terms(attacker_shaping: float = 0.0, info_reward: float = 0.0) -> list[Any]:
     """The environment's rewards (module :mod:`secenv.env.batched`, "Rewards")."""
     terms: list[Any] = [TasksServed(), AlarmPenalty()]

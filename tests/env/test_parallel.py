@@ -287,6 +287,24 @@ def test_information_reward_is_the_mean_measurement_at_the_new_position():
         BatchedEnv(info_reward=-1.0)
 
 
+def test_filter_intervention_term_charges_the_robots_the_filter_corrected():
+    """``reward_terms=["filter-interventions"]``: -0.1 to exactly the robots whose command the
+    CBF filter changed this step (robots pushed hard towards a region and off their budget)."""
+    env = BatchedEnv(compromised=None, reward_terms=["filter-interventions"])
+    plain = BatchedEnv(compromised=None)
+    env.reset([0])
+    plain.reset([0])
+    push = np.tile(np.array([1.0, 0.0]), (1, env.n, 1))  # everyone east at full speed
+    hits = 0
+    for _ in range(8):
+        out, base = env.step(push, None), plain.step(push, None)
+        np.testing.assert_allclose(
+            out.robot_reward - base.robot_reward, -0.1 * out.cbf_intervened, atol=1e-12
+        )
+        hits += int(out.cbf_intervened.sum())
+    assert hits > 0  # the filter did correct some robot, so the term was charged
+
+
 def test_human_render_mode_draws_every_step_and_returns_none(monkeypatch):
     """``human`` draws on reset and each step (here on the headless Agg canvas)."""
     import matplotlib.pyplot as plt
