@@ -114,8 +114,8 @@ def main() -> int:
         f"{args.seeds} seeds in {t_train:.0f} s (attacker while training: "
         f"{args.train_attacker}); {args.episodes} episodes per cell\n"
     )
-    head = f"{'defender':<22}{'attacker':<9}{'tasks':>14}{'info':>18}{'false al.':>18}"
-    print(head + f"{'undetected':>18}")
+    head = f"{'defender':<22}{'attacker':<9}{'tasks':>20}{'info':>22}{'false alarms':>22}"
+    print(head + f"{'undetected':>22}")
     for att in attackers:
         rows = {"AssignmentDefender": [play(args.plan, att, None, args.episodes, 10_000)]}
         rows["learned (PPO shared)"] = [
@@ -133,7 +133,7 @@ def main() -> int:
                 text = fmt.format(v.mean())
                 if len(v) > 1:
                     text += f" [{fmt.format(v.min())}-{fmt.format(v.max())}]"
-                cells.append(f"{text:>18}" if key != "tasks" else f"{text:>14}")
+                cells.append(f"{text:>22}" if key != "tasks" else f"{text:>20}")
             print(f"{who:<22}{att:<9}" + "".join(cells))
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     return 0
