@@ -13,10 +13,12 @@ Tianshou, or a shared-parameter MAPPO. The full env with the attacker as a secon
   Default ``"honest"``: it never engages. Which robot it holds is the env's draw, as in
   :func:`secenv.parallel_env` (the ``compromised`` info).
 * **The built-in defender and the trainer.** The trainer's actions drive the robots: a robot
-  given an action follows it (through the CBF filter, which keeps it out of forbidden regions
-  and inside its reachability budget whatever the policy does), and the defender neither
-  commands it nor sends it on a deviation. The monitor, the checks and the alarms are the
-  env's, unchanged. A robot left out of the actions follows the defender.
+  given an action follows it (through the CBF filter, Sec. 6.5, whose deadline barrier keeps
+  it able to meet its next check on its plan and whose obstacle barrier keeps it clear of
+  obstacles, whatever the policy does; on a secured plan it so stays out of forbidden
+  regions), and the defender neither commands it nor sends it on a deviation. The monitor,
+  the checks and the alarms are the env's, unchanged. A robot left out of the actions follows
+  the defender.
 * The compromised robot stays an agent: while the attacker drives it, its action is not applied
   (info ``driven``), and its reward is the env's robot reward.
 * Rewards, observations and infos are those of :func:`secenv.parallel_env` for the robots.
