@@ -66,6 +66,17 @@ def _schedule(scenario: Scenario, coobs: Any) -> list[dict[str, Any]]:
     return schedule
 
 
+def _check_limits(s: Mapping[str, Any]) -> None:
+    """The ADMM's ``max_iter`` and ``time_budget`` settings, or an ``InputError`` naming them."""
+    if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int):
+        raise InputError(f"--max-iter must be an integer, got {s['max_iter']!r}")
+    if s["max_iter"] < 1:
+        raise InputError(f"--max-iter must be at least 1, got {s['max_iter']}")
+    budget = s["time_budget"]
+    if budget is not None and not budget > 0:
+        raise InputError(f"--time-budget must be positive seconds, got {budget}")
+
+
 @dataclass(frozen=True)
 class ADMMPlanner:
     """ADMM trajectory optimization (Secs. 3.2, 4.3); ``secured``: with reachability
@@ -135,13 +146,8 @@ class ADMMPlanner:
 
         name = "admm" if self.secured else "admm-unsecured"
         s = _settings(settings, ADMM_DEFAULTS, name)
-        if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int):
-            raise InputError(f"--max-iter must be an integer, got {s['max_iter']!r}")
-        if s["max_iter"] < 1:
-            raise InputError(f"--max-iter must be at least 1, got {s['max_iter']}")
+        _check_limits(s)
         budget = s["time_budget"]
-        if budget is not None and not budget > 0:
-            raise InputError(f"--time-budget must be positive seconds, got {budget}")
         scenario = source.scenario if isinstance(source, Plan) else source
         init = source if isinstance(source, Plan) else None
         if s["init"] is not None:
@@ -331,6 +337,7 @@ class APMAPFPlanner:
         from baselines.planners.apmapf.pipeline import plan_apmapf_admm
 
         s = _settings(settings, APMAPF_DEFAULTS, "apmapf+admm")
+        _check_limits(s)
         scenario = source.scenario if isinstance(source, Plan) else source
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=s["time_budget"])
         on_iteration: Callable[[dict[str, float]], None] | None = None
