@@ -40,7 +40,7 @@ print(len(secenv.env_ids()))
 def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path):
     """Issue 18's wheel test: the built wheel, installed with its dependencies from the index
     into a new virtualenv (torch pinned to the CPU build first, as the Makefile does), runs
-    every registered id from a directory outside the checkout (about 100 s, most of it pip)."""
+    every registered id from a directory outside the checkout (about 60 s, most of it pip)."""
     wheels, venv, src = tmp_path / "wheels", tmp_path / "venv", tmp_path / "src"
     # built from a copy, so that the build's egg-info and build/ never land in the checkout
     # (an egg-info there would shadow the installed entry points for tests run from it)
@@ -57,7 +57,7 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
     assert not any(n.startswith(("tests/", "benchmarks/", "examples/")) for n in names)
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
-    pip = [str(python), "-m", "pip", *quiet, "install"]
+    pip = [str(python), "-m", "pip", *quiet, "install", "--no-compile"]  # (no .pyc: 2x faster)
     subprocess.run([*pip, "torch==2.13.0"], check=True, timeout=900, cwd=tmp_path)
     subprocess.run([*pip, str(wheel)], check=True, timeout=900, cwd=tmp_path)
     clean = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
