@@ -14,7 +14,6 @@ from baselines.planners.apmapf.grid import (
     KING,
     MOVES,
     GridInstance,
-    checked_times,
     disk_offsets,
     entered,
     find_covering_attack,
@@ -74,8 +73,13 @@ def test_a_path_of_one_cell_length_ends_in_a_neighbour_and_touches_only_what_ent
 def _brute_covering(inst, plan, i, offsets):
     """Every king path of H cells from the start, checked against the definition."""
     H = len(plan[0])
-    check = checked_times(plan, i)
     found = []
+
+    def may(t, d):  # the definition: every co-observer's disk, the goal check at the end
+        if t == H - 1:
+            return (d[0] - plan[i][t][0], d[1] - plan[i][t][1]) in offsets
+        seen_by = [p[t] for j, p in enumerate(plan) if j != i and manhattan(p[t], plan[i][t]) <= 1]
+        return all((d[0] - q[0], d[1] - q[1]) in offsets for q in seen_by)
 
     def go(path, flag):
         t = len(path)
@@ -88,10 +92,8 @@ def _brute_covering(inst, plan, i, offsets):
             d = (c[0] + dx, c[1] + dy)
             if not inst.on_grid(d):
                 continue
-            mine = plan[i][t]
-            if check[t] and (d[0] - mine[0], d[1] - mine[1]) not in offsets:
-                continue
-            go([*path, d], flag or entered(inst, c, d))
+            if may(t, d):
+                go([*path, d], flag or entered(inst, c, d))
 
     go([inst.starts[i]], inst.starts[i] in inst.safes)
     return found

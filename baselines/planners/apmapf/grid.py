@@ -273,14 +273,28 @@ def entered(inst: GridInstance, c: Cell, d: Cell) -> bool:
     )
 
 
-def checked_times(plan: Sequence[Sequence[Cell]], i: int) -> list[bool]:
-    """Is robot ``i`` checked at each time: co-observed (another robot's planned cell within
-    Manhattan distance 1), or at the end (its goal check)?"""
+def covering_allowed(
+    plan: Sequence[Sequence[Cell]],
+    i: int,
+    t: int,
+    d: Cell,
+    offsets: frozenset[Cell],
+    goal_offsets: frozenset[Cell],
+) -> bool:
+    """May the covering attacker holding robot ``i`` be in cell ``d`` at time ``t``? At the
+    end only within the goal check (``plan_i[H-1] + goal_offsets``). Before, for every robot
+    ``j`` whose planned cell is within Manhattan distance 1 of ``plan_i[t]`` (a co-observation
+    of the schedule), within ``d_max`` of ``j``'s planned cell centre: ``plan_j[t] + offsets``
+    (the continuous check's disk is about the verifier's planned point). Unchecked: anywhere."""
     H = len(plan[0])
-    return [
-        t == H - 1 or any(manhattan(plan[i][t], p[t]) <= 1 for j, p in enumerate(plan) if j != i)
-        for t in range(H)
-    ]
+    if t == H - 1:
+        mine = plan[i][t]
+        return (d[0] - mine[0], d[1] - mine[1]) in goal_offsets
+    for j, p in enumerate(plan):
+        if j != i and manhattan(plan[i][t], p[t]) <= 1:
+            if (d[0] - p[t][0], d[1] - p[t][1]) not in offsets:
+                return False
+    return True
 
 
 def find_covering_attack(
@@ -293,30 +307,28 @@ def find_covering_attack(
     """An attack on robot ``i`` in the covering model, or ``None`` (exact for that model).
 
     The covering attacker is at least as strong as a continuous attacker of speed ``cell /
-    dt`` that the continuous audit checks only at co-observations, within ``d_max`` of the
-    planned point (``offsets``: :func:`disk_offsets`): it starts at the start cell; moves to
-    any of the eight neighbours or waits, obstacles and safes included (a continuous step of at
-    most one cell length ends in a neighbouring cell); "enters" on a move that can touch a safe
-    cell (:func:`entered`); at each checked time (:func:`checked_times`) it must be in a cell
-    of ``plan_i[t] + offsets`` (at the end, ``+ goal_offsets`` when given: the goal check's
-    disk); nothing else detects it (no area denial, no collisions)."""
+    dt`` that the continuous audit checks only at its verification events: it starts at the
+    start cell; moves to any of the eight neighbours or waits, obstacles and safes included (a
+    continuous step of at most one cell length ends in a neighbouring cell); "enters" on a move
+    that can touch a safe cell (:func:`entered`); and where it may be at each time is
+    :func:`covering_allowed`: within ``d_max`` of every co-observing robot's planned cell
+    centre (``offsets``: :func:`disk_offsets`), within the goal check at the end
+    (``goal_offsets``, default ``offsets``), anywhere otherwise. Nothing else detects it (no
+    area denial, no collisions)."""
     plan = [tuple(tuple(c) for c in p) for p in plan]
     H = len(plan[0])
     goal_offsets = offsets if goal_offsets is None else goal_offsets
-    check = checked_times(plan, i)
     start = inst.starts[i]
     layer: dict[tuple[Cell, bool], tuple[Cell, bool] | None] = {(start, start in inst.safes): None}
     parents = [layer]
     for t in range(1, H):
-        mine = plan[i][t]
         nxt: dict[tuple[Cell, bool], tuple[Cell, bool] | None] = {}
         for c, flag in layer:
             for dx, dy in KING:
                 d = (c[0] + dx, c[1] + dy)
                 if not inst.on_grid(d):
                     continue
-                where = goal_offsets if t == H - 1 else offsets
-                if check[t] and (d[0] - mine[0], d[1] - mine[1]) not in where:
+                if not covering_allowed(plan, i, t, d, offsets, goal_offsets):
                     continue
                 state = (d, flag or entered(inst, c, d))
                 if state not in nxt:

@@ -24,12 +24,13 @@ Wardega's grid attacker (Manhattan moves, seen by any robot nearby) is weaker th
 continuous one, so a plan proof against it need not be secure in the continuous world (the
 Sec. 4.5.1 world at 0.5 m cells has none ending at its goals, and the small test world's
 schedule leaves a window every plan exposes). :func:`plan_grid` therefore plans against the
-*covering* attacker (:func:`~baselines.planners.apmapf.grid.find_covering_attack`: eight moves,
-checked only at co-observations, within ``d_max``), which can do whatever the continuous attacker
-can: its plan, with every meeting as a co-observation (:func:`meeting_schedule`), is secure in
-the continuous world as it is, and :func:`plan_apmapf_admm` hands it to the secured ADMM as
-initialization and schedule. (:func:`schedule_from_plan`, one co-observation per run of
-meetings, is the sparser schedule of a plan against Wardega's attacker.)
+*covering* attacker (:func:`~baselines.planners.apmapf.grid.find_covering_attack`: eight
+moves, checked only at co-observations, within ``d_max`` of each co-observing robot), which
+can do whatever the continuous attacker can: its plan, with every meeting as a co-observation
+(:func:`meeting_schedule`), is secure in the continuous world as it is, and
+:func:`plan_apmapf_admm` hands it to the secured ADMM as initialization and schedule.
+(:func:`schedule_from_plan`, one co-observation per run of meetings, is the sparser schedule
+of a plan against Wardega's attacker.)
 """
 
 from __future__ import annotations
@@ -159,7 +160,7 @@ def initial_trajectories(
 def meeting_schedule(plan: tuple[tuple[Cell, ...], ...]) -> list[dict]:
     """Co-observations ``{"teams": [a, b], "t": t}`` (1-based) at every time ``t >= 1`` two
     robots of the grid plan are within Manhattan distance 1: the checks the covering attacker
-    is held to (:func:`~baselines.planners.apmapf.grid.checked_times`)."""
+    is held to (:func:`~baselines.planners.apmapf.grid.covering_allowed`)."""
     H = len(plan[0])
     return [
         {"teams": [i + 1, j + 1], "t": t}
@@ -190,7 +191,8 @@ def plan_grid(scenario: Scenario) -> GridPlan:
     Cells are ``v_max dt`` wide, so a plan step (one cell, four-connected) keeps the speed
     limit and a continuous attacker's step ends in a neighbouring cell. The covering attacker
     (:func:`~baselines.planners.apmapf.grid.find_covering_attack`) is held at every meeting to
-    the cells within ``d_max`` of the planned cell centre, and at the end to those within the
+    the cells within ``d_max`` of each co-observing robot's planned cell centre (the continuous
+    check's disk is about the verifier's planned point), and at the end to those within the
     goal radius of the exact goal (``goal_radius + cell / sqrt 2`` about the goal cell's
     centre). So with the meetings as the schedule, every window of the continuous plan (cell
     centres; the robots wait one step at the exact start and goal) is safe: a continuous

@@ -27,12 +27,14 @@ Secondary objective: none yet (the first plan the solver finds at the minimal ``
 
 :func:`encode_covering` is the same construction for the covering attacker of
 :func:`~baselines.planners.apmapf.grid.find_covering_attack` (the continuous pipeline's model):
-``chk[i,t]`` may be true only if some ``adj[i,j,t]`` is (always at ``t = H - 1``, the goal
-check); ``ok[i,t,d]`` is forced true when ``chk[i,t]`` is false, and for every ``d`` in
-``plan_i[t] + offsets``; ``reach`` follows the eight moves over every cell, its flag set by
-:func:`~baselines.planners.apmapf.grid.entered`. ``hold_ends`` makes every robot wait one step
-at its start and at its goal, so that the exact start and goal are one short step from a cell
-centre.
+``inD[j,t,d]`` is forced true for every ``d`` in ``plan_j[t] + offsets``; ``bad[i,j,t,d]``
+("``j`` co-observes ``i`` and ``d`` is outside ``j``'s disk") may be true only if
+``adj[i,j,t]`` is (which needs ``j`` truly adjacent) and ``inD[j,t,d]`` is false;
+``ok[i,t,d]`` is forced true unless some ``bad[i,j,t,d]`` is, and at ``t = H - 1`` (the goal
+check) for every ``d`` in ``plan_i[H-1] + goal_offsets``; ``reach`` follows the eight moves over
+every cell, its flag set by :func:`~baselines.planners.apmapf.grid.entered`. ``hold_ends``
+makes every robot wait one step at its start and at its goal, so that the exact start and goal
+are one short step from a cell centre.
 """
 
 from __future__ import annotations
@@ -218,23 +220,35 @@ def encode_covering(
             for i in range(R):
                 for j in range(i + 1, R):
                     cnf.append([-x(i, t, c), -x(j, t, c)])
-    for i in range(R):
-        others = [j for j in range(R) if j != i]
-        for t in range(1, H):
-            chk = pool.id(("chk", i, t))
-            if t < H - 1:  # (the goal check at H - 1 is always there)
-                adj = [pool.id(("adj", i, j, t)) for j in others]
-                cnf.append([-chk, *adj])
-                for j, a in zip(others, adj, strict=True):
-                    for c in plan_cells:
-                        cnf.append([-x(i, t, c), -a, *[x(j, t, d) for d in near(c)]])
-                for d in every:
-                    cnf.append([pool.id(("ok", i, t, d)), chk])
+    # inD[j,t,d]: d is within d_max of j's planned cell centre (forced true where it is)
+    for j in range(R):
+        for t in range(1, H - 1):
             for c in plan_cells:
-                for dx, dy in offsets if t < H - 1 or goal_offsets is None else goal_offsets:
+                for dx, dy in offsets:
                     d = (c[0] + dx, c[1] + dy)
                     if inst.on_grid(d):
-                        cnf.append([-x(i, t, c), pool.id(("ok", i, t, d))])
+                        cnf.append([-x(j, t, c), pool.id(("inD", j, t, d))])
+    for i in range(R):
+        others = [j for j in range(R) if j != i]
+        for t in range(1, H - 1):
+            adj = {j: pool.id(("adj", i, j, t)) for j in others}  # only if truly adjacent
+            for j, a in adj.items():
+                for c in plan_cells:
+                    cnf.append([-x(i, t, c), -a, *[x(j, t, d) for d in near(c)]])
+            for d in every:
+                # ok unless some co-observing j has d outside its disk (bad[i,j,t,d])
+                bads = []
+                for j, a in adj.items():
+                    b = pool.id(("bad", i, j, t, d))
+                    cnf.append([-b, a])
+                    cnf.append([-b, -pool.id(("inD", j, t, d))])
+                    bads.append(b)
+                cnf.append([pool.id(("ok", i, t, d)), *bads])
+        for c in plan_cells:  # the goal check at H - 1, always there
+            for dx, dy in offsets if goal_offsets is None else goal_offsets:
+                d = (c[0] + dx, c[1] + dy)
+                if inst.on_grid(d):
+                    cnf.append([-x(i, H - 1, c), pool.id(("ok", i, H - 1, d))])
 
         def reach(t: int, c: Cell, f: int, i: int = i) -> int:
             return pool.id(("reach", i, t, c, f))
