@@ -152,6 +152,10 @@ def test_pipeline_refuses_with_the_proof_where_no_covering_plan_exists():
     # thesis_4_5_1 at its own step length: 20 steps are too few for the meetings it needs
     with pytest.raises(InputError, match="no grid plan of 21 positions"):
         plan_grid(load_scenario("thesis_4_5_1"))
+    near = load_scenario("thesis_4_5_1").to_dict()
+    near.update(name="near", d_max=0.4)
+    with pytest.raises(InputError, match=r"d_max = 0\.4 m is below the grid's cell"):
+        plan_grid(Scenario.from_dict(near))
     bad = Scenario.from_dict(dict(SMALL_SCENARIO, schedule=[]))
     with pytest.raises(InputError, match="cell size must be positive"):
         discretize(bad, cell=0.0)

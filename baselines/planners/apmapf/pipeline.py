@@ -197,11 +197,17 @@ def plan_grid(scenario: Scenario) -> GridPlan:
     centre). So with the meetings as the schedule, every window of the continuous plan (cell
     centres; the robots wait one step at the exact start and goal) is safe: a continuous
     intrusion would be a covering attack. The audit checks this again. Raises ``InputError``
-    when the SAT solver proves that no such plan of ``T + 1`` positions exists."""
+    when the SAT solver proves that no such plan of ``T + 1`` positions exists, or when
+    ``d_max`` is below one cell (robots one cell apart could not co-observe)."""
     from baselines.planners.apmapf.grid import disk_offsets, find_covering_attack
     from baselines.planners.apmapf.synth import solve_horizon
 
     cell = scenario.step_length
+    if scenario.d_max < cell - 1e-12:
+        raise InputError(
+            f"d_max = {scenario.d_max:g} m is below the grid's cell of v_max dt = {cell:g} m: "
+            "robots one cell apart would not be within co-observation range"
+        )
     inst, grid = discretize(scenario, cell)
     offsets = disk_offsets(scenario.d_max, cell)
     goal = disk_offsets(scenario.goal_radius + cell / math.sqrt(2), cell)
