@@ -145,21 +145,9 @@ def test_plan_command_apmapf_admm_synthesizes_the_schedule(tmp_path, capsys):
     """``--planner apmapf+admm`` on a generated world with no schedule: the grid plan's
     meetings become the co-observations, and the written plan audits secure."""
     from secenv.security import audit
-    from secenv.worlds import random_world
+    from tests.planners.conftest import grid_world_file
 
-    world = random_world(
-        2,
-        size=6.0,
-        horizon=12,
-        teams=2,
-        robots_per_team=1,
-        cameras=False,
-        meet=1.0,
-        forbidden=2,
-        clearance=0.4,
-    )
-    spec = {**world.scenario.to_dict(), "schedule": []}
-    (tmp_path / "w.yaml").write_text(json.dumps(spec))
+    grid_world_file(tmp_path / "w.yaml")
     out = tmp_path / "p.json"
     args = ["plan", str(tmp_path / "w.yaml"), "--planner", "apmapf+admm", "-o", str(out)]
     assert main(args) == 0

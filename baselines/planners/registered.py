@@ -66,6 +66,36 @@ def _schedule(scenario: Scenario, coobs: Any) -> list[dict[str, Any]]:
     return schedule
 
 
+def _stage_bars(
+    progress: ProgressFn | None, label: str, max_iter: int
+) -> Callable[[dict[str, float]], None] | None:
+    """The ADMM's per-iteration callback as progress bars, one per stage (``None`` without
+    ``progress``)."""
+    if progress is None:
+        return None
+    stage = {"k": 0}
+
+    def on_iteration(entry: dict[str, float]) -> None:
+        if entry["stage"] != stage["k"]:  # a new stage: a new bar
+            stage["k"] = entry["stage"]
+            progress(Progress(0, None, f"stage {entry['stage']:g} of {entry['stages']:g}"))
+        progress(
+            Progress(
+                int(entry["iter"]),
+                max_iter,
+                f"{label} stage {entry['stage']:g}/{entry['stages']:g}",
+                {
+                    "obj": f"{entry['objective']:.3f}",
+                    "r": f"{entry['primal']:.1e}",
+                    "rho": f"{entry['rho']:.2g}",
+                    "ok": bool(entry["feasible"]),
+                },
+            )
+        )
+
+    return on_iteration
+
+
 def _check_limits(s: Mapping[str, Any]) -> None:
     """The ADMM's ``max_iter`` and ``time_budget`` settings, or an ``InputError`` naming them."""
     if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int):
@@ -157,28 +187,7 @@ class ADMMPlanner:
         schedule = _schedule(scenario, s["coobs"])
         margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=budget)
-        on_iteration: Callable[[dict[str, float]], None] | None = None
-        if progress is not None:
-            stage = {"k": 0}
-
-            def on_iteration(entry: dict[str, float]) -> None:
-                if entry["stage"] != stage["k"]:  # a new stage: a new bar
-                    stage["k"] = entry["stage"]
-                    progress(Progress(0, None, f"stage {entry['stage']:g} of {entry['stages']:g}"))
-                progress(
-                    Progress(
-                        int(entry["iter"]),
-                        cfg.max_iter,
-                        f"{name} {scenario.name} stage {entry['stage']:g}/{entry['stages']:g}",
-                        {
-                            "obj": f"{entry['objective']:.3f}",
-                            "r": f"{entry['primal']:.1e}",
-                            "rho": f"{entry['rho']:.2g}",
-                            "ok": bool(entry["feasible"]),
-                        },
-                    )
-                )
-
+        on_iteration = _stage_bars(progress, f"{name} {scenario.name}", cfg.max_iter)
         try:
             return plan_admm(
                 scenario,
@@ -340,20 +349,9 @@ class APMAPFPlanner:
         _check_limits(s)
         scenario = source.scenario if isinstance(source, Plan) else source
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=s["time_budget"])
-        on_iteration: Callable[[dict[str, float]], None] | None = None
         if progress is not None:
             progress(Progress(0, None, f"apmapf {scenario.name}: grid plan (SAT)"))
-
-            def on_iteration(entry: dict[str, float]) -> None:
-                progress(
-                    Progress(
-                        int(entry["iter"]),
-                        cfg.max_iter,
-                        f"apmapf+admm {scenario.name} stage {entry['stage']:g}/{entry['stages']:g}",
-                        {"obj": f"{entry['objective']:.3f}", "r": f"{entry['primal']:.1e}"},
-                    )
-                )
-
+        on_iteration = _stage_bars(progress, f"apmapf+admm {scenario.name}", cfg.max_iter)
         return plan_apmapf_admm(scenario, cfg, on_iteration, strategy=s["strategy"])
 
     def summary_lines(self, plan: Plan) -> list[str]:

@@ -41,12 +41,7 @@ from secenv.scenario import Scenario
 class RobotsParallel(ParallelEnv):
     """The robots as agents; the attacker played by a fixed policy (module docstring)."""
 
-    metadata: ClassVar[dict[str, Any]] = {
-        "name": "secenv_robots_v0",
-        "render_modes": ["rgb_array", "human"],
-        "render_fps": 4,
-        "is_parallelizable": True,
-    }
+    metadata: ClassVar[dict[str, Any]] = {**SecEnvParallel.metadata, "name": "secenv_robots_v0"}
 
     def __init__(
         self,

@@ -1,8 +1,6 @@
 """Grid to continuous (Sec. 4.5.1): discretization against dense sampling, the schedule a grid
 plan implies, plans that end at their goals, and the end-to-end pipeline's honest refusal."""
 
-import json
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -18,6 +16,7 @@ from baselines.planners.apmapf.pipeline import (
 )
 from secenv.errors import InputError
 from secenv.scenario import Scenario, load_scenario
+from tests.planners.conftest import GRID_WORLD, grid_world_file
 from tests.planners.conftest import SMALL as SMALL_SCENARIO
 
 
@@ -129,17 +128,7 @@ def test_every_covering_grid_plan_audits_secure(seed):
     from secenv.security import audit
     from secenv.worlds import random_world
 
-    world = random_world(
-        seed,
-        size=6.0,
-        horizon=12,
-        teams=2,
-        robots_per_team=1,
-        cameras=False,
-        meet=1.0,
-        forbidden=2,
-        clearance=0.4,
-    )
+    world = random_world(seed, **GRID_WORLD)
     try:
         g = plan_grid(world.scenario)
     except InputError as exc:
@@ -163,21 +152,8 @@ def test_pipeline_refuses_with_the_proof_where_no_covering_plan_exists():
 
 def test_pipeline_figure_draws_the_grid_plan_and_the_continuous_plan(tmp_path):
     from baselines.planners.apmapf.figure import main
-    from secenv.worlds import random_world
 
-    world = random_world(
-        2,
-        size=6.0,
-        horizon=12,
-        teams=2,
-        robots_per_team=1,
-        cameras=False,
-        meet=1.0,
-        forbidden=2,
-        clearance=0.4,
-    )
-    path = tmp_path / "w.json"
-    path.write_text(json.dumps({**world.scenario.to_dict(), "schedule": []}))
+    path = grid_world_file(tmp_path / "w.json")
     out = tmp_path / "fig.png"
     assert main(["--scenario", str(path), "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000

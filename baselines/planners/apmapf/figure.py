@@ -2,10 +2,13 @@
 continuous plan the secured ADMM makes of it, with its audited windows.
 
     .venv/bin/python -m baselines.planners.apmapf.figure [--out docs/results/apmapf_pipeline.png]
+        [--plan-out PLAN.json]
 
 draws the pipeline on the generated world of the README (three forbidden regions, no
 schedule): ``random_world(6, teams=2, robots_per_team=1, cameras=False, meet=1.0,
-forbidden=3, clearance=0.5)``, or on a scenario file given with ``--scenario``.
+forbidden=3, clearance=0.5)``, or on a scenario file given with ``--scenario``. It prints the
+grid stage (SAT time, co-observations) and the ADMM stage (time, iterations, objective, audit);
+``--plan-out`` keeps the plan, for ``secenv evaluate`` (the README's 1,000-episode figures).
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/results/apmapf_pipeline.png")
     ap.add_argument("--scenario", default=None, help="a scenario file or shipped name")
+    ap.add_argument("--plan-out", default=None, help="where to write the secured plan")
     args = ap.parse_args(argv)
     from baselines.planners.apmapf.pipeline import plan_apmapf_admm, plan_grid
     from secenv.scenario import load_scenario
@@ -100,10 +104,26 @@ def main(argv: list[str] | None = None) -> int:
         scenario = random_world(seed, **{k: v for k, v in WORLD.items() if k != "seed"}).scenario
     else:
         scenario = load_scenario(args.scenario)
+    import time
+
+    from secenv.security import audit
+
+    t0 = time.perf_counter()
     grid = plan_grid(scenario)
-    plan = plan_apmapf_admm(scenario)
+    t1 = time.perf_counter()
+    plan = plan_apmapf_admm(scenario, grid=grid)
+    t2 = time.perf_counter()
+    m = plan.metadata
+    print(
+        f"grid plan: {grid.instance.size} x {grid.instance.size} cells, SAT in {t1 - t0:.1f} s, "
+        f"{len(grid.schedule)} co-observations; ADMM: {t2 - t1:.1f} s, {m['iterations']} "
+        f"iterations, converged {m['converged']}, objective {m['objective']:.3f}; audit "
+        f"{'secure' if audit(plan).secure else 'NOT SECURE'}"
+    )
     draw_pipeline(scenario, grid, plan).savefig(args.out, dpi=80)
     print(f"wrote {args.out}")
+    if args.plan_out:
+        print(f"wrote {plan.save(args.plan_out)}")
     return 0
 
 

@@ -184,11 +184,17 @@ def find_attack(inst: GridInstance, plan: Sequence[Sequence[Cell]], i: int) -> P
         layer = nxt
         if not layer:
             return None
-    end = next((s for s in layer if s[1]), None)
+    return _entered_path(parents)
+
+
+def _entered_path(parents: list[dict[tuple[Cell, bool], tuple[Cell, bool] | None]]) -> Path_ | None:
+    """The cells of a path to a final state that has entered a safe, traced back through the
+    time-expanded search's ``parents`` (one dict per time), or ``None`` when there is none."""
+    end = next((s for s in parents[-1] if s[1]), None)
     if end is None:
         return None
     path = [end]
-    for t in range(H - 1, 0, -1):
+    for t in range(len(parents) - 1, 0, -1):
         path.append(parents[t][path[-1]])
     return tuple(s[0] for s in reversed(path))
 
@@ -335,10 +341,4 @@ def find_covering_attack(
                     nxt[state] = (c, flag)
         parents.append(nxt)
         layer = nxt
-    end = next((s for s in layer if s[1]), None)
-    if end is None:
-        return None
-    path = [end]
-    for t in range(H - 1, 0, -1):
-        path.append(parents[t][path[-1]])
-    return tuple(s[0] for s in reversed(path))
+    return _entered_path(parents)

@@ -234,15 +234,17 @@ def plan_apmapf_admm(
     settings: ADMMSettings | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
     strategy: str = "continuation",
+    grid: GridPlan | None = None,
 ) -> Plan:
     """Sec. 4.5.1 end to end: the grid plan of :func:`plan_grid` (its schedule and initial
     trajectories; the scenario's own schedule is not used), then the secured ADMM planner from
     it (default strategy), which makes it information-optimal under reachability constraints.
     The ADMM keeps its best feasible iterate; when it finds none, its error is raised (the grid
-    plan, secure by itself, is in :func:`plan_grid`)."""
+    plan, secure by itself, is in :func:`plan_grid`). ``grid``: that grid plan, when the caller
+    has made it already."""
     from baselines.planners.admm import plan_admm
 
-    g = plan_grid(scenario)
+    g = plan_grid(scenario) if grid is None else grid
     out = plan_admm(
         scenario,
         schedule=g.schedule,

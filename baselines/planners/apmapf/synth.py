@@ -85,53 +85,79 @@ def reference_lower_bound(inst: GridInstance) -> int:
     return worst
 
 
+class _PlanCNF:
+    """The valid-plan part of both encodings: ``x[i,t,c]`` (robot ``i`` in plan cell ``c`` at
+    ``t``), exactly one per ``(i, t)``, the start, the moves, the goal (at ``H - 1`` with
+    ``end_at_goal``, else at some time; ``hold_ends``: also at ``H - 2``, and the start at
+    ``t = 1``), at most one robot per cell and time; and the decoder of a model."""
+
+    def __init__(
+        self, inst: GridInstance, H: int, end_at_goal: bool, hold_ends: bool = False
+    ) -> None:
+        from pysat.card import CardEnc, EncType
+        from pysat.formula import IDPool
+
+        self.pool = IDPool()
+        self.cnf: list[list[int]] = []
+        self.inst, self.H = inst, H
+        self.plan_cells = inst.cells()
+        self.free = set(self.plan_cells)
+        x, cnf = self.x, self.cnf
+        for i in range(inst.robots):
+            for t in range(H):
+                lits = [x(i, t, c) for c in self.plan_cells]
+                card = CardEnc.equals(lits, 1, vpool=self.pool, encoding=EncType.seqcounter)
+                cnf.extend(card.clauses)
+            cnf.append([x(i, 0, inst.starts[i])])
+            for t in range(H - 1):
+                for c in self.plan_cells:
+                    cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
+            if end_at_goal:
+                cnf.append([x(i, H - 1, inst.goals[i])])
+            else:
+                cnf.append([x(i, t, inst.goals[i]) for t in range(H)])
+            if hold_ends and H >= 3:
+                cnf.append([x(i, 1, inst.starts[i])])
+                cnf.append([x(i, H - 2, inst.goals[i])])
+        for t in range(H):
+            for c in self.plan_cells:
+                for i in range(inst.robots):
+                    for j in range(i + 1, inst.robots):
+                        cnf.append([-x(i, t, c), -x(j, t, c)])
+
+    def x(self, i: int, t: int, c: Cell) -> int:
+        return self.pool.id(("x", i, t, c))
+
+    def near(self, c: Cell) -> list[Cell]:
+        """Plan cells within Manhattan distance 1 of ``c``."""
+        return [
+            d
+            for d in ((c[0] + a, c[1] + b) for a, b in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)))
+            if d in self.free
+        ]
+
+    def decode(self, model: list[int]) -> tuple[tuple[Cell, ...], ...]:
+        true = {v for v in model if v > 0}
+        return tuple(
+            tuple(
+                next(c for c in self.plan_cells if self.x(i, t, c) in true) for t in range(self.H)
+            )
+            for i in range(self.inst.robots)
+        )
+
+
 def encode(
     inst: GridInstance, H: int, end_at_goal: bool = False
 ) -> tuple[list[list[int]], Callable[[list[int]], tuple]]:
     """The CNF of horizon ``H`` (see the module docstring) and a decoder from a model to the
     plan. ``end_at_goal``: every robot is at its goal at ``t = H - 1`` (not only at some time;
     the continuous pipeline needs it, :mod:`~baselines.planners.apmapf.pipeline`)."""
-    from pysat.card import CardEnc, EncType
-    from pysat.formula import IDPool
-
-    pool = IDPool()
-    cnf: list[list[int]] = []
-    R = inst.robots
-    plan_cells = inst.cells()
-    free = set(plan_cells)
+    base = _PlanCNF(inst, H, end_at_goal)
+    pool, cnf, x, near, free = base.pool, base.cnf, base.x, base.near, base.free
+    R, plan_cells = inst.robots, base.plan_cells
     every = [
         (x, y) for x in range(inst.size) for y in range(inst.size) if (x, y) not in inst.obstacles
     ]
-
-    def x(i: int, t: int, c: Cell) -> int:
-        return pool.id(("x", i, t, c))
-
-    def near(c: Cell) -> list[Cell]:  # plan cells within distance 1 of c
-        return [
-            d
-            for d in ((c[0] + a, c[1] + b) for a, b in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)))
-            if d in free
-        ]
-
-    # a valid plan
-    for i in range(R):
-        for t in range(H):
-            lits = [x(i, t, c) for c in plan_cells]
-            card = CardEnc.equals(lits, 1, vpool=pool, encoding=EncType.seqcounter)
-            cnf.extend(card.clauses)
-        cnf.append([x(i, 0, inst.starts[i])])
-        for t in range(H - 1):
-            for c in plan_cells:
-                cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
-        if end_at_goal:
-            cnf.append([x(i, H - 1, inst.goals[i])])
-        else:
-            cnf.append([x(i, t, inst.goals[i]) for t in range(H)])
-    for t in range(H):
-        for c in plan_cells:
-            for i in range(R):
-                for j in range(i + 1, R):
-                    cnf.append([-x(i, t, c), -x(j, t, c)])
     # no attack on any robot
     for i in range(R):
         others = [j for j in range(R) if j != i]
@@ -163,14 +189,7 @@ def encode(
         for c in every:
             cnf.append([-reach(H - 1, c, 1)])
 
-    def decode(model: list[int]) -> tuple[tuple[Cell, ...], ...]:
-        true = {v for v in model if v > 0}
-        return tuple(
-            tuple(next(c for c in plan_cells if x(i, t, c) in true) for t in range(H))
-            for i in range(R)
-        )
-
-    return cnf, decode
+    return cnf, base.decode
 
 
 def encode_covering(
@@ -183,43 +202,10 @@ def encode_covering(
     """The CNF of horizon ``H`` for the covering attacker (module docstring): a model is a
     valid plan that ends at the goals with no covering attack, and a decoder to the plan
     (``goal_offsets``: the goal check's cells at ``H - 1``, default ``offsets``)."""
-    from pysat.card import CardEnc, EncType
-    from pysat.formula import IDPool
-
-    pool = IDPool()
-    cnf: list[list[int]] = []
-    R = inst.robots
-    plan_cells = inst.cells()
-    free = set(plan_cells)
+    base = _PlanCNF(inst, H, end_at_goal=True, hold_ends=hold_ends)
+    pool, cnf, x, near = base.pool, base.cnf, base.x, base.near
+    R, plan_cells = inst.robots, base.plan_cells
     every = [(x, y) for x in range(inst.size) for y in range(inst.size)]
-
-    def x(i: int, t: int, c: Cell) -> int:
-        return pool.id(("x", i, t, c))
-
-    def near(c: Cell) -> list[Cell]:  # plan cells within distance 1 of c
-        return [
-            d
-            for d in ((c[0] + a, c[1] + b) for a, b in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)))
-            if d in free
-        ]
-
-    for i in range(R):
-        for t in range(H):
-            lits = [x(i, t, c) for c in plan_cells]
-            cnf.extend(CardEnc.equals(lits, 1, vpool=pool, encoding=EncType.seqcounter).clauses)
-        cnf.append([x(i, 0, inst.starts[i])])
-        for t in range(H - 1):
-            for c in plan_cells:
-                cnf.append([-x(i, t, c), *[x(i, t + 1, d) for d in inst.steps(c)]])
-        cnf.append([x(i, H - 1, inst.goals[i])])
-        if hold_ends and H >= 3:
-            cnf.append([x(i, 1, inst.starts[i])])
-            cnf.append([x(i, H - 2, inst.goals[i])])
-    for t in range(H):
-        for c in plan_cells:
-            for i in range(R):
-                for j in range(i + 1, R):
-                    cnf.append([-x(i, t, c), -x(j, t, c)])
     # inD[j,t,d]: d is within d_max of j's planned cell centre (forced true where it is)
     for j in range(R):
         for t in range(1, H - 1):
@@ -269,14 +255,7 @@ def encode_covering(
         for c in every:
             cnf.append([-reach(H - 1, c, 1)])
 
-    def decode(model: list[int]) -> tuple[tuple[Cell, ...], ...]:
-        true = {v for v in model if v > 0}
-        return tuple(
-            tuple(next(c for c in plan_cells if x(i, t, c) in true) for t in range(H))
-            for i in range(R)
-        )
-
-    return cnf, decode
+    return cnf, base.decode
 
 
 def solve_horizon(
