@@ -106,6 +106,14 @@ class AttackerPolicy(Protocol):
 AttackerFactory = Callable[["Plan"], AttackerPolicy]
 
 
+class RobotsPolicy(Protocol):
+    """Robot observations ``(B, N, Dr)`` to actions ``(B, N, 2)`` (a NaN row: that robot
+    follows the built-in defender), as the PettingZoo robots would act; the CBF filter and the
+    checks apply to them as to any robot command (:mod:`secenv.env.attacker`)."""
+
+    def __call__(self, obs: NDArray[np.float32]) -> Array: ...
+
+
 @runtime_checkable
 class AttackerFamily(Protocol):
     """Attackers named ``NAME:ARGUMENT`` on the command line (a trained model's path)."""

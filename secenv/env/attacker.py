@@ -1,9 +1,13 @@
 """The attacker's views: a single-agent Gymnasium env and an SB3 ``VecEnv`` over the batch.
 
-Robots follow their plan (reference tracking through the CBF filter); the learner is the
-attacker, with the observation, action ``[vx, vy, engage]`` and reward of
-:mod:`secenv.env.batched`. Episodes always have a compromised robot: drawn per episode from the
-scenario's attacker settings (``compromised="scenario"``, default) or fixed by name.
+Robots follow their plan (reference tracking through the CBF filter) under the built-in
+defender, or a robots policy given as ``robots=`` (for instance learned robots, to train an
+attacker against them): robot observations ``(B, N, Dr)`` to actions ``(B, N, 2)``, a NaN row
+leaving that robot to the defender (:class:`secenv.contracts.RobotsPolicy`); the CBF filter and
+the checks are the same either way. The learner is the attacker, with the observation, action
+``[vx, vy, engage]`` and reward of :mod:`secenv.env.batched`. Episodes always have a
+compromised robot: drawn per episode from the scenario's attacker settings
+(``compromised="scenario"``, default) or fixed by name.
 
 :class:`AttackerVecEnv` steps ``num_envs`` episodes in one :class:`BatchedEnv` (no subprocesses,
 no SuperSuit) and resets finished entries on its own, SB3-style: the returned observation of a
@@ -22,6 +26,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
+from secenv.contracts import RobotsPolicy
 from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv
 from secenv.plan import Plan
@@ -39,17 +44,38 @@ def _check_attacker(**options: Any) -> None:
         raise ValueError("the attacker views need a compromised robot")
 
 
+def _check_robots(robots: Any) -> RobotsPolicy | None:
+    if robots is not None and not callable(robots):
+        raise ValueError(
+            f"robots must be a policy robot obs (B, N, Dr) -> (B, N, 2), got {robots!r}"
+        )
+    return robots
+
+
+def _robot_actions(env: BatchedEnv, robots: RobotsPolicy | None, obs: NDArray[np.float32]) -> Any:
+    """The robots policy's actions on ``obs``, checked (``None``: the defender drives)."""
+    if robots is None:
+        return None
+    return check_batch_action(robots(obs), (env.batch_size, env.n, 2), "robot")
+
+
 class AttackerEnv(gym.Env):
     """Single-agent Gymnasium env of the attacker (see the module docstring)."""
 
     metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
 
     def __init__(
-        self, scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
+        self,
+        scenario: Scenario | str | None = None,
+        plan: Plan | str | None = None,
+        robots: RobotsPolicy | None = None,
+        **options: Any,
     ) -> None:
         _check_attacker(**options)
+        self.robots = _check_robots(robots)
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.observation_space, self.action_space = _spaces(self._env)
+        self._robot_obs: NDArray[np.float32] | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -58,11 +84,15 @@ class AttackerEnv(gym.Env):
         if seed is None:
             seed = int(self.np_random.integers(2**31))
         out = self._env.reset([seed])
+        self._robot_obs = out.robot_obs
         return out.attacker_obs[0], {"compromised": int(self._env.state.compromised[0])}
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
+        if self._robot_obs is None:
+            raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(1, 3)
-        out = self._env.step(None, a)
+        out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
+        self._robot_obs = out.robot_obs
         info = {"alarms": len(out.alarms), "intruded": bool(out.intruded[0].any())}
         if out.done[0]:
             info["undetected_intrusion"] = bool(
@@ -112,10 +142,13 @@ class AttackerVecEnv(InProcessVecEnv):
         scenario: Scenario | str | None = None,
         plan: Plan | str | None = None,
         seed: int = 0,
+        robots: RobotsPolicy | None = None,
         **options: Any,
     ) -> None:
         _check_attacker(**options)
+        self.robots = _check_robots(robots)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
+        self._robot_obs: NDArray[np.float32] | None = None
         obs, act = _spaces(self._env)
         super().__init__(num_envs, obs, act)
         self._seed_seq = np.random.SeedSequence(seed)
@@ -132,6 +165,7 @@ class AttackerVecEnv(InProcessVecEnv):
 
     def reset(self) -> NDArray[np.float32]:
         out = self._env.reset(self._next_seeds(self.num_envs))
+        self._robot_obs = out.robot_obs
         self._episode_return[:] = 0
         self._episode_len[:] = 0
         return out.attacker_obs.copy()
@@ -144,8 +178,10 @@ class AttackerVecEnv(InProcessVecEnv):
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         if self._actions is None:
             raise RuntimeError("step_async() first")
-        out = self._env._step(None, self._actions)  # checked and clipped by step_async
+        ra = _robot_actions(self._env, self.robots, self._robot_obs)
+        out = self._env._step(ra, self._actions)  # checked and clipped by step_async
         self._actions = None
+        self._robot_obs = out.robot_obs
         obs = out.attacker_obs.copy()
         rew = out.attacker_reward.astype(np.float32)
         dones = out.done.copy()
@@ -164,8 +200,9 @@ class AttackerVecEnv(InProcessVecEnv):
                         "l": int(self._episode_len[i]),
                     },
                 }
-            _, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
+            robot_fresh, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
             obs[idx] = fresh[idx]
+            self._robot_obs = robot_fresh
             self._episode_return[idx] = 0
             self._episode_len[idx] = 0
         return obs, rew, dones, infos

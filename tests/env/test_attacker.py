@@ -33,3 +33,64 @@ def test_ppo_runs_on_the_vector_env():
     model.learn(64)
     action, _ = model.predict(AttackerEnv().reset(seed=0)[0])
     assert action.shape == (3,)
+
+
+def _seeds(seed: int, k: int) -> list[int]:
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(k)]
+
+
+def test_robots_policy_drives_the_robots_of_the_attacker_view():
+    """``robots=``: the policy sees the current robot observations (across autoresets), its
+    actions drive the robots as in the batched env, and all-NaN rows are the defender."""
+    from secenv.env.batched import BatchedEnv
+
+    B = 3
+    seen = []
+
+    def east(obs):
+        assert np.array_equal(obs, v._env.observations()[0])  # the current observations
+        seen.append(obs.shape)
+        return np.tile([1.0, 0.2], (*obs.shape[:2], 1))
+
+    v = AttackerVecEnv(B, seed=1, robots=east)
+    ref = BatchedEnv(batch_size=B)
+    v.reset()
+    ref.reset(_seeds(1, B))
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # one whole episode: the views agree step by step
+        a = rng.uniform(-1, 1, (B, 3))
+        v.step(a)
+        out = ref.step(np.tile([1.0, 0.2], (B, ref.n, 1)), a)
+        if not out.done.all():  # at the end the vector env has reset its entries
+            assert np.allclose(v._env.state.pos, ref.state.pos)
+    v.step(rng.uniform(-1, 1, (B, 3)))  # after the autoreset, fresh observations again
+    assert len(seen) == 21 and seen[0] == (B, ref.n, seen[0][2])
+
+    nan = AttackerVecEnv(B, seed=2, robots=lambda o: np.full((*o.shape[:2], 2), np.nan))
+    plain = AttackerVecEnv(B, seed=2)
+    nan.reset(), plain.reset()
+    for _ in range(10):
+        a = rng.uniform(-1, 1, (B, 3))
+        o1, r1, _, _ = nan.step(a)
+        o2, r2, _, _ = plain.step(a)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+
+    single = AttackerEnv(robots=lambda o: np.tile([1.0, 0.2], (*o.shape[:2], 1)))
+    one = BatchedEnv(batch_size=1)
+    single.reset(seed=0)
+    one.reset([0])
+    for _ in range(5):
+        single.step(np.array([0.5, -0.5, 1.0]))
+        one.step(np.tile([1.0, 0.2], (1, one.n, 1)), np.array([[0.5, -0.5, 1.0]]))
+        assert np.allclose(single._env.state.pos, one.state.pos)
+
+
+def test_robots_policy_errors_are_clear():
+    import pytest
+
+    with pytest.raises(ValueError, match="robots must be a policy"):
+        AttackerVecEnv(2, robots="learned")
+    v = AttackerVecEnv(2, robots=lambda o: np.zeros((2, 1)))
+    v.reset()
+    with pytest.raises(ValueError, match="robot actions must have shape"):
+        v.step(np.zeros((2, 3)))
