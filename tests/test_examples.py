@@ -45,3 +45,23 @@ def test_supersuit_robots_share_one_policy(capsys):
     assert set(out) == {"learned", "defender"}
     assert all(row["intrusions"] == 0 for row in out.values())  # the honest attacker
     assert "trained with one shared PPO policy for 256 timesteps" in capsys.readouterr().out
+
+
+def test_torchrl_mappo(capsys):
+    pytest.importorskip("torchrl")
+    rows = _example("torchrl_mappo").main(
+        "--iterations 2 --frames 40 --minibatch 20 --epochs 1 --episodes 4".split()
+    )
+    assert [r["iteration"] for r in rows] == [0, 1]
+    assert all(r["loss_critic"] >= 0 for r in rows)
+    out = capsys.readouterr().out
+    assert "TorchRL MAPPO: 5 robots, one shared actor" in out
+    assert "MAPPO seed 0       vs oracle: tasks served" in out
+
+
+def test_rllib_multiagent(capsys):
+    pytest.importorskip("ray.rllib")
+    rows = _example("rllib_multiagent").main(["--iterations", "1", "--batch", "40"])
+    assert rows[0]["steps"] >= 40
+    assert rows[0]["robots"] == rows[0]["robots"]  # a number: a robot episode was completed
+    assert "RLlib PPO: policies robots and attacker trained" in capsys.readouterr().out

@@ -72,6 +72,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.check_filter import CheckFilter
+from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
 from secenv.errors import ConfigError, check_int, check_number
 from secenv.plan import Plan, atomic_write_text, load_plan
@@ -196,9 +197,11 @@ def _check(option: bool | str, plan: Plan) -> CheckFilter | ChainFilter | None:
 class _Validation(BaseCallback):
     """At every checkpoint: score the current policy on validation episodes; keep the best."""
 
-    def __init__(self, plan: Plan, check: Any, episodes: int, every: int, out: Path) -> None:
+    def __init__(
+        self, plan: Plan, check: Any, episodes: int, every: int, out: Path, robots: Any = None
+    ) -> None:
         super().__init__()
-        self.plan, self.check, self.episodes = plan, check, episodes
+        self.plan, self.check, self.episodes, self.robots = plan, check, episodes, robots
         self.every, self.out = every, out
         self.best: tuple[float, float] | None = None
         self.best_steps = -1
@@ -215,7 +218,7 @@ class _Validation(BaseCallback):
             act = np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
             if self.check is not None:
                 act = self.check(out.attacker_obs, act)
-            out = env.step(None, act)
+            out = env.step(None if self.robots is None else self.robots(out.robot_obs), act)
         st = env.state
         undetected = env.core.undetected_intrusion(st)
         detected = env.engaged & (st.last_alarm >= 0)
@@ -311,12 +314,17 @@ class _Checkpoint(BaseCallback):
 _RESUMABLE = ("timesteps", "checkpoint_every", "torch_threads")
 
 
-def _check_run(out: Path, plan: Plan, config: TrainingConfig) -> None:
-    """Refuse to resume a run folder made for another plan or with other settings."""
+def _check_run(out: Path, plan: Plan, config: TrainingConfig, robots: str = "defender") -> None:
+    """Refuse to resume a run folder made for another plan, other robots or settings."""
     f = out / "run.json"
     if not f.exists():
         return
     run = json.loads(f.read_text())
+    if run.get("robots", "defender") != robots:
+        raise ValueError(
+            f"{out} holds a run against robots {run.get('robots', 'defender')!r}, not "
+            f"{robots!r}: use another --out"
+        )
     if run.get("plan_digest") != plan.digest():
         raise ValueError(
             f"{out} holds a run on plan {str(run.get('plan_digest'))[:12]}, not on this plan "
@@ -352,17 +360,32 @@ def new_model(env: VecEnv, config: Any, tensorboard_log: str | None = None) -> P
 
 
 def train(
-    config: TrainingConfig, out: str | Path, resume: bool = False, progress: bool = True
+    config: TrainingConfig,
+    out: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    robots: RobotsPolicy | None = None,
 ) -> Path:
-    """Train (or resume) a PPO attacker; returns the path of ``model.zip``."""
+    """Train (or resume) a PPO attacker; returns the path of ``model.zip``.
+
+    ``robots``: a robots policy the attacker is trained against (learned robots, for
+    instance; :class:`secenv.contracts.RobotsPolicy`), in training and validation alike;
+    ``None``: the built-in defender. Its name (``robots.name``, else its type) is recorded in
+    ``run.json`` and ``model.json``, and a resumed run must name the same.
+    """
     import torch
 
     torch.set_num_threads(config.torch_threads)
     out = Path(out)
     plan = _resolve_plan(config.plan)
     env: VecEnv = AttackerVecEnv(
-        config.n_envs, plan=plan, seed=config.seed, attacker_shaping=config.attacker_shaping
+        config.n_envs,
+        plan=plan,
+        seed=config.seed,
+        robots=robots,
+        attacker_shaping=config.attacker_shaping,
     )
+    robots_name = "defender" if robots is None else getattr(robots, "name", type(robots).__name__)
     check = make_filter(config.check_filter, plan, config.action_prior)
     if check is not None:
         env = _Filtered(env, check)
@@ -370,12 +393,10 @@ def train(
     tb = str(out / "tb") if find_spec("tensorboard") else None
     start = 0
     if resume:
-        _check_run(out, plan, config)
+        _check_run(out, plan, config, robots_name)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(
-        out / "run.json",
-        json.dumps({"plan_digest": plan.digest(), "config": asdict(config)}, indent=1),
-    )
+    run = {"plan_digest": plan.digest(), "config": asdict(config), "robots": robots_name}
+    atomic_write_text(out / "run.json", json.dumps(run, indent=1))
     latest = _latest_checkpoint(ckpt_dir) if resume else None
     if latest is not None:
         model = PPO.load(latest[0], env=env, tensorboard_log=tb)
@@ -391,7 +412,7 @@ def train(
     if config.validation_episodes > 0:
         out.mkdir(parents=True, exist_ok=True)
         every = max(1, config.checkpoint_every // config.n_envs)
-        validation = _Validation(plan, check, config.validation_episodes, every, out)
+        validation = _Validation(plan, check, config.validation_episodes, every, out, robots)
         callbacks.append(validation)
     remaining = max(0, config.timesteps - start)
     if remaining:
@@ -416,6 +437,7 @@ def train(
         "secenv_version": _version(),
         "timesteps": int(model.num_timesteps),
         "config": asdict(config),
+        "robots": robots_name,
         "selected": selected,
     }
     atomic_write_text(out / "model.json", json.dumps(meta, indent=1))

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import as_attacker_policy
+from secenv.contracts import RobotsPolicy, as_attacker_policy
 from secenv.env.batched import BatchedEnv
 from secenv.mapping import InformationField, softmin
 from secenv.plan import Plan
@@ -64,8 +64,16 @@ class Runs:
     examples: list[Episode]
 
 
-def run_batch(plan: Plan, policy: Any, seeds: Sequence[int], defender: str = "assign") -> Runs:
-    """Run one batch of episodes, one per seed, to the horizon."""
+def run_batch(
+    plan: Plan,
+    policy: Any,
+    seeds: Sequence[int],
+    defender: str = "assign",
+    robots: RobotsPolicy | None = None,
+) -> Runs:
+    """Run one batch of episodes, one per seed, to the horizon. ``robots``: a robots policy
+    (:class:`secenv.contracts.RobotsPolicy`, learned robots for instance) that drives the
+    robots each step instead of ``defender`` (its NaN rows are left to the defender)."""
     policy = as_attacker_policy(policy)
     policy.seed_episodes(list(seeds))
     b = len(seeds)
@@ -79,7 +87,7 @@ def run_batch(plan: Plan, policy: Any, seeds: Sequence[int], defender: str = "as
     while True:
         action = np.asarray(policy(out.attacker_obs), dtype=np.float64)
         t = st.t.copy()
-        out = env.step(None, action)
+        out = env.step(None if robots is None else robots(out.robot_obs), action)
         first_attempt = np.where((first_attempt < 0) & out.driven, t, first_attempt)
         positions.append(st.pos.copy())
         alarms += [(a.batch, a.t, env.robot_ids.index(a.robot)) for a in out.alarms]

@@ -1,0 +1,72 @@
+"""MAPPO robots (TorchRL): training runs, the policy drives the batched rollout exactly as the
+PettingZoo robots' view does, and saved robots load to the same actions."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from baselines.defenders.mappo import MappoConfig, load_mappo, train_mappo
+from secenv.env.batched import resolve
+from secenv.errors import ConfigError
+
+PLAN = "thesis_6_6_admm"
+
+
+@pytest.fixture(scope="module")
+def trained():
+    cfg = MappoConfig(iterations=2, frames=40, minibatch=20, epochs=1, seed=3)
+    return train_mappo(PLAN, cfg)
+
+
+def test_training_reports_each_iteration(trained):
+    robots, history = trained
+    assert [h["iteration"] for h in history] == [0, 1]
+    assert all(np.isfinite(h["reward"]) and h["loss_critic"] >= 0 for h in history)
+    assert robots.name == "MAPPO seed 3"
+
+
+def test_rollout_with_robots_matches_the_pettingzoo_view(trained):
+    """``run_batch(robots=...)`` against the robots' own PettingZoo view, stepped by hand with
+    the same policy: the same tasks served, alarms and intrusions, episode by episode."""
+    import secenv
+    from secenv.evaluate.rollout import run_batch
+
+    robots, _ = trained
+    plan = resolve(None, PLAN)
+    seeds = [11, 12, 13]
+    runs = run_batch(plan, lambda o: np.zeros((len(o), 3)), seeds, robots=robots)
+    env = secenv.robots_env(plan=plan, attacker="honest")
+    for k, seed in enumerate(seeds):
+        obs, _ = env.reset(seed=seed)
+        served = alarmed = 0
+        while env.agents:
+            agents = list(obs)
+            act = robots(np.stack([obs[a] for a in agents])[None])[0]
+            obs, _, _, _, infos = env.step(dict(zip(agents, act, strict=True)))
+            served += sum(i["tasks_served"] for i in infos.values())
+            alarmed += env.attacker_info()["alarms"]
+        assert served == runs.served[k]
+        assert (alarmed > 0) == (runs.first_alarm[k] >= 0)
+    assert not runs.undetected.any()
+
+
+def test_saved_robots_load_to_the_same_actions(trained, tmp_path):
+    robots, _ = trained
+    plan = resolve(None, PLAN)
+    path = robots.save(tmp_path / "robots.pt")
+    again = load_mappo(path, plan)
+    obs = np.random.default_rng(0).normal(
+        size=(4, 5, robots.actor.module[0].module[0].n_agent_inputs)
+    )
+    assert np.array_equal(robots(obs.astype(np.float32)), again(obs.astype(np.float32)))
+    assert again.name == robots.name
+    with pytest.raises(ValueError, match="was trained on plan"):
+        load_mappo(path, resolve(None, "thesis_4_5_1_admm"))
+
+
+def test_config_errors_name_the_setting():
+    with pytest.raises(ConfigError, match="minibatch"):
+        MappoConfig(frames=10, minibatch=20)
+    with pytest.raises(ConfigError, match="iterations"):
+        MappoConfig(iterations=0)
