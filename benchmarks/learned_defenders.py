@@ -1,140 +1,174 @@
-"""Learned robots against the built-in defender: tasks, information, false alarms, intrusions.
+"""Learned robots against the built-in defender, with scripted and learned attackers.
 
-Trains the robots of a plan with one shared PPO policy (SuperSuit's vector conversion of
-:func:`secenv.robots_env` + stable-baselines3: independent PPO with parameter sharing), over
-``--seeds`` training seeds, then plays ``--episodes`` episodes per (defender, attacker) cell
-with the learned robots and with the built-in ``AssignmentDefender`` (the env's default
-defender, which drives robots given no action), and prints one row per cell:
+For each world (``--worlds``: shipped plans by name, ``random:K`` for the generated world of
+seed ``K``, ``secenv.worlds.random_world(K, tasks="poisson", teams=2, robots_per_team=2)``):
+
+1. the robots are trained with MAPPO (TorchRL; :mod:`baselines.defenders.mappo`: a shared
+   actor, a centralized critic), one run per seed of ``--seeds``, against the oracle;
+2. for every defender, the built-in ``AssignmentDefender`` and each learned run, a PPO attacker
+   is trained against exactly those robots (:func:`baselines.attackers.ppo.train` with
+   ``robots=``; the project's default attacker settings: chain filter, aim prior, validation),
+   ``--attacker-timesteps`` steps;
+3. every defender plays ``--episodes`` episodes against each attacker: ``honest``, ``oracle``,
+   ``bold`` and ``learned`` (the PPO attacker trained against it), the same seeds for every
+   cell (:func:`secenv.evaluate.rollout.run_batch` with ``robots=``).
+
+Per cell it prints:
 
 * tasks served per episode;
-* information gathered per episode: the sum over steps and robots of the mean measurement
-  information at the robot's position over the field points (eq. 2.4; the ``info_reward``
-  term's quantity);
-* false alarms: the share of episodes with an alarm while the attacker never drove a robot;
+* information: the softmin over the field points of the final information (eq. 2.4 summed over
+  the episode: the planner's objective), per episode;
+* false alarms: the share of episodes with an alarm in which the attacker never drove a robot;
 * undetected intrusions: the share of episodes where a robot entered a forbidden region and no
   alarm came by the end.
 
-The robots' reward is the env's: +1 per task served, -1 per alarm naming the robot, plus
-``--info-reward`` times the information gathered. Every number comes from this run; the learned
-rows give the mean and the range over the training seeds.
+Learned rows give the mean and the range over the training seeds. Every number comes from this
+run; rows are also written to ``--out``/rows.jsonl as they come.
 
-    pip install -e '.[supersuit]'
-    .venv/bin/python benchmarks/learned_defenders.py [--plan thesis_6_6_admm] [--seeds 3]
-        [--timesteps 50000] [--episodes 1000] [--attackers honest,oracle,bold,random]
+    .venv/bin/python benchmarks/learned_defenders.py [--worlds thesis_6_6_admm,random:0]
+        [--seeds 3] [--iterations 40] [--attacker-timesteps 100000] [--episodes 1000]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 try:
-    import supersuit as ss
+    import torchrl  # noqa: F401
 except ImportError:  # a missing library must not print a number
-    sys.exit("supersuit is not installed: pip install -e '.[supersuit]' (the training needs it)")
+    sys.exit("torchrl is not installed: pip install -e '.[dev]' (the MAPPO training needs it)")
+
+from baselines.attackers.ppo import TrainingConfig, load_policy, train
+from baselines.defenders.mappo import MappoConfig, train_mappo
+from secenv import registry
+from secenv.env.batched import BatchedEnv, resolve
+from secenv.evaluate.metrics import cell_metrics
+from secenv.evaluate.rollout import merge, run_batch
+from secenv.plan import Plan
+from secenv.worlds import random_world
+
+EVAL_SEED = 10**7  # evaluation episodes start here (apart from training and validation seeds)
+ATTACKERS = ("honest", "oracle", "bold", "learned")
+MEASURES = (
+    ("tasks_served", "tasks", "{:.2f}"),
+    ("info_softmin", "information", "{:.3f}"),
+    ("false_alarm", "false alarms", "{:.1%}"),
+    ("undetected", "undetected", "{:.1%}"),
+)
 
 
-def play(plan: str, attacker: str, policy, episodes: int, seed: int) -> dict[str, float]:
-    """The four measures over ``episodes`` episodes (module docstring); ``policy`` ``None``:
-    the built-in defender drives the robots."""
-    import secenv
-    from secenv.mapping import InformationField
-
-    env = secenv.robots_env(plan=plan, attacker=attacker)
-    field = InformationField.from_scenario(env.plan.scenario)
-    tasks = info = false_alarm = undetected = 0.0
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        alarms = intrusions = 0
-        driven = False
-        while env.agents:
-            if policy is None:
-                actions = {}
-            else:
-                agents = list(obs)
-                act, _ = policy.predict(np.stack([obs[a] for a in agents]), deterministic=True)
-                actions = dict(zip(agents, act, strict=True))
-            obs, _, _, _, infos = env.step(actions)
-            tasks += sum(i["tasks_served"] for i in infos.values())
-            driven |= any(i["driven"] for i in infos.values())
-            att = env.attacker_info()
-            alarms += att["alarms"]
-            intrusions += att["intrusions"]
-            pos = env.env._env.state.pos  # (1, N, 2)
-            info += float(field.measure(pos).mean(axis=-1).sum())
-        false_alarm += alarms > 0 and not driven
-        undetected += intrusions > 0 and alarms == 0
-    n = float(episodes)
-    return {
-        "tasks": tasks / n,
-        "info": info / n,
-        "false_alarms": false_alarm / n,
-        "undetected": undetected / n,
-    }
+def world(name: str) -> Plan:
+    if name.startswith("random:"):
+        return random_world(int(name[7:]), tasks="poisson", teams=2, robots_per_team=2)
+    return resolve(None, name)
 
 
-def train(plan: str, attacker: str, timesteps: int, seed: int, info_reward: float):
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.utils import set_random_seed
-
-    import secenv
-
-    env = secenv.robots_env(plan=plan, attacker=attacker, info_reward=info_reward)
-    vec = ss.concat_vec_envs_v1(
-        ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0, base_class="stable_baselines3"
+def play(plan: Plan, attacker, robots, episodes: int, batch: int = 250) -> dict[str, float]:
+    """The cell's measures (module docstring) over ``episodes`` seeded episodes."""
+    seeds = list(range(EVAL_SEED, EVAL_SEED + episodes))
+    runs = merge(
+        [
+            run_batch(plan, attacker, seeds[k : k + batch], robots=robots)
+            for k in range(0, episodes, batch)
+        ]
     )
-    set_random_seed(seed)
-    model = PPO("MlpPolicy", vec, n_steps=128, batch_size=128, verbose=0)
-    model.learn(timesteps)
-    return model
+    cell = cell_metrics(plan, plan.scenario.name, "", runs, 0)
+    return {key: getattr(cell, key) for key, _, _ in MEASURES}
+
+
+def learned_attacker(plan: Plan, plan_file: Path, robots, out: Path, timesteps: int, seed: int):
+    """A PPO attacker trained against ``robots`` (``None``: the built-in defender)."""
+    cfg = dataclasses.replace(
+        TrainingConfig.load("default"),
+        plan=str(plan_file),
+        timesteps=timesteps,
+        seed=seed,
+        validation_episodes=100,
+        checkpoint_every=max(4096, timesteps // 4),
+    )
+    model = train(cfg, out, progress=False, robots=robots)
+    return load_policy(model, plan)
+
+
+def fmt(values: list[float], f: str) -> str:
+    v = np.array(values)
+    text = f.format(v.mean())
+    return text + (f" [{f.format(v.min())}-{f.format(v.max())}]" if len(v) > 1 else "")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plan", default="thesis_6_6_admm")
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--timesteps", type=int, default=50_000)
+    ap.add_argument("--worlds", default="thesis_6_6_admm,random:0,random:1")
+    ap.add_argument("--seeds", type=int, default=3, help="MAPPO training seeds per world")
+    ap.add_argument("--iterations", type=int, default=40, help="MAPPO iterations (400 steps)")
+    ap.add_argument("--attacker-timesteps", type=int, default=100_000)
     ap.add_argument("--episodes", type=int, default=1000)
-    ap.add_argument("--attackers", default="honest,oracle,bold,random")
-    ap.add_argument("--train-attacker", default="honest", help="the attacker while training")
-    ap.add_argument("--info-reward", type=float, default=0.0)
+    ap.add_argument("--out", default="runs/learned_defenders")
     args = ap.parse_args()
-    attackers = args.attackers.split(",")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows_file = out / "rows.jsonl"
     t0 = time.perf_counter()
-    models = [
-        train(args.plan, args.train_attacker, args.timesteps, s, args.info_reward)
-        for s in range(args.seeds)
-    ]
-    t_train = time.perf_counter() - t0
-    print(
-        f"{args.plan}: robots trained with one shared PPO policy, {args.timesteps} timesteps x "
-        f"{args.seeds} seeds in {t_train:.0f} s (attacker while training: "
-        f"{args.train_attacker}); {args.episodes} episodes per cell\n"
-    )
-    head = f"{'defender':<22}{'attacker':<9}{'tasks':>20}{'info':>22}{'false alarms':>22}"
-    print(head + f"{'undetected':>22}")
-    for att in attackers:
-        rows = {"AssignmentDefender": [play(args.plan, att, None, args.episodes, 10_000)]}
-        rows["learned (PPO shared)"] = [
-            play(args.plan, att, m, args.episodes, 10_000) for m in models
+    table: list[tuple[str, str, str, dict[str, list[float]]]] = []
+    for name in args.worlds.split(","):
+        plan = world(name)
+        (out / name.replace(":", "_")).mkdir(parents=True, exist_ok=True)
+        plan_file = plan.save(out / name.replace(":", "_") / "plan.json")
+        tw = time.perf_counter()
+        defenders = [("AssignmentDefender", [None])]
+        learned = [
+            train_mappo(plan, MappoConfig(iterations=args.iterations, seed=s))[0]
+            for s in range(args.seeds)
         ]
-        for who, runs in rows.items():
-            cells = []
-            for key, fmt in (
-                ("tasks", "{:.2f}"),
-                ("info", "{:.3f}"),
-                ("false_alarms", "{:.1%}"),
-                ("undetected", "{:.1%}"),
-            ):
-                v = np.array([r[key] for r in runs])
-                text = fmt.format(v.mean())
-                if len(v) > 1:
-                    text += f" [{fmt.format(v.min())}-{fmt.format(v.max())}]"
-                cells.append(f"{text:>22}" if key != "tasks" else f"{text:>20}")
-            print(f"{who:<22}{att:<9}" + "".join(cells))
+        defenders.append((f"MAPPO ({args.seeds} seeds)", learned))
+        t_mappo = time.perf_counter() - tw
+        tw = time.perf_counter()
+        attackers: dict[int, object] = {}
+        for _, runs in defenders:
+            for k, robots in enumerate(runs):
+                tag = "defender" if robots is None else f"mappo{k}"
+                folder = out / name.replace(":", "_") / f"attacker_vs_{tag}"
+                attackers[id(robots)] = learned_attacker(
+                    plan, plan_file, robots, folder, args.attacker_timesteps, seed=k
+                )
+        t_att = time.perf_counter() - tw
+        print(
+            f"\n{name} ({plan.scenario.name}, {BatchedEnv(plan=plan, batch_size=1).n} robots): MAPPO "
+            f"{args.iterations} x 400 steps x {args.seeds} seeds in {t_mappo:.0f} s; a PPO "
+            f"attacker per defender, {args.attacker_timesteps} steps each, in {t_att:.0f} s; "
+            f"{args.episodes} episodes per cell",
+            flush=True,
+        )
+        for att in ATTACKERS:
+            for who, runs in defenders:
+                per: dict[str, list[float]] = {key: [] for key, _, _ in MEASURES}
+                for robots in runs:
+                    policy = (
+                        attackers[id(robots)]
+                        if att == "learned"
+                        else registry.attackers.get(att)(plan)
+                    )
+                    res = play(plan, policy, robots, args.episodes)
+                    for key in per:
+                        per[key].append(res[key])
+                row = {"world": name, "defender": who, "attacker": att, **per}
+                with rows_file.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
+                table.append((name, who, att, per))
+                cells = "".join(f"{fmt(per[k], f):>24}" for k, _, f in MEASURES)
+                print(f"  {who:<20}{att:<9}{cells}", flush=True)
+    print("\n| world | defender | attacker | " + " | ".join(h for _, h, _ in MEASURES) + " |")
+    print("|---" * (3 + len(MEASURES)) + "|")
+    for name, who, att, per in table:
+        cells = " | ".join(fmt(per[k], f) for k, _, f in MEASURES)
+        print(f"| {name} | {who} | {att} | {cells} |")
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     return 0
 
