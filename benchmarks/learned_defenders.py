@@ -139,8 +139,9 @@ def main() -> int:
                     plan, plan_file, robots, folder, args.attacker_timesteps, seed=k
                 )
         t_att = time.perf_counter() - tw
+        n_robots = BatchedEnv(plan=plan, batch_size=1).n
         print(
-            f"\n{name} ({plan.scenario.name}, {BatchedEnv(plan=plan, batch_size=1).n} robots): MAPPO "
+            f"\n{name} ({plan.scenario.name}, {n_robots} robots): MAPPO "
             f"{args.iterations} x 400 steps x {args.seeds} seeds in {t_mappo:.0f} s; a PPO "
             f"attacker per defender, {args.attacker_timesteps} steps each, in {t_att:.0f} s; "
             f"{args.episodes} episodes per cell",
