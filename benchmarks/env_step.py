@@ -108,6 +108,37 @@ def mpe_reference(**options):
     sys.exit(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_v4 or _v3")
 
 
+def time_tensordict(b: int, steps: int) -> tuple[float, float]:
+    """Env-steps/s of the batched TorchRL env (``SecEnvTorch``) and, for reference in the same
+    run, of TorchRL's ``PettingZooWrapper`` over the single PettingZoo env (``(nan, nan)``
+    without torchrl)."""
+    try:
+        import torch
+        from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+        from secenv.env.torchrl import SecEnvTorch
+    except ImportError:
+        return float("nan"), float("nan")
+    torch.manual_seed(0)
+    env = SecEnvTorch(batch_size=b)
+    td = env.reset()
+    acts = [env.rand_action(td.clone()) for _ in range(8)]
+    t0 = time.perf_counter()
+    for k in range(steps):
+        td.update(acts[k % 8].select(("robots", "action"), ("attacker", "action")))
+        _, td = env.step_and_maybe_reset(td)
+    ours = b * steps / (time.perf_counter() - t0)
+    wrapped = PettingZooWrapper(
+        env=secenv.parallel_env(), use_mask=False, categorical_actions=False, seed=0
+    )
+    td = wrapped.reset()
+    n = max(20, steps // 4)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        _, td = wrapped.step_and_maybe_reset(wrapped.rand_action(td))
+    return ours, n / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
@@ -140,6 +171,12 @@ def main() -> None:
     for b in (1, 32, 1024):
         steps = max(20, args.steps // max(1, b // 16))
         print(f"{'B = ' + str(b):<34} {time_attacker_vec(b, steps, rng):>12,.0f}")
+
+    td_ours, td_wrapped = time_tensordict(1024, max(20, args.steps // 64))
+    print(f"\n{'TensorDict (TorchRL) env':<34} {'env-steps/s':>12}")
+    print(f"{'SecEnvTorch, B = 1024':<34} {td_ours:>12,.0f}")
+    print(f"{'TorchRL PettingZooWrapper, 1 env':<34} {td_wrapped:>12,.0f}")
+    print(f"ratio batched / wrapper: {td_ours / td_wrapped:,.0f}x\n")
 
     env = BatchedEnv(batch_size=1024)
     env.reset(list(range(1024)))

@@ -1,0 +1,151 @@
+"""A batched TorchRL env: ``B`` episodes of one plan in one TensorDict, over :class:`BatchedEnv`.
+
+TorchRL's ``PettingZooWrapper`` takes :func:`secenv.parallel_env` as it is, one episode per
+env. This view steps ``B`` episodes at once with no per-episode Python loop: one
+:class:`~secenv.env.batched.BatchedEnv` under TorchRL's ``EnvBase``, with the multi-agent key
+layout TorchRL's MAPPO/IPPO parts use:
+
+* ``("robots", "observation")`` ``(B, N, Dr)``, ``("robots", "action")`` ``(B, N, 2)``,
+  ``("robots", "reward")`` ``(B, N, 1)``;
+* ``("attacker", "observation")`` ``(B, 1, Da)``, ``("attacker", "action")`` ``(B, 1, 3)``,
+  ``("attacker", "reward")`` ``(B, 1, 1)``;
+* ``"state"`` ``(B, Ds)``: the global state (:attr:`BatchedEnv.state_layout`);
+* ``done`` / ``terminated`` / ``truncated`` ``(B, 1)``, and per group (``("robots", "done")``
+  ``(B, N, 1)``, ...): every agent of an episode ends together, at the horizon (``terminated``;
+  ``truncated`` is always false).
+
+Actions are clipped to ``[-1, 1]`` and checked as everywhere (:mod:`secenv.env.actions`).
+Resets: a full reset draws ``B`` episode seeds from the env's seed (:meth:`set_seed`); a
+partial reset (``"_reset"`` set for some entries, as TorchRL's collectors send after ``done``)
+starts new episodes in those entries only. Needs ``torchrl`` (the ``dev`` extra); ``import
+secenv`` does not import it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from secenv.env.actions import check_batch_action
+from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.plan import Plan
+from secenv.scenario import Scenario
+
+
+class SecEnvTorch(EnvBase):
+    """``B`` episodes of a plan as one batched TorchRL env (module docstring)."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str | None = None,
+        plan: Plan | str | None = None,
+        batch_size: int = 64,
+        seed: int = 0,
+        **options: Any,
+    ) -> None:
+        self.core = BatchedEnv(scenario, plan, batch_size=batch_size, **options)
+        super().__init__(batch_size=torch.Size([batch_size]), device="cpu")
+        B, N = batch_size, self.core.n
+        dr, da = self.core.robot_obs_dim, self.core.attacker_obs_dim
+        ds = self.core.state_layout.size
+        bound = float(self.core.obs_bound)
+
+        def box(shape: tuple[int, ...], low: float, high: float) -> Bounded:
+            return Bounded(low, high, shape, dtype=torch.float32)
+
+        def done(shape: tuple[int, ...]) -> Composite:
+            flag = Categorical(2, (*shape, 1), dtype=torch.bool)
+            return Composite(
+                done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=shape
+            )
+
+        self.observation_spec = Composite(
+            robots=Composite(observation=box((B, N, dr), -bound, bound), shape=(B, N)),
+            attacker=Composite(observation=box((B, 1, da), -bound, bound), shape=(B, 1)),
+            state=Unbounded((B, ds), dtype=torch.float32),
+            shape=(B,),
+        )
+        self.action_spec = Composite(
+            robots=Composite(action=box((B, N, 2), -1.0, 1.0), shape=(B, N)),
+            attacker=Composite(action=box((B, 1, 3), -1.0, 1.0), shape=(B, 1)),
+            shape=(B,),
+        )
+        self.reward_spec = Composite(
+            robots=Composite(reward=Unbounded((B, N, 1)), shape=(B, N)),
+            attacker=Composite(reward=Unbounded((B, 1, 1)), shape=(B, 1)),
+            shape=(B,),
+        )
+        root = done((B,))
+        self.done_spec = Composite(
+            done=root["done"],
+            terminated=root["terminated"],
+            truncated=root["truncated"],
+            robots=done((B, N)),
+            attacker=done((B, 1)),
+            shape=(B,),
+        )
+        self._seeds = np.random.SeedSequence(seed)
+
+    def _next_seeds(self, k: int) -> list[int]:
+        return [int(s.generate_state(1)[0]) for s in self._seeds.spawn(k)]
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seeds = np.random.SeedSequence(seed)
+
+    def _observe(self, out: StepOutput, robot_obs: Any, attacker_obs: Any) -> TensorDict:
+        B, N = self.core.batch_size, self.core.n
+        done = torch.from_numpy(np.asarray(out.done, dtype=bool)).reshape(B, 1)
+        never = torch.zeros_like(done)
+
+        def flags(k: int) -> dict[str, torch.Tensor]:
+            d = done[:, None, :].expand(B, k, 1).clone()
+            return {"done": d, "terminated": d.clone(), "truncated": torch.zeros_like(d)}
+
+        robots = TensorDict(
+            {"observation": torch.from_numpy(robot_obs), **flags(N)}, batch_size=(B, N)
+        )
+        attacker = TensorDict(
+            {"observation": torch.from_numpy(attacker_obs)[:, None], **flags(1)},
+            batch_size=(B, 1),
+        )
+        return TensorDict(
+            {
+                "robots": robots,
+                "attacker": attacker,
+                "state": torch.from_numpy(self.core.global_state()),
+                "done": done,
+                "terminated": done.clone(),
+                "truncated": never,
+            },
+            batch_size=self.batch_size,
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(self.core.batch_size).numpy().astype(bool)
+        if mask is None or self.core.state is None or mask.all():
+            out = self.core.reset(self._next_seeds(self.core.batch_size))
+            return self._observe(out, out.robot_obs, out.attacker_obs)
+        robot_obs, attacker_obs = self.core.reset_entries(mask, self._next_seeds(int(mask.sum())))
+        done = self.core.state.t >= self.core.T
+        stub = StepOutput(robot_obs, attacker_obs, None, None, done)  # type: ignore[arg-type]
+        return self._observe(stub, robot_obs, attacker_obs)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        B, N = self.core.batch_size, self.core.n
+        ra = check_batch_action(tensordict["robots", "action"].detach().numpy(), (B, N, 2), "robot")
+        aa = tensordict["attacker", "action"].detach().numpy().reshape(B, -1)
+        aa = check_batch_action(aa, (B, 3), "attacker")
+        out = self.core._step(ra, aa)
+        td = self._observe(out, out.robot_obs, out.attacker_obs)
+        td["robots", "reward"] = torch.from_numpy(out.robot_reward.astype(np.float32))[..., None]
+        td["attacker", "reward"] = torch.from_numpy(out.attacker_reward.astype(np.float32)).reshape(
+            B, 1, 1
+        )
+        return td
