@@ -22,7 +22,8 @@ worlds:
 
 
 def test_shipped_suites_load():
-    assert {"small-50", "mixed-40", "admm-20", "flow-20"} <= set(suite_names())
+    assert {"small-50", "mixed-40", "admm-20", "flow-20", "grid-10"} <= set(suite_names())
+    assert len(load_suite("grid-10")) == 10
     assert load_suite("flow-20").parts[0].source == "plan"
     assert len(load_suite("small-50")) == 50 and len(load_suite("mixed-40")) == 40
 
@@ -144,3 +145,45 @@ def test_a_suite_secures_its_vulnerable_worlds_with_the_flow_planner(tmp_path):
     assert world_key("vulnerable_world", 2, {}, "flow", {}, "plan") != world_key(
         "vulnerable_world", 2, {}, "flow", {}
     )
+
+
+def test_a_suite_plans_its_worlds_on_the_grid(tmp_path):
+    """``planner: apmapf``: the grid plan alone runs in the env like any plan, one cell per
+    step, with its meetings as the schedule (not the generator's); it audits secure and the
+    oracle finds no undetected intrusion."""
+    import numpy as np
+
+    from secenv import registry
+    from secenv.evaluate.rollout import run_batch
+    from secenv.security import audit
+
+    p = tmp_path / "grid.yaml"
+    knobs = (
+        "{teams: 2, robots_per_team: 1, meet: 1.0, forbidden: 4, clearance: 0.5, cameras: false}"
+    )
+    part = f"{{generator: random_world, seeds: [6, 7], planner: apmapf, options: {knobs}}}"
+    p.write_text(f"worlds:\n  - {part}\n")
+    ((name, plan),) = suite_plans(load_suite(p), tmp_path / "cache").items()
+    assert name.endswith("/apmapf") and plan.metadata["planner"] == "apmapf"
+    world = worlds.random_world(
+        6, teams=2, robots_per_team=1, meet=1.0, forbidden=4, clearance=0.5, cameras=False
+    )
+    assert plan.scenario.forbidden and audit(plan).secure
+    cell = plan.scenario.step_length
+    steps = np.linalg.norm(np.diff(plan.trajectories, axis=-2), axis=-1)
+    assert steps.max() <= cell + 1e-9  # at most one cell per step
+    meetings = {(tuple(m["teams"]), m["t"]) for m in plan.metadata["apmapf"]["schedule"]}
+    assert meetings and meetings != {(tuple(c.teams), c.t) for c in world.scenario.schedule}
+    oracle = registry.attackers.get("oracle")(plan)
+    runs = run_batch(plan, oracle, list(range(40)))
+    assert not runs.undetected.any()
+
+
+def test_the_grid_planner_refuses_cameras():
+    from secenv import registry
+    from secenv.errors import InputError
+
+    world = worlds.random_world(6, teams=2, robots_per_team=1, meet=1.0, forbidden=4)
+    assert world.scenario.cameras
+    with pytest.raises(InputError, match="cameras, which the grid plan does not model"):
+        registry.planners.get("apmapf").plan(world.scenario)

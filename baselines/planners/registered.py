@@ -1,6 +1,7 @@
 """The planners of this package as :class:`secenv.contracts.Planner` objects, with their
-command-line options: ``admm`` (secured, Ch. 4), ``admm-unsecured`` (Ch. 3) and ``flow``
-(cross-trajectory robots secure a plan, Ch. 5). They are registered through the entry points
+command-line options: ``admm`` (secured, Ch. 4), ``admm-unsecured`` (Ch. 3), ``flow``
+(cross-trajectory robots secure a plan, Ch. 5), ``apmapf+admm`` (Sec. 4.5.1's pipeline) and
+``apmapf`` (its grid plan alone, one cell per step). They are registered through the entry points
 of ``pyproject.toml`` (group ``secenv.planners``), so ``secenv plan --planner NAME`` finds them.
 
 This module imports the planners only when one plans, so listing them stays fast.
@@ -355,16 +356,60 @@ class APMAPFPlanner:
         return plan_apmapf_admm(scenario, cfg, on_iteration, strategy=s["strategy"])
 
     def summary_lines(self, plan: Plan) -> list[str]:
+        return [GRID.summary_lines(plan)[0], *SECURED.summary_lines(plan)]
+
+
+@dataclass(frozen=True)
+class GridPlanner:
+    """The grid stage alone: the attack-proof grid plan (covering attacker) as the plan, one
+    cell per step, its meetings as the schedule (:func:`~baselines.planners.apmapf.pipeline.
+    plan_grid`). Secure by construction, audited like any plan; the scenario's own schedule
+    and trajectories are not used. No settings. A scenario with cameras is refused: the grid
+    does not model them."""
+
+    summary: str = (
+        "APMAPF grid plan alone: one cell (v_max dt) per step, its meetings as the schedule "
+        "(secure by construction; the scenario's schedule is not used)"
+    )
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """None: the grid plan has no settings."""
+
+    def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        return {}
+
+    def plan(
+        self,
+        source: Scenario | Plan,
+        settings: Mapping[str, Any] | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Plan:
+        from baselines.planners.apmapf.pipeline import plan_grid
+
+        _settings(settings, {}, "apmapf")
+        scenario = source.scenario if isinstance(source, Plan) else source
+        if scenario.cameras:
+            raise InputError(
+                f"apmapf: scenario {scenario.name!r} has {len(scenario.cameras)} cameras, which "
+                "the grid plan does not model (its robots need not pass them when they "
+                "check): use apmapf+admm, whose ADMM stage meets them, or a scenario without "
+                "cameras"
+            )
+        if progress is not None:
+            progress(Progress(0, None, f"apmapf {scenario.name}: grid plan (SAT)"))
+        return plan_grid(scenario).plan
+
+    def summary_lines(self, plan: Plan) -> list[str]:
         a = plan.metadata["apmapf"]
-        head = (
+        return [
             f"apmapf: {a['grid']} x {a['grid']} grid of {a['cell']:g} m cells, "
             f"{len(a['safe_cells'])} safe cells, {len(a['schedule'])} co-observations, "
             f"SAT {a['sat_s']:.1f} s"
-        )
-        return [head, *SECURED.summary_lines(plan)]
+        ]
 
 
 SECURED = ADMMPlanner(secured=True)
 UNSECURED = ADMMPlanner(secured=False)
 FLOW = FlowPlanner()
 APMAPF = APMAPFPlanner()
+GRID = GridPlanner()

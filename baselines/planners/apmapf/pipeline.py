@@ -225,8 +225,24 @@ def plan_grid(scenario: Scenario) -> GridPlan:
     schedule = meeting_schedule(cells)
     X0 = initial_trajectories(cells, grid, scenario)
     plan = Plan.from_simple(scenario, X0, schedule)
+    out = GridPlan(inst, grid, cells, schedule, plan, stats)
+    plan.metadata["apmapf"] = grid_metadata(out)
     plan.metadata["planner"] = "apmapf"
-    return GridPlan(inst, grid, cells, schedule, plan, stats)
+    return out
+
+
+def grid_metadata(g: GridPlan) -> dict:
+    """What a plan records of its grid stage (``plan.metadata["apmapf"]``)."""
+    return {
+        "cell": g.grid.cell,
+        "grid": g.instance.size,
+        "positions": len(g.cells[0]),
+        "obstacle_cells": sorted(g.instance.obstacles),
+        "safe_cells": sorted(g.instance.safes),
+        "grid_plan": [list(p) for p in g.cells],
+        "schedule": g.schedule,
+        "sat_s": g.stats["encode_s"] + g.stats["solve_s"],
+    }
 
 
 def plan_apmapf_admm(
@@ -254,15 +270,6 @@ def plan_apmapf_admm(
         progress=progress,
         strategy=strategy,
     )
-    out.metadata["apmapf"] = {
-        "cell": g.grid.cell,
-        "grid": g.instance.size,
-        "positions": len(g.cells[0]),
-        "obstacle_cells": sorted(g.instance.obstacles),
-        "safe_cells": sorted(g.instance.safes),
-        "grid_plan": [list(p) for p in g.cells],
-        "schedule": g.schedule,
-        "sat_s": g.stats["encode_s"] + g.stats["solve_s"],
-    }
+    out.metadata["apmapf"] = grid_metadata(g)
     out.metadata["planner"] = "apmapf+admm"
     return out
