@@ -68,3 +68,53 @@ def test_supersuit_turns_the_robots_into_one_vector_env():
     obs, _ = vec.reset(seed=0)
     obs, rew, *_ = vec.step(np.zeros((5, 2), np.float32))
     assert obs.shape == (5, vec.observation_space.shape[0]) and rew.shape == (5,)
+
+
+def _greedy_robots(env):
+    """A white-box robots policy: every robot at full speed at the nearest forbidden region's
+    centroid (what a policy trained to intrude, or a broken one, would do)."""
+    centres = np.array([np.mean(r.vertices, axis=0) for r in env.scenario.forbidden])
+
+    def policy(obs):
+        pos = env.state.pos  # (B, N, 2)
+        d = centres[None, None] - pos[:, :, None]  # (B, N, R, 2)
+        near = d[
+            np.arange(pos.shape[0])[:, None],
+            np.arange(pos.shape[1]),
+            np.argmin(np.linalg.norm(d, axis=-1), axis=-1),
+        ]
+        return near / np.maximum(np.linalg.norm(near, axis=-1, keepdims=True), 1e-9)
+
+    return policy
+
+
+@pytest.mark.parametrize("plan", ["thesis_6_6_admm", "thesis_4_5_1_admm", "random:4"])
+def test_the_cbf_filter_keeps_any_robots_policy_out_of_forbidden_regions(plan):
+    """Security whatever the trainer's policy does: robots driven straight at the forbidden
+    regions by their own (honest) policy never enter one on secured plans. An alarm comes only
+    where the filter's documented fallback ran (an obstacle between a robot and a deadline it
+    could no longer meet around it: the robot or its verifier), a false alarm, never an
+    intrusion. Mutation: with the filter off the same policy enters a region."""
+
+    from secenv.env.batched import BatchedEnv
+    from secenv.worlds import random_world
+
+    p = random_world(int(plan[7:])) if plan.startswith("random:") else plan
+    for cbf in (True, False):
+        env = BatchedEnv(plan=p, batch_size=16, compromised=None, cbf=cbf)
+        out = env.reset(list(range(16)))
+        greedy = _greedy_robots(env)
+        fell_back = np.zeros((16, env.n), dtype=bool)
+        unexplained = []
+        while not out.done.all():
+            out = env.step(greedy(out.robot_obs), None)
+            fell_back |= out.cbf_infeasible  # this step's command led to this step's checks
+            for a in out.alarms:
+                who = [env.robot_ids.index(r) for r in (a.robot, a.verifier) if r in env.robot_ids]
+                if not fell_back[a.batch, who].any():
+                    unexplained.append(a)
+        entered = bool((env.state.first_intrusion >= 0).any())
+        if cbf:
+            assert not entered and not unexplained
+        else:
+            assert entered  # the safeguard is what keeps them out
