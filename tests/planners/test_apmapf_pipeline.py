@@ -157,3 +157,18 @@ def test_pipeline_figure_draws_the_grid_plan_and_the_continuous_plan(tmp_path):
     out = tmp_path / "fig.png"
     assert main(["--scenario", str(path), "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000
+
+
+def test_sec451_rerun_reports_each_stage():
+    """The thesis's way on ``thesis_4_5_1`` (grid plan against Wardega's attacker, its
+    meetings as the schedule, the secured ADMM from it): at 0.5 m cells the SAT solver proves
+    that no plan of 21 positions ends at the goals; at 1 m cells there is one, and the ADMM's
+    feasibility check proves that its schedule has no continuous plan."""
+    from baselines.planners.apmapf.sec451 import rerun
+
+    fine = rerun(0.5, end_at_goal=True)
+    assert fine["grid"] is None and "UNSAT" in fine["error"] and fine["size"] == 16
+    coarse = rerun(1.0, end_at_goal=True)
+    assert coarse["grid"] is not None and coarse["plan"] is None
+    assert coarse["error"].startswith("ADMM: no plan exists")
+    assert all(c["t"] <= 20 for c in coarse["grid"].schedule)
