@@ -27,6 +27,10 @@ run; rows are also written to ``--out``/rows.jsonl as they come.
 
     .venv/bin/python benchmarks/learned_defenders.py [--worlds thesis_6_6_admm,random:0]
         [--seeds 3] [--iterations 40] [--attacker-timesteps 100000] [--episodes 1000]
+    .venv/bin/python benchmarks/learned_defenders.py --report runs/learned_defenders/rows.jsonl ...
+
+``--report`` prints the table of rows files written before (worlds run in separate processes
+side by side), and runs nothing.
 """
 
 from __future__ import annotations
@@ -111,7 +115,12 @@ def main() -> int:
     ap.add_argument("--attacker-timesteps", type=int, default=100_000)
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--out", default="runs/learned_defenders")
+    ap.add_argument("--report", nargs="+", default=None, help="rows files: print their table")
     args = ap.parse_args()
+    if args.report:
+        rows = [json.loads(line) for f in args.report for line in Path(f).read_text().splitlines()]
+        report([(r["world"], r["defender"], r["attacker"], r) for r in rows])
+        return 0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows_file = out / "rows.jsonl"
@@ -165,13 +174,18 @@ def main() -> int:
                 table.append((name, who, att, per))
                 cells = "".join(f"{fmt(per[k], f):>24}" for k, _, f in MEASURES)
                 print(f"  {who:<20}{att:<9}{cells}", flush=True)
+    report(table)
+    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+def report(table: list) -> None:
+    """The markdown table of ``(world, defender, attacker, measures)`` rows."""
     print("\n| world | defender | attacker | " + " | ".join(h for _, h, _ in MEASURES) + " |")
     print("|---" * (3 + len(MEASURES)) + "|")
     for name, who, att, per in table:
         cells = " | ".join(fmt(per[k], f) for k, _, f in MEASURES)
         print(f"| {name} | {who} | {att} | {cells} |")
-    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
-    return 0
 
 
 if __name__ == "__main__":
