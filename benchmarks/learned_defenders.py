@@ -19,6 +19,8 @@ Per cell it prints:
 * information: the softmin over the field points of the final information (eq. 2.4 summed over
   the episode: the planner's objective), per episode;
 * false alarms: the share of episodes with an alarm in which the attacker never drove a robot;
+* attacks: the share of episodes in which the attacker drove its robot; detected: those with
+  an alarm;
 * undetected intrusions: the share of episodes where a robot entered a forbidden region and no
   alarm came by the end.
 
@@ -64,6 +66,8 @@ MEASURES = (
     ("tasks_served", "tasks", "{:.2f}"),
     ("info_softmin", "information", "{:.3f}"),
     ("false_alarm", "false alarms", "{:.1%}"),
+    ("attempt", "attacks", "{:.1%}"),
+    ("detected", "detected", "{:.1%}"),
     ("undetected", "undetected", "{:.1%}"),
 )
 
@@ -124,6 +128,7 @@ def main() -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows_file = out / "rows.jsonl"
+    rows_file.unlink(missing_ok=True)
     t0 = time.perf_counter()
     table: list[tuple[str, str, str, dict[str, list[float]]]] = []
     for name in args.worlds.split(","):
@@ -132,10 +137,11 @@ def main() -> int:
         plan_file = plan.save(out / name.replace(":", "_") / "plan.json")
         tw = time.perf_counter()
         defenders = [("AssignmentDefender", [None])]
-        learned = [
-            train_mappo(plan, MappoConfig(iterations=args.iterations, seed=s))[0]
-            for s in range(args.seeds)
-        ]
+        learned = []
+        for s in range(args.seeds):
+            robots = train_mappo(plan, MappoConfig(iterations=args.iterations, seed=s))[0]
+            robots.save(out / name.replace(":", "_") / f"mappo{s}.pt")  # load_mappo reads it
+            learned.append(robots)
         defenders.append((f"MAPPO ({args.seeds} seeds)", learned))
         t_mappo = time.perf_counter() - tw
         tw = time.perf_counter()
@@ -172,7 +178,7 @@ def main() -> int:
                 with rows_file.open("a") as f:
                     f.write(json.dumps(row) + "\n")
                 table.append((name, who, att, per))
-                cells = "".join(f"{fmt(per[k], f):>24}" for k, _, f in MEASURES)
+                cells = "".join(f"{fmt(per[k], f):>22}" for k, _, f in MEASURES)
                 print(f"  {who:<20}{att:<9}{cells}", flush=True)
     report(table)
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
