@@ -19,6 +19,9 @@ class is needed. :mod:`secenv.registry` keeps them by name, so that ``secenv pla
   each step and its run-time deviation requests (:class:`DefenderPolicy`,
   :class:`DefenderCommands`); the environment certifies each request, runs its departure
   check and applies it (:meth:`secenv.sim.core.SimCore.deviate`).
+- **Robots policy**: robot observations ``(B, N, Dr)`` to actions ``(B, N, 2)``, as trained
+  robots act (:class:`RobotsPolicy`); the attacker's views, ``run_batch`` and PPO attacker
+  training take one as ``robots=``, to put learned robots in place of the defender.
 - **Reward term**: ``term(env, result) -> (robot rewards, attacker rewards)`` for a step
   (:class:`RewardTerm`, :mod:`secenv.env.rewards`).
 - **Command**: a ``secenv`` sub-command (:class:`Command`).
