@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
             f"episodes with an alarm {alarmed:.1%}, undetected {runs.undetected.mean():.1%} "
             f"({args.episodes} episodes)"
         )
-    n = robots.actor.module[0].module[0].n_agents
+    n = robots.shape[0]
     print(f"TorchRL {robots.name.split()[0]}: {n} robots, one shared actor, trained on {args.plan}")
     return history
 

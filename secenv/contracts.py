@@ -112,9 +112,29 @@ AttackerFactory = Callable[["Plan"], AttackerPolicy]
 class RobotsPolicy(Protocol):
     """Robot observations ``(B, N, Dr)`` to actions ``(B, N, 2)`` (a NaN row: that robot
     follows the built-in defender), as the PettingZoo robots would act; the CBF filter and the
-    checks apply to them as to any robot command (:mod:`secenv.env.attacker`)."""
+    checks apply to them as to any robot command (:mod:`secenv.env.attacker`). A policy trained
+    for one plan may say so with a ``plan_digest`` attribute."""
 
     def __call__(self, obs: NDArray[np.float32]) -> Array: ...
+
+
+def as_robots_policy(robots: Any, plan: Plan) -> RobotsPolicy | None:
+    """``robots`` checked for ``plan``: ``None`` (the built-in defender drives), or a callable
+    whose ``plan_digest``, when it has one, is the plan's (``ValueError`` otherwise)."""
+    if robots is None:
+        return None
+    if not callable(robots):
+        raise ValueError(
+            f"robots must be a policy robot obs (B, N, Dr) -> (B, N, 2), got {robots!r}"
+        )
+    trained = getattr(robots, "plan_digest", None)
+    if trained is not None and trained != plan.digest():
+        name = getattr(robots, "name", type(robots).__name__)
+        raise ValueError(
+            f"robots {name!r} were trained on plan {str(trained)[:12]}, not on this plan "
+            f"({plan.digest()[:12]} of {plan.scenario.name!r})"
+        )
+    return robots
 
 
 @runtime_checkable

@@ -2,6 +2,7 @@
 skipped cleanly when its optional stack is missing)."""
 
 import importlib.util
+import math
 
 import pytest
 
@@ -63,5 +64,5 @@ def test_rllib_multiagent(capsys):
     pytest.importorskip("ray.rllib")
     rows = _example("rllib_multiagent").main(["--iterations", "1", "--batch", "40"])
     assert rows[0]["steps"] >= 40
-    assert rows[0]["robots"] == rows[0]["robots"]  # a number: a robot episode was completed
+    assert math.isfinite(rows[0]["robots"])  # a robot episode was completed
     assert "RLlib PPO: policies robots and attacker trained" in capsys.readouterr().out

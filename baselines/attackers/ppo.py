@@ -314,6 +314,16 @@ class _Checkpoint(BaseCallback):
 _RESUMABLE = ("timesteps", "checkpoint_every", "torch_threads")
 
 
+def _robots_name(robots: Any) -> str:
+    """What a run records of the robots it was trained against: ``"defender"``, or the
+    policy's name (else its type) and, when it has one, its ``digest()``."""
+    if robots is None:
+        return "defender"
+    name = str(getattr(robots, "name", type(robots).__name__))
+    digest = getattr(robots, "digest", None)
+    return f"{name} {digest()}" if callable(digest) else name
+
+
 def _check_run(out: Path, plan: Plan, config: TrainingConfig, robots: str = "defender") -> None:
     """Refuse to resume a run folder made for another plan, other robots or settings."""
     f = out / "run.json"
@@ -385,7 +395,7 @@ def train(
         robots=robots,
         attacker_shaping=config.attacker_shaping,
     )
-    robots_name = "defender" if robots is None else getattr(robots, "name", type(robots).__name__)
+    robots_name = _robots_name(robots)
     check = make_filter(config.check_filter, plan, config.action_prior)
     if check is not None:
         env = _Filtered(env, check)

@@ -61,11 +61,16 @@ class MappoConfig:
             raise ConfigError(f"minibatch ({self.minibatch}) must be <= frames ({self.frames})")
 
 
-def _modules(n: int, obs_dim: int, act_spec: Any, cfg: MappoConfig) -> tuple[Any, Any]:
-    """The actor (a ``ProbabilisticActor`` with a tanh-normal head) and the critic."""
+def _modules(n: int, obs_dim: int, cfg: MappoConfig) -> tuple[Any, Any]:
+    """The actor (a ``ProbabilisticActor`` with a tanh-normal head on ``[-1, 1]^2``) and the
+    critic, for ``n`` robots with ``obs_dim``-dimensional observations."""
+    import torch
     from tensordict.nn import NormalParamExtractor, TensorDictModule
     from torch import nn
+    from torchrl.data import Bounded
     from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
+
+    act_spec = Bounded(-1.0, 1.0, (n, 2), dtype=torch.float32)
 
     def mlp(outputs: int, centralised: bool) -> MultiAgentMLP:
         return MultiAgentMLP(
@@ -122,10 +127,27 @@ def torchrl_env(plan: Plan | str, attacker: str = "oracle", seed: int = 0, **opt
 
 class MappoRobots:
     """Trained robots as a :class:`secenv.contracts.RobotsPolicy`: observations ``(B, N, Dr)``
-    to the actor's deterministic actions ``(B, N, 2)`` (the tanh-normal's mode)."""
+    to the actor's deterministic actions ``(B, N, 2)``: ``tanh`` of the base normal's mean.
 
-    def __init__(self, actor: Any, plan_digest: str, config: MappoConfig, name: str) -> None:
+    ``plan_digest`` is the plan they were trained on: the attacker's views and ``run_batch``
+    refuse them on another plan. ``name`` and :meth:`digest` (of the weights) identify them.
+    """
+
+    def __init__(
+        self, actor: Any, plan_digest: str, config: MappoConfig, name: str, shape: tuple[int, int]
+    ) -> None:
         self.actor, self.plan_digest, self.config, self.name = actor, plan_digest, config, name
+        self.shape = shape  # (N, Dr) of the observations
+
+    def digest(self) -> str:
+        """A content digest of the actor's weights (hex, 12 characters)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for key, value in sorted(self.actor.state_dict().items()):
+            h.update(key.encode())
+            h.update(value.detach().numpy().tobytes())
+        return h.hexdigest()[:12]
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         import torch
@@ -133,6 +155,12 @@ class MappoRobots:
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
         obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 3 or obs.shape[1:] != self.shape:
+            n, d = self.shape
+            raise ValueError(
+                f"{self.name} were trained for {n} robots with {d}-dimensional observations "
+                f"(batch, {n}, {d}); got shape {obs.shape}"
+            )
         td = TensorDict({"robots": {"observation": torch.from_numpy(obs)}}, batch_size=[len(obs)])
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             act = self.actor(td)["robots", "action"]
@@ -143,9 +171,16 @@ class MappoRobots:
         import torch
 
         path = Path(path)
+        if path.suffix == ".json":
+            raise ValueError(f"{path}: the weights need a name not ending in .json (e.g. .pt)")
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save(self.actor.state_dict(), path)
-        meta = {"plan_digest": self.plan_digest, "config": asdict(self.config), "name": self.name}
+        meta = {
+            "plan_digest": self.plan_digest,
+            "config": asdict(self.config),
+            "name": self.name,
+            "digest": self.digest(),
+        }
         atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1))
         return path
 
@@ -161,13 +196,16 @@ def load_mappo(path: str | Path, plan: Plan) -> MappoRobots:
             f"{path} was trained on plan {meta['plan_digest'][:12]}, not on this plan "
             f"({plan.digest()[:12]} of {plan.scenario.name!r})"
         )
+    from secenv.env.batched import BatchedEnv
+
     cfg = MappoConfig(**meta["config"])
-    env = torchrl_env(plan, cfg.attacker, cfg.seed, **cfg.env_options)
-    n = len(env.group_map["robots"])
-    obs_dim = env.observation_spec["robots", "observation"].shape[-1]
-    actor, _ = _modules(n, obs_dim, env.full_action_spec["robots", "action"], cfg)
+    env = BatchedEnv(plan=plan, batch_size=1, **cfg.env_options)
+    actor, _ = _modules(env.n, env.robot_obs_dim, cfg)
     actor.load_state_dict(torch.load(path, weights_only=True))
-    return MappoRobots(actor, plan.digest(), cfg, meta["name"])
+    robots = MappoRobots(actor, plan.digest(), cfg, meta["name"], (env.n, env.robot_obs_dim))
+    if robots.digest() != meta.get("digest", robots.digest()):
+        raise ValueError(f"{path}: the weights do not match the digest of {path.stem}.json")
+    return robots
 
 
 def train_mappo(
@@ -191,7 +229,7 @@ def train_mappo(
     env = torchrl_env(plan, cfg.attacker, cfg.seed, **cfg.env_options)
     n = len(env.group_map["robots"])
     obs_dim = env.observation_spec["robots", "observation"].shape[-1]
-    actor, critic = _modules(n, obs_dim, env.full_action_spec["robots", "action"], cfg)
+    actor, critic = _modules(n, obs_dim, cfg)
     collector = Collector(
         env,
         actor,
@@ -242,4 +280,5 @@ def train_mappo(
     bar.close()
     collector.shutdown()
     kind = "MAPPO" if cfg.centralised else "IPPO"
-    return MappoRobots(actor, plan.digest(), cfg, f"{kind} seed {cfg.seed}"), history
+    name = f"{kind} seed {cfg.seed}"
+    return MappoRobots(actor, plan.digest(), cfg, name, (n, obs_dim)), history

@@ -26,7 +26,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
-from secenv.contracts import RobotsPolicy
+from secenv.contracts import RobotsPolicy, as_robots_policy
 from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv
 from secenv.plan import Plan
@@ -44,16 +44,12 @@ def _check_attacker(**options: Any) -> None:
         raise ValueError("the attacker views need a compromised robot")
 
 
-def _check_robots(robots: Any) -> RobotsPolicy | None:
-    if robots is not None and not callable(robots):
-        raise ValueError(
-            f"robots must be a policy robot obs (B, N, Dr) -> (B, N, 2), got {robots!r}"
-        )
-    return robots
-
-
-def _robot_actions(env: BatchedEnv, robots: RobotsPolicy | None, obs: NDArray[np.float32]) -> Any:
+def _robot_actions(
+    env: BatchedEnv, robots: RobotsPolicy | None, obs: NDArray[np.float32] | None
+) -> Any:
     """The robots policy's actions on ``obs``, checked (``None``: the defender drives)."""
+    if obs is None:
+        raise RuntimeError("call reset() before step()")
     if robots is None:
         return None
     return check_batch_action(robots(obs), (env.batch_size, env.n, 2), "robot")
@@ -72,8 +68,8 @@ class AttackerEnv(gym.Env):
         **options: Any,
     ) -> None:
         _check_attacker(**options)
-        self.robots = _check_robots(robots)
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
+        self.robots = as_robots_policy(robots, self._env.plan)
         self.observation_space, self.action_space = _spaces(self._env)
         self._robot_obs: NDArray[np.float32] | None = None
 
@@ -88,8 +84,6 @@ class AttackerEnv(gym.Env):
         return out.attacker_obs[0], {"compromised": int(self._env.state.compromised[0])}
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
-        if self._robot_obs is None:
-            raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(1, 3)
         out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
         self._robot_obs = out.robot_obs
@@ -146,8 +140,8 @@ class AttackerVecEnv(InProcessVecEnv):
         **options: Any,
     ) -> None:
         _check_attacker(**options)
-        self.robots = _check_robots(robots)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
+        self.robots = as_robots_policy(robots, self._env.plan)
         self._robot_obs: NDArray[np.float32] | None = None
         obs, act = _spaces(self._env)
         super().__init__(num_envs, obs, act)

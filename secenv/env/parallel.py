@@ -88,6 +88,7 @@ class SecEnvParallel(ParallelEnv):
         self.state_space = spaces.Box(-bound, bound, (self._env.state_layout.size,), np.float32)
         self._renderer: Any = None
         self._last: StepOutput | None = None
+        self._seeds: np.random.Generator | None = None  # set by a seeded reset
 
     # PettingZoo API ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -103,8 +104,17 @@ class SecEnvParallel(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict]]:
-        if seed is None:
+        """A new episode. ``seed``: its seed; ``None`` continues the sequence of the last
+        seeded reset (Gymnasium's convention: seed once, every later episode follows from it),
+        or draws fresh entropy when the env was never seeded."""
+        if seed is not None:
+            self._seeds = np.random.default_rng(seed)
+        elif self._seeds is not None:
+            seed = int(self._seeds.integers(2**32))
+        else:
             seed = int(np.random.SeedSequence().entropy % (2**32))
+        #: the seed of the current episode
+        self.episode_seed = seed
         out = self._env.reset([seed])
         self.agents = list(self.possible_agents)
         self._cycles = 0

@@ -84,6 +84,8 @@ class RobotsParallel(ParallelEnv):
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict]]:
         obs, infos = self.env.reset(seed=seed, options=options)
+        if hasattr(self.attacker, "seed_episodes"):  # a stochastic policy draws per episode
+            self.attacker.seed_episodes([self.env.episode_seed])
         self._attacker_obs = obs.pop(ATTACKER)
         infos.pop(ATTACKER)
         self.agents = list(self.possible_agents)

@@ -14,11 +14,11 @@ layout TorchRL's MAPPO/IPPO parts use:
   ``(B, N, 1)``, ...): every agent of an episode ends together, at the horizon (``terminated``;
   ``truncated`` is always false).
 
-Actions are clipped to ``[-1, 1]`` and checked as everywhere (:mod:`secenv.env.actions`).
-Resets: a full reset draws ``B`` episode seeds from the env's seed (:meth:`set_seed`); a
-partial reset (``"_reset"`` set for some entries, as TorchRL's collectors send after ``done``)
-starts new episodes in those entries only. Needs ``torchrl`` (the ``dev`` extra); ``import
-secenv`` does not import it.
+Actions are clipped to ``[-1, 1]`` and checked as everywhere (:mod:`secenv.env.actions`;
+shapes exactly as above). Resets: a full reset draws ``B`` episode seeds from the env's seed
+(:meth:`set_seed`); a partial reset (``"_reset"`` set for some entries, at the root as TorchRL's
+collectors send it after ``done``, or in a group) starts new episodes in those entries only.
+Needs ``torchrl`` (the ``torchrl`` extra, in ``dev``); ``import secenv`` does not import it.
 """
 
 from __future__ import annotations
@@ -126,9 +126,14 @@ class SecEnvTorch(EnvBase):
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        B = self.core.batch_size
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict["_reset"].reshape(self.core.batch_size).numpy().astype(bool)
+        if tensordict is not None:  # "_reset" at the root or per group (any agent: the entry)
+            for key in ("_reset", ("robots", "_reset"), ("attacker", "_reset")):
+                flag = tensordict.get(key, None)
+                if flag is not None:
+                    entry = flag.reshape(B, -1).any(dim=1).numpy()
+                    mask = entry if mask is None else mask | entry
         if mask is None or self.core.state is None or mask.all():
             out = self.core.reset(self._next_seeds(self.core.batch_size))
             return self._observe(out, out.robot_obs, out.attacker_obs)
@@ -140,8 +145,9 @@ class SecEnvTorch(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         B, N = self.core.batch_size, self.core.n
         ra = check_batch_action(tensordict["robots", "action"].detach().numpy(), (B, N, 2), "robot")
-        aa = tensordict["attacker", "action"].detach().numpy().reshape(B, -1)
-        aa = check_batch_action(aa, (B, 3), "attacker")
+        aa = check_batch_action(
+            tensordict["attacker", "action"].detach().numpy(), (B, 1, 3), "attacker"
+        )[:, 0]
         out = self.core._step(ra, aa)
         td = self._observe(out, out.robot_obs, out.attacker_obs)
         td["robots", "reward"] = torch.from_numpy(out.robot_reward.astype(np.float32))[..., None]

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import RobotsPolicy, as_attacker_policy
+from secenv.contracts import RobotsPolicy, as_attacker_policy, as_robots_policy
 from secenv.env.batched import BatchedEnv
 from secenv.mapping import InformationField, softmin
 from secenv.plan import Plan
@@ -75,6 +75,7 @@ def run_batch(
     (:class:`secenv.contracts.RobotsPolicy`, learned robots for instance) that drives the
     robots each step instead of ``defender`` (its NaN rows are left to the defender)."""
     policy = as_attacker_policy(policy)
+    robots = as_robots_policy(robots, plan)
     policy.seed_episodes(list(seeds))
     b = len(seeds)
     env = BatchedEnv(plan=plan, batch_size=b, defender=defender)

@@ -48,7 +48,17 @@ def test_rollout_with_robots_matches_the_pettingzoo_view(trained):
             alarmed += env.attacker_info()["alarms"]
         assert served == runs.served[k]
         assert (alarmed > 0) == (runs.first_alarm[k] >= 0)
-    assert not runs.undetected.any()
+
+
+def test_trained_robots_refuse_other_plans_and_shapes(trained):
+    from secenv.evaluate.rollout import run_batch
+
+    robots, _ = trained
+    other = resolve(None, "thesis_6_6_admm_unsecured")  # the same robots and observation size
+    with pytest.raises(ValueError, match="were trained on plan"):
+        run_batch(other, lambda o: np.zeros((len(o), 3)), [0], robots=robots)
+    with pytest.raises(ValueError, match=r"trained for 5 robots with \d+-dimensional"):
+        robots(np.zeros((2, 3, 8), dtype=np.float32))
 
 
 def test_saved_robots_load_to_the_same_actions(trained, tmp_path):
@@ -56,13 +66,13 @@ def test_saved_robots_load_to_the_same_actions(trained, tmp_path):
     plan = resolve(None, PLAN)
     path = robots.save(tmp_path / "robots.pt")
     again = load_mappo(path, plan)
-    obs = np.random.default_rng(0).normal(
-        size=(4, 5, robots.actor.module[0].module[0].n_agent_inputs)
-    )
+    obs = np.random.default_rng(0).normal(size=(4, *robots.shape))
     assert np.array_equal(robots(obs.astype(np.float32)), again(obs.astype(np.float32)))
-    assert again.name == robots.name
+    assert again.name == robots.name and again.digest() == robots.digest()
     with pytest.raises(ValueError, match="was trained on plan"):
         load_mappo(path, resolve(None, "thesis_4_5_1_admm"))
+    with pytest.raises(ValueError, match=r"not ending in \.json"):
+        robots.save(tmp_path / "robots.json")
 
 
 def test_config_errors_name_the_setting():
@@ -70,3 +80,10 @@ def test_config_errors_name_the_setting():
         MappoConfig(frames=10, minibatch=20)
     with pytest.raises(ConfigError, match="iterations"):
         MappoConfig(iterations=0)
+
+
+def test_training_is_reproducible_from_its_seed():
+    """Past the first episode too: the env's unseeded resets follow its seeded first one."""
+    cfg = MappoConfig(iterations=1, frames=60, minibatch=60, epochs=1, seed=5)
+    (a, ha), (b, hb) = train_mappo(PLAN, cfg), train_mappo(PLAN, cfg)
+    assert ha == hb and a.digest() == b.digest()

@@ -64,7 +64,7 @@ def test_robots_policy_drives_the_robots_of_the_attacker_view():
         if not out.done.all():  # at the end the vector env has reset its entries
             assert np.allclose(v._env.state.pos, ref.state.pos)
     v.step(rng.uniform(-1, 1, (B, 3)))  # after the autoreset, fresh observations again
-    assert len(seen) == 21 and seen[0] == (B, ref.n, seen[0][2])
+    assert len(seen) == 21 and set(seen) == {(B, ref.n, ref.robot_obs_dim)}
 
     nan = AttackerVecEnv(B, seed=2, robots=lambda o: np.full((*o.shape[:2], 2), np.nan))
     plain = AttackerVecEnv(B, seed=2)
@@ -90,6 +90,18 @@ def test_robots_policy_errors_are_clear():
 
     with pytest.raises(ValueError, match="robots must be a policy"):
         AttackerVecEnv(2, robots="learned")
+
+    class Trained:
+        name, plan_digest = "robots of another plan", "0" * 64
+
+        def __call__(self, obs):
+            return np.zeros((*obs.shape[:2], 2))
+
+    with pytest.raises(ValueError, match="were trained on plan 000000000000, not on this plan"):
+        AttackerVecEnv(2, robots=Trained())
+    early = AttackerVecEnv(2, robots=lambda o: np.zeros((*o.shape[:2], 2)))
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step"):
+        early.step(np.zeros((2, 3)))
     v = AttackerVecEnv(2, robots=lambda o: np.zeros((2, 1)))
     v.reset()
     with pytest.raises(ValueError, match="robot actions must have shape"):

@@ -444,3 +444,17 @@ def test_robot_info_says_when_the_attacker_drives_it():
     assert not any(infos[r]["driven"] for r in env.possible_agents[:-1])
     _, _, _, _, infos = env.step({ATTACKER: np.array([1.0, 0.0, 1.0])})
     assert infos["robot_3_1"]["driven"] and not infos["robot_1_1"]["driven"]
+
+
+def test_unseeded_resets_follow_the_last_seeded_one():
+    """Gymnasium's convention: after ``reset(seed=s)``, ``reset()`` continues a sequence fixed by
+    ``s`` (so a trainer that seeds once, as TorchRL's wrapper does, is reproducible)."""
+
+    def episodes(seed):
+        env = secenv.parallel_env(plan="thesis_6_6_admm")
+        env.reset(seed=seed)
+        return [env.reset()[0]["attacker"] for _ in range(3)] + [env.state()]
+
+    a, b, c = episodes(3), episodes(3), episodes(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))

@@ -60,9 +60,29 @@ def test_partial_reset_restarts_only_the_masked_entries():
     assert not fresh["done"].any()
 
 
+def test_partial_reset_of_finished_entries_keeps_the_others_done():
+    env = SecEnvTorch(batch_size=3, seed=2)
+    td = env.reset()
+    for _ in range(20):  # to the horizon: every entry is done
+        td = env.step(env.rand_action(td))["next"]
+    assert td["done"].all()
+    mask = torch.tensor([[True], [False], [False]])
+    fresh = env.reset(td.clone().set("_reset", mask))
+    assert fresh["done"][:, 0].tolist() == [False, True, True]
+    assert env.core.state.t.tolist() == [0, 20, 20]
+    flags = torch.ones(3, env.core.n, 1, dtype=torch.bool)
+    group = env.reset(td.clone().set(("robots", "_reset"), flags))
+    assert not group["done"].any()  # a group-level flag resets the entries too
+
+
 def test_bad_actions_are_refused():
     env = SecEnvTorch(batch_size=2)
     td = env.rand_action(env.reset())
     td["robots", "action"] = torch.full_like(td["robots", "action"], float("inf"))
     with pytest.raises(ValueError, match="robot action contains NaN or inf"):
+        env.step(td)
+
+    td = env.rand_action(env.reset())
+    td["attacker", "action"] = torch.zeros(2, 1, 3, 1)
+    with pytest.raises(ValueError, match="attacker actions must have shape"):
         env.step(td)

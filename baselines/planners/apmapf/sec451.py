@@ -157,6 +157,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="a figure like Fig. 4-6 / 4-7 (with --cell)")
     ap.add_argument("--plan-out", default=None, help="where to write the plan (with --cell)")
     args = ap.parse_args(argv)
+    if args.cell is None and (args.visit or args.stride != 1 or args.out or args.plan_out):
+        ap.error("--visit, --stride, --out and --plan-out need --cell (one variant)")
+    if args.stride < 1 or 20 % args.stride:  # thesis_4_5_1 has T = 20
+        ap.error(f"--stride must divide the horizon T = 20, got {args.stride}")
     from secenv.env.batched import resolve
 
     variants = (
