@@ -34,6 +34,16 @@ def test_pettingzoo_api_and_aec_conversion():
     api_test(secenv.env(attacker_view=2), num_cycles=30)
 
 
+def test_pettingzoo_seed_tests():
+    """PettingZoo's own determinism checks: the same seed gives the same episodes, parallel and
+    AEC, on a plan with Poisson tasks (random per episode) too."""
+    from pettingzoo.test import parallel_seed_test, seed_test
+
+    parallel_seed_test(lambda: secenv.parallel_env())
+    parallel_seed_test(lambda: secenv.parallel_env(plan=poisson_plan()))
+    seed_test(lambda: secenv.env(), num_cycles=30)
+
+
 def test_render_rgb_array_and_close_twice():
     render_test(lambda render_mode=None: secenv.env(render_mode=render_mode))
     env = secenv.parallel_env(render_mode="rgb_array")
