@@ -76,9 +76,9 @@ def rerun(
 
     base = load_scenario(scenario)
     sc = Scenario.from_dict({**base.to_dict(), "schedule": []}, source=base.name)
-    inst, grid = discretize(sc, cell)
-    if sc.horizon % stride:
+    if stride < 1 or sc.horizon % stride:
         raise ValueError(f"stride {stride} does not divide the horizon {sc.horizon}")
+    inst, grid = discretize(sc, cell)
     H = sc.horizon // stride + 1
     out: dict[str, Any] = {
         "stride": stride,
@@ -103,6 +103,7 @@ def rerun(
         raise AssertionError("the SAT plan has an attack")  # pragma: no cover
     schedule = [{**c, "t": c["t"] * stride} for c in schedule_from_plan(cells)]
     grid_times = [{**c, "t": c["t"] // stride} for c in schedule]
+    # the grid stage only: its cells do not keep the speed limit at 1 m, so no plan is made
     out["grid"] = GridPlan(inst, grid, cells, grid_times, None, stats)  # type: ignore[arg-type]
     if stride == 1:
         X0 = initial_trajectories(cells, grid, sc)
