@@ -185,5 +185,5 @@ def test_the_grid_planner_refuses_cameras():
 
     world = worlds.random_world(6, teams=2, robots_per_team=1, meet=1.0, forbidden=4)
     assert world.scenario.cameras
-    with pytest.raises(InputError, match="cameras, which the grid plan does not model"):
+    with pytest.raises(InputError, match="the grid plan does not model cameras"):
         registry.planners.get("apmapf").plan(world.scenario)

@@ -389,11 +389,12 @@ class GridPlanner:
         _settings(settings, {}, "apmapf")
         scenario = source.scenario if isinstance(source, Plan) else source
         if scenario.cameras:
+            n = len(scenario.cameras)
             raise InputError(
-                f"apmapf: scenario {scenario.name!r} has {len(scenario.cameras)} cameras, which "
-                "the grid plan does not model (its robots need not pass them when they "
-                "check): use apmapf+admm, whose ADMM stage meets them, or a scenario without "
-                "cameras"
+                f"apmapf: scenario {scenario.name!r} has {n} camera{'s' if n > 1 else ''}; "
+                "the grid plan does not model cameras (its robots need not pass them when "
+                "they check): use apmapf+admm, whose ADMM stage meets them, or a scenario "
+                "without cameras"
             )
         if progress is not None:
             progress(Progress(0, None, f"apmapf {scenario.name}: grid plan (SAT)"))
