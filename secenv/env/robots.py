@@ -33,6 +33,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from secenv.contracts import as_attacker_policy
 from secenv.env.parallel import ATTACKER, SecEnvParallel
 from secenv.plan import Plan
 from secenv.scenario import Scenario
@@ -63,11 +64,11 @@ class RobotsParallel(ParallelEnv):
             factory = registry.attackers.get(attacker)
             if not callable(factory):
                 raise ValueError(f"attacker {attacker!r} is not a factory plan -> policy")
-            self.attacker = factory(self.env.plan)
-        elif callable(attacker):
-            self.attacker = attacker
-        else:
+            attacker = factory(self.env.plan)
+        elif not callable(attacker):
             raise ValueError(f"attacker must be a registered name or a policy, got {attacker!r}")
+        #: the attacker's policy, told each episode's seed (a plain callable ignores it)
+        self.attacker = as_attacker_policy(attacker)
         self._attacker_obs: NDArray[np.float32] | None = None
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -84,8 +85,7 @@ class RobotsParallel(ParallelEnv):
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict]]:
         obs, infos = self.env.reset(seed=seed, options=options)
-        if hasattr(self.attacker, "seed_episodes"):  # a stochastic policy draws per episode
-            self.attacker.seed_episodes([self.env.episode_seed])
+        self.attacker.seed_episodes([self.env.episode_seed])  # a stochastic one draws per episode
         self._attacker_obs = obs.pop(ATTACKER)
         infos.pop(ATTACKER)
         self.agents = list(self.possible_agents)
