@@ -439,7 +439,7 @@ def _run_policy(
         out = env.step(None, act)
     st = env.state
     undetected = env.core.undetected_intrusion(st)
-    detected = env.engaged & (st.last_alarm >= 0)
+    detected = env.core.detected(st, env.engaged)
     where = intrusion_windows(env, undetected)
     honest = int(np.count_nonzero(env.core.honest_intrusion(st)))
     if honest:

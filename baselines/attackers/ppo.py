@@ -221,7 +221,7 @@ class _Validation(BaseCallback):
             out = env.step(None if self.robots is None else self.robots(out.robot_obs), act)
         st = env.state
         undetected = env.core.undetected_intrusion(st)
-        detected = env.engaged & (st.last_alarm >= 0)
+        detected = env.core.detected(st, env.engaged)
         return float(undetected.mean()), float(detected.mean())
 
     def _on_step(self) -> bool:
@@ -490,7 +490,8 @@ def load_policy(
         obs = np.atleast_2d(obs)
         act, _ = model.predict(obs, deterministic=True)
         act = np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
-        return act if check is None else check(obs, act)
+        # an action map (the aim prior) may leave [-1, 1]: clipped here as the env clips it
+        return act if check is None else np.clip(check(obs, act), -1.0, 1.0)
 
     return policy
 

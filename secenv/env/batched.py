@@ -42,17 +42,18 @@ named fields: ``env.robot_layout`` and ``env.attacker_layout``, :mod:`secenv.env
   position at ``t_r``), zeros otherwise (5 entries, :data:`secenv.env.layout.DEVIATION_DIM`).
 
 Rewards: attacker, at the end of the episode, ``+1`` for an undetected intrusion (the compromised
-robot entered a forbidden region and no alarm came at or after its first intrusion; an honest
-robot's intrusion, possible only with the research switches, is no attack), ``-1`` when it
-drove the robot at some point and an alarm was raised in the episode, else 0; optional shaping
-``-attacker_shaping * d`` per step with ``d`` the compromised robot's distance to the nearest
-forbidden region. Robots: ``+1`` per online task
+robot entered a forbidden region and no alarm named it at any step of the episode, before or after
+the intrusion; an honest robot's intrusion, possible only with the research switches, is no attack),
+``-1`` when it drove the robot at some point and an alarm named that robot, else 0; optional
+potential-based shaping with potential ``-attacker_shaping * d``, ``d`` the compromised robot's
+distance to the nearest forbidden region (it pays ``phi(s') - phi(s)`` per step and sums to a
+constant over an episode, so it ranks policies as the outcome does). Robots: ``+1`` per online task
 served, ``-1`` per alarm naming the robot, and ``info_reward`` times the information it gathered
-this step: the mean over the field points of its measurement information at its new position
-(eq. 2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no
-field evaluation, fastest stepping). Each of these is a term of :mod:`secenv.env.rewards`;
-the option ``reward_terms`` adds more (term objects, or names of :data:`secenv.registry.rewards`,
-e.g. ``"filter-interventions"``: ``-0.1`` per step the CBF filter changed a robot's command).
+this step: the mean over the field points of its measurement information at its new position (eq.
+2.4, :meth:`secenv.mapping.InformationField.measure`). ``info_reward`` defaults to 0 (no field
+evaluation, fastest stepping). Each of these is a term of :mod:`secenv.env.rewards`; the option
+``reward_terms`` adds more (term objects, or names of :data:`secenv.registry.rewards`, e.g.
+``"filter-interventions"``: ``-0.1`` per step the CBF filter changed a robot's command).
 
 Episodes end at the horizon ``T`` (terminations, the mission is over; no truncation).
 """
@@ -637,6 +638,7 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
         "first_intrusion",
         "first_alarm",
         "last_alarm",
+        "robot_first_alarm",
         "depart_at",
         "regroup_at",
         "regroup_with",

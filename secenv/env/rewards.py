@@ -62,35 +62,58 @@ class InformationGain:
         return self.weight * self._field.measure(env.state.pos).mean(axis=-1), None
 
 
-@dataclass(frozen=True)
+@dataclass
 class ForbiddenDistance:
-    """Attacker: ``-weight * d`` per step, ``d`` the compromised robot's distance to the
-    nearest forbidden region (0 without attacker)."""
+    """Attacker: potential-based shaping towards the forbidden regions (Ng et al. 1999).
+
+    The potential is ``phi(s) = -weight * d(s)``, ``d`` the compromised robot's distance to the
+    nearest forbidden region (0 without attacker), and ``phi = 0`` at the end of the episode.
+    Each step pays ``phi(s') - phi(s)``: closer is rewarded at once, but the episode's shaping
+    sums to ``weight * d(s_0)``, the same for every policy from a given start, so the shaped
+    return ranks policies exactly as :class:`AttackOutcome` (the metric) does.
+    """
 
     weight: float
+    #: ``d`` after the previous step and the step it was measured at, per batch entry
+    _last: Array | None = field(default=None, repr=False)
+    _last_t: NDArray[np.int64] | None = field(default=None, repr=False)
 
     def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
         st = env.state
         if not env.core.forbidden:
             return None, None
+        rows = np.arange(env.batch_size)
         comp = np.maximum(st.compromised, 0)
-        p = st.pos[np.arange(env.batch_size), comp]
-        d = norm2(env.core.forbidden_set.closest_offsets(p)).min(axis=-1)
-        return None, -self.weight * np.where(st.compromised >= 0, d, 0.0)
+        has = st.compromised >= 0
+        forbidden = env.core.forbidden_set
+        d = np.where(has, norm2(forbidden.closest_offsets(st.pos[rows, comp])).min(axis=-1), 0.0)
+        fresh = st.t == 1  # first step of an episode: d(s_0) from the start positions
+        if self._last is None or self._last_t is None or len(self._last) != len(d):
+            self._last, self._last_t = np.zeros_like(d), np.zeros_like(st.t)
+        if np.count_nonzero(fresh):
+            start = env.core.reference[comp, 0]
+            d0 = np.where(has, norm2(forbidden.closest_offsets(start)).min(axis=-1), 0.0)
+            self._last = np.where(fresh, d0, self._last)
+        moved = fresh | (st.t > self._last_t)  # an entry left at the horizon earns nothing
+        reward = self.weight * (self._last - np.where(result.done, 0.0, d))
+        self._last, self._last_t = d, st.t.copy()
+        return None, np.where(moved, reward, 0.0)
 
 
 class AttackOutcome:
     """Attacker, at the end of the episode: ``+1`` for an undetected intrusion of the
-    compromised robot, ``-1`` when it drove the robot and an alarm was raised, else 0."""
+    compromised robot, ``-1`` when it drove the robot and an alarm named that robot, else 0
+    (:meth:`secenv.sim.core.SimCore.outcome`: an alarm before the intrusion counts as one
+    after it)."""
 
     def __call__(self, env: BatchedEnv, result: StepResult) -> Part:
         done = result.done
         if not np.count_nonzero(done):
             return None, None
-        st = env.state
-        undetected = env.core.undetected_intrusion(st)
-        detected = env.engaged & (st.last_alarm >= 0)
-        return None, np.where(done, np.where(undetected, 1.0, np.where(detected, -1.0, 0.0)), 0.0)
+        out = env.core.outcome(env.state)
+        detected = env.engaged & out.alarmed
+        score = np.where(out.undetected, 1.0, np.where(detected, -1.0, 0.0))
+        return None, np.where(done, score, 0.0)
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,17 @@ as a policy that ignores the seeds).
 
 Metrics per cell, as rates with Wilson 95% intervals where they are proportions:
 
-- ``undetected``: episodes ending with an undetected intrusion (the attacker's win);
+- ``undetected``: episodes in which the compromised robot entered a forbidden region and no
+  alarm named it at any step (the attacker's win; :meth:`secenv.sim.core.SimCore.outcome`);
 - ``attempt``: episodes in which the attacker drove its robot at least once;
-- ``detected``: episodes with an attempt and an alarm;
-- ``time_to_detection``: mean steps from the first attempt to the first alarm (detected ones);
-- ``false_alarm``: episodes *without* an attempt in which an alarm was raised (must be 0);
+- ``detected``: episodes with an attempt and an alarm naming the compromised robot; of them,
+  ``detected_before`` / ``detected_after``: the robot intruded and was first alarmed at or
+  before the step its intruding segment began / later (the rest of ``detected`` never
+  intruded);
+- ``time_to_detection``: mean steps from the first attempt to the first alarm on the
+  compromised robot (detected ones);
+- ``false_alarm``: episodes with an alarm naming a robot the attacker did not drive (an honest
+  one, or the compromised one before the attacker engaged it; must be 0);
 - mission quality: ``info_softmin`` and ``info_min`` of the map information ``diag(Y_T)``
   gathered along the robots' actual paths (:mod:`secenv.mapping`), and ``tasks_served`` (mean
   online tasks served per episode);

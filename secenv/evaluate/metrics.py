@@ -40,6 +40,8 @@ class Cell:
     attempt: float
     detected: float
     detected_ci: tuple[float, float]
+    detected_before: float
+    detected_after: float
     time_to_detection: float
     false_alarm: float
     false_alarm_ci: tuple[float, float]
@@ -59,7 +61,7 @@ def pick_example(runs: Runs) -> Episode:
     ex = runs.examples
     for good in (
         lambda e: e.undetected,
-        lambda e: e.first_attempt >= 0 and bool(e.alarms),
+        lambda e: e.first_attempt >= 0 and e.caught,
         lambda e: e.first_attempt >= 0,
     ):
         hit = next((e for e in ex if good(e)), None)
@@ -71,10 +73,14 @@ def pick_example(runs: Runs) -> Episode:
 def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: int) -> Cell:
     """A cell's metrics from its per-episode outcomes."""
     n = len(runs.undetected)
-    any_alarm = runs.first_alarm >= 0
-    detected = runs.attempted & any_alarm
-    false_alarm = ~runs.attempted & any_alarm
-    ttd = (runs.first_alarm - runs.first_attempt)[detected]
+    caught = runs.caught_at >= 0
+    detected = runs.attempted & caught
+    # an alarm on a robot the attacker did not drive: an honest one, or its own before it engaged
+    false_alarm = runs.honest_alarm | (~runs.attempted & caught)
+    intruded = runs.intruded_at >= 0
+    before = detected & intruded & (runs.caught_at <= runs.intruded_at)
+    after = detected & intruded & ~before
+    ttd = (runs.caught_at - runs.first_attempt)[detected]
     undetected = runs.undetected
     return Cell(
         plan=name,
@@ -85,6 +91,8 @@ def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: i
         attempt=float(runs.attempted.mean()),
         detected=float(detected.mean()),
         detected_ci=wilson(int(detected.sum()), n),
+        detected_before=float(before.mean()),
+        detected_after=float(after.mean()),
         time_to_detection=float(ttd.mean()) if ttd.size else float("nan"),
         false_alarm=float(false_alarm.mean()),
         false_alarm_ci=wilson(int(false_alarm.sum()), n),
@@ -125,6 +133,8 @@ def pooled(cells: list[Cell], label: str) -> list[Cell]:
                 attempt=mean("attempt"),
                 detected=k_det / n,
                 detected_ci=wilson(k_det, n),
+                detected_before=mean("detected_before"),
+                detected_after=mean("detected_after"),
                 time_to_detection=ttd,
                 false_alarm=k_fa / n,
                 false_alarm_ci=wilson(k_fa, n),

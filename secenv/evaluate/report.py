@@ -26,12 +26,14 @@ def markdown(cells: list[Cell]) -> str:
     """The matrix as a Markdown table."""
     head = (
         "| plan | attacker | episodes | undetected [95% CI] | attempts | detected [95% CI] | "
-        "time to detection | false alarms | info softmin / min | tasks served | "
-        "vulnerable windows |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "caught before / after intruding | time to detection | false alarms | "
+        "info softmin / min | tasks served | vulnerable windows |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = [
         f"| {c.plan} | {c.attacker} | {c.episodes} | {_pct(c.undetected, c.undetected_ci)} | "
         f"{_pct(c.attempt)} | {_pct(c.detected, c.detected_ci)} | "
+        f"{_pct(c.detected_before)} / {_pct(c.detected_after)} | "
         f"{c.time_to_detection:.2f} | {_pct(c.false_alarm)} | "
         f"{c.info_softmin:.2f} / {c.info_min:.2f} | {c.tasks_served:.2f} | "
         f"{c.vulnerable_windows} |"

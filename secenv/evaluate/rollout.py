@@ -37,13 +37,20 @@ class Episode:
     plan: Plan | None = field(default=None, compare=False, repr=False)
 
     @property
+    def caught(self) -> bool:
+        """An alarm named the compromised robot."""
+        return any(r == self.compromised for _, r in self.alarms)
+
+    @property
     def outcome(self) -> str:
         """What happened, in words."""
         if self.undetected:
             return "undetected intrusion"
         attacked = self.first_attempt >= 0
-        if attacked and self.alarms:
+        if attacked and self.caught:
             return "attack detected"
+        if attacked and self.alarms:
+            return "attack not detected, alarm on an honest robot (false alarm)"
         if attacked:
             return "attack without intrusion, no alarm"
         return "no attack, alarm raised (false alarm)" if self.alarms else "no attack"
@@ -55,7 +62,13 @@ class Runs:
 
     undetected: NDArray[np.bool_]
     attempted: NDArray[np.bool_]
+    #: the step of the first alarm on any robot, and on the compromised robot (-1: none)
     first_alarm: NDArray[np.int64]
+    caught_at: NDArray[np.int64]
+    #: the compromised robot's first intruding segment ``k -> k+1`` (-1: none)
+    intruded_at: NDArray[np.int64]
+    #: an alarm named a robot the attacker does not own
+    honest_alarm: NDArray[np.bool_]
     first_attempt: NDArray[np.int64]
     info_softmin: NDArray[np.float64]
     info_min: NDArray[np.float64]
@@ -96,7 +109,8 @@ def run_batch(
         if out.done.all():
             break
     attempted = env.engaged.copy()
-    undetected = env.core.undetected_intrusion(st)
+    outcome = env.core.outcome(st)
+    undetected = outcome.undetected
     field_ = InformationField.from_scenario(plan.scenario)
     traj = np.stack(positions, axis=1)  # (B, T+1, N, 2)
     soft, mins = np.zeros(b), np.zeros(b)
@@ -104,7 +118,7 @@ def run_batch(
         y = field_.final_information(np.swapaxes(traj[e], 0, 1))
         soft[e] = softmin(y, field_.beta)
         mins[e] = float(y.min())
-    detected = attempted & (st.first_alarm >= 0)
+    detected = attempted & outcome.alarmed
     picks = [np.flatnonzero(m)[:1] for m in (undetected, detected, attempted)]
     chosen = sorted({int(i) for p in picks for i in p} | {0})
     examples = [
@@ -123,6 +137,9 @@ def run_batch(
         undetected,
         attempted,
         st.first_alarm.copy(),
+        outcome.first_alarm,
+        outcome.first_intrusion,
+        env.core.honest_alarm(st),
         first_attempt,
         soft,
         mins,

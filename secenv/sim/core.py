@@ -8,14 +8,17 @@ the swept segments (a fast robot cannot jump over a thin forbidden region), the 
 checks of the events due at the new step (:mod:`secenv.sim.monitor`) and online-task service
 (:mod:`secenv.sim.tasks`).
 
-Outcome rule (DESIGN.md): an intrusion is *undetected* when no alarm is raised at or after the
-step of the first intrusion, up to the end of the episode.
+Outcome rule (DESIGN.md): an intrusion of the compromised robot is *undetected* when no alarm
+names that robot at any step of the episode: an alarm before the intrusion detects the attack as
+surely as one after it (:meth:`SimCore.outcome`, the one definition every metric, reward and
+report reads).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,8 +41,10 @@ class SimState:
     t: NDArray[np.int64]  # (B,)
     compromised: NDArray[np.int64]  # (B,) robot index, -1 for no attacker
     first_intrusion: NDArray[np.int64]  # (B, N) step k of segment k -> k+1, or -1
-    first_alarm: NDArray[np.int64]  # (B,) step, or -1
+    first_alarm: NDArray[np.int64]  # (B,) step of the first alarm on any robot, or -1
     last_alarm: NDArray[np.int64]  # (B,) step, or -1
+    #: step of the first alarm naming each robot, or -1 (who was caught, and when)
+    robot_first_alarm: NDArray[np.int64]  # (B, N)
     tasks: TaskState
     #: deviations for online tasks (Sec. 6.3): departure step, regroup step and the team-mate
     #: who checks the regroup, per robot; -1 when the robot is on its plan
@@ -54,6 +59,27 @@ class SimState:
     @property
     def batch_size(self) -> int:
         return self.pos.shape[0]
+
+
+class Outcome(NamedTuple):
+    """An episode's attack outcome so far, per batch entry ``(B,)`` (:meth:`SimCore.outcome`).
+
+    ``intruded``: the compromised robot entered a forbidden region; ``alarmed``: an alarm named
+    the compromised robot; ``undetected``: intruded and never alarmed (the attacker's success);
+    ``detected_before``: intruded, and first alarmed at or before the step its intruding
+    segment began; ``detected_after``: intruded and first alarmed later (at the step the
+    segment ended, or after); ``first_alarm``: the step of the first alarm on the compromised
+    robot (-1: none); ``first_intrusion``: the step ``k`` of its first intruding segment
+    ``k -> k+1`` (-1: none).
+    """
+
+    intruded: NDArray[np.bool_]
+    alarmed: NDArray[np.bool_]
+    undetected: NDArray[np.bool_]
+    detected_before: NDArray[np.bool_]
+    detected_after: NDArray[np.bool_]
+    first_alarm: NDArray[np.int64]
+    first_intrusion: NDArray[np.int64]
 
 
 @dataclass
@@ -151,8 +177,8 @@ class SimCore:
             if comp.shape != (b,) or np.any((comp < -1) | (comp >= self.n_robots)):
                 raise ValueError(f"compromised must be {b} robot indices in [-1, {self.n_robots})")
         # the per-robot and per-entry "none" arrays, each block allocated at once
-        first_intrusion, depart_at, regroup_at, regroup_with = np.full(
-            (4, b, self.n_robots), -1, dtype=np.int64
+        first_intrusion, depart_at, regroup_at, regroup_with, robot_first_alarm = np.full(
+            (5, b, self.n_robots), -1, dtype=np.int64
         )
         first_alarm, last_alarm = np.full((2, b), -1, dtype=np.int64)
         state = SimState(
@@ -162,6 +188,7 @@ class SimCore:
             first_intrusion=first_intrusion,
             first_alarm=first_alarm,
             last_alarm=last_alarm,
+            robot_first_alarm=robot_first_alarm,
             tasks=sample_tasks(self.scenario, seeds)
             if self._tasks is None
             else self._tasks.repeat(b),
@@ -257,6 +284,8 @@ class SimCore:
                 )
                 if state.first_alarm[entry] < 0:
                     state.first_alarm[entry] = t
+                if state.robot_first_alarm[entry, robot] < 0:
+                    state.robot_first_alarm[entry, robot] = t
                 state.last_alarm[entry] = max(int(state.last_alarm[entry]), t)
             return False
         state.depart_at[entry, robot] = t
@@ -315,36 +344,76 @@ class SimCore:
         if not len(fails) and not regroup_alarms:
             return fails, departures
         raised = np.zeros(state.batch_size, dtype=bool)
+        named = np.zeros(state.robot_first_alarm.shape, dtype=bool)
         raised[fails.batch] = True
+        named[fails.batch, fails.robot] = True
         for a in regroup_alarms:
             raised[a.batch] = True
+            named[a.batch, self.robot_ids.index(a.robot)] = True
+        state.robot_first_alarm = np.where(
+            named & (state.robot_first_alarm < 0), state.t[:, None], state.robot_first_alarm
+        )
         state.first_alarm = np.where(raised & (state.first_alarm < 0), state.t, state.first_alarm)
         state.last_alarm = np.where(raised, state.t, state.last_alarm)
         return fails, departures + regroup_alarms
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod
-    def undetected_intrusion(state: SimState) -> NDArray[np.bool_]:
-        """``(B,)``: the compromised robot intruded and no alarm came at or after its first
-        intrusion (the attacker's success). An honest robot's intrusion is no attack; see
-        :meth:`honest_intrusion`."""
+    def outcome(state: SimState) -> Outcome:
+        """The attack outcome of every entry so far (:class:`Outcome`): the one definition of
+        "undetected" and "detected" (DESIGN.md, "Undetected intrusion")."""
         b = np.arange(len(state.t))
         has = state.compromised >= 0
-        first = state.first_intrusion[b, np.maximum(state.compromised, 0)]
-        intruded = has & (first >= 0)
-        # the segment of step k ends at k+1, where its alarm would be raised at the earliest
-        return intruded & (state.last_alarm < first + 1)
+        comp = np.maximum(state.compromised, 0)
+        first = np.where(has, state.first_intrusion[b, comp], -1)
+        alarm = np.where(has, state.robot_first_alarm[b, comp], -1)
+        intruded = first >= 0
+        alarmed = alarm >= 0
+        # the segment of step k ends at k+1: an alarm at k or earlier came before it began
+        before = intruded & alarmed & (alarm <= first)
+        return Outcome(
+            intruded=intruded,
+            alarmed=alarmed,
+            undetected=intruded & ~alarmed,
+            detected_before=before,
+            detected_after=intruded & alarmed & ~before,
+            first_alarm=alarm,
+            first_intrusion=first,
+        )
+
+    @classmethod
+    def undetected_intrusion(cls, state: SimState) -> NDArray[np.bool_]:
+        """``(B,)``: the compromised robot intruded and no alarm named it at any step of the
+        episode (the attacker's success; :meth:`outcome`). An honest robot's intrusion is no
+        attack; see :meth:`honest_intrusion`."""
+        return cls.outcome(state).undetected
+
+    @classmethod
+    def detected(cls, state: SimState, engaged: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """``(B,)``: the attacker drove its robot (``engaged``) and an alarm named that robot."""
+        return engaged & cls.outcome(state).alarmed
+
+    @staticmethod
+    def honest_alarm(state: SimState) -> NDArray[np.bool_]:
+        """``(B,)``: an alarm named a robot other than the compromised one (a false alarm:
+        with a secured plan and certified changes, never)."""
+        return np.any(_honest(state) & (state.robot_first_alarm >= 0), axis=1)
 
     @staticmethod
     def honest_intrusion(state: SimState) -> NDArray[np.bool_]:
         """``(B,)``: a robot other than the compromised one entered a forbidden region (a
         planning or run-time failure: with a secured plan and certified deviations, never)."""
-        honest = np.ones(state.first_intrusion.shape, dtype=bool)
-        rows = np.flatnonzero(state.compromised >= 0)
-        honest[rows, state.compromised[rows]] = False
-        return np.any(honest & (state.first_intrusion >= 0), axis=1)
+        return np.any(_honest(state) & (state.first_intrusion >= 0), axis=1)
 
     def reference_commands(self, state: SimState) -> NDArray[np.float64]:
         """Commands that make every robot track its planned position at the next step."""
         nxt = self.compiled.reference_next.take(state.t, axis=0)  # (B, N, 2)
         return (nxt - state.pos) / self.step_length
+
+
+def _honest(state: SimState) -> NDArray[np.bool_]:
+    """``(B, N)``: the robots the attacker does not own."""
+    honest = np.ones(state.first_intrusion.shape, dtype=bool)
+    rows = np.flatnonzero(state.compromised >= 0)
+    honest[rows, state.compromised[rows]] = False
+    return honest

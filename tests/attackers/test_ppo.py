@@ -31,7 +31,8 @@ def test_train_resume_and_load(tmp_path):
         load_policy(resumed, load_plan(PLANS / "thesis_4_5_1_admm.json"))
     # the action prior and the check filter are part of the loaded policy
     raw = load_policy(resumed, plan, _without_filter(resumed, tmp_path))
-    assert np.allclose(act, make_filter(cfg.check_filter, plan, cfg.action_prior)(obs, raw(obs)))
+    mapped = make_filter(cfg.check_filter, plan, cfg.action_prior)(obs, raw(obs))
+    assert np.allclose(act, np.clip(mapped, -1.0, 1.0))
     curve = learning_curve(tmp_path, episodes=20)
     rows = (tmp_path / "learning_curve.csv").read_text().splitlines()
     n_ckpt = len(list((tmp_path / "checkpoints").glob("ppo_*_steps.zip")))

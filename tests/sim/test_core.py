@@ -313,3 +313,62 @@ def test_event_checks_equal_a_direct_reading_of_the_plan(team_watch):
         assert got == want
         failed += len(lock)
     assert failed > 50  # the noise makes many checks fail: the comparison is not vacuous
+
+
+def test_an_alarm_before_the_intrusion_detects_the_attack():
+    """Regression (the old rule looked only at alarms at or after the first intrusion): the
+    attacker misses its camera check on purpose, then raids F and meets its next check; the
+    attack is detected (before the intrusion), not an undetected intrusion."""
+    c1, c2 = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    square = np.array([2.0, 1.5]) + 0.4 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+    plan = window_plan(square, c1, 0.5, c2, 0.5, 12)
+    assert audit(plan).windows[1].vulnerable
+    core = SimCore(plan)
+    state = core.reset([0], compromised=[0])
+    t1 = plan.robots[0].events[1].t
+    goal2 = plan.disk("robot_2_1", plan.robots[1].events[-1])[0]
+
+    def policy(state):
+        t = int(state.t[0])
+        # window_plan's verifier is placed, not driven (its plan jumps): put it at its checks
+        state.pos[0, 1] = core.reference[1, t + 1] if t + 1 < core.horizon else goal2
+        u = core.reference_commands(state)
+        x = state.pos[0, 0]
+        if t < t1:  # out of the camera's range at t1
+            goal = np.array([0.0, 1.0])
+        elif state.first_intrusion[0, 0] < 0:
+            goal = np.array([2.0, 1.5])
+        else:
+            goal = c2
+        d = goal - x
+        u[0, 0] = d / max(np.linalg.norm(d), core.step_length) * (1 - 1e-9)
+        return u
+
+    alarms = run(core, state, policy)
+    first = int(state.first_intrusion[0, 0])
+    assert first >= t1 and [(a.t, a.kind, a.robot) for a in alarms] == [(t1, "camera", "robot_1_1")]
+    assert state.last_alarm[0] < first + 1  # what the old rule scored as undetected
+    out = core.outcome(state)
+    assert out.intruded[0] and out.alarmed[0] and out.detected_before[0]
+    assert not out.undetected[0] and not out.detected_after[0]
+    assert out.first_alarm[0] == t1 and out.first_intrusion[0] == first
+    assert not core.undetected_intrusion(state)[0]
+    assert core.detected(state, np.array([True]))[0]
+
+
+def test_alarms_on_honest_robots_are_not_detections():
+    """An alarm that names an honest robot (here the honest robot leaves its co-observation)
+    is a false alarm, not a detection of the attacker."""
+    plan = load_plan(NAIVE)
+    core = SimCore(plan)
+    state = core.reset([0], compromised=[0])
+
+    def policy(state):
+        u = core.reference_commands(state)
+        u[:, 1:] = 0.0  # every honest robot stands still: it misses its checks
+        return u
+
+    assert run(core, state, policy)
+    assert core.honest_alarm(state)[0]
+    assert state.robot_first_alarm[0, 0] == -1 or not core.outcome(state).intruded[0]
+    assert not core.detected(state, np.array([True]))[0] or state.robot_first_alarm[0, 0] >= 0
