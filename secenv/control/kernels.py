@@ -1,16 +1,27 @@
-"""The CBF filter and its 2-D QP, compiled once by numba, robot by robot, for every batch size.
+"""The CBF filters and their 2-D QP, compiled once by numba, robot by robot, for every batch size.
 
-:func:`certify` is the whole filter of :mod:`secenv.control.cbf` for ``R`` robots: the (D)
-disk, the (O) lines of the obstacles within a step, the closed-form projection and the
-documented stages and fallback. One loop serves a single env's three robots and a batch of
-3,072 (numba removes numpy's per-call overhead on the few and its temporaries on the many);
-the former vectorized numpy filter and its plain-Python twin are gone from the library, and
-the numpy version is the test reference in ``tests/reference/cbf.py`` (with the same QP
-through cvxpy beside it).
+:func:`certify_plan` is the rejoin-the-plan filter of :mod:`secenv.control.cbf` (the env's):
+per robot the anchor choice (its deadline point in sight and within budget, else the valid
+planned point in sight of largest slack), stage 0 (the (D) disk around the anchor, the (O)
+lines of the obstacles within a step and the walls within a step, accepted only when the anchor
+stays in sight from the next position), stage 1 (the (O) lines built around the segment to the
+anchor, whose polytope keeps both the step and the next sight line clear; the straight step to
+the anchor when the closed form misses by rounding) and the fallback for a robot outside
+``W_t``. Far from every obstacle and wall, stage 0 is the closed-form two-disk :func:`lens` and
+one sight-line test (bounding boxes first; nothing at all without obstacles).
 
-Shapes: ``pos``, ``u_nom``, ``target`` ``(R, 2)``; ``budget`` ``(R,)``; ``active`` ``(R,)``
-bool; obstacles as the edge table of :mod:`secenv.geometry.kernels`. Disks are rows
-``(cx, cy, r)`` and lines rows ``(ax, ay, b)`` meaning ``ax ux + ay uy <= b``.
+:func:`certify` is the Euclidean filter (a given target disk: the attackers' filters, and the
+``"euclidean"`` research switch): the (D) disk around the target, the (O) lines, the
+closed-form projection and its stages and fallback. The former vectorized numpy version of it
+is the test reference in ``tests/reference/cbf.py`` (with the same QPs through cvxpy beside it).
+
+One loop serves a single env's robots and a batch of 3,072 (numba removes numpy's per-call
+overhead on the few and its temporaries on the many).
+
+Shapes (:func:`certify`): ``pos``, ``u_nom``, ``target`` ``(R, 2)``; ``budget`` ``(R,)``;
+``active`` ``(R,)`` bool; (:func:`certify_plan`): ``(B, N, ...)`` with the plan's tables.
+Obstacles as the edge table of :mod:`secenv.geometry.kernels`. Disks are rows ``(cx, cy, r)``
+and lines rows ``(ax, ay, b)`` meaning ``ax ux + ay uy <= b``.
 """
 
 from __future__ import annotations
@@ -276,4 +287,218 @@ def certify(pos, u_nom, target, budget, active, step, edges, counts, gamma):  # 
         intervened[i] = (lx - ux) ** 2 + (ly - uy) ** 2 > 1e-18
         gx, gy = x - target[i, 0], y - target[i, 1]
         h[i] = budget[i] + step - math.sqrt(gx * gx + gy * gy) if on else math.inf
+    return u, infeasible, stage, intervened, h
+
+
+# --- the rejoin-the-plan deadline barrier ------------------------------------------------------
+#: Slack (m) on an anchor's budget ``|x - a_s| <= L (s - t)`` (float error of a straight step).
+ANCHOR_TOL = 1e-9
+
+
+@jit
+def boxes_of(edges, counts):  # pragma: no cover - compiled
+    """``(P, 4)``: every polygon's bounding box ``(min x, min y, max x, max y)``."""
+    out = np.empty((edges.shape[0], 4))
+    for k in range(edges.shape[0]):
+        out[k, 0], out[k, 1] = math.inf, math.inf
+        out[k, 2], out[k, 3] = -math.inf, -math.inf
+        for j in range(counts[k]):
+            vx, vy = edges[k, j, 3], edges[k, j, 4]
+            out[k, 0], out[k, 1] = min(out[k, 0], vx), min(out[k, 1], vy)
+            out[k, 2], out[k, 3] = max(out[k, 2], vx), max(out[k, 3], vy)
+    return out
+
+
+@jit
+def _box_meets(boxes, k, x0, y0, x1, y1, pad):  # pragma: no cover - compiled
+    """Does the bounding box of the segment, grown by ``pad``, meet polygon ``k``'s box?"""
+    return not (
+        max(x0, x1) + pad < boxes[k, 0]
+        or min(x0, x1) - pad > boxes[k, 2]
+        or max(y0, y1) + pad < boxes[k, 1]
+        or min(y0, y1) - pad > boxes[k, 3]
+    )
+
+
+@jit
+def segment_clear(edges, counts, boxes, x0, y0, x1, y1):  # pragma: no cover - compiled
+    """Does the closed segment miss every (closed) polygon? Bounding boxes first."""
+    for k in range(edges.shape[0]):
+        if _box_meets(boxes, k, x0, y0, x1, y1, 0.0):
+            if not math.isnan(entry(edges[k], counts[k], x0, y0, x1, y1, 0.0)):
+                return False
+    return True
+
+
+@jit
+def _bounds_lines(bounds, x, y, step, lines, at):  # pragma: no cover - compiled
+    """The workspace box as four lines ``x + step u`` inside it, into rows ``at..at+3``
+    (``FREE_LINE`` where the wall is more than a step away)."""
+    for d in range(2):
+        p = x if d == 0 else y
+        lo, hi = bounds[0, d], bounds[1, d]
+        j = at + 2 * d
+        if hi - p <= step:
+            lines[j, 0], lines[j, 1] = (1.0, 0.0) if d == 0 else (0.0, 1.0)
+            lines[j, 2] = (hi - p) / step
+        else:
+            lines[j, 0], lines[j, 1], lines[j, 2] = FREE_LINE
+        if p - lo <= step:
+            lines[j + 1, 0], lines[j + 1, 1] = (-1.0, 0.0) if d == 0 else (0.0, -1.0)
+            lines[j + 1, 2] = (p - lo) / step
+        else:
+            lines[j + 1, 0], lines[j + 1, 1], lines[j + 1, 2] = FREE_LINE
+
+
+@jit
+def _violates(x, y, lines, nk):  # pragma: no cover - compiled
+    for k in range(nk):
+        if x * lines[k, 0] + y * lines[k, 1] > lines[k, 2] + FEAS_TOL:
+            return True
+    return False
+
+
+@jit
+def _anchor(x, y, t, tm, ref, lb, step, edges, counts, boxes):  # pragma: no cover - compiled
+    """The anchor ``s*`` of one robot at step ``t`` with deadline ``tm`` (see
+    :mod:`secenv.control.cbf`): ``tm`` itself when its planned point is in sight and within
+    ``step (tm - t)``, else the valid anchor ``s`` in ``(t, tm]`` (plan clear from ``s`` to
+    ``tm``: ``lb[tm - 1] < s``) of largest slack ``step (s - t) - |x - a_s|`` whose segment
+    from ``x`` is clear; ``(s*, slack)``, ``s* = -1`` when there is none (``x`` not in W_t)."""
+    gx, gy = ref[tm, 0] - x, ref[tm, 1] - y
+    slack = step * (tm - t) - math.sqrt(gx * gx + gy * gy)
+    if slack >= -ANCHOR_TOL and segment_clear(edges, counts, boxes, x, y, ref[tm, 0], ref[tm, 1]):
+        return tm, slack
+    best, sb = -math.inf, -1
+    first = max(t + 1, lb[tm - 1] + 1)
+    for s in range(tm - 1, first - 1, -1):  # later anchors first on ties
+        gx, gy = ref[s, 0] - x, ref[s, 1] - y
+        sl = step * (s - t) - math.sqrt(gx * gx + gy * gy)
+        if sl >= -ANCHOR_TOL and sl > best:
+            if segment_clear(edges, counts, boxes, x, y, ref[s, 0], ref[s, 1]):
+                best, sb = sl, s
+    return sb, best
+
+
+@jit
+def certify_plan(
+    pos,
+    u_nom,
+    t,
+    regroup_at,
+    next_event,
+    ref,
+    last_blocked,
+    step,
+    edges,
+    counts,
+    boxes,
+    bounds,
+    gamma,
+):  # pragma: no cover - compiled
+    """The rejoin-the-plan filter of :mod:`secenv.control.cbf` for ``B x N`` robots.
+
+    ``pos``, ``u_nom`` ``(B, N, 2)``; ``t`` ``(B,)``; ``regroup_at`` ``(B, N)`` (``>= 0``: a
+    deviation's regroup step, the deadline); ``next_event`` ``(T+1, N)`` (-1: none);
+    ``ref`` ``(N, T+1, 2)`` the planned positions (the anchors); ``last_blocked`` ``(N, T+1)``;
+    ``boxes`` the obstacles' bounding boxes (:func:`boxes_of`); ``bounds`` the workspace.
+    Returns ``(u, infeasible, stage, intervened, h)``, each ``(B, N, ...)``; ``h`` is the chosen
+    anchor's slack before the step (the Euclidean barrier to ``x_ref(t_m)`` without one,
+    ``inf`` without a deadline)."""
+    nb, nr, n_obs = pos.shape[0], pos.shape[1], edges.shape[0]
+    u = np.empty((nb, nr, 2))
+    infeasible = np.zeros((nb, nr), dtype=np.bool_)
+    stage = np.zeros((nb, nr), dtype=np.int8)
+    intervened = np.zeros((nb, nr), dtype=np.bool_)
+    h = np.empty((nb, nr))
+    nk = n_obs + 4
+    disks, lines = np.empty((2, 3)), np.empty((nk, 3))
+    near = np.empty(n_obs, dtype=np.bool_)
+    lo0, lo1, hi0, hi1 = bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1]
+    for b in range(nb):
+        tb = t[b]
+        for i in range(nr):
+            x, y = pos[b, i, 0], pos[b, i, 1]
+            norm = math.sqrt(u_nom[b, i, 0] ** 2 + u_nom[b, i, 1] ** 2)
+            sc = 1.0 / norm if norm > 1.0 else 1.0
+            ux, uy = u_nom[b, i, 0] * sc, u_nom[b, i, 1] * sc
+            tm = regroup_at[b, i] if regroup_at[b, i] >= 0 else next_event[tb, i]
+            on = tm > tb
+            s_star, slack = -1, math.inf
+            if on:
+                s_star, slack = _anchor(
+                    x, y, tb, tm, ref[i], last_blocked[i], step, edges, counts, boxes
+                )
+            any_near = False
+            for k in range(n_obs):
+                near[k] = within(edges[k], counts[k], x, y, step + 1e-9)
+                any_near = any_near or near[k]
+            walls = x - lo0 <= step or hi0 - x <= step or y - lo1 <= step or hi1 - y <= step
+            st = 0
+            ok = True
+            if on and s_star >= 0:  # x in W_t: keep it in W_{t+1}
+                ax, ay = ref[i, s_star, 0], ref[i, s_star, 1]
+                wx, wy = (ax - x) / step, (ay - y) / step
+                r = float(max(s_star - tb - 1, 0))
+                lx, ly, ok = lens(ux, uy, wx, wy, r)
+                if any_near or walls:  # stage 0 with today's (O) lines (and the walls)
+                    disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
+                    disks[1, 0], disks[1, 1], disks[1, 2] = wx, wy, r
+                    _lines_for(edges, counts, near, x, y, ux, uy, step, gamma, lines)
+                    _bounds_lines(bounds, x, y, step, lines, n_obs)
+                    if ok and _violates(lx, ly, lines, nk):
+                        lx, ly, ok = project(ux, uy, disks, 2, lines, nk)
+                if ok and n_obs:  # accept only with the anchor in sight from x'
+                    nx_, ny_ = x + step * lx, y + step * ly
+                    ok = segment_clear(edges, counts, boxes, nx_, ny_, ax, ay)
+                    if ok and any_near:
+                        ok = segment_clear(edges, counts, boxes, x, y, nx_, ny_)
+                if not ok:  # stage 1: lines separating each obstacle from [x, a*]
+                    st = 1
+                    disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
+                    disks[1, 0], disks[1, 1], disks[1, 2] = wx, wy, r
+                    for k in range(n_obs):
+                        if _box_meets(boxes, k, x, y, ax, ay, step + 1e-9):
+                            lines[k, 0], lines[k, 1], lines[k, 2] = obstacle_line(
+                                edges[k], counts[k], x, y, wx, wy, step, gamma
+                            )
+                        else:
+                            lines[k, 0], lines[k, 1], lines[k, 2] = FREE_LINE
+                    _bounds_lines(bounds, x, y, step, lines, n_obs)
+                    lx, ly, ok = project(ux, uy, disks, 2, lines, nk)
+                    if ok:
+                        nx_, ny_ = x + step * lx, y + step * ly
+                        ok = segment_clear(
+                            edges, counts, boxes, nx_, ny_, ax, ay
+                        ) and segment_clear(edges, counts, boxes, x, y, nx_, ny_)
+                    if not ok:  # the straight step toward a* (the induction's witness)
+                        d = math.sqrt(wx * wx + wy * wy)
+                        sc = 1.0 / d if d > 1.0 else 1.0
+                        lx, ly, ok = wx * sc, wy * sc, True
+            else:  # no deadline, or x outside W_t (the fallback aims at x_ref(t_m))
+                wx, wy = (ref[i, max(tm, 0), 0] - x) / step, (ref[i, max(tm, 0), 1] - y) / step
+                if on:
+                    d = math.sqrt(wx * wx + wy * wy)
+                    sc = 1.0 / d if d > 1.0 else 1.0
+                    lx, ly, st, ok = wx * sc, wy * sc, 2, False
+                else:
+                    lx, ly = ux, uy
+                if any_near or walls:  # (O) lines around this command, and the walls
+                    disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
+                    _lines_for(edges, counts, near, x, y, lx, ly, step, gamma, lines)
+                    _bounds_lines(bounds, x, y, step, lines, n_obs)
+                    if _violates(lx, ly, lines, nk):
+                        px, py = (wx, wy) if on else (ux, uy)
+                        lx, ly, _ = project(px, py, disks, 1, lines, nk)
+            u[b, i, 0], u[b, i, 1] = lx, ly
+            infeasible[b, i] = not ok
+            stage[b, i] = st
+            intervened[b, i] = (lx - ux) ** 2 + (ly - uy) ** 2 > 1e-18
+            if not on:
+                h[b, i] = math.inf
+            elif s_star >= 0:
+                h[b, i] = slack
+            else:
+                gx, gy = x - ref[i, tm, 0], y - ref[i, tm, 1]
+                h[b, i] = step * (tm - tb) - math.sqrt(gx * gx + gy * gy)
     return u, infeasible, stage, intervened, h

@@ -71,6 +71,11 @@ class CompiledPlan:
     #: every robot's events as ``(t/T, centre x, centre y, radius)`` rows ``(N, E, 4)``, 0 for
     #: padding (the attacker's plan view)
     event_rows: Array
+    #: ``last_blocked[i, k]``: the last step ``k' <= k`` whose planned segment
+    #: ``reference[i, k'] -> reference[i, k'+1]`` meets an obstacle, -1 if none ``(N, T+1)``.
+    #: The CBF filter's anchors (:mod:`secenv.control.cbf`): following the plan from step ``s``
+    #: to ``t_m`` is obstacle-free iff ``last_blocked[i, t_m - 1] < s``.
+    last_blocked: Index
 
     @property
     def n_robots(self) -> int:
@@ -147,6 +152,12 @@ def _compile(plan: Plan) -> CompiledPlan:
     first = np.where(due, events.radius[:, None, :], np.inf).argmin(axis=-1)  # (N, T+1)
     obstacles = tuple(sc.obstacle_polygons())
     forbidden = tuple(sc.forbidden_polygons())
+    obstacle_set = PolygonSet(list(obstacles))
+    blocked = np.zeros((len(ids), T + 1), dtype=bool)  # the planned segment k -> k+1 is blocked
+    if obstacles:
+        hit, _ = obstacle_set.segment_hits(reference[:, :-1], reference[:, 1:])
+        blocked[:, :T] = hit.any(axis=-1)
+    last_blocked = np.maximum.accumulate(np.where(blocked, steps, -1), axis=1)
     out = CompiledPlan(
         plan=plan,
         robot_ids=tuple(ids),
@@ -157,7 +168,7 @@ def _compile(plan: Plan) -> CompiledPlan:
         bounds=np.asarray(sc.bounds, dtype=np.float64),
         obstacles=obstacles,
         forbidden=forbidden,
-        obstacle_set=PolygonSet(list(obstacles)),
+        obstacle_set=obstacle_set,
         forbidden_set=PolygonSet(list(forbidden)),
         events=events,
         reference=reference,
@@ -180,6 +191,7 @@ def _compile(plan: Plan) -> CompiledPlan:
             np.concatenate([events.time[..., None] / T, centres, events.radius[..., None]], -1),
             0.0,
         ),
+        last_blocked=np.ascontiguousarray(last_blocked, dtype=np.int64),
     )
     for name in (
         "team",
@@ -196,6 +208,7 @@ def _compile(plan: Plan) -> CompiledPlan:
         "next_check_centre",
         "next_check_radius",
         "event_rows",
+        "last_blocked",
     ):
         getattr(out, name).flags.writeable = False  # shared by every env of the plan
     for name in ("time", "kind", "verifier", "verifier_name", "centre", "radius", "team"):

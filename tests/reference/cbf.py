@@ -1,5 +1,6 @@
 """Test references of the CBF filter: the former vectorized numpy filter, its numpy 2-D QP,
-and the same QP through cvxpy.
+and the same QP through cvxpy; the rejoin-the-plan filter's stages through cvxpy
+(:func:`rejoin_cvxpy`).
 
 The library's filter is one compiled loop (:mod:`secenv.control.kernels`). Before it the
 library held this vectorized numpy version (fast for long batches) and a plain-Python twin
@@ -218,12 +219,21 @@ def _segment_gap_xy(
 
 
 def _obstacle_lines_xy(
-    obs: NumpyPolygonSet, x: Array, y: Array, ux: Array, uy: Array, step: float, gamma: float
+    obs: NumpyPolygonSet,
+    x: Array,
+    y: Array,
+    ux: Array,
+    uy: Array,
+    step: float,
+    gamma: float,
+    near: NDArray[np.bool_] | None = None,
 ) -> tuple[Array, Array, Array]:
-    """(O) as lines ``ax ux + ay uy <= b``, each ``(K, R)`` (see :func:`_obstacle_planes`)."""
+    """(O) as lines ``ax ux + ay uy <= b``, each ``(K, R)`` (see :func:`_obstacle_planes`);
+    ``near`` ``(K, R)``: the obstacles that get a line (default: those within a step)."""
     viol = obs.violations_xy(x, y)  # (K, m, R)
     # the largest half-space violation is a lower bound of the distance
-    near = viol.max(axis=1) <= step + 1e-9
+    if near is None:
+        near = viol.max(axis=1) <= step + 1e-9
     x1, y1 = x + step * ux, y + step * uy
     hit, _ = obs.segment_hits_xy(x, y, x1, y1)
     qx, qy, pgx, pgy, pnx, pny = _segment_gap_xy(obs, x, y, x1, y1)
@@ -438,3 +448,95 @@ def certify_cvxpy(
     prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
     ok = u.value is not None and prob.status in ("optimal", "optimal_inaccurate")
     return u.value if ok else None
+
+
+def _walls(bounds: Array | None, pos: Array, step: float) -> tuple[Array, Array]:
+    """The workspace walls within a step as rows ``a . u <= b``."""
+    a, b = [], []
+    if bounds is not None:
+        for d in range(2):
+            e = np.eye(2)[d]
+            if bounds[1, d] - pos[d] <= step:
+                a.append(e)
+                b.append((bounds[1, d] - pos[d]) / step)
+            if pos[d] - bounds[0, d] <= step:
+                a.append(-e)
+                b.append((pos[d] - bounds[0, d]) / step)
+    return np.reshape(a, (-1, 2)), np.array(b)
+
+
+def _sight(obstacles: list[ConvexPolygon], p: Array, q: Array) -> bool:
+    return not any(o.segment_hits(p[None], q[None])[0][0] for o in obstacles)
+
+
+def _qp_cvxpy(u0: Array, centre: Array, radius: float, a: Array, b: Array) -> Array | None:
+    import cvxpy as cp
+
+    u = cp.Variable(2)
+    cons = [cp.norm(u) <= 1, cp.norm(u - centre) <= radius]
+    if len(a):
+        cons.append(a @ u <= b)
+    prob = cp.Problem(cp.Minimize(cp.norm(u - u0)), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    ok = u.value is not None and prob.status in ("optimal", "optimal_inaccurate")
+    return np.asarray(u.value) if ok else None
+
+
+def rejoin_cvxpy(
+    pos: Array,
+    u_nominal: Array,
+    t: int,
+    chain: Array,
+    obstacles: list[ConvexPolygon],
+    step: float,
+    bounds: Array | None = None,
+    gamma: float = GAMMA_OBSTACLE,
+) -> dict:
+    """The rejoin-the-plan filter (:mod:`secenv.control.cbf`) for one robot whose deadline is
+    the chain's last point (every anchor valid), written directly: the anchor choice with numpy
+    segment tests, and the stage 0 and stage 1 QPs through cvxpy, each with its constraints
+    ``(centre, radius, a, b)`` in ``u``. Returns the anchor ``s``, the stage, the command, and
+    both QPs' constraints and solutions (``None`` where not reached or infeasible)."""
+    tm = len(chain) - 1
+    u0 = u_nominal / max(float(np.linalg.norm(u_nominal)), 1.0)
+    s_star = -1
+    if step * (tm - t) - np.linalg.norm(pos - chain[tm]) >= -1e-9 and _sight(
+        obstacles, pos, chain[tm]
+    ):
+        s_star = tm
+    else:
+        best = -np.inf
+        for s in range(tm - 1, t, -1):
+            sl = step * (s - t) - np.linalg.norm(pos - chain[s])
+            if sl >= -1e-9 and sl > best and _sight(obstacles, pos, chain[s]):
+                best, s_star = sl, s
+    out: dict = {"anchor": s_star, "stage": 2, "u": None, "qp0": None, "qp1": None}
+    if s_star < 0:
+        return out
+    a_star = chain[s_star]
+    centre, radius = (a_star - pos) / step, float(max(s_star - t - 1, 0))
+    obs = NumpyPolygonSet(obstacles)
+    wa, wb = _walls(bounds, pos, step)
+    a0, b0 = _obstacle_planes(pos[None], u0[None], obs, step, gamma)
+    a0, b0 = np.concatenate([a0[0], wa]), np.concatenate([b0[0], wb])
+    u = _qp_cvxpy(u0, centre, radius, a0, b0)
+    out["qp0"] = (centre, radius, a0, b0, u)
+    if u is not None and _sight(obstacles, pos + step * u, a_star):
+        out["stage"], out["u"] = 0, u
+        return out
+    lo, hi = np.minimum(pos, a_star) - step, np.maximum(pos, a_star) + step
+    near = np.array(
+        [
+            [np.all(o.vertices.max(axis=0) >= lo) and np.all(o.vertices.min(axis=0) <= hi)]
+            for o in obstacles
+        ]
+    )  # (K, 1): obstacles whose box meets the segment's box grown by a step
+    ax, ay, b1 = _obstacle_lines_xy(
+        obs, pos[:1], pos[1:], centre[:1], centre[1:], step, gamma, near=near
+    )
+    a1 = np.concatenate([np.stack([ax[:, 0], ay[:, 0]], axis=-1), wa])
+    b1 = np.concatenate([b1[:, 0], wb])
+    u = _qp_cvxpy(u0, centre, radius, a1, b1)
+    out["qp1"] = (centre, radius, a1, b1, u)
+    out["stage"], out["u"] = 1, u
+    return out
