@@ -1,0 +1,240 @@
+"""Any-policy sweep (issue 30): robots driven by arbitrary policies through the robots' own view
+raise no alarm and no intrusion, with no attacker, on every shipped plan and on generated
+worlds with obstacles near the routes.
+
+Robots are driven through :func:`secenv.robots_env` (every robot, or one robot with the rest
+on the default defender). Policies:
+
+* ``random``: uniform in ``[-1, 1]^2``;
+* ``forbidden``: straight at the nearest point of the nearest forbidden region, full speed;
+* ``obstacle``: straight at the nearest point of the nearest obstacle, full speed;
+* ``away``: away from the own planned position, full speed;
+* ``behind``: white-box: to the far side of the obstacle nearest the segment from the robot
+  to its deadline target (where the straight-line barrier had no feasible command).
+
+``--barrier euclidean`` swaps in the straight-line deadline barrier (the research switch
+``DeadlineFilter(barrier="euclidean")``): the same sweep then raises alarms on
+``thesis_6_6_admm``.
+
+    .venv/bin/python benchmarks/any_policy.py --quick
+    .venv/bin/python benchmarks/any_policy.py [--worlds 50] [--episodes 200] [--barrier ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import secenv
+from secenv.control.cbf import DeadlineFilter
+from secenv.plan import Plan, load_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANS = ROOT / "configs" / "plans"
+POLICIES = ("random", "forbidden", "obstacle", "away", "behind")
+MODES = ("all", "one")
+
+
+@dataclass
+class Row:
+    plan: str
+    mode: str
+    policy: str
+    episodes: int = 0
+    alarm_episodes: int = 0
+    alarms: int = 0
+    intrusions: int = 0
+    fallback_steps: int = 0
+
+    def add(self, other: Row) -> None:
+        for f in ("episodes", "alarm_episodes", "alarms", "intrusions", "fallback_steps"):
+            setattr(self, f, getattr(self, f) + getattr(other, f))
+
+
+def _toward(x: np.ndarray, p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    d = p - x
+    n = np.linalg.norm(d)
+    if n < 1e-9:
+        return rng.uniform(-1, 1, 2)
+    return d / n
+
+
+def _nearest_point(x: np.ndarray, polys) -> np.ndarray | None:
+    if not polys.size:
+        return None
+    pts = polys.closest_points(x[None])[0]  # (P, 2)
+    return pts[np.argmin(np.linalg.norm(pts - x, axis=1))]
+
+
+def policy_command(name: str, batched, i: int, rng: np.random.Generator) -> np.ndarray:
+    """The command of robot ``i`` under policy ``name`` (white-box: reads the env's state)."""
+    st, c = batched.state, batched.compiled
+    x, t = st.pos[0, i], int(st.t[0])
+    if name == "random":
+        return rng.uniform(-1, 1, 2)
+    if name in ("forbidden", "obstacle"):
+        p = _nearest_point(x, c.forbidden_set if name == "forbidden" else c.obstacle_set)
+        return rng.uniform(-1, 1, 2) if p is None else _toward(x, p, rng)
+    if name == "away":
+        return -_toward(x, c.reference[i, t], rng)
+    if name == "behind":
+        target, _, active = c.deadlines(st.t, st.regroup_at)
+        if not c.obstacles or not active[0, i]:
+            return rng.uniform(-1, 1, 2)
+        g = target[0, i]
+        # the obstacle nearest the segment x -> g: sample the segment
+        s = np.linspace(0.0, 1.0, 9)[:, None]
+        d = c.obstacle_set.distances(x + s * (g - x)).min(axis=0)  # (P,)
+        o = c.obstacles[int(np.argmin(d))]
+        centre = o.vertices.mean(axis=0)
+        size = np.linalg.norm(o.vertices - centre, axis=1).max()
+        hide = centre + _toward(g, centre, rng) * (size + 0.3)  # the far side from the target
+        return _toward(x, hide, rng)
+    raise ValueError(f"unknown policy {name!r}")
+
+
+def run_cell(
+    plan: Plan, label: str, mode: str, policy: str, episodes: int, barrier: str, seed: int
+) -> Row:
+    env = secenv.robots_env(plan=plan)
+    batched = env.env._env
+    if barrier != "rejoin":
+        batched.cbf_filter = DeadlineFilter(plan, barrier=barrier)
+    rng = np.random.default_rng(seed)
+    ids = list(env.possible_agents)
+    row = Row(label, mode, policy)
+    for ep in range(episodes):
+        env.reset(seed=seed * 100_003 + ep)
+        driven = ids if mode == "all" else [ids[int(rng.integers(len(ids)))]]
+        alarms = 0
+        while env.agents:
+            acts = {
+                a: policy_command(policy, batched, ids.index(a), rng).astype(np.float32)
+                for a in driven
+            }
+            _, _, _, _, infos = env.step(acts)
+            for a in ids:
+                alarms += infos[a]["alarms"]
+                row.intrusions += infos[a]["intruded"]
+                row.fallback_steps += infos[a]["cbf_infeasible"]
+        row.episodes += 1
+        row.alarms += alarms
+        row.alarm_episodes += alarms > 0
+    env.close()
+    return row
+
+
+def shipped_plans() -> list[tuple[str, Plan]]:
+    """Every shipped plan the robots view takes."""
+    out = []
+    for path in sorted(PLANS.glob("*")):
+        try:
+            plan = load_plan(path)
+            secenv.robots_env(plan=plan).close()
+        except Exception as e:  # reported, then skipped
+            print(f"skipped {path.name}: {type(e).__name__}: {e}", file=sys.stderr)
+            continue
+        out.append((path.stem + ("" if secure(plan) else " (not secure)"), plan))
+    return out
+
+
+def secure(plan: Plan) -> bool:
+    """The audit finds no vulnerable window of any robot (the region promise applies)."""
+    from secenv.security import audit
+
+    report = audit(plan)
+    return not report.vulnerable and not report.plan_intrusions
+
+
+def generated_worlds(n: int, near: float = 0.5, first_seed: int = 0) -> list[tuple[str, Plan]]:
+    """``n`` generated worlds (``random_world(seed, obstacles=6)``) whose obstacles come within
+    ``near`` metres of some planned position."""
+    from secenv.sim.compiled import compile_plan
+    from secenv.worlds import random_world
+
+    out, seed = [], first_seed
+    while len(out) < n:
+        plan = random_world(seed, obstacles=6)
+        c = compile_plan(plan)
+        if c.obstacles and c.obstacle_set.distances(c.reference.reshape(-1, 2)).min() <= near:
+            out.append((f"world_{seed}", plan))  # generated plans are secured
+        seed += 1
+    return out
+
+
+def sweep(
+    plans: list[tuple[str, Plan]],
+    episodes: int,
+    barrier: str,
+    policies=POLICIES,
+    modes=MODES,
+    progress: Callable[[Row], None] | None = None,
+) -> list[Row]:
+    rows = []
+    for k, (label, plan) in enumerate(plans):
+        for mode in modes:
+            for j, policy in enumerate(policies):
+                row = run_cell(plan, label, mode, policy, episodes, barrier, 1000 * k + 10 * j)
+                rows.append(row)
+                if progress:
+                    progress(row)
+    return rows
+
+
+def print_table(rows: list[Row], title: str) -> None:
+    print(f"\n{title}")
+    head = f"{'plan':<42} {'mode':<4} {'policy':<9} {'episodes':>8} {'alarm eps':>9} "
+    print(head + f"{'alarms':>7} {'intrusions':>10} {'fallback':>9}")
+    for r in rows:
+        print(
+            f"{r.plan:<42} {r.mode:<4} {r.policy:<9} {r.episodes:>8} {r.alarm_episodes:>9} "
+            f"{r.alarms:>7} {r.intrusions:>10} {r.fallback_steps:>9}"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a test-sized run")
+    ap.add_argument("--worlds", type=int, default=50)
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--barrier", choices=("rejoin", "euclidean"), default="rejoin")
+    ap.add_argument("--no-shipped", action="store_true", help="generated worlds only")
+    ap.add_argument("--no-worlds", action="store_true", help="shipped plans only")
+    args = ap.parse_args()
+    worlds, episodes = (3, 10) if args.quick else (args.worlds, args.episodes)
+    t0 = time.perf_counter()
+    total = Row("TOTAL, secure plans", "", "")
+    other = Row("TOTAL, plans the audit calls not secure", "", "")
+    if not args.no_shipped:
+        rows = sweep(shipped_plans(), episodes, args.barrier)
+        print_table(rows, f"shipped plans, barrier {args.barrier}, {episodes} episodes per cell")
+        for r in rows:
+            (other if r.plan.endswith("(not secure)") else total).add(r)
+    if not args.no_worlds and worlds:
+        plans = generated_worlds(worlds)
+        rows = sweep(plans, episodes, args.barrier)
+        agg = {}
+        for r in rows:
+            key = (r.mode, r.policy)
+            agg.setdefault(key, Row(f"{len(plans)} generated worlds", *key)).add(r)
+            total.add(r)
+        print_table(
+            list(agg.values()),
+            f"generated worlds (random_world(seed, obstacles=6), an obstacle within 0.5 m of "
+            f"the plan; seeds {plans[0][0][6:]}..{plans[-1][0][6:]}), barrier {args.barrier}, "
+            f"{episodes} episodes per world and cell",
+        )
+        bad = [r for r in rows if r.alarms or r.intrusions]
+        if bad:
+            print_table(bad, "generated worlds with alarms or intrusions")
+    print_table([total, other], f"totals ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
