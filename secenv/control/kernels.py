@@ -332,22 +332,33 @@ def segment_clear(edges, counts, boxes, x0, y0, x1, y1):  # pragma: no cover - c
 
 @jit
 def _bounds_lines(bounds, x, y, step, lines, at):  # pragma: no cover - compiled
-    """The workspace box as four lines ``x + step u`` inside it, into rows ``at..at+3``
-    (``FREE_LINE`` where the wall is more than a step away)."""
+    """The workspace walls within a step of ``(x, y)`` as lines ``x + step u`` inside the box,
+    appended from row ``at``; returns the new row count."""
     for d in range(2):
         p = x if d == 0 else y
-        lo, hi = bounds[0, d], bounds[1, d]
-        j = at + 2 * d
-        if hi - p <= step:
-            lines[j, 0], lines[j, 1] = (1.0, 0.0) if d == 0 else (0.0, 1.0)
-            lines[j, 2] = (hi - p) / step
-        else:
-            lines[j, 0], lines[j, 1], lines[j, 2] = FREE_LINE
-        if p - lo <= step:
-            lines[j + 1, 0], lines[j + 1, 1] = (-1.0, 0.0) if d == 0 else (0.0, -1.0)
-            lines[j + 1, 2] = (p - lo) / step
-        else:
-            lines[j + 1, 0], lines[j + 1, 1], lines[j + 1, 2] = FREE_LINE
+        if bounds[1, d] - p <= step:
+            lines[at, 0], lines[at, 1] = (1.0, 0.0) if d == 0 else (0.0, 1.0)
+            lines[at, 2] = (bounds[1, d] - p) / step
+            at += 1
+        if p - bounds[0, d] <= step:
+            lines[at, 0], lines[at, 1] = (-1.0, 0.0) if d == 0 else (0.0, -1.0)
+            lines[at, 2] = (p - bounds[0, d]) / step
+            at += 1
+    return at
+
+
+@jit
+def _near_lines(edges, counts, near, x, y, ux, uy, step, gamma, out):  # pragma: no cover
+    """(O) of the obstacles flagged ``near`` around the step ``x -> x + step u``, packed from
+    row 0; returns the row count."""
+    m = 0
+    for k in range(edges.shape[0]):
+        if near[k]:
+            out[m, 0], out[m, 1], out[m, 2] = obstacle_line(
+                edges[k], counts[k], x, y, ux, uy, step, gamma
+            )
+            m += 1
+    return m
 
 
 @jit
@@ -411,8 +422,7 @@ def certify_plan(
     stage = np.zeros((nb, nr), dtype=np.int8)
     intervened = np.zeros((nb, nr), dtype=np.bool_)
     h = np.empty((nb, nr))
-    nk = n_obs + 4
-    disks, lines = np.empty((2, 3)), np.empty((nk, 3))
+    disks, lines = np.empty((2, 3)), np.empty((n_obs + 4, 3))
     near = np.empty(n_obs, dtype=np.bool_)
     lo0, lo1, hi0, hi1 = bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1]
     for b in range(nb):
@@ -444,10 +454,10 @@ def certify_plan(
                 if any_near or walls:  # stage 0 with today's (O) lines (and the walls)
                     disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
                     disks[1, 0], disks[1, 1], disks[1, 2] = wx, wy, r
-                    _lines_for(edges, counts, near, x, y, ux, uy, step, gamma, lines)
-                    _bounds_lines(bounds, x, y, step, lines, n_obs)
-                    if ok and _violates(lx, ly, lines, nk):
-                        lx, ly, ok = project(ux, uy, disks, 2, lines, nk)
+                    m = _near_lines(edges, counts, near, x, y, ux, uy, step, gamma, lines)
+                    m = _bounds_lines(bounds, x, y, step, lines, m)
+                    if ok and _violates(lx, ly, lines, m):
+                        lx, ly, ok = project(ux, uy, disks, 2, lines, m)
                 if ok and n_obs:  # accept only with the anchor in sight from x'
                     nx_, ny_ = x + step * lx, y + step * ly
                     ok = segment_clear(edges, counts, boxes, nx_, ny_, ax, ay)
@@ -458,14 +468,10 @@ def certify_plan(
                     disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
                     disks[1, 0], disks[1, 1], disks[1, 2] = wx, wy, r
                     for k in range(n_obs):
-                        if _box_meets(boxes, k, x, y, ax, ay, step + 1e-9):
-                            lines[k, 0], lines[k, 1], lines[k, 2] = obstacle_line(
-                                edges[k], counts[k], x, y, wx, wy, step, gamma
-                            )
-                        else:
-                            lines[k, 0], lines[k, 1], lines[k, 2] = FREE_LINE
-                    _bounds_lines(bounds, x, y, step, lines, n_obs)
-                    lx, ly, ok = project(ux, uy, disks, 2, lines, nk)
+                        near[k] = _box_meets(boxes, k, x, y, ax, ay, step + 1e-9)
+                    m = _near_lines(edges, counts, near, x, y, wx, wy, step, gamma, lines)
+                    m = _bounds_lines(bounds, x, y, step, lines, m)
+                    lx, ly, ok = project(ux, uy, disks, 2, lines, m)
                     if ok:
                         nx_, ny_ = x + step * lx, y + step * ly
                         ok = segment_clear(
@@ -485,11 +491,11 @@ def certify_plan(
                     lx, ly = ux, uy
                 if any_near or walls:  # (O) lines around this command, and the walls
                     disks[0, 0], disks[0, 1], disks[0, 2] = 0.0, 0.0, 1.0
-                    _lines_for(edges, counts, near, x, y, lx, ly, step, gamma, lines)
-                    _bounds_lines(bounds, x, y, step, lines, n_obs)
-                    if _violates(lx, ly, lines, nk):
+                    m = _near_lines(edges, counts, near, x, y, lx, ly, step, gamma, lines)
+                    m = _bounds_lines(bounds, x, y, step, lines, m)
+                    if _violates(lx, ly, lines, m):
                         px, py = (wx, wy) if on else (ux, uy)
-                        lx, ly, _ = project(px, py, disks, 1, lines, nk)
+                        lx, ly, _ = project(px, py, disks, 1, lines, m)
             u[b, i, 0], u[b, i, 1] = lx, ly
             infeasible[b, i] = not ok
             stage[b, i] = st
