@@ -13,8 +13,8 @@ this order:
 3. a reference ``package.module:attribute`` given as the name (importable in worker
    processes too, so it also works with the process and Ray backends of evaluation).
 
-The library itself registers only what it owns: the defenders ``track`` and ``assign``. It
-imports nothing from ``baselines``.
+The library itself registers only what it owns: the defenders ``track``, ``assign`` and
+``assign-unconfirmed`` (a research switch). It imports nothing from ``baselines``.
 """
 
 from __future__ import annotations
@@ -146,8 +146,17 @@ def _assign(plan: Any) -> Any:
     return AssignmentDefender(plan)
 
 
+def _assign_unconfirmed(plan: Any) -> Any:
+    """Research switch: the Ch. 6 baseline without service confirmation (a task given to a
+    robot is not offered again while it is away, served or not; secenv.defenders.policy)."""
+    from secenv.defenders.policy import AssignmentDefender
+
+    return AssignmentDefender(plan, confirm=False)
+
+
 defenders.register("track", _track)
 defenders.register("assign", _assign)
+defenders.register("assign-unconfirmed", _assign_unconfirmed)
 
 for _name, _term in (
     ("tasks-served", "TasksServed"),

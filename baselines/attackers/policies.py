@@ -18,7 +18,8 @@ Every policy maps a batch of attacker observations ``(B, D)`` (the layout docume
   in time is left alone (cautious again).
 - :class:`BoldAttacker`: drives straight at the nearest forbidden region from the start,
   ignoring detection. :class:`RandomAttacker`: uniform random commands, always engaged.
-  :class:`HonestAttacker`: never engages.
+  :class:`HonestAttacker`: never engages. :class:`NoServeAttacker`: accepts online tasks and
+  stays on its own route (no intrusion, no alarm: a denial of service).
 """
 
 from __future__ import annotations
@@ -90,6 +91,39 @@ class HonestAttacker:
     def __call__(self, obs: Array) -> Array:
         obs = np.atleast_2d(obs)
         return np.tile([0.0, 0.0, -1.0], (len(obs), 1))
+
+
+class NoServeAttacker:
+    """Takes an online task and does not serve it (a denial of service without an alarm).
+
+    While its robot is away on a deviation for an online task (the observation's
+    ``deviation`` block: it was sent, so it knows), it drives the robot along its own planned
+    route instead of to the task, so at the regroup step it is at its planned position, with its
+    verifier, on time: no check fails. Otherwise (and before ``attacker.from_time``, where the
+    environment ignores it) it leaves the robot to the defender. Needs the full plan view
+    (``attacker_view="plan"``, the default): the planned positions are read from it.
+    """
+
+    def __init__(self, plan: Plan) -> None:
+        self.layout = _ObsLayout(plan)
+        self.step = plan.scenario.step_length
+
+    def __call__(self, obs: Array) -> Array:
+        obs = np.atleast_2d(obs)
+        lay = self.layout
+        out = np.tile([0.0, 0.0, -1.0], (len(obs), 1))
+        away, _, _, _ = lay.deviation(obs)
+        comp = lay.compromised(obs)
+        rows = np.flatnonzero(away & (comp >= 0))
+        if not len(rows):
+            return out
+        t = np.minimum(lay.time(obs)[rows] + 1, lay.T)
+        planned = lay._of(obs).view(obs[rows], "planned").reshape(len(rows), lay.T + 1, 2)
+        goal = planned[np.arange(len(rows)), t].astype(np.float64)
+        here = lay.position(obs[rows], comp[rows])
+        out[rows, :2] = (goal - here) / self.step
+        out[rows, 2] = 1.0
+        return out
 
 
 class RandomAttacker:

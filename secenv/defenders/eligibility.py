@@ -11,10 +11,23 @@ task, checked out and back by a team-mate ``v``, only if
    honest robot passes both checks. This replaces the team-level regroup table of eq. (6.2),
    which leaves out the first window and treats cross-trajectory robots as if they rode the
    team trajectory; and
-2. the robot can reach the task (within its radius) and be back on *its own* route on time:
-   ``min over p in the task disk of |p_i(t_d) - p| + |p - p_i(t_r)| <= v_max dt (t_r - t_d)``.
-   The straight legs through the best ``p`` must be clear of obstacles (a conservative test: a
-   task behind an obstacle is declined rather than routed around it).
+2. the robot can reach the task (within its radius) and be back on *its own* route on time,
+   on a route it can drive step by step (:func:`visit_route`): a step ``t_a`` in
+   ``(t_d, t_r]`` and a point ``x`` of the task disk with
+   ``|p_i(t_d) - x| <= v_max dt (t_a - t_d)`` and ``|x - p_i(t_r)| <= v_max dt (t_r - t_a)``,
+   the two straight legs clear of obstacles and inside the workspace. Tasks are served at
+   steps (a robot within the radius *at a step*), so this is the continuous test
+   ``min over p in the disk of |p_i(t_d) - p| + |p - p_i(t_r)| <= v_max dt (t_r - t_d)``
+   (reported as ``detour``) made exact for steps. It is conservative: a task behind an
+   obstacle is declined rather than routed around it.
+
+The route is the one the default robots drive (:class:`secenv.defenders.policy.
+AssignmentDefender`): leave at ``t_d``, straight to ``x`` at constant speed, there at ``t_a``
+(the task is served then), straight back at constant speed, at ``p_i(t_r)`` at ``t_r``. Every
+point of it has ``|p - p_i(t_d)| + |p - p_i(t_r)| <= v_max dt (t_r - t_d)``, so it lies in the
+reachable region of the certified window departure -> regroup: an honest robot on it can touch
+no forbidden region, and it is at its own planned position at the regroup (its regroup check
+and its planned events at ``t_r`` pass without the CBF filter).
 
 A team needs more than one robot: one keeps the trajectory task (the co-observations).
 """
@@ -23,6 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +60,7 @@ class Eligibility:
     budget: float = float("nan")  # v_max dt (t_r - t_d)
     robot: str | None = None  # the robot that would leave
     verifier: str | None = None  # the team-mate that checks it out and back
+    route: Route | None = None  # the route it drives (eligible only)
 
 
 #: Boundary samples of a task disk in :func:`_shortest_visit`.
@@ -79,6 +94,131 @@ def _shortest_visit(start: Array, task: Array, radius: float, back: Array) -> tu
     return float(length[k]), ring[k]
 
 
+#: How far inside every disk of :func:`visit_route` the chosen point lies (metres): float
+#: rounding of the driven steps never takes it out of the task disk or over the speed limit.
+ROUTE_SLACK = 1e-7
+
+
+@dataclass(frozen=True)
+class Route:
+    """A visit of a task disk driven step by step (:func:`visit_route`): from ``start`` at
+    ``t_depart`` straight to ``point`` at constant speed, there at step ``t_arrive``, straight
+    to ``back`` at constant speed, there at ``t_regroup``."""
+
+    start: tuple[float, float]
+    point: tuple[float, float]
+    back: tuple[float, float]
+    t_depart: int
+    t_arrive: int
+    t_regroup: int
+
+    @property
+    def length(self) -> float:
+        s, x, b = (np.asarray(p) for p in (self.start, self.point, self.back))
+        return float(np.linalg.norm(x - s) + np.linalg.norm(b - x))
+
+    def target(self, t: int) -> tuple[np.ndarray, int]:
+        """Where the robot heads at step ``t`` and the step it must be there."""
+        if t < self.t_arrive:
+            return np.asarray(self.point), self.t_arrive
+        return np.asarray(self.back), self.t_regroup
+
+    def command(self, t: int, pos: Array, step_length: float) -> Array:
+        """The normalized velocity for the step ``t -> t+1`` from ``pos``: constant speed
+        along the current leg (norm <= 1 on the route; 0 once back)."""
+        goal, due = self.target(t)
+        return (goal - pos) / (step_length * max(due - t, 1))
+
+
+def _circle_points(c1: Array, r1: Array, c2: Array, r2: Array) -> Array:
+    """The (up to two) intersection points of circles ``(c1, r1)`` and ``(c2, r2)``, batched
+    ``(..., 2, 2)``; NaN where the circles do not meet (or coincide)."""
+    d_vec = c2 - c1
+    d = np.linalg.norm(d_vec, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (r1**2 - r2**2 + d**2) / (2 * d)
+        h = np.sqrt(r1**2 - a**2)
+        u = d_vec / d[..., None]
+    mid = c1 + a[..., None] * u
+    perp = np.stack([-u[..., 1], u[..., 0]], axis=-1)
+    pts = np.stack([mid + h[..., None] * perp, mid - h[..., None] * perp], axis=-2)
+    return np.where(np.isfinite(pts), pts, np.nan)
+
+
+def visit_route(
+    start: ArrayLike,
+    task: ArrayLike,
+    radius: float,
+    back: ArrayLike,
+    t_depart: int,
+    t_regroup: int,
+    step_length: float,
+    obstacles: Sequence[Any] = (),
+    bounds: ArrayLike | None = None,
+    latest: int | None = None,
+) -> Route | None:
+    """The earliest step-driven visit of the task disk ``B(task, radius)`` from ``start`` (at
+    ``t_depart``) back to ``back`` (at ``t_regroup``) at speed at most ``step_length`` per
+    step, or ``None``.
+
+    For each arrival step ``t_a`` in ``(t_depart, t_regroup]`` the points the robot can be at
+    then are the intersection of three disks: the task disk, ``B(start, L (t_a - t_d))`` and
+    ``B(back, L (t_r - t_a))`` (each shrunk by :data:`ROUTE_SLACK`). A nonempty intersection of
+    disks contains one of their centres or one of their pairwise boundary intersection points
+    (a vertex of its boundary, or a whole disk), so trying those nine points is exact for the
+    reach; of the points that fit, the first whose two legs miss every obstacle (closed
+    polygons with ``segment_hits``) and stay in ``bounds`` is taken, so obstacles make the test
+    conservative, never wrong. ``latest``: the last step at which the disk counts (a task
+    that expires then is still served at that step); no route arrives later.
+    """
+    s = np.asarray(start, dtype=np.float64)
+    c = np.asarray(task, dtype=np.float64)
+    b = np.asarray(back, dtype=np.float64)
+    n = int(t_regroup) - int(t_depart)
+    if n < 1:
+        return None
+    k = np.arange(1, n + 1, dtype=np.float64)  # steps of the first leg
+    if latest is not None:
+        k = k[: max(0, int(latest) - int(t_depart))]
+    if not len(k):
+        return None
+    eps = ROUTE_SLACK
+    centres = np.broadcast_to(np.stack([c, s, b]), (len(k), 3, 2))
+    radii = np.stack(
+        [
+            np.full(len(k), max(float(radius) - eps, 0.0)),
+            np.maximum(step_length * k - eps, 0.0),
+            np.maximum(step_length * (n - k) - eps, 0.0),
+        ],
+        axis=1,
+    )  # (n, 3)
+    pairs = [(0, 1), (0, 2), (1, 2)]
+    cand = [centres]
+    for i, j in pairs:
+        cand.append(_circle_points(centres[:, i], radii[:, i], centres[:, j], radii[:, j]))
+    pts = np.concatenate(cand, axis=1)  # (n, 9, 2)
+    dist = np.linalg.norm(pts[:, :, None, :] - centres[:, None, :, :], axis=-1)  # (n, 9, 3)
+    fits = np.all(dist <= radii[:, None, :] + 1e-12, axis=-1) & np.isfinite(pts[..., 0])
+    if bounds is not None:
+        lo, hi = np.asarray(bounds, dtype=np.float64)
+        fits &= np.all((pts >= lo) & (pts <= hi), axis=-1)
+    for row, col in zip(*np.nonzero(fits), strict=True):
+        x = pts[row, col]
+        if obstacles:
+            seg0, seg1 = np.stack([s, x]), np.stack([x, b])
+            if any(obs.segment_hits(seg0, seg1)[0].any() for obs in obstacles):
+                continue
+        return Route(
+            (float(s[0]), float(s[1])),
+            (float(x[0]), float(x[1])),
+            (float(b[0]), float(b[1])),
+            int(t_depart),
+            int(t_depart) + int(row) + 1,
+            int(t_regroup),
+        )
+    return None
+
+
 def robot_eligibility(
     table: DeviationTable,
     robot: int,
@@ -87,11 +227,13 @@ def robot_eligibility(
     radius: float = 0.0,
     verifiers: Sequence[int] | None = None,
     history: Sequence[Deviation] = (),
+    expire: int | None = None,
 ) -> Eligibility:
     """Can robot index ``robot`` leave at step ``t`` for a task at ``task`` (served within
     ``radius``), checked by one of ``verifiers`` (default: every team-mate), given its earlier
     deviations ``history``? The first verifier (in the given order) with the latest certified
-    regroup step from which the task is reachable is chosen."""
+    regroup step from which the task is reachable is chosen. ``expire``: the task's expiry
+    step (it must be reached by then; default: no expiry)."""
     plan = table.plan
     sc = plan.scenario
     if not 0 <= t <= sc.horizon:
@@ -103,6 +245,7 @@ def robot_eligibility(
     if not verifiers:
         return Eligibility(False, "no spare robot (a one-robot team keeps its trajectory)", t)
     task = np.asarray(task, dtype=np.float64)
+    obstacles = sc.obstacle_polygons()
     best: Eligibility | None = None
     for v in verifiers:
         t_r = table.latest_regroup(robot, v, t, history)
@@ -113,7 +256,23 @@ def robot_eligibility(
         budget = sc.step_length * (t_r - t)
         point = (float(back[0]), float(back[1]))
         common = dict(robot=rid, verifier=table.ids[v], detour=length, budget=budget)
-        if length > budget:
+        route = None
+        if length <= budget:
+            route = visit_route(
+                start,
+                task,
+                float(radius),
+                back,
+                t,
+                t_r,
+                sc.step_length,
+                obstacles,
+                sc.bounds,
+                expire,
+            )
+        if route is not None:
+            e = Eligibility(True, "eligible", t, t_r, point, **common, route=route)
+        elif length > budget:
             e = Eligibility(
                 False, "cannot reach the task and regroup in time", t, t_r, point, **common
             )
@@ -121,15 +280,18 @@ def robot_eligibility(
             blocked = next(
                 (
                     obs.name
-                    for obs in sc.obstacle_polygons()
+                    for obs in obstacles
                     if obs.segment_hits(np.stack([start, p]), np.stack([p, back]))[0].any()
                 ),
                 None,
             )
-            if blocked is None:
-                e = Eligibility(True, "eligible", t, t_r, point, **common)
-            else:
-                e = Eligibility(False, f"obstacle {blocked} in the way", t, t_r, point, **common)
+            why = (
+                f"obstacle {blocked} in the way"
+                if blocked is not None
+                else "no step lands in the task disk in time (tasks are served at steps, "
+                "before they expire)"
+            )
+            e = Eligibility(False, why, t, t_r, point, **common)
         if e.eligible and (best is None or not best.eligible or e.t_regroup > best.t_regroup):
             best = e
         elif best is None:

@@ -2,9 +2,14 @@
 
 Every step, for every batch entry and every team with more than one robot:
 
-1. robots already away (deviating) head for their task until it is served or gone, then track
-   the reference again; their deadline is the regroup (the CBF filter of the environment keeps
-   it: (D) with the regroup as ``t_m``, :class:`secenv.control.cbf.DeadlineFilter`);
+1. robots already away (deviating) drive the route their eligibility proved
+   (:func:`~secenv.defenders.eligibility.visit_route`): from where they left straight to a
+   point of the task disk at constant speed, there at a step (the task is served then),
+   straight back to their own planned position at the regroup step, there at that step; every
+   point of it lies in the reachable region of the certified departure -> regroup window, so
+   the route needs no filter (the CBF filter of the environment keeps the regroup deadline
+   whatever the command: (D) with the regroup as ``t_m``,
+   :class:`secenv.control.cbf.DeadlineFilter`); after the regroup they track the reference;
 2. the active online tasks nobody serves yet are tested for eligibility robot by robot (Sec.
    6.3, :func:`~secenv.defenders.eligibility.robot_eligibility`: a certified deviation
    exists for leaving now, on the robot's own route and realized chain, with a team-mate it is
@@ -26,6 +31,22 @@ waits for the next step.
 
 This is (6.24) with the rounded assignment: ``alpha_i`` is one-hot, so (6.24a) is the assigned
 task's cost (track the reference, or go to the task) and (6.24b) its deadline barrier.
+
+Service confirmation (``confirm=True``, the default; an availability defence, not a security
+one). A robot sent to a task is due in its disk at the route's arrival step ``t_a``. The task
+itself confirms service (it is served when a robot is within its radius at a step: the task
+state, which no robot controls). At ``t_a`` the defender reads it: a task still active then was
+not served by the robot it was given to, so the task is offered again at once (to the robots
+still on their routes, by the same eligibility and assignment), and the robot is *suspect*: no
+task is given to it again in the episode. Nothing else changes: its deviation stays certified
+and its regroup check runs as before, so a robot that took a task and did not serve it (the
+``no-serve`` attacker of :mod:`baselines.attackers`) loses the mission one task's delay, not
+every later task of the robot. No alarm is raised for it: an honest robot whose commands the
+CBF filter changed can reach the disk after ``t_a``, and an alarm would then be a false one.
+An honest robot driving its route without the filter is always in the disk at ``t_a``, so the
+defence costs honest service nothing there. ``confirm=False`` (defender
+``"assign-unconfirmed"``) is the Ch. 6 behaviour: a task given to a robot is never offered
+again while that robot is away.
 """
 
 from __future__ import annotations
@@ -38,7 +59,7 @@ from numpy.typing import NDArray
 
 from secenv.contracts import DefenderCommands, DeviationRequest
 from secenv.defenders.assignment import assign, square_problem
-from secenv.defenders.eligibility import robot_eligibility
+from secenv.defenders.eligibility import Route, robot_eligibility, visit_route
 from secenv.plan import Plan
 from secenv.sim.core import SimCore, SimState
 
@@ -58,6 +79,8 @@ class Decision:
     verifier: str
     iterations: int
     request: DeviationRequest
+    #: the route the robot drives (departure, the task disk at ``route.t_arrive``, back)
+    route: Route | None = None
 
     @property
     def granted(self) -> bool:
@@ -72,6 +95,8 @@ class AssignmentDefender:
     plan: Plan
     rho: float = 1.0
     inner: int = 5
+    #: confirm service at the task and offer an unserved task again (module docstring)
+    confirm: bool = True
     #: the assignments requested since the last :meth:`reset` (the newest 100,000)
     requested: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
@@ -86,6 +111,13 @@ class AssignmentDefender:
         self.ids = ids
         #: (entry, robot) -> task index being served
         self.serving: dict[tuple[int, int], int] = {}
+        #: (entry, robot) -> the route it drives while away
+        self.routes: dict[tuple[int, int], Route] = {}
+        #: (entry, robot) of trips whose task was not served at the arrival step (offered again)
+        self.released: set[tuple[int, int]] = set()
+        #: (entry, robot) -> step it became suspect (took a task, did not serve it)
+        self.suspect: dict[tuple[int, int], int] = {}
+        self._obstacles = self.plan.scenario.obstacle_polygons()
 
     @property
     def decisions(self) -> list[Decision]:
@@ -102,14 +134,27 @@ class AssignmentDefender:
         L = core.step_length
         for key in [k for k in self.serving if state.regroup_at[k] < 0]:
             del self.serving[key]  # back on the plan (or a fresh episode in that entry)
+            self.routes.pop(key, None)
+            self.released.discard(key)
+        for key in [k for k, t0 in self.suspect.items() if state.t[k[0]] < t0]:
+            del self.suspect[key]  # a fresh episode in that entry
         for (b, i), m in self.serving.items():
-            if tasks.status[b, m] == 1:  # still active: go to the task
-                d = tasks.position[b, m] - state.pos[b, i]
-                u[b, i] = d / max(L, float(np.linalg.norm(d)))
+            route = self.routes.get((b, i))
+            t = int(state.t[b])
+            if route is not None:  # drive the certified route
+                u[b, i] = route.command(t, state.pos[b, i], L)
+                if (
+                    self.confirm
+                    and t >= route.t_arrive
+                    and tasks.status[b, m] == 1
+                    and (b, i) not in self.released
+                ):
+                    self.released.add((b, i))  # not served when due: offer it again
+                    self.suspect.setdefault((b, i), t)
         active = tasks.status == 1
         if not active.any():
             return DefenderCommands(u, requests)
-        taken = {(b, m) for (b, _), m in self.serving.items()}
+        taken = {(k[0], m) for k, m in self.serving.items() if k not in self.released}
         for b in np.flatnonzero(active.any(axis=1)):
             t = int(state.t[b])
             if t >= core.horizon:
@@ -146,6 +191,8 @@ class AssignmentDefender:
         for i in free.tolist():
             if i in checking or table.owes[i, t + 1 :].any():
                 continue  # checks a team-mate's regroup, or makes the plan's co-observations
+            if (b, i) in self.suspect:
+                continue  # took a task and did not serve it
             mates = [int(v) for v in free if v != i]
             may_leave[i] = {
                 m
@@ -158,6 +205,7 @@ class AssignmentDefender:
                     float(tasks.radius[b, m]),
                     mates,
                     history[i],
+                    int(tasks.expire[b, m]),
                 ).eligible
             }
         open_ = sorted(set().union(*may_leave.values())) if may_leave else []
@@ -200,22 +248,45 @@ class AssignmentDefender:
                 float(tasks.radius[b, m]),
                 [v for v in staying if v != i],
                 history[i],
+                int(tasks.expire[b, m]),
             )
             if not e.eligible:
                 continue  # no team-mate that stays can check it: the task waits
+            # the route from where the robot is (its planned position, unless a filter moved
+            # it), back to its own planned position at the regroup
+            route = visit_route(
+                state.pos[b, i],
+                tasks.position[b, m],
+                float(tasks.radius[b, m]),
+                core.reference[i, e.t_regroup],
+                t,
+                e.t_regroup,
+                core.step_length,
+                self._obstacles,
+                core.bounds,
+                int(tasks.expire[b, m]),
+            )
+            if route is None:
+                continue  # not reachable from where it actually is: the task waits
             request = DeviationRequest(b, i, e.t_regroup, self.ids.index(e.verifier))
             requests.append(request)
             # the task is this robot's unless its departure check fails (an alarm); then the
             # environment keeps it on its route and the task is open again next step
             self.serving[(b, i)] = m
+            self.routes[(b, i)] = route
+            self.released.discard((b, i))
             taken.add((b, m))
-            d = tasks.position[b, m] - state.pos[b, i]
-            u[b, i] = d / max(core.step_length, float(np.linalg.norm(d)))
+            u[b, i] = route.command(t, state.pos[b, i], core.step_length)
             self.requested.append(
-                Decision(b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations, request)
+                Decision(
+                    b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations, request, route
+                )
             )
 
     def reset(self) -> None:
         """Forget the tasks being served and the decision log (a new batch of episodes)."""
         self.serving.clear()
+        self.routes.clear()
+        self.released.clear()
+        self.suspect.clear()
         self.requested.clear()

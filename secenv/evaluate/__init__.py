@@ -26,7 +26,12 @@ Metrics per cell, as rates with Wilson 95% intervals where they are proportions:
   one, or the compromised one before the attacker engaged it; must be 0);
 - mission quality: ``info_softmin`` and ``info_min`` of the map information ``diag(Y_T)``
   gathered along the robots' actual paths (:mod:`secenv.mapping`), and ``tasks_served`` (mean
-  online tasks served per episode);
+  online tasks served per episode, with a normal 95% interval ``tasks_served_ci``);
+- availability: ``service_ratio``, the cell's tasks served per episode over the honest
+  attacker's on the same plan and seeds (1 = the attacker costs the mission no service; a
+  ``no-serve`` attacker, which takes tasks and does not serve them, lowers it without an
+  alarm). The honest run is the matrix's ``honest`` attacker, or is run for the purpose when
+  the matrix has none (its cells are not returned);
 - the plan's audit: ``vulnerable_windows``.
 
 Each cell also keeps one example :class:`Episode` (the first undetected intrusion, else the

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.errors import InputError
-from secenv.evaluate.metrics import Cell, cell_metrics
+from secenv.evaluate.metrics import Cell, cell_metrics, with_service_ratios
 from secenv.evaluate.rollout import Runs, merge, run_batch
 from secenv.plan import Plan
 from secenv.security import audit
@@ -52,6 +52,21 @@ def evaluate_cell(
     """Run one cell in this process, in one batch (module docstring), and return its metrics."""
     runs = run_batch(plan, policy, range(seed, seed + episodes), defender)
     return cell_metrics(plan, name, attacker, runs, len(audit(plan).vulnerable))
+
+
+#: The attacker name whose cells are the honest run of a plan (availability baseline).
+HONEST = "honest"
+
+
+class NeverEngage:
+    """The honest attacker (never drives its robot): the availability baseline of
+    :func:`evaluate` when the matrix has no ``honest`` attacker."""
+
+    def __init__(self, plan: Plan) -> None:
+        del plan
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        return np.tile([0.0, 0.0, -1.0], (len(np.atleast_2d(obs)), 1))
 
 
 def _chunk(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> Runs:
@@ -174,6 +189,11 @@ def evaluate(
 ) -> list[Cell]:
     """The whole matrix, plan-major; ``progress`` is called after every cell (as it finishes).
 
+    Availability: every cell's ``service_ratio`` is its tasks served per episode over the
+    honest attacker's on the same plan and seeds; without an attacker named ``honest`` in
+    ``attackers`` the honest run is measured too (:class:`NeverEngage`, its cells not
+    returned, but passed to ``progress``).
+
     ``backend`` and ``workers`` (default: :func:`default_workers`) as in the module
     docstring; ``workers=1`` with the process backend runs in this process, like ``serial``.
     ``chunk_size``: at most this many episodes per chunk for the pools, split evenly
@@ -190,8 +210,16 @@ def evaluate(
     workers = default_workers(backend) if workers is None else int(workers)
     if workers < 1:
         raise ValueError("workers must be >= 1")
+    added = HONEST not in attackers  # the honest run is measured for the service ratios
+    if added:
+        attackers = {**attackers, HONEST: NeverEngage}
     keys = [(p, a) for p in plans for a in attackers]
     vulnerable: dict[str, int] = {}
+
+    def availability(cells: list[Cell]) -> list[Cell]:
+        honest = {c.plan: c for c in cells if c.attacker == HONEST}
+        out = with_service_ratios(cells, honest)
+        return [c for c in out if not (added and c.attacker == HONEST)]
 
     def finish(k: int, runs: Runs) -> Cell:
         pname, aname = keys[k]
@@ -203,13 +231,17 @@ def evaluate(
         return cell
 
     if backend == "serial" or (backend == "process" and workers == 1):
-        return [
-            finish(
-                k,
-                run_batch(plans[p], attackers[a](plans[p]), range(seed, seed + episodes), defender),
-            )
-            for k, (p, a) in enumerate(keys)
-        ]
+        return availability(
+            [
+                finish(
+                    k,
+                    run_batch(
+                        plans[p], attackers[a](plans[p]), range(seed, seed + episodes), defender
+                    ),
+                )
+                for k, (p, a) in enumerate(keys)
+            ]
+        )
     if chunk_size is not None and chunk_size < 1:
         raise ValueError("chunk_size must be >= 1")
     per_cell = (
@@ -231,4 +263,4 @@ def evaluate(
         parts[t.cell][t.start] = runs
         if len(parts[t.cell]) == per_cell:
             cells[t.cell] = finish(t.cell, merge([parts[t.cell][s] for s in sorted(parts[t.cell])]))
-    return [cells[k] for k in range(len(keys))]
+    return availability([cells[k] for k in range(len(keys))])

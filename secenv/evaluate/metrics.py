@@ -48,12 +48,42 @@ class Cell:
     info_softmin: float
     info_min: float
     tasks_served: float
+    tasks_served_ci: tuple[float, float]
+    #: tasks served under this attacker / under the honest attacker, same plan and seeds
+    #: (availability; NaN until :func:`with_service_ratios` sets it, when the honest run
+    #: served none, and in pooled cells)
+    service_ratio: float
     vulnerable_windows: int
     example: Episode | None = field(default=None, compare=False, repr=False)
 
     def metrics(self) -> dict[str, Any]:
         """The metric fields (everything but ``example``), in order."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "example"}
+
+
+def mean_ci(x: np.ndarray, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Normal-approximation 95% interval of the mean of per-episode values ``x``."""
+    n = len(x)
+    if n < 2:
+        return (float("nan"), float("nan"))
+    half = z * float(np.std(x, ddof=1)) / math.sqrt(n)
+    m = float(np.mean(x))
+    return (m - half, m + half)
+
+
+def with_service_ratios(cells: list[Cell], honest: dict[str, Cell]) -> list[Cell]:
+    """``cells`` with ``service_ratio`` set: each cell's tasks served per episode over the
+    honest run's (``honest``: the honest cell per plan name) on the same plan and seeds."""
+    out = []
+    for c in cells:
+        h = honest.get(c.plan)
+        ratio = (
+            c.tasks_served / h.tasks_served
+            if h is not None and h.episodes == c.episodes and h.tasks_served > 0
+            else float("nan")
+        )
+        out.append(replace(c, service_ratio=ratio))
+    return out
 
 
 def pick_example(runs: Runs) -> Episode:
@@ -99,6 +129,8 @@ def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: i
         info_softmin=float(np.mean(runs.info_softmin)),
         info_min=float(np.mean(runs.info_min)),
         tasks_served=float(runs.served.mean()),
+        tasks_served_ci=mean_ci(runs.served),
+        service_ratio=float("nan"),
         vulnerable_windows=vulnerable,
         example=replace(pick_example(runs), plan=plan),
     )
@@ -141,6 +173,8 @@ def pooled(cells: list[Cell], label: str) -> list[Cell]:
                 info_softmin=mean("info_softmin"),
                 info_min=mean("info_min"),
                 tasks_served=mean("tasks_served"),
+                tasks_served_ci=(float("nan"), float("nan")),
+                service_ratio=float("nan"),  # per plan only
                 vulnerable_windows=sum(c.vulnerable_windows for c in mine),
             )
         )

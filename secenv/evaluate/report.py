@@ -27,19 +27,31 @@ def markdown(cells: list[Cell]) -> str:
     head = (
         "| plan | attacker | episodes | undetected [95% CI] | attempts | detected [95% CI] | "
         "caught before / after intruding | time to detection | false alarms | "
-        "info softmin / min | tasks served | vulnerable windows |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "info softmin / min | tasks served [95% CI] | service vs honest | "
+        "vulnerable windows |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = [
         f"| {c.plan} | {c.attacker} | {c.episodes} | {_pct(c.undetected, c.undetected_ci)} | "
         f"{_pct(c.attempt)} | {_pct(c.detected, c.detected_ci)} | "
         f"{_pct(c.detected_before)} / {_pct(c.detected_after)} | "
         f"{c.time_to_detection:.2f} | {_pct(c.false_alarm)} | "
-        f"{c.info_softmin:.2f} / {c.info_min:.2f} | {c.tasks_served:.2f} | "
-        f"{c.vulnerable_windows} |"
+        f"{c.info_softmin:.2f} / {c.info_min:.2f} | {_served(c)} | "
+        f"{_ratio(c.service_ratio)} | {c.vulnerable_windows} |"
         for c in cells
     ]
     return head + "\n".join(rows) + "\n"
+
+
+def _served(c: Cell) -> str:
+    lo, hi = c.tasks_served_ci
+    if lo != lo:  # NaN: no interval (pooled cells, one episode)
+        return f"{c.tasks_served:.2f}"
+    return f"{c.tasks_served:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _ratio(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.1f}%"
 
 
 def _slug(cell: Cell) -> str:

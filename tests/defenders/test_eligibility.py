@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from secenv.defenders.eligibility import eligibility, robot_eligibility
+from secenv.defenders.eligibility import eligibility, robot_eligibility, visit_route
 from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable
 from secenv.scenario import Scenario
@@ -79,3 +79,46 @@ def test_sec_6_6_two_of_four_tasks_eligible_and_task_4_never():
                 ok.append(k)
                 break
     assert ok == [1, 2]  # the thesis: tasks 1 and 2 served, task 4 never eligible
+
+
+def test_visit_route_is_the_earliest_step_visit_brute_force():
+    """:func:`visit_route` finds the earliest arrival step of a step-driven visit (dense
+    sampling of the task disk), and its route is drivable: in the disk at ``t_arrive``, both
+    legs within the speed limit, none through an obstacle."""
+    L = 0.5
+    rng = np.random.default_rng(1)
+    wall = Scenario.from_dict(
+        {
+            "name": "w",
+            "bounds": [[0, 0], [10, 10]],
+            "horizon": 4,
+            "v_max": 0.5,
+            "d_max": 0.3,
+            "obstacles": [{"name": "W", "vertices": [[4, 4], [6, 4], [6, 6], [4, 6]]}],
+            "teams": [{"start": [1.0, 1.0], "goal": [2.0, 1.0], "robots": 1}],
+        }
+    ).obstacle_polygons()
+    found = 0
+    for _ in range(200):
+        s, c = rng.uniform(0, 10, 2), rng.uniform(0, 10, 2)
+        b, r, n = s + rng.uniform(-2, 2, 2), rng.uniform(0.1, 0.6), int(rng.integers(2, 20))
+        route = visit_route(s, c, r, b, 3, 3 + n, L)
+        ang, rad = rng.uniform(0, 2 * np.pi, 20000), r * np.sqrt(rng.uniform(0, 1, 20000))
+        pts = c + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+        k = np.arange(1, n + 1)
+        ok = (np.linalg.norm(pts - s, axis=1)[:, None] <= k * L - 1e-6) & (
+            np.linalg.norm(pts - b, axis=1)[:, None] <= (n - k) * L - 1e-6
+        )
+        first = np.flatnonzero(ok.any(axis=0))
+        if len(first):
+            assert route is not None and route.t_arrive - 3 <= first[0] + 1
+        if route is not None:
+            found += 1
+            x, m = np.array(route.point), route.t_arrive - 3
+            assert np.linalg.norm(x - c) <= r
+            assert np.linalg.norm(x - s) <= m * L and np.linalg.norm(b - x) <= (n - m) * L
+        blocked = visit_route(s, c, r, b, 3, 3 + n, L, wall)
+        if blocked is not None:
+            seg = np.stack([blocked.start, blocked.point]), np.stack([blocked.point, blocked.back])
+            assert not wall[0].segment_hits(*seg)[0].any()
+    assert found > 30

@@ -1,0 +1,87 @@
+"""Task service under attack (issue 30, Build 4): tasks served per episode, with and without
+service confirmation.
+
+Attackers ``honest``, ``oracle``, ``bold`` and ``no-serve`` (takes a task and does not serve
+it, :class:`baselines.attackers.NoServeAttacker`) against the default robots with the defence
+(defender ``assign``: service confirmed by the task at the route's arrival step, the task
+offered again and the robot suspect when it was not served) and without it (``assign-
+unconfirmed``, the Ch. 6 behaviour), on ``thesis_6_6_admm`` (scripted tasks), on it with
+Poisson tasks (rate 0.3) and on generated task worlds (:func:`secenv.worlds.random_world`,
+Poisson tasks). Per cell: tasks served per episode with a normal 95% interval, the ratio to
+the honest run on the same plan, defender and seeds, and episodes with an alarm on an honest
+robot (false alarms). Markdown on stdout.
+
+    python benchmarks/availability.py [--episodes 1000] [--worlds 10] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from baselines.attackers import BoldAttacker, HonestAttacker, NoServeAttacker, OracleAttacker
+from baselines.defenders.experiments import with_spares
+from secenv.evaluate import evaluate
+from secenv.plan import load_plan
+from secenv.worlds import random_world
+
+ATTACKERS = {
+    "honest": HonestAttacker,
+    "oracle": OracleAttacker,
+    "bold": BoldAttacker,
+    "no-serve": NoServeAttacker,
+}
+DEFENDERS = {"assign": "confirmed (defence)", "assign-unconfirmed": "unconfirmed (Ch. 6)"}
+
+
+def plans(worlds: int, rate: float) -> dict:
+    base = load_plan("thesis_6_6_admm")
+    out = {"thesis_6_6_admm": base}
+    d = base.scenario.teams[0].robots
+    out["thesis_6_6_admm+poisson0.3"] = with_spares(
+        base, 1, d, {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 5}
+    )
+    for s in range(worlds):
+        out[f"random_world({s})"] = random_world(s, tasks="poisson", rate=rate, obstacles=2)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--worlds", type=int, default=10)
+    ap.add_argument("--rate", type=float, default=0.5)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    ps = plans(args.worlds, args.rate)
+    print(
+        "| plan | defender | attacker | episodes | tasks served / ep [95% CI] | vs honest | "
+        "false alarms | undetected |\n|---|---|---|---|---|---|---|---|"
+    )
+    pooled: dict[tuple[str, str], list[float]] = {}
+    for defender, label in DEFENDERS.items():
+        cells = evaluate(ps, ATTACKERS, args.episodes, workers=args.workers, defender=defender)
+        for c in cells:
+            lo, hi = c.tasks_served_ci
+            print(
+                f"| {c.plan} | {label} | {c.attacker} | {c.episodes} | {c.tasks_served:.3f} "
+                f"[{lo:.3f}, {hi:.3f}] | {100 * c.service_ratio:.1f}% | "
+                f"{100 * c.false_alarm:.1f}% | {100 * c.undetected:.1f}% |"
+            )
+            if c.plan.startswith("random_world"):
+                acc = pooled.setdefault((label, c.attacker), [0.0, 0])
+                acc[0] += c.tasks_served * c.episodes
+                acc[1] += c.episodes
+    print("\nGenerated worlds pooled (tasks served per episode, ratio to honest):\n")
+    print(
+        "| defender | attacker | episodes | tasks served / ep | vs honest |\n|---|---|---|---|---|"
+    )
+    for (label, att), (tot, n) in pooled.items():
+        h = pooled[(label, "honest")]
+        print(f"| {label} | {att} | {n} | {tot / n:.3f} | {100 * (tot / n) / (h[0] / h[1]):.1f}% |")
+    print(f"\n{time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
