@@ -53,8 +53,20 @@ PLAN_SUFFIXES = (".json", ".yaml")
 EventKind = Literal["start", "goal", "coobs", "camera", "regroup"]
 EVENT_KINDS: tuple[str, ...] = ("start", "goal", "coobs", "camera", "regroup")
 BASE = "base"
-#: Distance tolerance (m) for event and speed checks; plans come from numerical optimizers.
-TOL = 1e-6
+#: Slack (m) of every distance check: plans come from numerical optimizers. A check of radius
+#: ``r`` accepts a robot within ``r + CHECK_TOL`` of its centre (:func:`accepted`), and that one
+#: rule serves the monitor and every proof about it (the audit, the certifier of run-time
+#: changes, the deviation tables, the world generators): a window whose margin with the nominal
+#: radii is below the tolerance is vulnerable.
+CHECK_TOL = 1e-6
+#: Distance tolerance (m) of a plan's own speed and obstacle checks.
+TOL = CHECK_TOL
+
+
+def accepted(radius: Any) -> Any:
+    """The radius a check of nominal radius ``radius`` accepts (float or array):
+    ``radius + CHECK_TOL``."""
+    return radius + CHECK_TOL
 
 
 class PlanError(InputError):
@@ -259,7 +271,7 @@ class Plan:
                         errs.append(f"{at}: camera {e.verifier!r} is not active at t={e.t}")
                 centre, radius = self.disk(r.id, e)
                 gap = float(np.linalg.norm(pos[e.t] - centre))
-                if gap > radius + TOL:
+                if gap > accepted(radius):
                     errs.append(
                         f"{at}: planned position is {gap:.4g} m from the verifier, "
                         f"more than the allowed {radius:.4g} m"

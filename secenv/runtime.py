@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.plan import Plan
+from secenv.plan import Plan, accepted
 from secenv.security import (
     Attack,
     Status,
@@ -190,11 +190,11 @@ def realized_chain(plan: Plan, robot: str, deviations: Sequence[Deviation]) -> l
         if any(d.depart < e.t < d.regroup for d in devs):
             continue
         c, r = plan.disk(robot, e)
-        checks.append(Check(e.t, e.kind, e.verifier, np.asarray(c, float), float(r), True))
+        checks.append(Check(e.t, e.kind, e.verifier, np.asarray(c, float), accepted(r), True))
     for d in devs:
         pv = plan.positions(d.verifier)
         for t, kind in ((d.depart, "departure"), (d.regroup, "regroup")):
-            checks.append(Check(t, kind, d.verifier, pv[t].copy(), sc.d_max, False))
+            checks.append(Check(t, kind, d.verifier, pv[t].copy(), accepted(sc.d_max), False))
     return sorted(checks, key=lambda c: c.t)
 
 
@@ -328,6 +328,8 @@ class DeviationTable:
         self.ids = plan.robot_ids
         self.horizon = T = sc.horizon
         self.d_max = sc.d_max
+        #: the radius a departure or regroup check accepts (:func:`secenv.plan.accepted`)
+        self.r_check = accepted(sc.d_max)
         self.step = sc.step_length
         from secenv.sim.compiled import compile_plan  # here: secenv.sim imports this module
 
@@ -379,9 +381,9 @@ class DeviationTable:
         d2 = [plan.disk(rid, b) for _, b in pairs]
         m = self._margins(
             np.array([c for c, _ in d1]),
-            np.array([r for _, r in d1], dtype=float),
+            accepted(np.array([r for _, r in d1], dtype=float)),
             np.array([c for c, _ in d2]),
-            np.array([r for _, r in d2], dtype=float),
+            accepted(np.array([r for _, r in d2], dtype=float)),
             self.step * np.array([b.t - a.t for a, b in pairs], dtype=float),
         )
         return bool(np.all(m > 0.0))
@@ -393,7 +395,7 @@ class DeviationTable:
         radii = np.zeros(T + 1)
         for e in self.plan.robot(rid).events:  # sorted by time
             c, r = self.plan.disk(rid, e)
-            times[e.t :], centres[e.t :], radii[e.t :] = e.t, c, r
+            times[e.t :], centres[e.t :], radii[e.t :] = e.t, c, accepted(r)
         return times, centres, radii
 
     def _tables(self, i: int, v: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
@@ -403,7 +405,7 @@ class DeviationTable:
         (others stay False: no honest robot would leave or rejoin there)."""
         if (i, v) in self._ok:
             return self._ok[(i, v)]
-        T, L, d = self.horizon, self.step, self.d_max
+        T, L, d = self.horizon, self.step, self.r_check
         pv = self.positions[v]
         td, tr = np.triu_indices(T + 1, k=1)
         tog = self.together[i, v]
@@ -430,7 +432,7 @@ class DeviationTable:
                         pv[has],
                         np.full(len(has), d),
                         np.array([c for c, _ in disks]),
-                        np.array([r for _, r in disks], dtype=float),
+                        accepted(np.array([r for _, r in disks], dtype=float)),
                         L * np.array([nxt[t].t - t for t in has], dtype=float),
                     )
                     > 0.0
@@ -459,9 +461,9 @@ class DeviationTable:
         pw = self.positions[self.ids.index(last.verifier), last.regroup]
         m = self._margins(
             pw[None],
-            np.array([self.d_max]),
+            np.array([self.r_check]),
             self.positions[v, t_d][None],
-            np.array([self.d_max]),
+            np.array([self.r_check]),
             np.array([self.step * (t_d - last.regroup)], dtype=float),
         )
         return ok_bc[t_d] if m[0] > 0.0 else np.zeros(self.horizon + 1, dtype=bool)

@@ -6,7 +6,9 @@ A verification event does not pin the robot to its planned position: a co-observ
 anywhere within ``d_max`` of the *observer's* position, a camera within its range, the goal base
 within ``goal_radius`` (the start is exact: the CE deployed the robot there). So between two
 consecutive events of a robot, a compromised robot may start anywhere in the first verification
-disk ``D1 = B(c1, r1)`` and end anywhere in the second, ``D2 = B(c2, r2)``. A single-integrator
+disk ``D1 = B(c1, r1)`` and end anywhere in the second, ``D2 = B(c2, r2)``. The radii are those
+the monitor accepts, the nominal radius plus ``CHECK_TOL`` (:func:`secenv.plan.accepted`; the
+start, exact, too), so a margin below the tolerance is a vulnerable window. A single-integrator
 robot with speed at most ``v_max`` can visit a point ``p`` in between without being caught iff
 
     dist(p, D1) + dist(p, D2) <= v_max (t2 - t1)                                   (*)
@@ -66,7 +68,7 @@ from numpy.typing import NDArray
 
 from secenv.geometry.ellipse import min_disk_distance_sum
 from secenv.geometry.polygon import ConvexPolygon, halfspaces
-from secenv.plan import Plan, VerificationEvent
+from secenv.plan import Plan, VerificationEvent, accepted
 
 if TYPE_CHECKING:
     import cvxpy as cp  # imported where the exact attack search runs (0.5 s)
@@ -275,7 +277,7 @@ def _chain(plan: Plan, rid: str, t_c: int) -> tuple[_Chain, int]:
         c, rad = plan.disk(rid, e)
         times.append(e.t)
         centres.append(c)
-        radii.append(rad)
+        radii.append(accepted(rad))
     return _Chain(np.array(times), np.array(centres), np.array(radii)), first_after
 
 
@@ -406,8 +408,8 @@ def audit(plan: Plan) -> AuditReport:
     for r in plan.robots:
         pos = plan.positions(r.id)
         for i, (e1, e2) in enumerate(zip(r.events[:-1], r.events[1:], strict=True)):
-            c1, r1 = plan.disk(r.id, e1)
-            c2, r2 = plan.disk(r.id, e2)
+            (c1, r1), (c2, r2) = plan.disk(r.id, e1), plan.disk(r.id, e2)
+            r1, r2 = accepted(r1), accepted(r2)  # what the monitor accepts
             t1 = e1.t
             if t1 <= t_c < e2.t:  # honest until t_c: exactly on the plan then
                 c1, r1, t1 = pos[t_c], 0.0, t_c
@@ -538,7 +540,7 @@ def regroup_table(plan: Plan, team: int) -> NDArray[np.int64]:
         raise ValueError(f"team {team} has no robot that follows its reference trajectory")
     step = sc.step_length
     td, tr = np.triu_indices(T + 1, k=1)
-    d = np.full(len(td), sc.d_max)
+    d = np.full(len(td), accepted(sc.d_max))
     margin, _, _ = window_margins(plan, q[td], d, q[tr], d, step * (tr - td))
     ok = margin > 0.0
     # follow-on window: regroup disk at t_r -> the team's next event after t_r
@@ -551,9 +553,9 @@ def regroup_table(plan: Plan, team: int) -> NDArray[np.int64]:
         m, _, _ = window_margins(
             plan,
             q[t][None],
-            np.array([sc.d_max]),
+            np.array([accepted(sc.d_max)]),
             c2[None],
-            np.array([r2]),
+            np.array([accepted(r2)]),
             np.array([step * (nxt.t - t)]),
         )
         follow_ok[t] = m[0] > 0.0

@@ -30,7 +30,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.plan import Plan, PlanError
+from secenv.plan import Plan, PlanError, accepted
 from secenv.scenario import Scenario, ScenarioError
 from secenv.security import audit, plan_intrusions, window_margins
 
@@ -343,7 +343,7 @@ def _stage1_secure(plan: Plan, clearance: float = 0.0) -> bool:
         for a, b in itertools.pairwise(r.events):
             if every or b.t > t_c:
                 (c1, r1), (c2, r2) = plan.disk(r.id, a), plan.disk(r.id, b)
-                rows.append((c1, r1, c2, r2, sc.step_length * (b.t - a.t)))
+                rows.append((c1, accepted(r1), c2, accepted(r2), sc.step_length * (b.t - a.t)))
     if not rows:
         return True
     m, _, _ = window_margins(
@@ -524,5 +524,7 @@ def _step_margin(plan: Plan) -> float:
     goals = np.repeat([tm.goal for tm in sc.teams], T, axis=0)
     c1 = np.where((t == 0)[:, None], starts, c1)
     c2 = np.where((t + 1 == T)[:, None], goals, c2)
-    m, _, _ = window_margins(plan, c1, r1, c2, r2, np.full(len(t), sc.step_length))
+    m, _, _ = window_margins(
+        plan, c1, accepted(r1), c2, accepted(r2), np.full(len(t), sc.step_length)
+    )
     return float(np.min(m))

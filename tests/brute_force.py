@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from secenv.plan import Plan
+from secenv.plan import Plan, accepted
 
 
 @dataclass(frozen=True)
@@ -35,19 +35,20 @@ def monitor_checks(
 ) -> list[tuple[int, np.ndarray, float]]:
     """``(t, centre, radius)`` of every check the monitor makes of ``robot``: its planned
     events except those strictly inside a deviation, and each deviation's departure and
-    regroup checks (within ``d_max`` of the verifier, honest, so at its planned position)."""
+    regroup checks (within ``d_max`` of the verifier, honest, so at its planned position).
+    Radii are the accepted ones (:func:`secenv.plan.accepted`), as the monitor checks them."""
     sc = plan.scenario
     out = []
     for e in plan.robot(robot).events:
         if any(d.depart < e.t < d.regroup for d in deviations if d.robot == robot):
             continue
         c, r = plan.disk(robot, e)
-        out.append((e.t, np.asarray(c, dtype=float), float(r)))
+        out.append((e.t, np.asarray(c, dtype=float), accepted(float(r))))
     for d in deviations:
         if d.robot == robot:
             pv = plan.positions(d.verifier)
-            out.append((d.depart, pv[d.depart], sc.d_max))
-            out.append((d.regroup, pv[d.regroup], sc.d_max))
+            out.append((d.depart, pv[d.depart], accepted(sc.d_max)))
+            out.append((d.regroup, pv[d.regroup], accepted(sc.d_max)))
     return sorted(out, key=lambda c: c[0])
 
 

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from scipy.spatial.distance import cdist
 
 from secenv.geometry import contains, halfspaces, segment_hits
-from secenv.plan import Plan, RobotPlan, VerificationEvent, load_plan
+from secenv.plan import Plan, RobotPlan, VerificationEvent, accepted, load_plan
 from secenv.scenario import Scenario
 from secenv.security import audit, regroup_table, window_margins
 from tests.conftest import ROOT, STRIP, strip_plan
@@ -163,10 +163,11 @@ def test_attack_paths_are_valid(poly, c1, r1, c2, r2, steps):
     vertices = np.asarray(plan.scenario.forbidden[0].vertices)
     if w.vulnerable:
         check_attack(plan, w, vertices, 0.5)
-    # margin is the exact distance-sum minimum (cvxpy as an independent solver)
+    # margin is the exact distance-sum minimum (cvxpy as an independent solver), for the disks
+    # the monitor accepts
     a, b = halfspaces(vertices)
     p = cp.Variable(2)
-    obj = cp.pos(cp.norm(p - c1) - r1) + cp.pos(cp.norm(p - c2) - r2)
+    obj = cp.pos(cp.norm(p - c1) - accepted(r1)) + cp.pos(cp.norm(p - c2) - accepted(r2))
     cp.Problem(cp.Minimize(obj), [a @ p <= b]).solve(solver=cp.CLARABEL)
     assert w.margin == pytest.approx(obj.value - w.budget, abs=1e-6)
 

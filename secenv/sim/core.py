@@ -23,12 +23,12 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.plan import Plan
+from secenv.plan import Plan, accepted
 from secenv.runtime import Deviation, DeviationTable
 from secenv.scenario import PoissonTasks
 from secenv.sim.compiled import compile_plan
 from secenv.sim.dynamics import move
-from secenv.sim.monitor import CHECK_TOL, Alarm, Failures, check_events
+from secenv.sim.monitor import Alarm, Failures, check_events
 from secenv.sim.seeding import normalize_seeds, seed_uniform
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
@@ -276,7 +276,7 @@ class SimCore:
                 "(secenv.runtime.certify shows which)"
             )
         gap = float(np.linalg.norm(state.pos[entry, robot] - state.pos[entry, verifier]))
-        if gap > self.scenario.d_max + CHECK_TOL:
+        if gap > accepted(self.scenario.d_max):
             if verifier != state.compromised[entry]:  # a compromised verifier lies
                 d_max = self.scenario.d_max
                 state.pending.append(
@@ -324,7 +324,7 @@ class SimCore:
                 vi = int(state.regroup_with[bi, ri])
                 gap = float(np.linalg.norm(state.pos[bi, ri] - state.pos[bi, vi]))
                 honest_verifier = vi != state.compromised[bi]
-                if honest_verifier and gap > self.scenario.d_max + CHECK_TOL:
+                if honest_verifier and gap > accepted(self.scenario.d_max):
                     regroup_alarms.append(
                         Alarm(
                             int(bi),

@@ -30,10 +30,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.plan import Plan
+from secenv.plan import CHECK_TOL, Plan, accepted
 
-#: Slack (m) on every distance check: plans come from numerical optimizers.
-CHECK_TOL = 1e-6
+__all__ = ["CHECK_TOL", "Alarm", "DueEvents", "EventTable", "Failures", "check_events"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ class DueEvents(NamedTuple):
     centre_robot: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else 0
     pair: NDArray[np.bool_]  # (K,) coobs/regroup (the centre is the verifier)
     fixed: NDArray[np.float64]  # (K, 2) the fixed centre of camera/base events, else 0
-    limit: NDArray[np.float64]  # (K,) radius + CHECK_TOL
+    limit: NDArray[np.float64]  # (K,) the accepted radius (secenv.plan.accepted)
     watcher: NDArray[np.int64]  # (K,) the verifier for coobs/regroup, else -2 (never a robot)
 
 
@@ -158,7 +157,7 @@ def _due(
         centre_robot=np.maximum(vi, 0),
         pair=pair,
         fixed=np.ascontiguousarray(np.where(pair[:, None], 0.0, centre[robot, event])),
-        limit=radius[robot, event] + CHECK_TOL,
+        limit=accepted(radius[robot, event]),
         watcher=np.where(pair, vi, -2),
     )
     start = np.searchsorted(time[robot, event], np.arange(horizon + 2)).astype(np.int64)
@@ -293,7 +292,7 @@ def check_events(
         present = present & ~away
     mates = same & present[:, None, :]
     nearest = np.where(mates, pair_d, np.inf).min(axis=-1)  # (B, N)
-    watch_fail = np.isfinite(nearest) & (nearest > d_max + CHECK_TOL)
+    watch_fail = np.isfinite(nearest) & (nearest > accepted(d_max))
     if away is not None:
         watch_fail &= ~away
     if not watch_fail.any():
