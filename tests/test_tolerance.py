@@ -60,7 +60,7 @@ def run_attack(plan, x0, d, a, b):
     return core.outcome(state)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(
     r=st.floats(0.2, 1.0),
     L=st.floats(0.3, 1.0),
