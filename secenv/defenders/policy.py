@@ -252,10 +252,12 @@ class AssignmentDefender:
             )
             if not e.eligible:
                 continue  # no team-mate that stays can check it: the task waits
-            # the route from where the robot is (its planned position, unless a filter moved
-            # it), back to its own planned position at the regroup
+            # the route from where the robot reports it is (an honest robot: where it is, its
+            # planned position unless a filter moved it; the compromised robot lies and reports
+            # its plan), back to its own planned position at the regroup
+            here = core.reference[i, t] if state.compromised[b] == i else state.pos[b, i]
             route = visit_route(
-                state.pos[b, i],
+                here,
                 tasks.position[b, m],
                 float(tasks.radius[b, m]),
                 core.reference[i, e.t_regroup],
