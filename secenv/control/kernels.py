@@ -7,8 +7,12 @@ lines of the obstacles within a step and the walls within a step, accepted only 
 stays in sight from the next position), stage 1 (the (O) lines built around the segment to the
 anchor, whose polytope keeps both the step and the next sight line clear; the straight step to
 the anchor when the closed form misses by rounding) and the fallback for a robot outside
-``W_t``. Far from every obstacle and wall, stage 0 is the closed-form two-disk :func:`lens` and
-one sight-line test (bounding boxes first; nothing at all without obstacles).
+``W_t``. With no obstacle within a step and the deadline point in sight (the common case), stage
+0 is the closed-form two-disk :func:`lens` and one sight-line test, on a fast path that gives
+the same command bit for bit; with no obstacle box within a step of the segment to the deadline
+point, not even the sight-line tests (the Euclidean filter's cost). The polygons are read by
+index (``edges[k, j, .]``), never as views ``edges[k]`` passed to a compiled call: each such
+view costs reference counting per robot and polygon (it about doubled the per-robot cost).
 
 :func:`certify` is the Euclidean filter (a given target disk: the attackers' filters, and the
 ``"euclidean"`` research switch): the (D) disk around the target, the (O) lines, the
@@ -31,20 +35,73 @@ import math
 import numpy as np
 
 from secenv.control.qp2d import FEAS_TOL
-from secenv.geometry.kernels import closest, entry, jit, within
+from secenv.geometry.kernels import jit
 
 #: ``(ax, ay, b)``: a line no command with ``|u| <= 1`` can violate (an obstacle out of reach)
 FREE_LINE = (1.0, 0.0, 10.0)
 
 
 @jit
-def obstacle_line(edges, n, x, y, ux, uy, step, gamma):  # pragma: no cover - compiled
-    """(O) for one robot and one obstacle (see :mod:`secenv.control.cbf`): the supporting line
-    that separates the obstacle from the step ``x -> x + step u`` when that step is clear,
+def _entry_k(edges, counts, k, x0, y0, x1, y1):  # pragma: no cover - compiled
+    """:func:`secenv.geometry.kernels.entry` (``tol = 0``) of polygon ``k`` by index: a view
+    ``edges[k]`` passed to a compiled call costs reference counting, per robot and polygon."""
+    lo, hi = 0.0, 1.0
+    dx, dy = x1 - x0, y1 - y0
+    for j in range(counts[k]):
+        nx, ny = edges[k, j, 0], edges[k, j, 1]
+        num = edges[k, j, 2] - (nx * x0 + ny * y0)
+        den = nx * dx + ny * dy
+        if den < 0.0:
+            r = num / den
+            if r > lo:
+                lo = r
+        elif den > 0.0:
+            r = num / den
+            if r < hi:
+                hi = r
+        elif num < 0.0:
+            return math.nan
+    return lo if lo <= hi else math.nan
+
+
+@jit
+def _within_k(edges, counts, k, x, y, reach):  # pragma: no cover - compiled
+    """:func:`secenv.geometry.kernels.within` of polygon ``k`` by index."""
+    for j in range(counts[k]):
+        if edges[k, j, 0] * x + edges[k, j, 1] * y - edges[k, j, 2] > reach:
+            return False
+    return True
+
+
+@jit
+def _closest_k(edges, counts, k, x, y):  # pragma: no cover - compiled
+    """:func:`secenv.geometry.kernels.closest` of polygon ``k`` by index."""
+    inside = True
+    best, bx, by = math.inf, x, y
+    for j in range(counts[k]):
+        if edges[k, j, 0] * x + edges[k, j, 1] * y - edges[k, j, 2] > 0.0:
+            inside = False
+        sx, sy, ex, ey = edges[k, j, 3], edges[k, j, 4], edges[k, j, 5], edges[k, j, 6]
+        s = ((x - sx) * ex + (y - sy) * ey) / edges[k, j, 7]
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        qx, qy = sx + s * ex, sy + s * ey
+        d2 = (x - qx) * (x - qx) + (y - qy) * (y - qy)
+        if d2 < best:
+            best, bx, by = d2, qx, qy
+    if inside:
+        return x, y
+    return bx, by
+
+
+@jit
+def obstacle_line(edges, counts, k, x, y, ux, uy, step, gamma):  # pragma: no cover - compiled
+    """(O) for one robot and obstacle ``k`` (see :mod:`secenv.control.cbf`): the supporting
+    line that separates the obstacle from the step ``x -> x + step u`` when that step is clear,
     else the one at the obstacle point nearest ``x``; as ``(ax, ay, b)``."""
+    n = counts[k]
     x1, y1 = x + step * ux, y + step * uy
-    hit = not math.isnan(entry(edges, n, x, y, x1, y1, 0.0))
-    c0x, c0y = closest(edges, n, x, y)
+    hit = not math.isnan(_entry_k(edges, counts, k, x, y, x1, y1))
+    c0x, c0y = _closest_k(edges, counts, k, x, y)
     if hit:
         px, py, rx, ry = c0x, c0y, x - c0x, y - c0y
     else:  # closest pair: an end point against the polygon, or a vertex against the segment
@@ -52,13 +109,13 @@ def obstacle_line(edges, n, x, y, ux, uy, step, gamma):  # pragma: no cover - co
         dd = max(dx * dx + dy * dy, 1e-300)
         dv, qvx, qvy, vx, vy = math.inf, x, y, x, y
         for j in range(n):
-            sx, sy = edges[j, 3], edges[j, 4]
+            sx, sy = edges[k, j, 3], edges[k, j, 4]
             s = min(max(((sx - x) * dx + (sy - y) * dy) / dd, 0.0), 1.0)
             qx, qy = x + s * dx, y + s * dy
             g2 = (qx - sx) ** 2 + (qy - sy) ** 2
             if g2 < dv:
                 dv, qvx, qvy, vx, vy = g2, qx, qy, sx, sy
-        c1x, c1y = closest(edges, n, x1, y1)
+        c1x, c1y = _closest_k(edges, counts, k, x1, y1)
         d0 = (x - c0x) ** 2 + (y - c0y) ** 2
         d1 = (x1 - c1x) ** 2 + (y1 - c1y) ** 2
         if d0 <= min(d1, dv):
@@ -74,10 +131,10 @@ def obstacle_line(edges, n, x, y, ux, uy, step, gamma):  # pragma: no cover - co
     else:  # touching: the normal of the (first) edge whose line the robot is on
         best, jb = -math.inf, 0
         for j in range(n):
-            v = edges[j, 0] * x + edges[j, 1] * y - edges[j, 2]
+            v = edges[k, j, 0] * x + edges[k, j, 1] * y - edges[k, j, 2]
             if v > best:
                 best, jb = v, j
-        nx, ny = edges[jb, 0], edges[jb, 1]
+        nx, ny = edges[k, jb, 0], edges[k, jb, 1]
     now = nx * (x - px) + ny * (y - py)
     rhs = (1.0 - gamma) * now
     if not hit:
@@ -223,7 +280,7 @@ def _lines_for(edges, counts, near, x, y, ux, uy, step, gamma, out):  # pragma: 
     for k in range(edges.shape[0]):
         if near[k]:
             out[k, 0], out[k, 1], out[k, 2] = obstacle_line(
-                edges[k], counts[k], x, y, ux, uy, step, gamma
+                edges, counts, k, x, y, ux, uy, step, gamma
             )
         else:
             out[k, 0], out[k, 1], out[k, 2] = FREE_LINE
@@ -256,7 +313,7 @@ def certify(pos, u_nom, target, budget, active, step, edges, counts, gamma):  # 
         lens_ok = ok
         any_near = False
         for k in range(n_obs):
-            near[k] = within(edges[k], counts[k], x, y, step + 1e-9)
+            near[k] = _within_k(edges, counts, k, x, y, step + 1e-9)
             any_near = any_near or near[k]
         st = 0
         if any_near:
@@ -321,11 +378,20 @@ def _box_meets(boxes, k, x0, y0, x1, y1, pad):  # pragma: no cover - compiled
 
 
 @jit
+def _boxes_clear(boxes, x0, y0, x1, y1, pad):  # pragma: no cover - compiled
+    """Does the bounding box of the segment, grown by ``pad``, miss every polygon's box?"""
+    for k in range(boxes.shape[0]):
+        if _box_meets(boxes, k, x0, y0, x1, y1, pad):
+            return False
+    return True
+
+
+@jit
 def segment_clear(edges, counts, boxes, x0, y0, x1, y1):  # pragma: no cover - compiled
     """Does the closed segment miss every (closed) polygon? Bounding boxes first."""
     for k in range(edges.shape[0]):
         if _box_meets(boxes, k, x0, y0, x1, y1, 0.0):
-            if not math.isnan(entry(edges[k], counts[k], x0, y0, x1, y1, 0.0)):
+            if not math.isnan(_entry_k(edges, counts, k, x0, y0, x1, y1)):
                 return False
     return True
 
@@ -355,7 +421,7 @@ def _near_lines(edges, counts, near, x, y, ux, uy, step, gamma, out):  # pragma:
     for k in range(edges.shape[0]):
         if near[k]:
             out[m, 0], out[m, 1], out[m, 2] = obstacle_line(
-                edges[k], counts[k], x, y, ux, uy, step, gamma
+                edges, counts, k, x, y, ux, uy, step, gamma
             )
             m += 1
     return m
@@ -370,23 +436,26 @@ def _violates(x, y, lines, nk):  # pragma: no cover - compiled
 
 
 @jit
-def _anchor(x, y, t, tm, ref, lb, step, edges, counts, boxes):  # pragma: no cover - compiled
+def _anchor(x, y, t, tm, ref, lb, i, step, edges, counts, boxes):  # pragma: no cover - compiled
     """The anchor ``s*`` of one robot at step ``t`` with deadline ``tm`` (see
     :mod:`secenv.control.cbf`): ``tm`` itself when its planned point is in sight and within
     ``step (tm - t)``, else the valid anchor ``s`` in ``(t, tm]`` (plan clear from ``s`` to
-    ``tm``: ``lb[tm - 1] < s``) of largest slack ``step (s - t) - |x - a_s|`` whose segment
-    from ``x`` is clear; ``(s*, slack)``, ``s* = -1`` when there is none (``x`` not in W_t)."""
-    gx, gy = ref[tm, 0] - x, ref[tm, 1] - y
+    ``tm``: ``lb[i, tm - 1] < s``) of largest slack ``step (s - t) - |x - a_s|`` whose segment
+    from ``x`` is clear; ``(s*, slack)``, ``s* = -1`` when there is none (``x`` not in W_t).
+    ``ref``, ``lb``: every robot's tables, ``i`` this robot (indices, not views)."""
+    gx, gy = ref[i, tm, 0] - x, ref[i, tm, 1] - y
     slack = step * (tm - t) - math.sqrt(gx * gx + gy * gy)
-    if slack >= -ANCHOR_TOL and segment_clear(edges, counts, boxes, x, y, ref[tm, 0], ref[tm, 1]):
+    if slack >= -ANCHOR_TOL and segment_clear(
+        edges, counts, boxes, x, y, ref[i, tm, 0], ref[i, tm, 1]
+    ):
         return tm, slack
     best, sb = -math.inf, -1
-    first = max(t + 1, lb[tm - 1] + 1)
+    first = max(t + 1, lb[i, tm - 1] + 1)
     for s in range(tm - 1, first - 1, -1):  # later anchors first on ties
-        gx, gy = ref[s, 0] - x, ref[s, 1] - y
+        gx, gy = ref[i, s, 0] - x, ref[i, s, 1] - y
         sl = step * (s - t) - math.sqrt(gx * gx + gy * gy)
         if sl >= -ANCHOR_TOL and sl > best:
-            if segment_clear(edges, counts, boxes, x, y, ref[s, 0], ref[s, 1]):
+            if segment_clear(edges, counts, boxes, x, y, ref[i, s, 0], ref[i, s, 1]):
                 best, sb = sl, s
     return sb, best
 
@@ -425,6 +494,7 @@ def certify_plan(
     disks, lines = np.empty((2, 3)), np.empty((n_obs + 4, 3))
     near = np.empty(n_obs, dtype=np.bool_)
     lo0, lo1, hi0, hi1 = bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1]
+    reach = step * (1.0 + 1e-6)  # bounds |x' - x| for every command |u| <= 1 + FEAS_TOL
     for b in range(nb):
         tb = t[b]
         for i in range(nr):
@@ -434,16 +504,43 @@ def certify_plan(
             ux, uy = u_nom[b, i, 0] * sc, u_nom[b, i, 1] * sc
             tm = regroup_at[b, i] if regroup_at[b, i] >= 0 else next_event[tb, i]
             on = tm > tb
+            any_near = False
+            for k in range(n_obs):
+                near[k] = _within_k(edges, counts, k, x, y, step + 1e-9)
+                any_near = any_near or near[k]
+            walls = x - lo0 <= step or hi0 - x <= step or y - lo1 <= step or hi1 - y <= step
+            if on and not any_near:
+                # The fast path, exactly stage 0 below when it has no (O) line: the deadline
+                # point a = x_ref(t_m) is the anchor (within budget, in sight), the lens point
+                # x' clears the walls and keeps a in sight. ``far``: the box of [x, a] grown by
+                # a step meets no obstacle's box, so both sight lines are clear untested (any
+                # x' within a step of x has seg(x', a) inside that grown box).
+                ax, ay = ref[i, tm, 0], ref[i, tm, 1]
+                gx, gy = ax - x, ay - y
+                slack = step * (tm - tb) - math.sqrt(gx * gx + gy * gy)
+                fast = slack >= -ANCHOR_TOL
+                far = fast and _boxes_clear(boxes, x, y, ax, ay, reach)
+                if fast and not far:
+                    fast = segment_clear(edges, counts, boxes, x, y, ax, ay)
+                if fast:
+                    r = float(max(tm - tb - 1, 0))
+                    lx, ly, fast = lens(ux, uy, gx / step, gy / step, r)
+                if fast and walls:
+                    m = _bounds_lines(bounds, x, y, step, lines, 0)
+                    fast = not _violates(lx, ly, lines, m)
+                if fast and not far:
+                    nx_, ny_ = x + step * lx, y + step * ly
+                    fast = segment_clear(edges, counts, boxes, nx_, ny_, ax, ay)
+                if fast:  # stage 0, feasible (the zeros)
+                    u[b, i, 0], u[b, i, 1] = lx, ly
+                    intervened[b, i] = (lx - ux) ** 2 + (ly - uy) ** 2 > 1e-18
+                    h[b, i] = slack
+                    continue
             s_star, slack = -1, math.inf
             if on:
                 s_star, slack = _anchor(
-                    x, y, tb, tm, ref[i], last_blocked[i], step, edges, counts, boxes
+                    x, y, tb, tm, ref, last_blocked, i, step, edges, counts, boxes
                 )
-            any_near = False
-            for k in range(n_obs):
-                near[k] = within(edges[k], counts[k], x, y, step + 1e-9)
-                any_near = any_near or near[k]
-            walls = x - lo0 <= step or hi0 - x <= step or y - lo1 <= step or hi1 - y <= step
             st = 0
             ok = True
             if on and s_star >= 0:  # x in W_t: keep it in W_{t+1}
