@@ -10,6 +10,7 @@ robots on the same trajectories and schedule, Poisson tasks (rate 0.3, radius 0.
 :func:`baselines.defenders.experiments.with_spares`), where that derivation applies.
 
     python benchmarks/honest_routes.py [--worlds 40] [--episodes 25] [--shipped-episodes 100]
+        [--no-spares]
 """
 
 from __future__ import annotations
@@ -57,6 +58,12 @@ def main() -> None:
     ap.add_argument("--shipped-episodes", type=int, default=100, help="per shipped plan")
     ap.add_argument("--rate", type=float, default=0.5)
     ap.add_argument("--obstacles", type=int, default=4)
+    ap.add_argument(
+        "--no-spares",
+        action="store_true",
+        help="shipped plans as they are only (the +spares variants of unsecured plans call the "
+        "exact certifier per request: slow)",
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     print("| plans | episodes | episodes with an alarm [95% CI] | deviations | tasks served / ep |")
@@ -83,6 +90,8 @@ def main() -> None:
         plan = load_plan(name)
         a, d, sv = honest(plan, args.shipped_episodes)
         print(row(name, args.shipped_episodes, a, d, sv))
+        if args.no_spares:
+            continue
         try:
             spare = with_spares(plan, 1, max(3, plan.scenario.teams[0].robots), SPARE_TASKS)
         except Exception as exc:

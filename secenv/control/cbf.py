@@ -279,6 +279,25 @@ class DeadlineFilter:
         """:meth:`secenv.sim.compiled.CompiledPlan.deadlines`."""
         return self.compiled.deadlines(t, regroup_at)
 
+    def own_deadlines(self, state: SimState) -> NDArray[np.int64]:
+        """``(B, N)``: the deadline step that replaces a robot's next planned event, -1 for
+        none. A robot away on a deviation: its regroup. Its verifier: the regroup too, when
+        it comes before the verifier's own next event (the regroup check needs both robots
+        at their planned positions then; the environment grants a deviation only with its
+        verifier on its plan, so the verifier starts in ``W_t`` for that deadline)."""
+        away = state.regroup_at >= 0
+        if not np.count_nonzero(away):
+            return state.regroup_at
+        out = state.regroup_at.copy()
+        for b, i in zip(*np.nonzero(away), strict=True):
+            v, t_r = int(state.regroup_with[b, i]), int(state.regroup_at[b, i])
+            own = int(self._next_event[state.t[b], v])
+            if out[b, v] >= 0:
+                out[b, v] = min(int(out[b, v]), t_r)
+            elif own < 0 or t_r < own:
+                out[b, v] = t_r
+        return out
+
     def certify(self, state: SimState, u_nominal: Array) -> tuple[Array, CBFInfo]:
         """Filtered commands ``(B, N, 2)`` for a simulator state (positions and steps)."""
         if self.barrier == "rejoin":
@@ -288,7 +307,7 @@ class DeadlineFilter:
                 np.ascontiguousarray(state.pos, dtype=np.float64),
                 u_nominal,
                 state.t,
-                state.regroup_at,
+                self.own_deadlines(state),
                 self._next_event,
                 self._reference,
                 c.last_blocked,

@@ -75,7 +75,7 @@ from secenv.env.actions import check_batch_action
 from secenv.env.layout import attacker_layout, robot_layout, state_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
-from secenv.plan import Plan, load_plan, shipped_plans
+from secenv.plan import CHECK_TOL, Plan, accepted, load_plan, shipped_plans
 from secenv.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from secenv.sim.core import SimCore, SimState, StepResult
 from secenv.sim.monitor import Alarm
@@ -378,13 +378,31 @@ class BatchedEnv:
             return out
         u = out.commands
         for r in out.deviations:
-            if acted is not None and acted[r.entry, r.robot]:
+            if self._refused(st, r, acted):
                 r.granted = False
-                continue
-            r.granted = self.core.deviate(st, r.entry, r.robot, r.regroup, r.verifier)
+            else:
+                r.granted = self.core.deviate(st, r.entry, r.robot, r.regroup, r.verifier)
             if not r.granted:
                 u[r.entry, r.robot] = tracking[r.entry, r.robot]
         return u
+
+    def _refused(self, st: SimState, r: Any, acted: NDArray[np.bool_] | None) -> bool:
+        """A request the environment does not put to the departure check: the robot or its
+        verifier is the trainer's this step, the verifier is off its plan (the filter then
+        could not promise it at its planned position for the regroup check), or the two are
+        farther apart than ``d_max`` as the CE knows them (an honest robot where it is, the
+        compromised one where it claims to be: its plan). Such a departure check would fail
+        on honest robots, a false alarm; the compromised robot still meets the real check."""
+        if acted is not None and (acted[r.entry, r.robot] or acted[r.entry, r.verifier]):
+            return True
+        e, t = r.entry, int(st.t[r.entry])
+        ref = self.core.reference
+        where = [
+            ref[k, t] if st.compromised[e] == k else st.pos[e, k] for k in (r.robot, r.verifier)
+        ]
+        if float(np.linalg.norm(where[1] - ref[r.verifier, t])) > CHECK_TOL:
+            return True
+        return float(np.linalg.norm(where[0] - where[1])) > accepted(self.scenario.d_max)
 
     def global_state(self) -> NDArray[np.float32]:
         """The global state ``(B, Ds)`` of every entry (fields: :attr:`state_layout`)."""

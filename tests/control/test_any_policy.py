@@ -32,3 +32,20 @@ def test_any_policy_sweep_thesis_6_6_rejoin_vs_euclidean():
             assert alarms == 0 and sum(r.fallback_steps for r in rows) == 0, rows
         else:
             assert alarms > 0
+
+
+def test_a_trainer_driven_robot_is_never_made_a_verifier(monkeypatch):
+    """One robot driven at random, its team-mates on the defender with online tasks (generated
+    world 101): no alarm. Mutation: without the environment's refusal of requests whose
+    verifier is off its plan or the trainer's, the departure checks fail on honest robots."""
+    from secenv.env.batched import BatchedEnv
+    from secenv.worlds import random_world
+
+    bench, plan = _bench(), random_world(101, obstacles=6)
+    row = bench.run_cell(plan, "world_101", "one", "random", 12, "rejoin", 0)
+    assert row.alarms == 0 and row.intrusions == 0 and row.fallback_steps == 0
+    monkeypatch.setattr(
+        BatchedEnv, "_refused", lambda self, st, r, acted: bool(acted[r.entry, r.robot])
+    )
+    row = bench.run_cell(plan, "world_101", "one", "random", 12, "rejoin", 0)
+    assert row.alarms > 0
