@@ -145,6 +145,30 @@ def _circle_points(c1: Array, r1: Array, c2: Array, r2: Array) -> Array:
     return np.where(np.isfinite(pts), pts, np.nan)
 
 
+def _triangle_clear(a: Array, b: Array, c: Array, obstacles: Sequence[Any]) -> bool:
+    """No (closed, convex) obstacle meets the triangle ``(a, b, c)``: its three sides miss
+    every obstacle and no obstacle vertex lies inside it (a convex polygon that meets a
+    triangle crosses a side, holds a corner of it, or has a vertex inside it; the corners lie
+    on the sides). The whole triangle clear keeps the regroup point in sight from every point
+    of the route, which the CBF filter's deadline barrier needs (:mod:`secenv.control.cbf`)."""
+    starts, ends = np.stack([a, b, c]), np.stack([b, c, a])
+    area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    for obs in obstacles:
+        if obs.segment_hits(starts, ends)[0].any():
+            return False
+        if abs(area) <= 1e-12:  # degenerate: the triangle is its sides
+            continue
+        v = np.asarray(obs.vertices, dtype=np.float64)
+        side = [
+            (q[0] - p[0]) * (v[:, 1] - p[1]) - (q[1] - p[1]) * (v[:, 0] - p[0])
+            for p, q in ((a, b), (b, c), (c, a))
+        ]
+        sign = 1.0 if area > 0 else -1.0
+        if np.any(np.all(np.stack(side) * sign >= 0.0, axis=0)):
+            return False
+    return True
+
+
 def visit_route(
     start: ArrayLike,
     task: ArrayLike,
@@ -166,9 +190,10 @@ def visit_route(
     ``B(back, L (t_r - t_a))`` (each shrunk by :data:`ROUTE_SLACK`). A nonempty intersection of
     disks contains one of their centres or one of their pairwise boundary intersection points
     (a vertex of its boundary, or a whole disk), so trying those nine points is exact for the
-    reach; of the points that fit, the first whose two legs miss every obstacle (closed
-    polygons with ``segment_hits``) and stay in ``bounds`` is taken, so obstacles make the test
-    conservative, never wrong. ``latest``: the last step at which the disk counts (a task
+    reach; of the points that fit, the first whose triangle ``(start, x, back)`` misses every
+    obstacle (:func:`_triangle_clear`: the two legs, and the regroup point in sight all along)
+    and that stays in ``bounds`` is taken, so obstacles make the test conservative, never
+    wrong. ``latest``: the last step at which the disk counts (a task
     that expires then is still served at that step); no route arrives later.
     """
     s = np.asarray(start, dtype=np.float64)
@@ -204,10 +229,8 @@ def visit_route(
         fits &= np.all((pts >= lo) & (pts <= hi), axis=-1)
     for row, col in zip(*np.nonzero(fits), strict=True):
         x = pts[row, col]
-        if obstacles:
-            seg0, seg1 = np.stack([s, x]), np.stack([x, b])
-            if any(obs.segment_hits(seg0, seg1)[0].any() for obs in obstacles):
-                continue
+        if obstacles and not _triangle_clear(s, x, b, obstacles):
+            continue
         return Route(
             (float(s[0]), float(s[1])),
             (float(x[0]), float(x[1])),
@@ -278,11 +301,7 @@ def robot_eligibility(
             )
         else:
             blocked = next(
-                (
-                    obs.name
-                    for obs in obstacles
-                    if obs.segment_hits(np.stack([start, p]), np.stack([p, back]))[0].any()
-                ),
+                (obs.name for obs in obstacles if not _triangle_clear(start, p, back, [obs])),
                 None,
             )
             why = (

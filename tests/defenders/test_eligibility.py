@@ -2,12 +2,15 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from secenv.defenders.eligibility import eligibility, robot_eligibility, visit_route
 from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable
 from secenv.scenario import Scenario
 from tests.conftest import ROOT
+from tests.strategies import convex_polygons, point
 
 
 def line_plan(forbidden=None, obstacles=None, robots=2, T=10):
@@ -122,3 +125,24 @@ def test_visit_route_is_the_earliest_step_visit_brute_force():
             seg = np.stack([blocked.start, blocked.point]), np.stack([blocked.point, blocked.back])
             assert not wall[0].segment_hits(*seg)[0].any()
     assert found > 30
+
+
+@settings(max_examples=200, deadline=None)
+@given(convex_polygons(), st.lists(point, min_size=3, max_size=3))
+def test_triangle_clear_matches_dense_sampling(poly, corners):
+    """The route's triangle test (the regroup point in sight all along the route) against
+    dense samples of the triangle."""
+    from secenv.defenders.eligibility import _triangle_clear
+    from secenv.geometry.polygon import ConvexPolygon
+
+    a, b, c = (np.asarray(p, dtype=float) for p in corners)
+    obs = ConvexPolygon.from_vertices("o", poly)
+    u, v = np.meshgrid(np.linspace(0, 1, 121), np.linspace(0, 1, 121))
+    keep = u + v <= 1
+    pts = a + u[keep][:, None] * (b - a) + v[keep][:, None] * (c - a)
+    sampled_hit = bool(obs.contains(pts).any())
+    clear = _triangle_clear(a, b, c, [obs])
+    if sampled_hit:
+        assert not clear
+    elif clear is False:  # a hit the samples miss: the polygon must come close to the triangle
+        assert obs.signed_distance(pts).min() < 0.2
