@@ -4,7 +4,8 @@ service confirmation.
 Attackers ``honest``, ``oracle``, ``bold`` and ``no-serve`` (takes a task and does not serve
 it, :class:`baselines.attackers.NoServeAttacker`) against the default robots with the defence
 (defender ``assign``: service confirmed by the task at the route's arrival step, the task
-offered again and the robot suspect when it was not served) and without it (``assign-
+offered again and the robot suspect when it was not served; ``assign-backup``: the same and a
+second spare robot sent to each task where one is free) and without it (``assign-
 unconfirmed``, the Ch. 6 behaviour), on ``thesis_6_6_admm`` (scripted tasks), on it with
 Poisson tasks (rate 0.3) and on generated task worlds (:func:`secenv.worlds.random_world`,
 Poisson tasks). Per cell: tasks served per episode with a normal 95% interval, the ratio to
@@ -12,6 +13,7 @@ the honest run on the same plan, defender and seeds, and episodes with an alarm 
 robot (false alarms). Markdown on stdout.
 
     python benchmarks/availability.py [--episodes 1000] [--worlds 10] [--workers 2]
+        [--defenders assign,assign-backup,assign-unconfirmed]
 """
 
 from __future__ import annotations
@@ -31,7 +33,11 @@ ATTACKERS = {
     "bold": BoldAttacker,
     "no-serve": NoServeAttacker,
 }
-DEFENDERS = {"assign": "confirmed (defence)", "assign-unconfirmed": "unconfirmed (Ch. 6)"}
+DEFENDERS = {
+    "assign": "confirmed (defence)",
+    "assign-backup": "confirmed + backup robot",
+    "assign-unconfirmed": "unconfirmed (Ch. 6)",
+}
 
 
 def plans(worlds: int, rate: float) -> dict:
@@ -52,7 +58,14 @@ def main() -> None:
     ap.add_argument("--worlds", type=int, default=10)
     ap.add_argument("--rate", type=float, default=0.5)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--defenders", default=",".join(DEFENDERS), help=f"any of {', '.join(DEFENDERS)}"
+    )
     args = ap.parse_args()
+    chosen = args.defenders.split(",")
+    unknown = [d for d in chosen if d not in DEFENDERS]
+    if unknown:
+        ap.error(f"unknown defenders {unknown}; choose from {list(DEFENDERS)}")
     t0 = time.perf_counter()
     ps = plans(args.worlds, args.rate)
     print(
@@ -60,7 +73,8 @@ def main() -> None:
         "false alarms | undetected |\n|---|---|---|---|---|---|---|---|"
     )
     pooled: dict[tuple[str, str], list[float]] = {}
-    for defender, label in DEFENDERS.items():
+    for defender in chosen:
+        label = DEFENDERS[defender]
         cells = evaluate(ps, ATTACKERS, args.episodes, workers=args.workers, defender=defender)
         for c in cells:
             lo, hi = c.tasks_served_ci

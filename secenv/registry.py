@@ -13,8 +13,8 @@ this order:
 3. a reference ``package.module:attribute`` given as the name (importable in worker
    processes too, so it also works with the process and Ray backends of evaluation).
 
-The library itself registers only what it owns: the defenders ``track``, ``assign`` and
-``assign-unconfirmed`` (a research switch). It imports nothing from ``baselines``.
+The library itself registers only what it owns: the defenders ``track``, ``assign``,
+``assign-backup`` and ``assign-unconfirmed`` (a research switch). It imports nothing from ``baselines``.
 """
 
 from __future__ import annotations
@@ -154,9 +154,18 @@ def _assign_unconfirmed(plan: Any) -> Any:
     return AssignmentDefender(plan, confirm=False)
 
 
+def _assign_backup(plan: Any) -> Any:
+    """The baseline with service confirmation and a backup robot: each task also gets a second
+    spare robot where one is free (secenv.defenders.policy)."""
+    from secenv.defenders.policy import AssignmentDefender
+
+    return AssignmentDefender(plan, backup=True)
+
+
 defenders.register("track", _track)
 defenders.register("assign", _assign)
 defenders.register("assign-unconfirmed", _assign_unconfirmed)
+defenders.register("assign-backup", _assign_backup)
 
 for _name, _term in (
     ("tasks-served", "TasksServed"),

@@ -47,6 +47,13 @@ An honest robot driving its route without the filter is always in the disk at ``
 defence costs honest service nothing there. ``confirm=False`` (defender
 ``"assign-unconfirmed"``) is the Ch. 6 behaviour: a task given to a robot is never offered
 again while that robot is away.
+
+Backup robot (``backup=True``, defender ``"assign-backup"``): every task sent to a robot also
+gets a second spare robot that stays on its route now and verifies nobody, where one is
+eligible; the task is served unless both lie, and there is one attacker. Measured
+(``benchmarks/availability.py``, ``docs/results/guarantees.md``) it costs honest service
+(``thesis_6_6_admm``: 2.00 tasks per episode against 3.00) more than it saves, so it is not the
+default.
 """
 
 from __future__ import annotations
@@ -97,6 +104,8 @@ class AssignmentDefender:
     inner: int = 5
     #: confirm service at the task and offer an unserved task again (module docstring)
     confirm: bool = True
+    #: send a second spare robot to each task where one is free (module docstring)
+    backup: bool = False
     #: the assignments requested since the last :meth:`reset` (the newest 100,000)
     requested: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
@@ -238,52 +247,92 @@ class AssignmentDefender:
             int(free[k]) for k in range(len(free)) if k not in {k for k, _ in leaving}
         ]
         staying = list(dict.fromkeys(staying))  # holder of P first, no repeats
+        sent: list[tuple[int, int, int]] = []  # (robot, task, verifier) requested this step
         for k, m in leaving:
             i = int(free[k])
-            e = robot_eligibility(
-                table,
-                i,
-                t,
-                tasks.position[b, m],
-                float(tasks.radius[b, m]),
-                [v for v in staying if v != i],
-                history[i],
-                int(tasks.expire[b, m]),
-            )
-            if not e.eligible:
-                continue  # no team-mate that stays can check it: the task waits
-            # the route from where the robot reports it is (an honest robot: where it is, its
-            # planned position unless a filter moved it; the compromised robot lies and reports
-            # its plan), back to its own planned position at the regroup
-            here = core.reference[i, t] if state.compromised[b] == i else state.pos[b, i]
-            route = visit_route(
-                here,
-                tasks.position[b, m],
-                float(tasks.radius[b, m]),
-                core.reference[i, e.t_regroup],
-                t,
-                e.t_regroup,
-                core.step_length,
-                self._obstacles,
-                core.bounds,
-                int(tasks.expire[b, m]),
-            )
-            if route is None:
-                continue  # not reachable from where it actually is: the task waits
-            request = DeviationRequest(b, i, e.t_regroup, self.ids.index(e.verifier))
-            requests.append(request)
-            # the task is this robot's unless its departure check fails (an alarm); then the
-            # environment keeps it on its route and the task is open again next step
-            self.serving[(b, i)] = m
-            self.routes[(b, i)] = route
-            self.released.discard((b, i))
-            taken.add((b, m))
-            u[b, i] = route.command(t, state.pos[b, i], core.step_length)
-            self.requested.append(
-                Decision(
-                    b, t, p, self.ids[i], m, e.t_regroup, e.verifier, res.iterations, request, route
-                )
-            )
+            if self._send(
+                core, state, b, t, p, i, m, staying, history, res.iterations, sent, u, requests
+            ):
+                taken.add((b, m))
+        if not self.backup:
+            return
+        # a second robot for each task sent now, from the spare robots that stay and verify no
+        # deviation: the task is served unless both lie (a backup shares nothing with the first)
+        for _, m, _ in list(sent):
+            busy = {r for r, _, _ in sent} | {v for _, _, v in sent} | set(staying[:1])
+            for j in staying:
+                if j in busy or m not in may_leave.get(j, ()):
+                    continue
+                if self._send(
+                    core, state, b, t, p, j, m, staying, history, res.iterations, sent, u, requests
+                ):
+                    break
+
+    def _send(
+        self,
+        core: SimCore,
+        state: SimState,
+        b: int,
+        t: int,
+        p: int,
+        i: int,
+        m: int,
+        staying: list[int],
+        history: dict[int, list],
+        iterations: int,
+        sent: list[tuple[int, int, int]],
+        u: Array,
+        requests: list[DeviationRequest],
+    ) -> bool:
+        """Request robot ``i``'s deviation for task ``m`` (verified by a robot that stays and
+        is not away or sent now); ``False`` when it is not eligible or not reachable."""
+        tasks, table = state.tasks, core.deviation_table
+        away = {r for r, _, _ in sent}
+        verifiers = [v for v in staying if v != i and v not in away]
+        e = robot_eligibility(
+            table,
+            i,
+            t,
+            tasks.position[b, m],
+            float(tasks.radius[b, m]),
+            verifiers,
+            history[i],
+            int(tasks.expire[b, m]),
+        )
+        if not e.eligible:
+            return False  # no team-mate that stays can check it: the task waits
+        # the route from where the robot reports it is (an honest robot: where it is, its
+        # planned position unless a filter moved it; the compromised robot lies and reports
+        # its plan), back to its own planned position at the regroup
+        here = core.reference[i, t] if state.compromised[b] == i else state.pos[b, i]
+        route = visit_route(
+            here,
+            tasks.position[b, m],
+            float(tasks.radius[b, m]),
+            core.reference[i, e.t_regroup],
+            t,
+            e.t_regroup,
+            core.step_length,
+            self._obstacles,
+            core.bounds,
+            int(tasks.expire[b, m]),
+        )
+        if route is None:
+            return False  # not reachable from where it actually is: the task waits
+        v = self.ids.index(e.verifier)
+        request = DeviationRequest(b, i, e.t_regroup, v)
+        requests.append(request)
+        sent.append((i, m, v))
+        # the task is this robot's unless its departure check fails (an alarm); then the
+        # environment keeps it on its route and the task is open again next step
+        self.serving[(b, i)] = m
+        self.routes[(b, i)] = route
+        self.released.discard((b, i))
+        u[b, i] = route.command(t, state.pos[b, i], core.step_length)
+        self.requested.append(
+            Decision(b, t, p, self.ids[i], m, e.t_regroup, e.verifier, iterations, request, route)
+        )
+        return True
 
     def reset(self) -> None:
         """Forget the tasks being served and the decision log (a new batch of episodes)."""

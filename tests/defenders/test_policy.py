@@ -312,3 +312,33 @@ def test_honest_robots_drive_the_certified_route_without_the_filter():
     for (b, _, _), d in trips.items():
         assert st.tasks.status[b, d.task] == 2  # served (by it or earlier by another)
         assert st.tasks.served_at[b, d.task] <= d.route.t_arrive
+
+
+def _served_and_alarms(plan, defender, attacker_cls, n=40):
+    env = BatchedEnv(plan=plan, batch_size=n, defender=defender)
+    attacker = attacker_cls(plan)
+    out = env.reset(list(range(n)))
+    served = 0.0
+    while not out.done.all():
+        out = env.step(None, attacker(out.attacker_obs))
+        served += float(out.served.sum())
+    st = env.state
+    return served / n, int((st.robot_first_alarm >= 0).any(axis=1).sum()), env
+
+
+def test_the_no_serve_attacker_denies_service_without_an_alarm_and_the_defences(plan_6_6):
+    """``no-serve`` takes a task, stays on its route and regroups on time: fewer tasks served,
+    no alarm. Confirmation marks it suspect; a backup robot serves every task it was sent to."""
+    from baselines.attackers import HonestAttacker, NoServeAttacker
+
+    honest, a0, _ = _served_and_alarms(plan_6_6, "assign-unconfirmed", HonestAttacker)
+    denied, a1, _ = _served_and_alarms(plan_6_6, "assign-unconfirmed", NoServeAttacker)
+    assert a0 == a1 == 0 and denied < honest
+    confirmed, a2, env = _served_and_alarms(plan_6_6, "assign", NoServeAttacker)
+    st = env.state
+    assert a2 == 0 and confirmed >= denied
+    suspects = env.defender.suspect
+    assert suspects and all(i == st.compromised[b] for b, i in suspects)  # only the attacker
+    backup_honest, a3, _ = _served_and_alarms(plan_6_6, "assign-backup", HonestAttacker)
+    backup, a4, _ = _served_and_alarms(plan_6_6, "assign-backup", NoServeAttacker)
+    assert a3 == a4 == 0 and backup == backup_honest
