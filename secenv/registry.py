@@ -14,7 +14,8 @@ this order:
    processes too, so it also works with the process and Ray backends of evaluation).
 
 The library itself registers only what it owns: the defenders ``track``, ``assign``,
-``assign-backup`` and ``assign-unconfirmed`` (a research switch). It imports nothing from ``baselines``.
+``assign-backup`` and ``assign-unconfirmed`` (a research switch). It imports nothing from
+``baselines``.
 """
 
 from __future__ import annotations
