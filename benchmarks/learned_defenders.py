@@ -18,11 +18,12 @@ Per cell it prints:
 * tasks served per episode;
 * information: the softmin over the field points of the final information (eq. 2.4 summed over
   the episode: the planner's objective), per episode;
-* false alarms: the share of episodes with an alarm in which the attacker never drove a robot;
+* false alarms: the share of episodes with an alarm naming a robot the attacker did not drive
+  (:func:`secenv.evaluate.metrics.cell_metrics`);
 * attacks: the share of episodes in which the attacker drove its robot; detected: those with
-  an alarm;
-* undetected intrusions: the share of episodes where a robot entered a forbidden region and no
-  alarm came by the end.
+  an alarm naming the compromised robot;
+* undetected intrusions: the share of episodes where the compromised robot entered a forbidden
+  region and no alarm named it at any step (:meth:`secenv.sim.core.SimCore.outcome`).
 
 Learned rows give the mean and the range over the training seeds. Every number comes from this
 run; rows are also written to ``--out``/rows.jsonl as they come.
