@@ -16,9 +16,11 @@ Tianshou, or a shared-parameter MAPPO. The full env with the attacker as a secon
   given an action follows it (through the CBF filter, Sec. 6.5, whose deadline barrier keeps
   it able to meet its next check on its plan and whose obstacle barrier keeps it clear of
   obstacles, whatever the policy does; on a secured plan it so stays out of forbidden
-  regions), and the defender neither commands it nor sends it on a deviation. The monitor,
-  the checks and the alarms are the env's, unchanged. A robot left out of the actions follows
-  the defender.
+  regions), and the defender neither commands it nor sends it on a deviation, nor makes it the
+  verifier of a team-mate's deviation (the environment refuses such requests, and those whose
+  verifier is off its plan; a verifier's deadline includes the team-mate's regroup). The
+  monitor, the checks and the alarms are the env's, unchanged. A robot left out of the actions
+  follows the defender. Measured: ``benchmarks/any_policy.py``, ``docs/results/guarantees.md``.
 * The compromised robot stays an agent: while the attacker drives it, its action is not applied
   (info ``driven``), and its reward is the env's robot reward.
 * Rewards, observations and infos are those of :func:`secenv.parallel_env` for the robots.
