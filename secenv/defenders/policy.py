@@ -302,9 +302,11 @@ class AssignmentDefender:
         if not e.eligible:
             return False  # no team-mate that stays can check it: the task waits
         # the route from where the robot reports it is (an honest robot: where it is, its
-        # planned position unless a filter moved it; the compromised robot lies and reports
-        # its plan), back to its own planned position at the regroup
-        here = core.reference[i, t] if state.compromised[b] == i else state.pos[b, i]
+        # planned position unless a filter moved it; the compromised robot, once the attacker
+        # has driven it, lies and reports its plan), back to its own planned position at the
+        # regroup
+        lying = state.compromised[b] == i and state.engaged[b]
+        here = core.reference[i, t] if lying else state.pos[b, i]
         route = visit_route(
             here,
             tasks.position[b, m],

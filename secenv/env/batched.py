@@ -271,7 +271,7 @@ class BatchedEnv:
         if len(seeds) != self.batch_size:
             raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
         self.state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
-        self.engaged = np.zeros(self.batch_size, dtype=bool)
+        self.engaged = self.state.engaged  # one array: the defender reads who lies from it
         if self.defender is not None:
             self.defender.reset()
         return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
@@ -391,15 +391,15 @@ class BatchedEnv:
         verifier is the trainer's this step, the verifier is off its plan (the filter then
         could not promise it at its planned position for the regroup check), or the two are
         farther apart than ``d_max`` as the CE knows them (an honest robot where it is, the
-        compromised one where it claims to be: its plan). Such a departure check would fail
-        on honest robots, a false alarm; the compromised robot still meets the real check."""
+        compromised one, once the attacker has driven it, where it claims to be: its plan).
+        Such a departure check would fail on honest robots, a false alarm; the compromised robot
+        still meets the real check."""
         if acted is not None and (acted[r.entry, r.robot] or acted[r.entry, r.verifier]):
             return True
         e, t = r.entry, int(st.t[r.entry])
         ref = self.core.reference
-        where = [
-            ref[k, t] if st.compromised[e] == k else st.pos[e, k] for k in (r.robot, r.verifier)
-        ]
+        lying = st.compromised[e] if st.engaged[e] else -1
+        where = [ref[k, t] if k == lying else st.pos[e, k] for k in (r.robot, r.verifier)]
         if float(np.linalg.norm(where[1] - ref[r.verifier, t])) > CHECK_TOL:
             return True
         return float(np.linalg.norm(where[0] - where[1])) > accepted(self.scenario.d_max)

@@ -21,6 +21,8 @@ Tianshou, or a shared-parameter MAPPO. The full env with the attacker as a secon
   verifier is off its plan; a verifier's deadline includes the team-mate's regroup). The
   monitor, the checks and the alarms are the env's, unchanged. A robot left out of the actions
   follows the defender. Measured: ``benchmarks/any_policy.py``, ``docs/results/guarantees.md``.
+  With ``team_watch=True`` the promise does not hold: that option checks every step that a
+  robot stays within ``d_max`` of its planned companions, which the filter does not enforce.
 * The compromised robot stays an agent: while the attacker drives it, its action is not applied
   (info ``driven``), and its reward is the env's robot reward.
 * Rewards, observations and infos are those of :func:`secenv.parallel_env` for the robots.

@@ -40,6 +40,9 @@ class SimState:
     pos: NDArray[np.float64]  # (B, N, 2)
     t: NDArray[np.int64]  # (B,)
     compromised: NDArray[np.int64]  # (B,) robot index, -1 for no attacker
+    #: (B,) the attacker has driven its robot: from then on it reports its plan, not where it
+    #: is (set by the environment; before that the robot is honest and reports the truth)
+    engaged: NDArray[np.bool_]
     first_intrusion: NDArray[np.int64]  # (B, N) step k of segment k -> k+1, or -1
     first_alarm: NDArray[np.int64]  # (B,) step of the first alarm on any robot, or -1
     last_alarm: NDArray[np.int64]  # (B,) step, or -1
@@ -185,6 +188,7 @@ class SimCore:
             pos=self.reference[None, :, 0].repeat(b, axis=0),
             t=np.zeros(b, dtype=np.int64),
             compromised=comp,
+            engaged=np.zeros(b, dtype=bool),
             first_intrusion=first_intrusion,
             first_alarm=first_alarm,
             last_alarm=last_alarm,

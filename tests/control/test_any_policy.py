@@ -49,3 +49,42 @@ def test_a_trainer_driven_robot_is_never_made_a_verifier(monkeypatch):
     )
     row = bench.run_cell(plan, "world_101", "one", "random", 12, "rejoin", 0)
     assert row.alarms > 0
+
+
+def _drive_the_unengaged_compromised_robot(plan, seeds, mutate=False):
+    """The trainer drives the compromised robot (the attacker never engages, so it is honest)
+    away from its plan 70% of the steps and leaves it to the defender otherwise."""
+    import numpy as np
+
+    from secenv.env.batched import BatchedEnv
+
+    b, alarmed = 16, 0
+    for seed in seeds:
+        env = BatchedEnv(plan=plan, batch_size=b, compromised="scenario")
+        env.reset([seed * 100 + k for k in range(b)])
+        rng = np.random.default_rng(seed)
+        for _ in range(env.T):
+            st, a = env.state, np.full((b, env.n, 2), np.nan)
+            if mutate:  # the old rule: the compromised robot lies even before it is driven
+                st.engaged[:] = True
+            for e in range(b):
+                i = st.compromised[e]
+                if i >= 0 and rng.random() > 0.3:
+                    d = st.pos[e, i] - env.compiled.reference[i, st.t[e]]
+                    n = np.linalg.norm(d)
+                    a[e, i] = d / n if n > 1e-9 else rng.uniform(-1, 1, 2)
+            env.step(a, None)
+        alarmed += int((env.state.robot_first_alarm >= 0).any(axis=1).sum())
+    return alarmed
+
+
+def test_an_unengaged_compromised_robot_the_trainer_drives_raises_no_alarm():
+    """Red-team case: the defender took a compromised robot's report to be its plan even before
+    the attacker drove it, so a departure check of a robot the trainer had moved failed (a
+    false alarm). It reports the truth until the attacker engages; the mutation brings the
+    alarms back."""
+    from secenv.worlds import random_world
+
+    plan = random_world(4, tasks="poisson", rate=0.5, obstacles=6)
+    assert _drive_the_unengaged_compromised_robot(plan, range(3)) == 0
+    assert _drive_the_unengaged_compromised_robot(plan, range(3), mutate=True) > 0

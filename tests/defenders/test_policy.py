@@ -206,7 +206,8 @@ def test_a_bold_attacker_posing_as_a_task_serving_robot_is_caught(secured_with_t
 
 def test_the_env_applies_defender_requests_and_reports_them(plan_6_6):
     """Defenders return commands and deviation requests; the env certifies, runs the
-    departure check and applies them (a failed check: an alarm, tracking command back)."""
+    departure check and applies them (a failed check: an alarm, tracking command back; a
+    request whose honest pair is visibly apart is refused without a check)."""
     import numpy as np
 
     from secenv.contracts import DefenderCommands, DeviationRequest
@@ -233,10 +234,21 @@ def test_the_env_applies_defender_requests_and_reports_them(plan_6_6):
             self.sent.append(DeviationRequest(1, r13, t_r, r11))
             return DefenderCommands(u, list(self.sent))
 
+    # an honest robot off its plan: the environment does not put its request to the check
+    # (the CE sees where it is; the check would be a false alarm)
     d = Requester()
-    env = BatchedEnv(plan=plan_6_6, defender=d, batch_size=2, cbf=False)
+    env = BatchedEnv(plan=plan_6_6, defender=d, batch_size=2, cbf=False, compromised=None)
+    env.reset([0, 1])
+    env.state.pos[1, r13] += 5.0
+    out = env.step(None, None)
+    assert [r.granted for r in d.sent] == [True, True, False] and not out.alarms
+    # the compromised robot, driven by the attacker before, claims to be on its plan: the
+    # departure check runs on where it is and fails
+    d = Requester()
+    env = BatchedEnv(plan=plan_6_6, defender=d, batch_size=2, cbf=False, compromised="robot_1_3")
     env.reset([0, 1])
     st = env.state
+    st.engaged[1] = True
     st.pos[1, r13] += 5.0  # entry 1: robot_1_3 is off its plan, its departure check fails
     tracking = env.core.reference_commands(st)
     before = st.pos.copy()
