@@ -70,7 +70,8 @@ class ForbiddenDistance:
     nearest forbidden region (0 without attacker), and ``phi = 0`` at the end of the episode.
     Each step pays ``phi(s') - phi(s)``: closer is rewarded at once, but the episode's shaping
     sums to ``weight * d(s_0)``, the same for every policy from a given start, so the shaped
-    return ranks policies exactly as :class:`AttackOutcome` (the metric) does.
+    return ranks policies exactly as :class:`AttackOutcome` (the metric) does. It keeps each
+    entry's distance after the previous step, so one instance serves one environment.
     """
 
     weight: float
