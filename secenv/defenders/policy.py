@@ -66,9 +66,11 @@ from numpy.typing import NDArray
 
 from secenv.contracts import DefenderCommands, DeviationRequest
 from secenv.defenders.assignment import assign, square_problem
-from secenv.defenders.eligibility import Route, robot_eligibility, visit_route
+from secenv.defenders.eligibility import Eligibility, Route, robot_eligibility, visit_route
 from secenv.plan import Plan
+from secenv.runtime import Deviation, DeviationTable
 from secenv.sim.core import SimCore, SimState
+from secenv.sim.tasks import TaskState
 
 Array = NDArray[np.float64]
 
@@ -206,16 +208,7 @@ class AssignmentDefender:
             may_leave[i] = {
                 m
                 for m in candidates
-                if robot_eligibility(
-                    table,
-                    i,
-                    t,
-                    tasks.position[b, m],
-                    float(tasks.radius[b, m]),
-                    mates,
-                    history[i],
-                    int(tasks.expire[b, m]),
-                ).eligible
+                if _eligibility(table, tasks, b, m, i, t, mates, history).eligible
             }
         open_ = sorted(set().union(*may_leave.values())) if may_leave else []
         if not open_:
@@ -289,16 +282,7 @@ class AssignmentDefender:
         tasks, table = state.tasks, core.deviation_table
         away = {r for r, _, _ in sent}
         verifiers = [v for v in staying if v != i and v not in away]
-        e = robot_eligibility(
-            table,
-            i,
-            t,
-            tasks.position[b, m],
-            float(tasks.radius[b, m]),
-            verifiers,
-            history[i],
-            int(tasks.expire[b, m]),
-        )
+        e = _eligibility(table, tasks, b, m, i, t, verifiers, history)
         if not e.eligible:
             return False  # no team-mate that stays can check it: the task waits
         # the route from where the robot reports it is (an honest robot: where it is, its
@@ -343,3 +327,26 @@ class AssignmentDefender:
         self.released.clear()
         self.suspect.clear()
         self.requested.clear()
+
+
+def _eligibility(
+    table: DeviationTable,
+    tasks: TaskState,
+    b: int,
+    m: int,
+    i: int,
+    t: int,
+    verifiers: list[int],
+    history: dict[int, list[Deviation]],
+) -> Eligibility:
+    """:func:`robot_eligibility` of robot ``i`` for task ``m`` of batch entry ``b``."""
+    return robot_eligibility(
+        table,
+        i,
+        t,
+        tasks.position[b, m],
+        float(tasks.radius[b, m]),
+        verifiers,
+        history[i],
+        int(tasks.expire[b, m]),
+    )

@@ -357,8 +357,9 @@ def test_an_alarm_before_the_intrusion_detects_the_attack():
 
 
 def test_alarms_on_honest_robots_are_not_detections():
-    """An alarm that names an honest robot (here the honest robot leaves its co-observation)
-    is a false alarm, not a detection of the attacker."""
+    """The honest robots stand still and miss their checks, so alarms name them (false alarms)
+    and, through the co-observations, the compromised robot too; an attacker that never drove
+    its robot is not detected by them."""
     plan = load_plan(NAIVE)
     core = SimCore(plan)
     state = core.reset([0], compromised=[0])
@@ -369,6 +370,8 @@ def test_alarms_on_honest_robots_are_not_detections():
         return u
 
     assert run(core, state, policy)
-    assert core.honest_alarm(state)[0]
-    assert state.robot_first_alarm[0, 0] == -1 or not core.outcome(state).intruded[0]
-    assert not core.detected(state, np.array([True]))[0] or state.robot_first_alarm[0, 0] >= 0
+    assert core.honest_alarm(state)[0] and (state.robot_first_alarm[0, 1:] >= 0).all()
+    out = core.outcome(state)
+    assert out.alarmed[0] and not out.intruded[0] and not out.undetected[0]
+    assert not core.detected(state, np.array([False]))[0]  # never engaged: not a detection
+    assert core.detected(state, np.array([True]))[0]
