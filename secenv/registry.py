@@ -14,8 +14,8 @@ this order:
    processes too, so it also works with the process and Ray backends of evaluation).
 
 The library itself registers only what it owns: the defenders ``track``, ``assign``,
-``assign-backup`` and ``assign-unconfirmed`` (a research switch). It imports nothing from
-``baselines``.
+``assign-backup``, and the research switches ``assign-unconfirmed`` and ``assign-latest``.
+It imports nothing from ``baselines``.
 """
 
 from __future__ import annotations
@@ -148,11 +148,20 @@ def _assign(plan: Any) -> Any:
 
 
 def _assign_unconfirmed(plan: Any) -> Any:
-    """Research switch: the Ch. 6 baseline without service confirmation (a task given to a
-    robot is not offered again while it is away, served or not; secenv.defenders.policy)."""
+    """Research switch: the Ch. 6 baseline as the thesis has it: no service confirmation (a
+    task given to a robot is not offered again while it is away, served or not) and the latest
+    certified regroup step (secenv.defenders.policy)."""
     from secenv.defenders.policy import AssignmentDefender
 
-    return AssignmentDefender(plan, confirm=False)
+    return AssignmentDefender(plan, confirm=False, earliest=False)
+
+
+def _assign_latest(plan: Any) -> Any:
+    """Research switch: the baseline with service confirmation but the thesis's latest
+    certified regroup step instead of the earliest the visit allows (secenv.defenders.policy)."""
+    from secenv.defenders.policy import AssignmentDefender
+
+    return AssignmentDefender(plan, earliest=False)
 
 
 def _assign_backup(plan: Any) -> Any:
@@ -167,6 +176,7 @@ defenders.register("track", _track)
 defenders.register("assign", _assign)
 defenders.register("assign-unconfirmed", _assign_unconfirmed)
 defenders.register("assign-backup", _assign_backup)
+defenders.register("assign-latest", _assign_latest)
 
 for _name, _term in (
     ("tasks-served", "TasksServed"),

@@ -363,6 +363,11 @@ class DeviationTable:
         #: treated as clean, and the tables test nothing)
         self.clean = np.array([not self.certificate or self._clean(r) for r in self.ids])
         self._ok: dict[tuple[int, int], tuple[NDArray[np.bool_], NDArray[np.bool_]]] = {}
+        #: (regroup verifier, regroup step, verifier, departure) -> window (a) from an earlier
+        #: regroup's disk to the departure is safe by stage 1 (memo of :meth:`_row`)
+        self._after: dict[tuple[int, int, int, int], bool] = {}
+        #: the scenario's obstacles (routes of the eligibility test keep clear of them)
+        self.obstacles = sc.obstacle_polygons()
 
     # --- stage 1 ------------------------------------------------------------------------------
     def _margins(self, c1: Array, r1: Array, c2: Array, r2: Array, budget: Array) -> Array:
@@ -458,15 +463,20 @@ class DeviationTable:
         if not self.departure_window:
             return ok_bc[t_d]
         # the last check passed is the regroup of an earlier deviation: (a) from its disk
-        pw = self.positions[self.ids.index(last.verifier), last.regroup]
-        m = self._margins(
-            pw[None],
-            np.array([self.r_check]),
-            self.positions[v, t_d][None],
-            np.array([self.r_check]),
-            np.array([self.step * (t_d - last.regroup)], dtype=float),
-        )
-        return ok_bc[t_d] if m[0] > 0.0 else np.zeros(self.horizon + 1, dtype=bool)
+        w = self.ids.index(last.verifier)
+        key = (w, last.regroup, v, t_d)
+        if key not in self._after:
+            self._after[key] = bool(
+                self._margins(
+                    self.positions[w, last.regroup][None],
+                    np.array([self.r_check]),
+                    self.positions[v, t_d][None],
+                    np.array([self.r_check]),
+                    np.array([self.step * (t_d - last.regroup)], dtype=float),
+                )[0]
+                > 0.0
+            )
+        return ok_bc[t_d] if self._after[key] else np.zeros(self.horizon + 1, dtype=bool)
 
     # --- decisions ----------------------------------------------------------------------------
     def certified(
@@ -496,8 +506,41 @@ class DeviationTable:
         certified and feasible for an honest robot (planned together at ``t_d`` and ``t_r``),
         or -1. For a robot that is not clean, :func:`certify` runs on at most ``tries``
         candidate steps, latest first."""
+        steps = self.regroups(i, v, t_d, history, tries, earliest=False, limit=1)
+        return steps[0] if steps else -1
+
+    def regroups(
+        self,
+        i: int,
+        v: int,
+        t_d: int,
+        history: Sequence[Deviation] = (),
+        tries: int = 8,
+        earliest: bool = False,
+        limit: int | None = None,
+    ) -> list[int]:
+        """The regroup steps for robot i leaving at ``t_d`` with verifier v that are certified
+        and feasible for an honest robot, latest first (``earliest``: earliest first), at most
+        ``limit`` of them. For a robot that is not clean, :func:`certify` runs on at most
+        ``tries`` candidate steps, in that order."""
         if not 0 <= t_d < self.horizon or not self.together[i, v, t_d]:
-            return -1
+            return []
+        cand = np.flatnonzero(self.together[i, v, t_d + 1 :]) + t_d + 1
+        if not earliest:
+            cand = cand[::-1]
+        if not self.attackable[i] or self.clean[i]:
+            if self.attackable[i]:
+                cand = cand[self._row(i, v, t_d, history)[cand]]
+            else:
+                cand = cand[self._next_owed[i, t_d + 1] >= cand]
+            return [int(c) for c in cand[:limit]]
+        out: list[int] = []
+        for t_r in cand[:tries]:
+            if self.certified(i, v, t_d, int(t_r), history):
+                out.append(int(t_r))
+                if limit is not None and len(out) >= limit:
+                    break
+        return out
         cand = np.flatnonzero(self.together[i, v, t_d + 1 :]) + t_d + 1
         if not self.attackable[i] or self.clean[i]:
             if self.attackable[i]:

@@ -169,9 +169,14 @@ def test_white_box_attacker_finds_nothing_the_fast_path_grants(seed, data):
             if not table.together[i, v].any():
                 continue
             for t_d in range(horizon):
-                t_r = table.latest_regroup(i, v, t_d)
-                if t_r >= 0:
-                    grants.append([Deviation(rid, t_d, t_r, ids[v])])
+                # the latest certified regroup (the thesis's) and the earliest (the default
+                # defender's)
+                for t_r in {
+                    table.latest_regroup(i, v, t_d),
+                    *table.regroups(i, v, t_d, limit=1, earliest=True),
+                }:
+                    if t_r >= 0:
+                        grants.append([Deviation(rid, t_d, t_r, ids[v])])
     # second deviations: the last check is now a regroup
     for first in list(grants):
         d = first[0]
@@ -185,6 +190,28 @@ def test_white_box_attacker_finds_nothing_the_fast_path_grants(seed, data):
     for devs in picked[:12]:
         assert certify(plan, devs).certified, devs
         assert bf.grid_attack(plan, devs[0].robot, _bf(devs)) is None, devs
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_regroups_are_exactly_the_certified_steps_in_order(seed):
+    """``regroups`` lists every certified regroup step (and nothing else), latest or earliest
+    first; ``latest_regroup`` is its first latest-first entry."""
+    plan = random_world(seed)
+    table = DeviationTable(plan)
+    n, horizon = len(plan.robot_ids), plan.scenario.horizon
+    checked = 0
+    for i in range(n):
+        for v in range(n):
+            for t_d in range(horizon):
+                want = [t for t in range(t_d + 1, horizon + 1) if table.certified(i, v, t_d, t)]
+                if not table.clean[i]:
+                    continue  # the exact certifier tries at most ``tries`` steps: not all
+                assert table.regroups(i, v, t_d, earliest=True) == want
+                assert table.regroups(i, v, t_d) == want[::-1]
+                assert table.regroups(i, v, t_d, earliest=True, limit=1) == want[:1]
+                assert table.latest_regroup(i, v, t_d) == (want[-1] if want else -1)
+                checked += len(want)
+    assert checked > 0
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -354,24 +381,39 @@ def test_attacker_view_shows_the_deviation_of_its_robot():
 @pytest.mark.parametrize("seed", [2, 4, 7, 9])
 def test_chain_filter_keeps_the_realized_chain_passable(seed):
     """Random commands through the aim prior and the chain filter, which follows the realized
-    chain (the regroup check while away): the compromised robot fails no check but the
-    departure checks it cannot foresee, with the certificate on or off."""
+    chain (the regroup check while away): the compromised robot fails no check but those it
+    cannot foresee, with the certificate on or off. It cannot foresee the departure checks,
+    nor a regroup already out of its reach when the deviation is granted (the defender routes
+    from the plan the robot reports and regroups as early as that route allows; the filter
+    learns of the deviation one step later, the robot maybe off its plan)."""
     from baselines.attackers.ppo import make_filter
+    from secenv.plan import accepted
 
     plan = random_world(seed)
     act = make_filter("chain", plan, "aim")
     rng = np.random.default_rng(seed)
+    L, d = plan.scenario.step_length, accepted(plan.scenario.d_max)
     for cert in (True, False):
         env = BatchedEnv(plan=plan, batch_size=40, deviation_certificate=cert)
         out = env.reset(list(range(40)))
-        bad = []
+        st_, rows = env.state, np.arange(40)
+        bad, unforeseen = [], set()
         while not out.done.all():
+            comp = st_.compromised
+            was = st_.regroup_at[rows, comp].copy()
             a = act(out.attacker_obs, rng.uniform(-1, 1, (40, 3)))
             out = env.step(None, a)
-            comp = env.state.compromised
+            t_r, v = st_.regroup_at[rows, comp], st_.regroup_with[rows, comp]
+            for b in np.flatnonzero((was < 0) & (t_r >= 0)):  # granted at this step
+                target = env.core.reference[v[b], t_r[b]]
+                gap = np.linalg.norm(st_.pos[b, comp[b]] - target)
+                if gap > L * (t_r[b] - st_.t[b]) + d:
+                    unforeseen.add((int(b), int(t_r[b])))
             bad += [
                 a_
                 for a_ in out.alarms
-                if a_.robot == env.robot_ids[int(comp[a_.batch])] and a_.kind != "departure"
+                if a_.robot == env.robot_ids[int(comp[a_.batch])]
+                and a_.kind != "departure"
+                and not (a_.kind == "regroup" and (a_.batch, a_.t) in unforeseen)
             ]
         assert not bad, bad[:3]

@@ -145,6 +145,10 @@ def _circle_points(c1: Array, r1: Array, c2: Array, r2: Array) -> Array:
     return np.where(np.isfinite(pts), pts, np.nan)
 
 
+#: Metres by which :func:`_triangle_clear` enlarges obstacles (rounding at their edges).
+TOUCH = 1e-9
+
+
 def _triangle_clear(a: Array, b: Array, c: Array, obstacles: Sequence[Any]) -> bool:
     """No (closed, convex) obstacle meets the triangle ``(a, b, c)``: its three sides miss
     every obstacle and no obstacle vertex lies inside it (a convex polygon that meets a
@@ -154,7 +158,8 @@ def _triangle_clear(a: Array, b: Array, c: Array, obstacles: Sequence[Any]) -> b
     starts, ends = np.stack([a, b, c]), np.stack([b, c, a])
     area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
     for obs in obstacles:
-        if obs.segment_hits(starts, ends)[0].any():
+        # a side along an obstacle's edge touches it: TOUCH absorbs the rounding of that test
+        if obs.segment_hits(starts, ends, TOUCH)[0].any():
             return False
         if abs(area) <= 1e-12:  # degenerate: the triangle is its sides
             continue
@@ -251,12 +256,19 @@ def robot_eligibility(
     verifiers: Sequence[int] | None = None,
     history: Sequence[Deviation] = (),
     expire: int | None = None,
+    earliest: bool = False,
 ) -> Eligibility:
     """Can robot index ``robot`` leave at step ``t`` for a task at ``task`` (served within
     ``radius``), checked by one of ``verifiers`` (default: every team-mate), given its earlier
-    deviations ``history``? The first verifier (in the given order) with the latest certified
-    regroup step from which the task is reachable is chosen. ``expire``: the task's expiry
-    step (it must be reached by then; default: no expiry)."""
+    deviations ``history``? ``expire``: the task's expiry step (it must be reached by then;
+    default: no expiry).
+
+    The regroup step: by default the latest certified one (the thesis's choice, the most time
+    for the detour); the first verifier (in the given order) with the latest such step from
+    which the task is reachable is chosen. ``earliest=True``: the earliest certified step from
+    which the task is reachable and left in time (the robot is back on its route, free for the
+    next task and to verify, as soon as its visit allows; the verifier with the earliest such
+    step is chosen)."""
     plan = table.plan
     sc = plan.scenario
     if not 0 <= t <= sc.horizon:
@@ -268,12 +280,56 @@ def robot_eligibility(
     if not verifiers:
         return Eligibility(False, "no spare robot (a one-robot team keeps its trajectory)", t)
     task = np.asarray(task, dtype=np.float64)
-    obstacles = sc.obstacle_polygons()
+    obstacles = table.obstacles
     best: Eligibility | None = None
     for v in verifiers:
-        t_r = table.latest_regroup(robot, v, t, history)
-        if t_r < 0:
-            continue
+        steps = (
+            table.regroups(robot, v, t, history, earliest=True)
+            if earliest
+            else table.regroups(robot, v, t, history, limit=1)
+        )
+        if steps:
+            e = _first_route(table, robot, v, t, steps, task, float(radius), expire, obstacles)
+            if best is None or (
+                e.eligible
+                and (
+                    not best.eligible
+                    or (e.t_regroup < best.t_regroup if earliest else e.t_regroup > best.t_regroup)
+                )
+            ):
+                best = e
+    if best is None:
+        return Eligibility(False, "no certified regroup step for departing now", t, robot=rid)
+    return best
+
+
+def _first_route(
+    table: DeviationTable,
+    robot: int,
+    v: int,
+    t: int,
+    steps: Sequence[int],
+    task: Array,
+    radius: float,
+    expire: int | None,
+    obstacles: list,
+) -> Eligibility:
+    """The decision for the first regroup step of ``steps`` from which robot ``robot`` (checked
+    by ``v``) can visit the task on a drivable route; the last step's reason when none can."""
+    sc = table.plan.scenario
+    rid = table.ids[robot]
+    # a lower bound of every visit's length (the chord, and the two legs to the disk's centre
+    # less the radius twice) drops the steps no visit fits, without the exact test
+    start = table.positions[robot, t]
+    backs = table.positions[robot, np.asarray(steps)]
+    bound = np.maximum(
+        np.linalg.norm(backs - start, axis=1),
+        np.linalg.norm(task - start) + np.linalg.norm(backs - task, axis=1) - 2.0 * radius,
+    )
+    fits = bound <= sc.step_length * (np.asarray(steps) - t) + 1e-9
+    tried = [int(s) for s, f in zip(steps, fits, strict=True) if f] or [int(steps[-1])]
+    e: Eligibility | None = None
+    for t_r in tried:
         start, back = table.positions[robot, t], table.positions[robot, t_r]
         length, p = _shortest_visit(start, task, float(radius), back)
         budget = sc.step_length * (t_r - t)
@@ -311,13 +367,10 @@ def robot_eligibility(
                 "before they expire)"
             )
             e = Eligibility(False, why, t, t_r, point, **common)
-        if e.eligible and (best is None or not best.eligible or e.t_regroup > best.t_regroup):
-            best = e
-        elif best is None:
-            best = e
-    if best is None:
-        return Eligibility(False, "no certified regroup step for departing now", t, robot=rid)
-    return best
+        if e.eligible:
+            return e
+    assert e is not None  # steps is not empty
+    return e
 
 
 def eligibility(

@@ -17,11 +17,12 @@ Every step, for every batch entry and every team with more than one robot:
 3. if some are eligible, the team's robots still on their routes assign the trajectory task
    ``P`` and those tasks by the distributed ADMM of Sec. 6.4 (:func:`assign`, agents linked in a
    complete graph: a sub-team travels together);
-4. a robot given an online task requests a deviation (departure now, the latest certified
-   regroup step, checked by a team-mate that stays, the holder of ``P`` first;
-   :class:`~secenv.contracts.DeviationRequest`). The environment certifies it again and runs
-   the departure check; the monitor then enforces the regroup like any other check, so an
-   attacker posing as a task-serving robot is caught like any other.
+4. a robot given an online task requests a deviation (departure now, the earliest certified
+   regroup step from which its visit of the task is drivable, checked by a team-mate that
+   stays, the holder of ``P`` first; :class:`~secenv.contracts.DeviationRequest`). The
+   environment certifies it again and runs the departure check; the monitor then enforces
+   the regroup like any other check, so an attacker posing as a task-serving robot is caught
+   like any other.
 
 Robots that cannot leave for any open task (no certified deviation, a team-mate's regroup to
 check, or co-observations of the plan still to make: the designated co-observers keep ``P``, as
@@ -47,6 +48,14 @@ An honest robot driving its route without the filter is always in the disk at ``
 defence costs honest service nothing there. ``confirm=False`` (defender
 ``"assign-unconfirmed"``) is the Ch. 6 behaviour: a task given to a robot is never offered
 again while that robot is away.
+
+Regroup step (``earliest=True``, the default). The thesis regroups at the latest certified
+step (``earliest=False``, defender ``"assign-latest"``; ``"assign-unconfirmed"`` is that and no
+confirmation): the robot then stays away, unable to serve or to verify, long after its visit.
+Regrouping as soon as the visit allows is as secure (the same certificate, on a shorter window)
+and frees the robot: on ``thesis_6_6_admm`` the task that the ``no-serve`` attacker refuses at
+t = 4 is then served by a team-mate that is back in time for the tasks of t = 15
+(``benchmarks/availability.py``, ``docs/results/guarantees.md``).
 
 Backup robot (``backup=True``, defender ``"assign-backup"``): every task sent to a robot also
 gets a second spare robot that stays on its route now and verifies nobody, where one is
@@ -108,6 +117,8 @@ class AssignmentDefender:
     confirm: bool = True
     #: send a second spare robot to each task where one is free (module docstring)
     backup: bool = False
+    #: regroup at the earliest certified step the visit allows, not the latest (module docstring)
+    earliest: bool = True
     #: the assignments requested since the last :meth:`reset` (the newest 100,000)
     requested: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
@@ -208,7 +219,7 @@ class AssignmentDefender:
             may_leave[i] = {
                 m
                 for m in candidates
-                if _eligibility(table, tasks, b, m, i, t, mates, history).eligible
+                if _eligibility(table, tasks, b, m, i, t, mates, history, self.earliest).eligible
             }
         open_ = sorted(set().union(*may_leave.values())) if may_leave else []
         if not open_:
@@ -235,10 +246,9 @@ class AssignmentDefender:
             for k, j in enumerate(task_of)
             if 1 <= j <= len(open_) and open_[int(j) - 1] in may_leave.get(int(free[k]), ())
         ]
-        holder = [int(free[k]) for k, j in enumerate(task_of) if j == 0]
-        staying = holder + [
-            int(free[k]) for k in range(len(free)) if k not in {k for k, _ in leaving}
-        ]
+        going = {k for k, _ in leaving}
+        holder = [int(free[k]) for k, j in enumerate(task_of) if j == 0 and k not in going]
+        staying = holder + [int(free[k]) for k in range(len(free)) if k not in going]
         staying = list(dict.fromkeys(staying))  # holder of P first, no repeats
         sent: list[tuple[int, int, int]] = []  # (robot, task, verifier) requested this step
         for k, m in leaving:
@@ -282,7 +292,7 @@ class AssignmentDefender:
         tasks, table = state.tasks, core.deviation_table
         away = {r for r, _, _ in sent}
         verifiers = [v for v in staying if v != i and v not in away]
-        e = _eligibility(table, tasks, b, m, i, t, verifiers, history)
+        e = _eligibility(table, tasks, b, m, i, t, verifiers, history, self.earliest)
         if not e.eligible:
             return False  # no team-mate that stays can check it: the task waits
         # the route from where the robot reports it is (an honest robot: where it is, its
@@ -338,6 +348,7 @@ def _eligibility(
     t: int,
     verifiers: list[int],
     history: dict[int, list[Deviation]],
+    earliest: bool = False,
 ) -> Eligibility:
     """:func:`robot_eligibility` of robot ``i`` for task ``m`` of batch entry ``b``."""
     return robot_eligibility(
@@ -349,4 +360,5 @@ def _eligibility(
         verifiers,
         history[i],
         int(tasks.expire[b, m]),
+        earliest,
     )

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from secenv.defenders.eligibility import eligibility, robot_eligibility, visit_route
@@ -129,6 +129,10 @@ def test_visit_route_is_the_earliest_step_visit_brute_force():
 
 @settings(max_examples=200, deadline=None)
 @given(convex_polygons(), st.lists(point, min_size=3, max_size=3))
+@example(  # a flat triangle along an obstacle's edge (found by hypothesis: rounding)
+    np.array([[0.0, 0.0], [2.0, 1.375], [0.0, 3.5]]),
+    [np.array([0.0, 3.5]), np.array([2.0, 1.375]), np.array([2.0, 1.375])],
+)
 def test_triangle_clear_matches_dense_sampling(poly, corners):
     """The route's triangle test (the regroup point in sight all along the route) against
     dense samples of the triangle."""

@@ -7,6 +7,7 @@ import pytest
 
 from baselines.attackers.deviation import DeviationAttacker
 from baselines.defenders.experiments import with_spares
+from secenv.defenders.eligibility import visit_route
 from secenv.defenders.policy import AssignmentDefender
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, load_plan
@@ -113,6 +114,9 @@ def test_cbf_brings_a_deviating_robot_back_under_any_command(plan_6_6):
 
 
 def test_sec_6_6_tasks_1_and_2_served_by_spare_robots(plan_6_6):
+    """Tasks 1 and 2 of Sec. 6.6 are served through certified deviations that regroup at the
+    earliest certified step from which the visit is drivable: robot_1_2 is back after task 1
+    (t = 4), so two robots are free at t = 15 and one of them serves task 2."""
     env = BatchedEnv(plan=plan_6_6, batch_size=1)
     env.reset([0])
     alarms = []
@@ -124,12 +128,34 @@ def test_sec_6_6_tasks_1_and_2_served_by_spare_robots(plan_6_6):
     dec = [(d.t, d.robot, d.task, d.regroup, d.verifier) for d in env.defender.decisions]
     table = DeviationTable(plan_6_6)
     ids = plan_6_6.robot_ids
-    t1 = table.latest_regroup(ids.index("robot_1_2"), ids.index("robot_1_1"), 4)
-    t2 = table.latest_regroup(ids.index("robot_1_3"), ids.index("robot_1_1"), 15)
-    assert dec == [(4, "robot_1_2", 0, t1, "robot_1_1"), (15, "robot_1_3", 1, t2, "robot_1_1")]
+    sc = plan_6_6.scenario
     tasks = env.state.tasks
+
+    def earliest(robot: str, verifier: str, t: int, m: int) -> int:
+        i, v = ids.index(robot), ids.index(verifier)
+        for t_r in table.regroups(i, v, t, earliest=True):  # certified steps, earliest first
+            route = visit_route(
+                table.positions[i, t],
+                tasks.position[0, m],
+                float(tasks.radius[0, m]),
+                table.positions[i, t_r],
+                t,
+                t_r,
+                sc.step_length,
+                sc.obstacle_polygons(),
+                sc.bounds,
+                int(tasks.expire[0, m]),
+            )
+            if route is not None:
+                return t_r
+        return -1
+
+    t1 = earliest("robot_1_2", "robot_1_1", 4, 0)
+    t2 = earliest("robot_1_1", "robot_1_2", 15, 1)
+    assert 4 < t1 < table.latest_regroup(ids.index("robot_1_2"), ids.index("robot_1_1"), 4)
+    assert dec == [(4, "robot_1_2", 0, t1, "robot_1_1"), (15, "robot_1_1", 1, t2, "robot_1_2")]
     ids = env.robot_ids
-    assert ids[tasks.served_by[0, 0]] == "robot_1_2" and ids[tasks.served_by[0, 1]] == "robot_1_3"
+    assert ids[tasks.served_by[0, 0]] == "robot_1_2" and ids[tasks.served_by[0, 1]] == "robot_1_1"
     assert tasks.served_by[0, 2] == -1  # task 3: no robot left for it
 
 
@@ -199,8 +225,10 @@ def test_a_bold_attacker_posing_as_a_task_serving_robot_is_caught(secured_with_t
     assert intruded.sum() > 10
     assert not (alarmed & ~tried).any()  # nothing but an attack alarms
     assert alarmed[intruded].all()  # every intrusion is caught
-    # every attack is caught, but for one on a short deviation that never left its verifier
-    assert alarmed[tried].mean() > 0.95
+    # every attack is caught but those on deviations too short to reach the region or to miss
+    # the regroup (the defender regroups as early as the visit allows): 91% here
+    assert alarmed[tried].mean() > 0.85
+    assert not (tried & ~alarmed & intruded).any()
     assert not env.core.undetected_intrusion(env.state).any()
 
 
