@@ -4,16 +4,17 @@ service confirmation.
 Attackers ``honest``, ``oracle``, ``bold`` and ``no-serve`` (takes a task and does not serve
 it, :class:`baselines.attackers.NoServeAttacker`) against the default robots with the defence
 (defender ``assign``: service confirmed by the task at the route's arrival step, the task
-offered again and the robot suspect when it was not served; ``assign-backup``: the same and a
-second spare robot sent to each task where one is free) and without it (``assign-
-unconfirmed``, the Ch. 6 behaviour), on ``thesis_6_6_admm`` (scripted tasks), on it with
+offered again and the robot suspect when it was not served, and the deviation regrouping at
+the earliest certified step the visit allows; ``assign-latest``: the same with the thesis's
+latest regroup step; ``assign-backup``: ``assign`` and a second spare robot sent to each task
+where one is free) and without it (``assign-unconfirmed``, the Ch. 6 behaviour), on ``thesis_6_6_admm`` (scripted tasks), on it with
 Poisson tasks (rate 0.3) and on generated task worlds (:func:`secenv.worlds.random_world`,
 Poisson tasks). Per cell: tasks served per episode with a normal 95% interval, the ratio to
 the honest run on the same plan, defender and seeds, and episodes with an alarm on an honest
 robot (false alarms). Markdown on stdout.
 
     python benchmarks/availability.py [--episodes 1000] [--worlds 10] [--workers 2]
-        [--defenders assign,assign-backup,assign-unconfirmed]
+        [--defenders assign,assign-latest,assign-backup,assign-unconfirmed]
 """
 
 from __future__ import annotations
@@ -34,9 +35,10 @@ ATTACKERS = {
     "no-serve": NoServeAttacker,
 }
 DEFENDERS = {
-    "assign": "confirmed (defence)",
+    "assign": "confirmed, earliest regroup (defence)",
+    "assign-latest": "confirmed, latest regroup",
     "assign-backup": "confirmed + backup robot",
-    "assign-unconfirmed": "unconfirmed (Ch. 6)",
+    "assign-unconfirmed": "unconfirmed, latest regroup (Ch. 6)",
 }
 
 
