@@ -217,3 +217,78 @@ def test_a_reader_that_leaves_is_no_internal_error(tmp_path, monkeypatch, capsys
         monkeypatch.setattr(sys, "stdout", out)
         assert main(["list"]) == 0
     assert "internal error" not in capsys.readouterr().err
+
+
+#: the shipped data as ``secenv scenarios`` prints it
+PRINTED_PLAN = "configs/plans/thesis_4_5_1_naive.yaml"
+
+
+def test_scenarios_prints_paths_every_command_takes_from_any_directory(
+    tmp_path, monkeypatch, capsys
+):
+    """Issue 34: the paths ``secenv scenarios`` prints, and the shipped names, work from a
+    directory without ``configs/`` (as from a wheel); a shipped plan path was read as a
+    scenario ("trajectories: Extra inputs are not permitted")."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["scenarios"]) == 0
+    printed = [ln.removeprefix("plan: ") for ln in capsys.readouterr().out.splitlines()]
+    assert PRINTED_PLAN in printed and "configs/plans/thesis_4_5_1_admm.json" in printed
+    assert not (tmp_path / "configs").exists()
+    for target in (PRINTED_PLAN, "thesis_4_5_1_naive", "thesis_4_5_1_naive.yaml"):
+        assert main(["audit", target]) == 1, target
+        assert "NOT SECURE" in capsys.readouterr().out
+    assert main(["audit", "configs/plans/thesis_4_5_1_admm.json"]) == 0
+    assert main(["audit", "configs/scenarios/thesis_4_5_1.yaml"]) == 2
+    assert "is a scenario, not a plan" in capsys.readouterr().err
+    shown = ("configs/scenarios/thesis_4_5_1.yaml", "thesis_4_5_1", PRINTED_PLAN)
+    for k, target in enumerate(shown):
+        assert main(["show", target, "-o", f"{k}.png"]) == 0, target
+        assert (tmp_path / f"{k}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plan", PRINTED_PLAN, "--planner", "flow", "-o", "flow.json"]) == 0
+    assert load_plan(tmp_path / "flow.json").metadata["planner"] == "flow"
+    assert main(["plan", "configs/scenarios/nope.yaml", "-o", "x.json"]) == 2
+    assert "no file, shipped plan or shipped scenario named 'configs/scenarios/nope.yaml'" in (
+        capsys.readouterr().err
+    )
+    plans = [PRINTED_PLAN, "configs/plans/thesis_4_5_1_admm.json"]
+    opts = ["--attackers", "random", "--episodes", "2", "--backend", "serial", "--no-examples"]
+    assert main(["evaluate", *plans, *opts, "--out", "ev"]) == 0
+    rows = (tmp_path / "ev" / "matrix.csv").read_text()
+    assert "thesis_4_5_1_naive" in rows and "thesis_4_5_1_admm" in rows
+    assert main(["evaluate", "thesis_4_5_1", *opts, "--out", "ev2"]) == 2
+    assert "is a scenario, not a plan" in capsys.readouterr().err
+
+
+def test_a_file_of_ones_own_wins_over_a_shipped_one_of_the_same_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    free = {  # secure: the Sec. 3.4 world without forbidden regions
+        "scenario": "thesis_3_4_free",
+        "trajectories": [
+            {"keyframes": [[0, 1, 0.5], [100, 1, 9.5]]},
+            {"keyframes": [[0, 5, 0.5], [100, 5, 9.5]]},
+            {"keyframes": [[0, 9, 0.5], [100, 9, 9.5]]},
+        ],
+    }
+    mine = tmp_path / PRINTED_PLAN
+    mine.parent.mkdir(parents=True)
+    mine.write_text(json.dumps(free))  # (JSON is YAML)
+    (tmp_path / "thesis_4_5_1_naive.yaml").write_text(json.dumps(free))
+    assert main(["audit", PRINTED_PLAN]) == 0  # the shipped one is not secure: exit 1
+    assert main(["audit", "thesis_4_5_1_naive.yaml"]) == 0
+    assert main(["audit", "thesis_4_5_1_naive"]) == 1  # a bare name: the shipped plan
+    assert main(["audit", "configs"]) == 2  # a folder is no plan
+
+
+def test_the_installed_command_runs_a_printed_path_outside_the_checkout(tmp_path):
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "-m", "secenv.cli", "audit", PRINTED_PLAN],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 1, run.stderr
+    assert "10 windows, 1 vulnerable: plan is NOT SECURE" in run.stdout

@@ -11,21 +11,64 @@ from secenv import registry
 from secenv.contracts import AttackerFamily
 from secenv.errors import InputError
 from secenv.plan import Plan, load_plan
-from secenv.scenario import CONFIG_DIR, Scenario, load_scenario, load_yaml
+from secenv.scenario import CONFIG_DIR, SCENARIO_DIR, Scenario, load_scenario, load_yaml
 
 PLAN_DIR = CONFIG_DIR / "plans"
 
 
-def load_any(name_or_path: str) -> Scenario | Plan:
-    """A scenario or a plan, from a file or the name of a shipped one."""
+#: the suffixes of a scenario or plan file
+SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def shipped_targets() -> dict[str, Path]:
+    """Every shipped plan and scenario by name (a plan first where both have the name)."""
+    out: dict[str, Path] = {}
+    for folder in (PLAN_DIR, SCENARIO_DIR):
+        for p in sorted(folder.iterdir()):
+            if p.suffix in SUFFIXES:
+                out.setdefault(p.stem, p)
+    return out
+
+
+def resolve_target(name_or_path: str | Path) -> Path:
+    """The file a command-line target names, from any working directory and from an installed
+    package: a file that exists (it wins over a shipped one of the same name); a path of the
+    shipped data as ``secenv scenarios`` prints it (``configs/plans/thesis_4_5_1_naive.yaml``,
+    ``configs/scenarios/thesis_4_5_1.yaml``); or the name of a shipped plan or scenario, with or
+    without its suffix (``thesis_4_5_1_naive``, ``thesis_4_5_1``)."""
     p = Path(name_or_path)
-    if not p.exists():
-        for cand in (PLAN_DIR / f"{name_or_path}.yaml", PLAN_DIR / f"{name_or_path}.json"):
-            if cand.exists():
-                return load_plan(cand)
-        return load_scenario(name_or_path)
-    if p.suffix == ".json":
+    if p.is_file():
+        return p
+    if p.exists():
+        raise InputError(f"{str(name_or_path)!r} is not a file (a scenario or plan file)")
+    if not p.is_absolute():
+        if p.parts[:1] == ("configs",) and len(p.parts) > 1:
+            shipped = CONFIG_DIR.joinpath(*p.parts[1:])
+            if shipped.is_file():
+                return shipped
+        elif len(p.parts) == 1:
+            targets = shipped_targets()
+            stem = p.stem if p.suffix in SUFFIXES else p.name
+            if stem in targets and (p.suffix in ("", targets[stem].suffix)):
+                return targets[stem]
+    names = shipped_targets()
+    plans = [n for n, q in names.items() if q.parent == PLAN_DIR]
+    scenarios = [n for n, q in names.items() if q.parent == SCENARIO_DIR]
+    raise InputError(
+        f"no file, shipped plan or shipped scenario named {str(name_or_path)!r} (shipped plans: "
+        f"{', '.join(plans)}; scenarios: {', '.join(scenarios)}; secenv scenarios lists them)"
+    )
+
+
+def load_any(name_or_path: str | Path) -> Scenario | Plan:
+    """A scenario or a plan, from a file or a shipped one (:func:`resolve_target`): a file of
+    the shipped plans or a ``.json`` file is a plan, a file of the shipped scenarios a scenario;
+    a YAML file of one's own is a plan when it has ``trajectories``."""
+    p = resolve_target(name_or_path)
+    if p.parent == PLAN_DIR or p.suffix == ".json":
         return load_plan(p)
+    if p.parent == SCENARIO_DIR:
+        return load_scenario(p)
     data = load_yaml(p)
     if isinstance(data, dict) and "trajectories" in data:
         return load_plan(p)
