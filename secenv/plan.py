@@ -40,6 +40,7 @@ from secenv.scenario import (
     Scenario,
     ScenarioError,
     check_nesting,
+    exists,
     load_scenario,
     load_yaml,
     read_input,
@@ -698,11 +699,11 @@ def resolve_plan_path(name_or_path: str | Path) -> Path:
     """A plan file as given (see :func:`secenv.scenario.shipped_path`), or a shipped plan by
     name; a path that names nothing is returned as is (reading it reports the error)."""
     p = shipped_path(Path(name_or_path))
-    if p.exists() or p.suffix or len(p.parts) != 1:
+    if exists(p) or p.suffix or len(p.parts) != 1:
         return p
     for suffix in PLAN_SUFFIXES:
         candidate = CONFIG_DIR / "plans" / f"{p.name}{suffix}"
-        if candidate.exists():
+        if exists(candidate):
             return candidate
     raise PlanError(
         f"no plan file or shipped plan named {str(name_or_path)!r} (shipped: {shipped_plans()})"

@@ -20,7 +20,9 @@ import hashlib
 import importlib.resources
 import json
 import math
+import os
 import re
+import stat
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -382,18 +384,63 @@ MAX_INPUT_NODES = 1_000_000
 MAX_INPUT_DEPTH = 64
 
 
+def _file_kind(mode: int) -> str | None:
+    """What a file that is not a regular file is (``None`` for a regular file)."""
+    for test, kind in (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ):
+        if test(mode):
+            return kind
+    return None if stat.S_ISREG(mode) else "a special file"
+
+
 def read_input(path: str | Path, error: type[Exception], what: str = "file") -> str:
     """The text of an input file, refused with ``error`` (one line, naming the file) when it
-    cannot be read, is larger than :data:`MAX_INPUT_BYTES` or is not UTF-8 text."""
+    cannot be read, is not a regular file (a folder, FIFO, socket or device: ``/dev/zero``
+    never ends, a FIFO with no writer never opens), is larger than :data:`MAX_INPUT_BYTES`
+    or is not UTF-8 text.
+
+    The file is checked with ``stat`` before it is opened (a device or socket is never
+    opened), opened non-blocking (a FIFO put in its place meanwhile cannot block), checked
+    again on the open descriptor, and read for at most the limit plus one byte, whatever its
+    size claims."""
     path = Path(path)
+    limit = MAX_INPUT_BYTES
+
+    def too_large(size: str) -> Exception:
+        return error(f"{path}: {size} is larger than the {limit // 2**20} MiB limit for a {what}")
+
     try:
-        size = path.stat().st_size
-        if size > MAX_INPUT_BYTES:
-            raise error(
-                f"{path}: {size / 2**20:.1f} MiB is larger than the {MAX_INPUT_BYTES // 2**20} MiB "
-                f"limit for a {what}"
-            )
-        data = path.read_bytes()
+        kind = _file_kind(os.stat(path).st_mode)
+        if kind is not None:
+            raise error(f"{path} is {kind}, not a regular file: give a {what}")
+        flags = (
+            os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+        )
+        fd = os.open(path, flags)
+        try:
+            st = os.fstat(fd)
+            kind = _file_kind(st.st_mode)
+            if kind is not None:
+                raise error(f"{path} is {kind}, not a regular file: give a {what}")
+            if st.st_size > limit:
+                raise too_large(f"{st.st_size / 2**20:.1f} MiB")
+            chunks, total = [], 0
+            while total <= limit:
+                chunk = os.read(fd, min(limit + 1 - total, 2**20))
+                if not chunk:
+                    break
+                chunks.append(chunk)
+                total += len(chunk)
+            if total > limit:  # it grew while read, or its size lied
+                raise too_large("more than that")
+        finally:
+            os.close(fd)
+        data = b"".join(chunks)
     except OSError as exc:
         raise error(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
@@ -501,7 +548,7 @@ def load_yaml(path: str | Path) -> Any:
     bounded: :data:`MAX_INPUT_BYTES`, :data:`MAX_INPUT_NODES`, :data:`MAX_INPUT_DEPTH`);
     errors carry line and column."""
     path = Path(path)
-    text = read_input(path, ScenarioError)
+    text = read_input(path, ScenarioError, "YAML file")
     check_nesting(text, path, ScenarioError)
     loader = None
     try:
@@ -554,11 +601,20 @@ def _depth(node: yaml.Node) -> int:
     return best
 
 
+def exists(path: Path) -> bool:
+    """``path.exists()``, false for a name the system cannot even look up (too long, say):
+    reading it then reports the cause, as an input error."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
 def shipped_path(path: Path) -> Path:
     """``path`` itself, or, when it does not exist and is relative and starts with
     ``configs/``, the same file in the shipped data (:data:`CONFIG_DIR`): the README's
     ``configs/...`` paths work from any directory and from an installed package."""
-    if path.exists() or path.is_absolute() or path.parts[:1] != ("configs",):
+    if exists(path) or path.is_absolute() or path.parts[:1] != ("configs",):
         return path
     shipped = CONFIG_DIR.joinpath(*path.parts[1:])
     return shipped if shipped.exists() else path
@@ -568,10 +624,10 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A path as given (see :func:`shipped_path`), or a shipped scenario by name
     (``thesis_4_5_1``)."""
     p = shipped_path(Path(name_or_path))
-    if p.suffix in (".yaml", ".yml", ".json") or p.exists():
+    if p.suffix in (".yaml", ".yml", ".json") or exists(p):
         return p
     candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
-    if candidate.exists():
+    if exists(candidate):
         return candidate
     shipped = sorted(q.stem for q in SCENARIO_DIR.glob("*.yaml"))
     raise ScenarioError(

@@ -76,7 +76,7 @@ from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
 from secenv.errors import ConfigError, check_int, check_number
 from secenv.plan import Plan, atomic_write_text, load_plan
-from secenv.scenario import CONFIG_DIR, ScenarioError, load_yaml
+from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
 
 TRAINING_DIR = CONFIG_DIR / "training"
 #: First seed of the validation episodes that select the best checkpoint.
@@ -144,9 +144,9 @@ class TrainingConfig:
         """A config file, or a shipped config by name; every setting checked (``ConfigError``
         naming the file and the setting)."""
         p = Path(name_or_path)
-        if not p.exists():
+        if not exists(p):
             p = TRAINING_DIR / f"{name_or_path}.yaml"
-            if not p.exists():
+            if not exists(p):
                 shipped = sorted(q.stem for q in TRAINING_DIR.glob("*.yaml"))
                 raise ConfigError(
                     f"no training config file or shipped config named {str(name_or_path)!r} "
@@ -264,7 +264,7 @@ class _Progress(BaseCallback):
 
 def _resolve_plan(path: str) -> Plan:
     p = Path(path)
-    return load_plan(p if p.is_absolute() or p.exists() else CONFIG_DIR.parent / p)
+    return load_plan(p if p.is_absolute() or exists(p) else CONFIG_DIR.parent / p)
 
 
 def _checkpoints(folder: Path) -> list[tuple[Path, int]]:
