@@ -292,3 +292,18 @@ def test_the_installed_command_runs_a_printed_path_outside_the_checkout(tmp_path
     )
     assert run.returncode == 1, run.stderr
     assert "10 windows, 1 vulnerable: plan is NOT SECURE" in run.stdout
+
+
+def test_list_envs_prints_every_id_with_its_kind(capsys):
+    import secenv
+
+    assert main(["list", "envs"]) == 0
+    out = capsys.readouterr().out
+    rows = {ln.split()[0]: ln.split()[1] for ln in out.splitlines() if ln.startswith("  ")}
+    assert rows == dict.fromkeys(secenv.env_ids(), "pettingzoo") | {
+        "secenv/attacker-v0": "gymnasium"
+    }
+    assert "PettingZoo parallel env, secenv.make(ID)" in out
+    assert "Gymnasium env, gymnasium.make(ID)" in out
+    assert main(["list"]) == 0  # everything, the envs included
+    assert "random_v0" in capsys.readouterr().out

@@ -1,5 +1,5 @@
 """``secenv list``: the planners, attackers, defenders, reward terms and commands the registries
-know."""
+know, and the environment ids with their kind (:mod:`secenv.env.ids`)."""
 
 from __future__ import annotations
 
@@ -17,11 +17,36 @@ KINDS = {
 }
 
 
+#: how each kind of environment id is made
+ENV_KINDS = {
+    "pettingzoo": "PettingZoo parallel env, secenv.make(ID)",
+    "gymnasium": "Gymnasium env, gymnasium.make(ID)",
+}
+
+
+def list_envs() -> None:
+    """Every environment id with its kind and what it runs."""
+    from secenv.env.ids import env_specs
+
+    specs = env_specs()
+    width = max(len(e.id) for e in specs) + 1
+    for kind, how in ENV_KINDS.items():
+        print(f"envs ({how}):")
+        for e in specs:
+            if e.kind == kind:
+                print(f"  {e.id:<{width}} {kind:<11} {e.description}")
+
+
 class Listing:
-    help = "list the registered planners, attackers, defenders, reward terms and commands"
+    help = (
+        "list the registered planners, attackers, defenders, reward terms and commands, and "
+        "the environment ids (envs)"
+    )
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("kind", nargs="?", choices=sorted(KINDS), help="only this kind")
+        parser.add_argument(
+            "kind", nargs="?", choices=sorted([*KINDS, "envs"]), help="only this kind"
+        )
 
     def run(self, args: argparse.Namespace) -> int:
         for kind, reg in KINDS.items():
@@ -35,6 +60,8 @@ class Listing:
                 except InputError as exc:  # a broken plugin: said so, the others listed
                     about = f"(not available: {exc})"
                 print(f"  {name:<{width}} {about}")
+        if args.kind in (None, "envs"):
+            list_envs()
         return 0
 
 

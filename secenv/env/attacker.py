@@ -28,7 +28,8 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from secenv.contracts import RobotsPolicy, as_robots_policy
 from secenv.env.actions import check_batch_action
-from secenv.env.batched import BatchedEnv
+from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.env.layout import ObservationLayout
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
@@ -42,6 +43,11 @@ def _spaces(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
 def _check_attacker(**options: Any) -> None:
     if options.get("compromised", "scenario") is None:
         raise ValueError("the attacker views need a compromised robot")
+    if "batch_size" in options:
+        raise ValueError(
+            "batch_size: AttackerEnv runs one episode; AttackerVecEnv(num_envs, ...) steps "
+            "num_envs episodes at once (secenv.env.BatchedEnv(..., batch_size=B) for the core)"
+        )
 
 
 def _robot_actions(
@@ -56,22 +62,46 @@ def _robot_actions(
 
 
 class AttackerEnv(gym.Env):
-    """Single-agent Gymnasium env of the attacker (see the module docstring)."""
+    """Single-agent Gymnasium env of the attacker (see the module docstring).
 
-    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+    ``render_mode="rgb_array"``: :meth:`render` returns the frame ``(H, W, 3)`` (``uint8``) of
+    the current state, drawn as the PettingZoo env draws it (regions, planned trajectories,
+    robots, current windows, alarms), so ``gymnasium.wrappers.RecordVideo`` records episodes.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012 - gymnasium's
 
     def __init__(
         self,
         scenario: Scenario | str | None = None,
         plan: Plan | str | None = None,
         robots: RobotsPolicy | None = None,
+        render_mode: str | None = None,
         **options: Any,
     ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
         _check_attacker(**options)
+        self.render_mode = render_mode
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.robots = as_robots_policy(robots, self._env.plan)
         self.observation_space, self.action_space = _spaces(self._env)
         self._robot_obs: NDArray[np.float32] | None = None
+        self._last: StepOutput | None = None
+        self._renderer: Any = None
+
+    @property
+    def plan(self) -> Plan:
+        """The plan this env runs."""
+        return self._env.plan
+
+    @property
+    def attacker_layout(self) -> ObservationLayout:
+        """The observation's named fields (:mod:`secenv.env.layout`)."""
+        return self._env.attacker_layout
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -81,18 +111,43 @@ class AttackerEnv(gym.Env):
             seed = int(self.np_random.integers(2**31))
         out = self._env.reset([seed])
         self._robot_obs = out.robot_obs
+        self._last = out
         return out.attacker_obs[0], {"compromised": int(self._env.state.compromised[0])}
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
         a = np.asarray(action, dtype=np.float64).reshape(1, 3)
         out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
         self._robot_obs = out.robot_obs
+        self._last = out
         info = {"alarms": len(out.alarms), "intruded": bool(out.intruded[0].any())}
         if out.done[0]:
             info["undetected_intrusion"] = bool(
                 self._env.core.undetected_intrusion(self._env.state)[0]
             )
         return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The current frame (``render_mode="rgb_array"``), or ``None`` without a render
+        mode."""
+        if self.render_mode is None:
+            return None
+        if self._last is None:
+            raise RuntimeError("call reset() before render()")
+        from secenv.viz.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._env)
+        return self._renderer.draw(self._last)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; the copy draws anew
+        return state
 
 
 class InProcessVecEnv(VecEnv):

@@ -32,6 +32,7 @@ from pettingzoo import ParallelEnv
 
 from secenv.env.actions import check_agent_action
 from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.env.layout import ObservationLayout
 from secenv.errors import check_int
 from secenv.plan import Plan
 from secenv.scenario import Scenario
@@ -68,6 +69,13 @@ class SecEnvParallel(ParallelEnv):
         self.infos = infos
         if max_cycles is not None:
             check_int("max_cycles", max_cycles, 1)
+        if "batch_size" in options:
+            raise ValueError(
+                "batch_size: a PettingZoo env runs one episode; for B episodes at once: "
+                "secenv.env.BatchedEnv(plan=PLAN, batch_size=B) (the plan of an id: "
+                "secenv.make(ID).plan), secenv.env.torchrl.SecEnvTorch(plan=PLAN, batch_size=B), "
+                "or secenv.env.attacker.AttackerVecEnv(B, plan=PLAN) for the attacker"
+            )
         self.render_mode = render_mode
         #: truncate episodes after this many steps (``None``: they end at the horizon only)
         self.max_cycles = max_cycles
@@ -100,6 +108,21 @@ class SecEnvParallel(ParallelEnv):
     @property
     def plan(self) -> Plan:
         return self._env.plan
+
+    @property
+    def attacker_layout(self) -> ObservationLayout:
+        """The attacker observation's named fields (:mod:`secenv.env.layout`)."""
+        return self._env.attacker_layout
+
+    @property
+    def robot_layout(self) -> ObservationLayout:
+        """A robot observation's named fields (:mod:`secenv.env.layout`)."""
+        return self._env.robot_layout
+
+    @property
+    def state_layout(self) -> ObservationLayout:
+        """The global state's named fields (:func:`secenv.env.layout.state_layout`)."""
+        return self._env.state_layout
 
     def reset(
         self, seed: int | None = None, options: dict | None = None
