@@ -163,6 +163,11 @@ def test_batch_size_is_a_clear_error_that_names_the_batched_views():
         secenv.make("thesis_6_6_v0", batch_size=4)
     with pytest.raises(ValueError, match=match):
         secenv.parallel_env(batch_size=4)
+    with pytest.raises(ValueError, match=match):
+        secenv.robots_env(batch_size=4)
+    # what the message names works
+    plan = secenv.make("thesis_6_6_v0").plan
+    assert secenv.env.BatchedEnv(plan=plan, batch_size=4).batch_size == 4
     with pytest.raises(ValueError, match=r"batch_size: AttackerEnv runs one episode.*AttackerVec"):
         gym.make("secenv/attacker-v0", batch_size=4)
 
