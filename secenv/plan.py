@@ -22,11 +22,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from glob import escape as glob_escape
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Literal
@@ -35,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from secenv.errors import InputError
+from secenv.outputs import STALE_TEMPORARY_S, atomic_write_text  # noqa: F401 (re-exported)
 from secenv.scenario import (
     CONFIG_DIR,
     Scenario,
@@ -631,63 +629,6 @@ def _finite_float(text: str) -> float:
 
 def _reject_constant(name: str) -> float:
     raise PlanError(f"non-finite number {name} in plan file")
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-#: Seconds after which a temporary file of an atomic write is taken for the leftover of a
-#: killed process (``kill -9`` runs no cleanup) and removed by the next write of that file.
-STALE_TEMPORARY_S = 3600.0
-
-
-def _sweep_stale(path: Path) -> None:
-    """Remove ``.NAME.*.tmp`` leftovers of earlier writes of ``path`` older than
-    :data:`STALE_TEMPORARY_S` (a live writer's temporary file is seconds old)."""
-    import time
-
-    now = time.time()
-    for old in path.parent.glob(f".{glob_escape(path.name)}.*.tmp"):
-        try:
-            if now - old.stat().st_mtime > STALE_TEMPORARY_S:
-                old.unlink()
-        except OSError:  # gone already, or not ours to remove
-            pass
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder, fsync and rename.
-
-    A symlink is followed (its target is replaced, the link stays); an existing file keeps
-    its permission bits; the temporary file is removed on any failure or interrupt."""
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        mode = path.stat().st_mode & 0o7777
-    except FileNotFoundError:
-        mode = 0o666 & ~_umask()  # mkstemp makes 0600; give the usual file mode
-    _sweep_stale(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, mode)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 def shipped_plans() -> list[str]:

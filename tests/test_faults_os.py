@@ -10,10 +10,13 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from baselines.attackers.ppo import TrainingConfig
 from secenv.cli import main
@@ -217,3 +220,346 @@ def test_a_regular_file_under_the_limit_still_reads_whole(tmp_path, monkeypatch)
 def test_a_name_too_long_to_look_up_is_an_input_error(tmp_path, loader):
     with pytest.raises(InputError, match=r"File name too long|no .*named"):
         LOADERS[loader](tmp_path / ("a" * 300 + ".yaml"))
+
+
+# --- 2. one atomic writer: unique temporaries, cut at any byte, nothing left ---------------
+PREVIOUS = b"the previous file, intact\n"
+
+
+@pytest.fixture(scope="module")
+def writers():
+    """Each writer of the tools, as ``(target names, fn(folder))``: plans, text, figures
+    (``secenv show``, the matrix chart, an example still and GIF) and PPO models."""
+    from baselines.attackers import OracleAttacker
+    from baselines.attackers.ppo import _atomic_save, new_model
+    from secenv.env.attacker import AttackerVecEnv
+    from secenv.evaluate import evaluate_cell
+    from secenv.outputs import atomic_write_text
+    from secenv.viz.episodes import bar_chart, example_figures
+    from secenv.viz.plotting import figure
+
+    plan = load_plan(UNSECURED)
+    cell = evaluate_cell(plan, "u", "oracle", OracleAttacker(plan), 3)
+    model = new_model(AttackerVecEnv(2), TrainingConfig(n_envs=2, n_steps=8, batch_size=16))
+    return {
+        "plan": (["p.json"], lambda d: plan.save(d / "p.json")),
+        "text": (["t.md"], lambda d: atomic_write_text(d / "t.md", "row\n" * 20000)),
+        "show": (["f.png"], lambda d: figure(plan, d / "f.png")),
+        "show-svg": (["f.svg"], lambda d: figure(plan, d / "f.svg")),
+        "matrix": (["matrix.png"], lambda d: bar_chart([cell], d / "matrix.png")),
+        "example": (
+            ["e.png", "e.gif"],
+            lambda d: example_figures(cell.example, d / "e.png", d / "e.gif", "t", max_frames=5),
+        ),
+        "model": (["model.zip"], lambda d: _atomic_save(model, d / "model.zip")),
+    }
+
+
+WRITERS = ["plan", "text", "show", "show-svg", "matrix", "example", "model"]
+
+
+def _write_cut_at(fn, folder: Path, cut: int) -> tuple[int, str, float]:
+    """``fn(folder)`` in a child whose writes stop at byte ``cut`` of any file (EFBIG, as a
+    disk that fills there)."""
+    import resource
+    import signal
+
+    def child() -> int:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (cut, resource.RLIM_INFINITY))
+        fn(folder)
+        return 0
+
+    return _bounded(child, timeout=60)
+
+
+def _check_cut(writers, name: str, folder: Path, cut: int) -> int:
+    targets, fn = writers[name]
+    folder.mkdir(parents=True, exist_ok=True)
+    for t in targets:
+        (folder / t).write_bytes(PREVIOUS)
+    code, err, _ = _write_cut_at(fn, folder, cut)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(targets), "no leftovers"
+    if code == 0:  # the whole output fitted below the cut: all new, all readable
+        for t in targets:
+            assert (folder / t).stat().st_size <= max(cut, len(PREVIOUS))
+            _readable(folder / t)
+    else:
+        assert code == 2, err
+        _one_line_error(err, "cannot write", "File too large")
+        failed = next(t for t in targets if str(folder / t) in err)
+        assert (folder / failed).read_bytes() == PREVIOUS  # the previous file survives
+        for t in targets[: targets.index(failed)]:  # written before the failing one: whole
+            _readable(folder / t)
+    return code
+
+
+def _readable(path: Path) -> None:
+    if path.suffix in (".png", ".gif"):
+        from PIL import Image
+
+        with Image.open(path) as im:
+            im.load()
+    elif path.suffix == ".json":
+        load_plan(path)
+    elif path.suffix == ".zip":
+        from stable_baselines3 import PPO
+
+        PPO.load(path, device="cpu")
+    elif path.suffix == ".svg":
+        assert path.read_text().rstrip().endswith("</svg>")
+    else:
+        assert path.read_text().endswith("row\n")
+
+
+@pytest.mark.parametrize("name", WRITERS)
+def test_each_writer_cut_short_keeps_the_previous_file(tmp_path, writers, name):
+    assert _check_cut(writers, name, tmp_path / "a", 100) == 2
+    assert _check_cut(writers, name, tmp_path / "b", 2**30) == 0
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(name=st.sampled_from(WRITERS), cut=st.integers(0, 400_000))
+def test_a_disk_full_at_any_byte_of_any_writer_keeps_the_previous_file(
+    tmp_path, writers, name, cut
+):
+    with tempfile.TemporaryDirectory(dir=tmp_path) as d:
+        _check_cut(writers, name, Path(d), cut)
+
+
+def test_writers_of_one_file_never_share_a_temporary(tmp_path):
+    from secenv.outputs import atomic_open
+
+    target = tmp_path / "model.zip"
+    with atomic_open(target) as a, atomic_open(target) as b:
+        assert a.name != b.name  # file descriptors of two distinct temporaries
+        names = sorted(p.name for p in tmp_path.iterdir())
+        assert len(names) == 2 and all(n.startswith(".model.zip.") for n in names)
+        a.write(b"first")
+        b.write(b"second")
+    assert target.read_bytes() == b"first"  # the last to finish (a, the outer) wins, whole
+    assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]
+
+
+def test_a_failed_write_removes_the_folders_it_made(tmp_path):
+    from secenv.outputs import OutputError, atomic_open
+
+    with pytest.raises(OutputError, match=r"deep/er/f\.png: No space left on device"):
+        with atomic_open(tmp_path / "deep" / "er" / "f.png") as fh:
+            fh.write(b"half")
+            raise OSError(28, "No space left on device")
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "deep").mkdir()
+    (tmp_path / "deep" / "other").write_text("another writer's")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_open(tmp_path / "deep" / "er" / "f.png"):
+            raise KeyboardInterrupt
+    assert _files(tmp_path) == {"deep", "deep/other"}  # a folder that was there stays
+
+
+# --- 3. OS errors as one-line input errors ---------------------------------------------------
+def _fill(folder: Path) -> None:
+    """Fill the file system of ``folder`` to the last byte."""
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (2**20, 65536, 4096, 512, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * size)
+            except OSError:
+                pass
+    finally:
+        os.close(fd)
+    with pytest.raises(OSError, match="No space"):
+        (folder / "probe").write_bytes(b"x")
+    (folder / "probe").unlink()
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 4 MiB tmpfs (mounted as root; skipped where that is not permitted)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)
+
+
+def _tiny_png(path: Path) -> None:
+    from PIL import Image
+
+    Image.new("RGB", (4, 4), "white").save(path)
+
+
+FULL = [  # (id, argv builder (disk -> argv), previous file or None, the file it names)
+    ("audit-json", lambda d: ["audit", str(UNSECURED), "--json", str(d / "r.json")], "r.json"),
+    ("show", lambda d: ["show", "thesis_4_5_1", "-o", str(d / "f.png")], "f.png"),
+    ("show-plan", lambda d: ["show", str(UNSECURED), "-o", str(d / "f.png")], "f.png"),
+    (
+        "evaluate",
+        lambda d: [
+            "evaluate",
+            str(UNSECURED),
+            "--attackers",
+            "honest",
+            "--episodes",
+            "2",
+            "--out",
+            str(d / "ev"),
+            "--backend",
+            "serial",
+        ],
+        None,
+    ),
+    (
+        "train",
+        lambda d: ["train", "--out", str(d / "run"), "--timesteps", "64"],
+        None,
+    ),
+]
+
+
+@pytest.mark.parametrize("case", FULL, ids=[c[0] for c in FULL])
+def test_a_full_disk_is_exit_2_naming_the_file_and_the_old_file_survives(full_disk, case):
+    _, argv, previous = case
+    if previous == "f.png":
+        _tiny_png(full_disk / previous)
+    elif previous is not None:
+        (full_disk / previous).write_text('{"old": 1}')
+    before = (full_disk / previous).read_bytes() if previous else None
+    _fill(full_disk)
+    listing = _files(full_disk)
+    code, err, _ = _bounded(lambda: main(argv(full_disk)), timeout=120)
+    assert code == 2, err
+    lines = [x for x in err.splitlines() if x.strip() and not x.startswith(("\r", "evaluate"))]
+    assert len(lines) == 1 and lines[0].startswith("error: cannot write "), err
+    assert "No space left on device" in lines[0] and str(full_disk) in lines[0], err
+    assert "Traceback" not in err
+    assert _files(full_disk) == listing  # nothing new: no empty folder, no temporary
+    if previous:
+        assert (full_disk / previous).read_bytes() == before
+        _readable(full_disk / previous) if previous.endswith(".png") else None
+
+
+def test_plan_save_on_a_full_disk_keeps_the_previous_plan(full_disk):
+    from secenv.outputs import OutputError
+
+    target = full_disk / "p.json"
+    target.write_text(UNSECURED.read_text())
+    _fill(full_disk)
+    with pytest.raises(OutputError, match=r"cannot write .*p\.json: No space left on device"):
+        load_plan(PLANS / "thesis_4_5_1_admm.json").save(target)
+    load_plan(target)
+    assert sorted(p.name for p in full_disk.iterdir()) == ["filler", "p.json"]
+
+
+LONG = "n" * 300
+
+
+def _long_cases(tmp: Path) -> list[tuple[str, list[str]]]:
+    return [
+        ("audit-input", ["audit", str(tmp / f"{LONG}.json")]),
+        ("audit-json", ["audit", str(UNSECURED), "--json", str(tmp / f"{LONG}.json")]),
+        ("plan-o", ["plan", "thesis_4_5_1", "--max-iter", "1", "-o", str(tmp / f"{LONG}.json")]),
+        ("plan-o-folder", ["plan", "thesis_4_5_1", "-o", str(tmp / LONG / "p.json")]),
+        ("show-o", ["show", "thesis_4_5_1", "-o", str(tmp / f"{LONG}.png")]),
+        ("show-input", ["show", str(tmp / f"{LONG}.yaml"), "-o", str(tmp / "f.png")]),
+        (
+            "evaluate-out",
+            ["evaluate", str(UNSECURED), "--attackers", "honest", "--out", str(tmp / LONG)],
+        ),
+        ("train-out", ["train", "--out", str(tmp / LONG)]),
+        ("train-config", ["train", "--config", str(tmp / f"{LONG}.yaml")]),
+    ]
+
+
+@pytest.mark.parametrize("case", [c[0] for c in _long_cases(Path("/"))])
+def test_a_name_too_long_is_exit_2_in_one_line(tmp_path, capsys, case):
+    argv = dict(_long_cases(tmp_path))[case]
+    t0 = time.perf_counter()
+    code = main(argv)
+    assert time.perf_counter() - t0 < 5.0, "refused before the work"
+    err = capsys.readouterr().err
+    assert code == 2, err
+    _one_line_error(err)
+    assert "File name too long" in err or "no training config" in err, err
+    assert LONG in err  # the name is in the message
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("errno_", "cause"), [(13, "Permission denied"), (5, "Input/output error"), (28, "No space")]
+)
+def test_os_errors_while_writing_are_exit_2_naming_the_file(
+    tmp_path, capsys, monkeypatch, errno_, cause
+):
+    out = tmp_path / "r.json"
+    out.write_text("previous")
+    real = os.fsync
+
+    def failing(fd: int) -> None:
+        real(fd)
+        raise OSError(errno_, os.strerror(errno_))
+
+    monkeypatch.setattr(os, "fsync", failing)
+    code = main(["audit", str(UNSECURED), "--json", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    _one_line_error(err, f"cannot write {out}", cause)
+    assert out.read_text() == "previous"
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def _patched_command(monkeypatch, exc: BaseException) -> None:
+    import secenv.cli as cli
+
+    def boom(args):
+        raise exc
+
+    parser = cli.build_parser
+
+    def patched():
+        ap = parser()
+        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
+        return ap
+
+    monkeypatch.setattr(cli, "build_parser", patched)
+
+
+def test_os_errors_of_the_machine_are_exit_2_and_others_stay_bugs(monkeypatch, capsys):
+    _patched_command(monkeypatch, OSError(28, "No space left on device", "/data/out.json"))
+    assert main(["scenarios"]) == 2
+    err = capsys.readouterr().err
+    _one_line_error(err, "/data/out.json: No space left on device")
+    _patched_command(monkeypatch, OSError(9, "Bad file descriptor"))  # ours: a bug
+    assert main(["scenarios"]) == 4
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err
+
+
+def test_a_solver_failure_stays_exit_3_when_its_last_iterate_cannot_be_kept(
+    tmp_path, capsys, monkeypatch
+):
+    import secenv.cli.plan as cli_plan
+    from secenv.outputs import OutputError
+
+    def no_space(path, text):
+        raise OutputError(f"cannot write {path}: No space left on device")
+
+    monkeypatch.setattr(cli_plan, "atomic_write_text", no_space)
+    out = tmp_path / "p.json"
+    code = main(["plan", "thesis_4_5_1", "--max-iter", "1", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert "no convergence" in err and "the last iterate was not kept: cannot write" in err
+    assert list(tmp_path.iterdir()) == []

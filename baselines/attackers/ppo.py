@@ -56,7 +56,6 @@ policy acts on the public env API.
 from __future__ import annotations
 
 import json
-import os
 import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -75,6 +74,7 @@ from baselines.attackers.check_filter import CheckFilter
 from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
 from secenv.errors import ConfigError, check_int, check_number
+from secenv.outputs import atomic_open, save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
 
@@ -289,12 +289,12 @@ def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
 
 
 def _atomic_save(model: PPO, path: Path) -> None:
-    """``model.save`` to a temporary file in the same folder, then rename: an interrupted save
-    never leaves a half-written ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.stem}.partial.zip"
-    model.save(tmp)
-    os.replace(tmp, path)
+    """``model.save`` through the atomic writer (:func:`secenv.outputs.atomic_open`): a
+    temporary file with a name unique to this writer, renamed over ``path`` when whole and
+    removed on any failure, so an interrupted or failed save (a full disk) never leaves a
+    half-written ``path`` or a leftover, and two runs never share a temporary file."""
+    with atomic_open(path) as fh:
+        model.save(fh)
 
 
 class _Checkpoint(BaseCallback):
@@ -404,7 +404,6 @@ def train(
     start = 0
     if resume:
         _check_run(out, plan, config, robots_name)
-    out.mkdir(parents=True, exist_ok=True)
     run = {"plan_digest": plan.digest(), "config": asdict(config), "robots": robots_name}
     atomic_write_text(out / "run.json", json.dumps(run, indent=1))
     latest = _latest_checkpoint(ckpt_dir) if resume else None
@@ -547,8 +546,10 @@ def learning_curve(out: str | Path, episodes: int = 500, seed: int = 10**6) -> P
     ax.set_title(f"PPO attacker on {plan.scenario.name} ({Path(meta['config']['plan']).name})")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, out / "learning_curve.png", dpi=110)
+    finally:
+        plt.close(fig)
     return out / "learning_curve.png"
 
 

@@ -9,6 +9,7 @@ from :mod:`secenv.registry`, so the command line names none of them.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Sequence
 
@@ -67,6 +68,39 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: OS errors that come from the machine or the paths given, not from a bug: no space (or
+#: quota, or a file too large), a bad or too long name, no permission or a read-only file
+#: system, an I/O error, too many open files. The command line reports them as bad input
+#: (exit 2), in one line naming the path and the cause.
+ENVIRONMENT_ERRNOS = frozenset(
+    getattr(errno, name)
+    for name in (
+        "ENOSPC",
+        "EDQUOT",
+        "EFBIG",
+        "ENAMETOOLONG",
+        "ENOENT",
+        "ENOTDIR",
+        "EISDIR",
+        "ELOOP",
+        "EEXIST",
+        "ENOTEMPTY",
+        "EACCES",
+        "EPERM",
+        "EROFS",
+        "ETXTBSY",
+        "EIO",
+        "ENXIO",
+        "ENODEV",
+        "ESTALE",
+        "EMFILE",
+        "ENFILE",
+        "EBUSY",
+    )
+    if hasattr(errno, name)
+)
+
+
 def _interrupt(signum: int, frame: object) -> None:
     """SIGTERM as Ctrl-C: ``finally`` blocks run, atomic writes remove their temporary file."""
     raise KeyboardInterrupt
@@ -103,16 +137,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (no flush error)
         return 0
-    except Exception:
-        import traceback
+    except OSError as exc:
+        if exc.errno not in ENVIRONMENT_ERRNOS:  # an OS error of another kind: a bug
+            return _internal(exc)
+        from secenv.outputs import os_error_message
 
-        traceback.print_exc()
-        print(
-            "secenv: internal error (exit 4). Please report it with the command line and the "
-            "traceback above.",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        print(f"error: {os_error_message(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:
+        return _internal(exc)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _internal(exc: BaseException) -> int:
+    """A bug: its traceback and a request to report it (exit 4)."""
+    import traceback
+
+    traceback.print_exception(exc)
+    print(
+        "secenv: internal error (exit 4). Please report it with the command line and the "
+        "traceback above.",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL

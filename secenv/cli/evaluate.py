@@ -14,7 +14,7 @@ from secenv.cli.common import (
     run_matrix,
 )
 from secenv.errors import InputError
-from secenv.outputs import check_dir
+from secenv.outputs import OutputError, atomic_write_text, check_dir
 from secenv.plan import Plan, PlanError
 
 
@@ -127,6 +127,8 @@ class Evaluate:
                 args.defender,
                 examples,
             )
+        except OutputError:  # an output that cannot be written: its own one line
+            raise
         except (ValueError, TypeError) as exc:
             # a factory, policy or defender that breaks its contract (they come from the
             # user): one line, exit 2, as any bad input
@@ -138,9 +140,10 @@ class Evaluate:
             table = markdown(pooled(cells, f"{suite.name} ({len(plans)} worlds)"))
             print(f"\npooled over the {len(plans)} worlds of {suite.name}:\n{table}")
             path = Path(args.out) / "aggregate.md"
-            path.write_text(
+            atomic_write_text(
+                path,
                 f"# {suite.name}: {suite.description}\n\nPooled over {len(plans)} worlds, "
-                f"{args.episodes} episodes per world and attacker.\n\n{table}"
+                f"{args.episodes} episodes per world and attacker.\n\n{table}",
             )
             print(f"wrote {path}")
         return 0

@@ -12,7 +12,7 @@ from secenv import registry
 from secenv.cli.common import load_any
 from secenv.contracts import PlannerOptions, Progress
 from secenv.errors import EXIT_SOLVER, InputError, SolverError
-from secenv.outputs import PLAN_SUFFIXES, check_file, dumps
+from secenv.outputs import PLAN_SUFFIXES, OutputError, check_file, dumps
 from secenv.plan import atomic_write_text
 
 EPILOG = (
@@ -101,8 +101,12 @@ class PlanCommand:
             print(f"error: {exc}", file=sys.stderr)
             if exc.partial is not None:  # keep the last iterate and the log (not a valid plan)
                 failed = Path(args.output).with_suffix(".failed.json")
-                atomic_write_text(failed, dumps(exc.partial))
-                print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
+                try:
+                    atomic_write_text(failed, dumps(exc.partial))
+                except OutputError as lost:  # the solver's failure stays the answer (exit 3)
+                    print(f"the last iterate was not kept: {lost}", file=sys.stderr)
+                else:
+                    print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
             return EXIT_SOLVER
         finally:
             bar.close()

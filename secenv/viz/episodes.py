@@ -3,12 +3,13 @@ matrix's bar chart."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from secenv.outputs import atomic_open, save_figure
 
 if TYPE_CHECKING:
     from secenv.evaluate.metrics import Cell
@@ -48,8 +49,7 @@ def bar_chart(cells: list[Cell], path: Path) -> None:
     ax.legend(fontsize=8)
     ax.set_title("undetected-intrusion rate (95% Wilson intervals)", fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -106,8 +106,6 @@ def example_figures(
 
     assert ep.plan is not None
     png, gif = Path(png), Path(gif)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    gif.parent.mkdir(parents=True, exist_ok=True)
     dpi = 60
     fig, ax = plt.subplots(figsize=(6, 6), dpi=dpi)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.94)
@@ -152,7 +150,7 @@ def example_figures(
         shown = ", ".join(str(t) for t in times[:4]) + (", ..." if len(times) > 4 else "")
         label(f"alarm{'s' if len(times) > 1 else ''} t={shown}", p, False, 7)
     ax.legend(loc="upper right", fontsize=7)
-    fig.savefig(png, dpi=100)
+    save_figure(fig, png, dpi=100)
     # the animation: the picture of scenario and plan behind fresh artists
     for artist in ax.get_children():
         if artist is not ax.patch:
@@ -194,8 +192,7 @@ def example_figures(
         images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
     palette = images[-1].quantize(colors=128, method=Image.Quantize.FASTOCTREE)
     gifs = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
-    tmp = gif.with_name(f".{gif.name}.tmp.gif")
-    gifs[0].save(tmp, save_all=True, append_images=gifs[1:], duration=200, loop=0)
-    os.replace(tmp, gif)
+    with atomic_open(gif) as fh:
+        gifs[0].save(fh, format="GIF", save_all=True, append_images=gifs[1:], duration=200, loop=0)
     plt.close(fig)
     return png, gif

@@ -13,6 +13,7 @@ from matplotlib.axes import Axes
 from matplotlib.patches import Circle, Polygon, Rectangle
 
 from secenv.geometry.ellipse import reach_boundary
+from secenv.outputs import save_figure
 from secenv.plan import Plan
 from secenv.scenario import Scenario, ScriptedTasks
 from secenv.security import AuditReport
@@ -167,8 +168,7 @@ def figure(
             title += f": {len(report.vulnerable)} of {len(report.windows)} windows vulnerable"
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
