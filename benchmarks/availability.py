@@ -7,8 +7,9 @@ it, :class:`baselines.attackers.NoServeAttacker`) against the default robots wit
 offered again and the robot suspect when it was not served, and the deviation regrouping at
 the earliest certified step the visit allows; ``assign-latest``: the same with the thesis's
 latest regroup step; ``assign-backup``: ``assign`` and a second spare robot sent to each task
-where one is free) and without it (``assign-unconfirmed``, the Ch. 6 behaviour), on ``thesis_6_6_admm`` (scripted tasks), on it with
-Poisson tasks (rate 0.3) and on generated task worlds (:func:`secenv.worlds.random_world`,
+where one is free) and without it (``assign-unconfirmed``, the Ch. 6 behaviour), on
+``thesis_6_6_admm`` (scripted tasks), on it with Poisson tasks (rate 0.3) and on generated task
+worlds (:func:`secenv.worlds.random_world`,
 Poisson tasks). Per cell: tasks served per episode with a normal 95% interval, the ratio to
 the honest run on the same plan, defender and seeds, and episodes with an alarm on an honest
 robot (false alarms). Markdown on stdout.
