@@ -50,16 +50,27 @@ def check_bool(name: str, value: object) -> None:
         raise ConfigError(f"{name} must be True or False, got {value!r}")
 
 
-def check_int(name: str, value: object, low: int) -> None:
-    """An integer ``>= low``: ``1.5``, ``"2"`` and ``True`` are refused, not coerced."""
+def check_int(name: str, value: object, low: int, high: int | None = None) -> None:
+    """An integer ``>= low`` (and ``<= high`` when given): ``1.5``, ``"2"`` and ``True`` are
+    refused, not coerced. A huge value is shown by its number of digits, not in full."""
     import numpy as np
 
     if (
         isinstance(value, (bool, np.bool_))
         or not isinstance(value, (int, np.integer))
         or value < low
+        or (high is not None and value > high)
     ):
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        rng = f">= {low}" + ("" if high is None else f" and <= {high}")
+        raise ConfigError(f"{name} must be an integer {rng}, got {short_repr(value)}")
+
+
+def short_repr(value: object) -> str:
+    """``repr(value)``, or for an integer of more than 30 digits its sign and length."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        digits = len(str(abs(value))) if abs(value) < 10**4000 else "more than 4000"
+        return f"{'-' if value < 0 else ''}an integer of {digits} digits"
+    return repr(value)
 
 
 def check_number(

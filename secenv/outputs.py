@@ -43,6 +43,20 @@ class OutputError(InputError):
     """An output path that cannot be written (an input error: the CLI exits with 2)."""
 
 
+class WriteError(OutputError, OSError):
+    """A write that failed for a cause of the machine (no space, name too long, permission,
+    I/O): an :class:`OutputError` for the CLI (exit 2, one line naming the file and the
+    cause) that is still an ``OSError`` for callers that catch those; ``errno``,
+    ``strerror`` and ``filename`` are the cause's, ``filename`` the file meant."""
+
+    def __init__(self, message: str, cause: OSError, path: str | Path) -> None:
+        super().__init__(message)
+        self.errno, self.strerror, self.filename = cause.errno, cause.strerror, str(path)
+
+    def __str__(self) -> str:  # the message, not OSError's "[Errno N] ...: 'file'"
+        return str(self.args[0])
+
+
 def _writable_ancestor(folder: Path, target: Path, what: str) -> None:
     """The nearest existing ancestor of ``folder`` must be a folder we may write in."""
     a = folder
@@ -145,7 +159,7 @@ def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
     and its folder are left as they were. A symlink is followed (its target is
     replaced, the link stays); an existing file keeps its permission bits. ``mode``: ``"wb"``
     or ``"w"`` (text, UTF-8). An OS error (no space, name too long, permission, I/O) is
-    raised as :class:`OutputError` naming ``path`` and the cause."""
+    raised as :class:`WriteError` naming ``path`` and the cause."""
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open: mode must be 'w' or 'wb', got {mode!r}")
     path = Path(path)
@@ -183,9 +197,13 @@ def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
         finally:
             os.close(dir_fd)
     except OSError as exc:
+        if isinstance(exc, WriteError):  # from a nested atomic write: named already
+            raise
         if done:  # written and renamed; only the folder's fsync failed
-            raise OutputError(f"cannot sync {os_error_message(exc, path.parent)}") from exc
-        raise OutputError(f"cannot write {os_error_message(exc, path)}") from exc
+            what = f"cannot sync {os_error_message(exc, path.parent)}"
+        else:
+            what = f"cannot write {os_error_message(exc, path)}"
+        raise WriteError(what, exc, path) from exc
     finally:
         if not done:
             if tmp is not None:

@@ -37,6 +37,7 @@ from secenv.scenario import (
     CONFIG_DIR,
     Scenario,
     ScenarioError,
+    check_digits,
     check_nesting,
     exists,
     load_scenario,
@@ -670,6 +671,7 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
     else:
         text = read_input(path, PlanError, "plan file")
         check_nesting(text, path, PlanError)
+        check_digits(text, path, PlanError)
         try:
             data = json.loads(
                 text,

@@ -29,7 +29,15 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from secenv.errors import InputError
 from secenv.geometry.polygon import ConvexPolygon, check_convex_polygon
@@ -41,10 +49,26 @@ CONFIG_DIR = Path(str(importlib.resources.files("secenv") / "configs"))
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
 DEFAULT_SCENARIO = "thesis_4_5_1"
 
-Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+#: Largest magnitude of a number in a scenario (a coordinate or a length in metres, a rate,
+#: a gain): squares and products of larger ones overflow float64 (a vertex at 1e300 ended in
+#: an OverflowError) or leave no precision for a step of a robot.
+MAX_MAGNITUDE = 1e9
+#: Smallest value of a positive scale (``sigma_c``, ``d_max``, ``dt``, ...): the squares of
+#: smaller ones underflow to zero (``sigma_c: 1e-300`` ended in a ZeroDivisionError).
+MIN_POSITIVE = 1e-9
+
+
+def _not_tiny(x: float) -> float:
+    if x < MIN_POSITIVE:
+        raise ValueError(f"{x:.3g} is too small: give at least {MIN_POSITIVE:g}")
+    return x
+
+
+Coordinate = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE)]
+Point = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
 NonNegInt = Annotated[int, Field(ge=0)]
-Positive = Annotated[float, Field(gt=0)]
-NonNeg = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE), AfterValidator(_not_tiny)]
+NonNeg = Annotated[float, Field(ge=0, le=MAX_MAGNITUDE)]
 
 
 class ScenarioError(InputError):
@@ -382,6 +406,9 @@ MAX_INPUT_BYTES = 16 * 2**20
 MAX_INPUT_NODES = 1_000_000
 #: Deepest nesting of lists and mappings accepted.
 MAX_INPUT_DEPTH = 64
+#: Most digits in a row in an input file: Python refuses to read an integer of more (its
+#: int-conversion limit, 4,300), which ended in a traceback; checked before parsing.
+MAX_INPUT_DIGITS = 4_300
 
 
 def _file_kind(mode: int) -> str | None:
@@ -550,6 +577,7 @@ def load_yaml(path: str | Path) -> Any:
     path = Path(path)
     text = read_input(path, ScenarioError, "YAML file")
     check_nesting(text, path, ScenarioError)
+    check_digits(text, path, ScenarioError)
     loader = None
     try:
         loader = _StrictLoader(text)
@@ -571,6 +599,22 @@ def load_yaml(path: str | Path) -> Any:
     finally:
         if loader is not None:
             loader.dispose()
+
+
+def check_digits(text: str, path: str | Path, error: type[Exception]) -> None:
+    """Refuse a number of more than :data:`MAX_INPUT_DIGITS` digits (in a row) before a
+    parser sees it; the message gives its line. Linear in the text: a run is tried once, at
+    its first digit."""
+    m = re.search(rf"(?<![0-9])[0-9]{{{MAX_INPUT_DIGITS + 1}}}", text)
+    if m is not None:
+        end = m.end()
+        while end < len(text) and text[end].isdigit():
+            end += 1
+        line = text.count("\n", 0, m.start()) + 1
+        raise error(
+            f"{path}: line {line}: a number of {end - m.start():,} digits, more than the limit "
+            f"of {MAX_INPUT_DIGITS:,}"
+        )
 
 
 def check_nesting(text: str, path: str | Path, error: type[Exception]) -> None:

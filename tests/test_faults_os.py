@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -563,3 +564,193 @@ def test_a_solver_failure_stays_exit_3_when_its_last_iterate_cannot_be_kept(
     assert code == 3, err
     assert "no convergence" in err and "the last iterate was not kept: cannot write" in err
     assert list(tmp_path.iterdir()) == []
+
+
+# --- 4. numeric edges: input errors naming the field, before any work ----------------------
+def _scenario(old: str, new: str) -> str:
+    text = SCENARIO.read_text()
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+BIG = "9" * 5000
+ZONE1 = "[[3.0, 3.0], [5.0, 3.0], [5.0, 4.5], [3.0, 4.5]]"
+NUMERIC_SCENARIOS = [  # (id, scenario text, the field named)
+    ("vertex-1e300", _scenario("[5.0, 3.0], [5.0, 4.5]", "[1e300, 3.0], [5.0, 4.5]"), "obstacles"),
+    (
+        "obstacle-1e300",
+        _scenario(ZONE1, "[[-1e300, -1e300], [1e300, -1e300], [1e300, 1e300], [-1e300, 1e300]]"),
+        "obstacles[0].vertices",
+    ),
+    ("bounds-1e300", _scenario("[8.0, 8.0]]", "[1e300, 1e300]]"), "bounds"),
+    ("start-1e300", _scenario("start: [1.5, 0.5]", "start: [1e300, 0.5]"), "teams[0].start"),
+    ("sigma_c-1e-300", _scenario("sigma_c: 1.0", "sigma_c: 1e-300"), "field.sigma_c"),
+    ("sigma_c-1e300", _scenario("sigma_c: 1.0", "sigma_c: 1e300"), "field.sigma_c"),
+    ("dt-1e-300", _scenario("dt: 1.0", "dt: 1e-300"), "dt"),
+    ("d_max-1e300", _scenario("d_max: 0.5", "d_max: 1e300"), "d_max"),
+    ("camera-range-1e300", _scenario("range: 0.5", "range: 1e300"), "cameras[0].range"),
+    ("v_max-1e300", _scenario("v_max: 0.5", "v_max: 1e300"), "v_max"),
+    ("horizon-5000-digits", _scenario("horizon: 20", f"horizon: {BIG}"), "line 16"),
+    ("range-5000-digits", _scenario("range: 0.5", f"range: {BIG}.5"), "line 34"),
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "field"), [c[1:] for c in NUMERIC_SCENARIOS], ids=[c[0] for c in NUMERIC_SCENARIOS]
+)
+@pytest.mark.parametrize("command", ["plan", "show"])
+def test_numeric_edges_of_a_scenario_are_input_errors_naming_the_field(
+    tmp_path, text, field, command
+):
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    out = tmp_path / ("o.json" if command == "plan" else "o.png")
+    argv = [command, str(path), "-o", str(out)] + (["--max-iter", "1"] if command == "plan" else [])
+    before = _files(tmp_path)
+
+    def run() -> int:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # numpy's overflow warnings were a symptom
+            return main(argv)
+
+    code, err, _ = _bounded(run, timeout=30)  # a regression may compute for hours
+    assert code == 2, err
+    assert err.startswith("error: ") and "Traceback" not in err, err
+    assert field in err and str(path) in err, err
+    assert max(len(x) for x in err.splitlines()) < 300, "no 300-digit numbers in the message"
+    assert _files(tmp_path) == before
+
+
+def test_polygons_with_huge_coordinates_are_refused_by_the_geometry_itself():
+    from secenv.geometry.polygon import check_convex_polygon
+
+    with pytest.raises(ValueError, match="at most 1e\\+100 in magnitude, got 1e\\+300"):
+        check_convex_polygon([[0.0, 0.0], [1e300, 0.0], [0.0, 1e300]])
+    assert check_convex_polygon([[0.0, 0.0], [1e50, 0.0], [0.0, 1e50]]).shape == (3, 2)
+
+
+def test_an_integer_of_5000_digits_in_a_plan_is_an_input_error(tmp_path, capsys):
+    text = UNSECURED.read_text()
+    assert '"t": 8' in text
+    path = tmp_path / "p.json"
+    path.write_text(text.replace('"t": 8', f'"t": {BIG}', 1))
+    t0 = time.perf_counter()
+    assert main(["audit", str(path)]) == 2
+    assert time.perf_counter() - t0 < 1.0
+    _one_line_error(capsys.readouterr().err, str(path), "5,000 digits", "line ")
+    with pytest.raises(InputError, match="more than the limit of 4,300"):
+        load_plan(path)
+
+
+DEFAULT_CONFIG = ROOT / "configs" / "training" / "default.yaml"
+
+
+@pytest.mark.parametrize(
+    ("seed", "message"),
+    [
+        (BIG, "5,000 digits"),
+        (str(2**32), "seed must be an integer >= 0 and <= 4294967295, got 4294967296"),
+        (str(2**64), "seed must be an integer >= 0 and <= 4294967295"),
+        (str(10**400), "got an integer of 401 digits"),
+    ],
+    ids=["5000-digits", "2**32", "2**64", "10**400"],
+)
+def test_a_training_seed_out_of_range_is_refused_before_anything_is_written(
+    tmp_path, capsys, seed, message
+):
+    config = tmp_path / "c.yaml"
+    text = DEFAULT_CONFIG.read_text()
+    assert "seed: 0" in text
+    config.write_text(text.replace("seed: 0", f"seed: {seed}", 1))
+    code = main(["train", "--config", str(config), "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    _one_line_error(err, str(config), message)
+    assert not (tmp_path / "run").exists()  # no run.json, no folder
+    with pytest.raises(InputError, match="seed"):
+        TrainingConfig(seed=2**32)
+    assert TrainingConfig(seed=2**32 - 1).seed == 2**32 - 1
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--episodes", str(10**20)], "--episodes must be at most 100,000,000 per cell"),
+        (["--episodes", str(10**10)], "--episodes must be at most 100,000,000 per cell"),
+        (["--episodes", str(10**400)], "got an integer of 401 digits"),
+        (["--episodes", "1e20"], "invalid int value"),
+        (["--episodes", "5", "--seed", str(2**63 - 2)], "--seed + --episodes - 1 must be"),
+    ],
+    ids=["1e20", "1e10", "10**400", "float-1e20", "seed-past-2**63"],
+)
+def test_evaluate_budgets_are_checked_before_any_work(tmp_path, extra, message):
+    out = tmp_path / "ev"
+    argv = ["evaluate", str(UNSECURED), "--attackers", "honest", "--out", str(out), *extra]
+    argv += ["--backend", "serial"]
+
+    def run() -> int:
+        try:
+            return main(argv)
+        except SystemExit as exc:  # argparse's own refusal (not an integer)
+            return int(exc.code)
+
+    code, err, elapsed = _bounded(run, timeout=30)
+    assert code == 2 and elapsed < 2.0, (code, elapsed, err)
+    assert message in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
+def test_the_library_checks_budgets_too():
+    from baselines.attackers import HonestAttacker
+    from secenv.evaluate import evaluate, evaluate_cell
+
+    plan = load_plan(UNSECURED)
+    for kwargs, match in (
+        ({"episodes": 10**20}, "episodes must be an integer >= 1 and <= 100000000"),
+        ({"episodes": 2.5}, "episodes must be an integer"),
+        ({"episodes": 5, "seed": 2**63 - 2}, "seed \\+ episodes - 1 must be at most"),
+    ):
+        with pytest.raises(InputError, match=match):
+            evaluate({"u": plan}, {"h": HonestAttacker}, backend="serial", **kwargs)
+        with pytest.raises(InputError, match=match):
+            evaluate_cell(plan, "u", "h", HonestAttacker(plan), **kwargs)
+
+
+def test_large_cells_run_in_chunks_of_bounded_memory_with_the_same_metrics(monkeypatch):
+    """A cell larger than one batch may hold runs in chunks (serial, pools, evaluate_cell),
+    with the metrics and example of one batch."""
+    import dataclasses
+
+    import numpy as np
+
+    import secenv.evaluate.backends as backends
+    from baselines.attackers import OracleAttacker
+
+    plan = load_plan(UNSECURED)
+    whole = backends.evaluate({"u": plan}, {"o": OracleAttacker}, 10, 3, backend="serial")
+    one = backends.evaluate_cell(plan, "u", "o", OracleAttacker(plan), 10, 3)
+    sizes: list[int] = []
+    real = backends.run_batch
+
+    def spy(plan, policy, seeds, defender="assign"):
+        sizes.append(len(seeds))
+        return real(plan, policy, seeds, defender)
+
+    monkeypatch.setattr(backends, "run_batch", spy)
+    per_episode = 64 * (plan.scenario.horizon + 1) * 3
+    monkeypatch.setattr(backends, "BATCH_BYTES", 3 * per_episode)  # 3 episodes a batch
+    assert backends.max_batch(plan) == 3
+    chunked = backends.evaluate({"u": plan}, {"o": OracleAttacker}, 10, 3, backend="serial")
+    assert sizes and max(sizes) <= 3 and sum(sizes) == 2 * 10  # the cell and the honest run
+    sizes.clear()
+    cell = backends.evaluate_cell(plan, "u", "o", OracleAttacker(plan), 10, 3)
+    assert sizes == [3, 3, 3, 1]
+
+    def metrics(c):
+        d = dataclasses.asdict(c)
+        d.pop("example")
+        return d
+
+    np.testing.assert_equal(metrics(chunked[0]), metrics(whole[0]))
+    np.testing.assert_equal(metrics(cell), metrics(one))
+    assert chunked[0].example.seed == whole[0].example.seed == cell.example.seed

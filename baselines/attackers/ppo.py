@@ -81,6 +81,8 @@ from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
 TRAINING_DIR = CONFIG_DIR / "training"
 #: First seed of the validation episodes that select the best checkpoint.
 VALIDATION_SEED = 2 * 10**6
+#: Largest training seed: PPO seeds numpy's legacy generator, which takes 32 bits.
+MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True)
@@ -117,8 +119,8 @@ class TrainingConfig:
         for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
             check_int(k, getattr(self, k), 1)
         check_int("checkpoint_every", self.checkpoint_every, 1)
-        for k in ("seed", "validation_episodes"):
-            check_int(k, getattr(self, k), 0)
+        check_int("seed", self.seed, 0, MAX_SEED)  # numpy's and torch's seeds are 32-bit
+        check_int("validation_episodes", self.validation_episodes, 0)
         check_number("learning_rate", self.learning_rate, 0.0, open_low=True)
         check_number("gamma", self.gamma, 0.0, 1.0, open_low=True)
         check_number("ent_coef", self.ent_coef, 0.0)

@@ -13,7 +13,7 @@ from secenv.cli.common import (
     plan_names,
     run_matrix,
 )
-from secenv.errors import InputError
+from secenv.errors import InputError, short_repr
 from secenv.outputs import OutputError, atomic_write_text, check_dir
 from secenv.plan import Plan, PlanError
 
@@ -76,14 +76,26 @@ class Evaluate:
         )
 
     def run(self, args: argparse.Namespace) -> int:
+        from secenv.evaluate.backends import MAX_EPISODES, MAX_SEED
+
         check_dir(args.out, "output folder (--out)")
         if args.episodes < 1:
             raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+        if args.episodes > MAX_EPISODES:
+            raise InputError(
+                f"--episodes must be at most {MAX_EPISODES:,} per cell, got "
+                f"{short_repr(args.episodes)}"
+            )
         if args.workers is not None and args.workers < 1:
             raise InputError(f"--workers must be at least 1, got {args.workers}")
         if args.seed < 0:
             raise InputError(
                 f"--seed must be >= 0 (episode seeds are SEED, SEED + 1, ...), got {args.seed}"
+            )
+        if args.seed + args.episodes - 1 > MAX_SEED:
+            raise InputError(
+                f"--seed + --episodes - 1 must be at most {MAX_SEED} (episode seeds are SEED, "
+                f"SEED + 1, ...), got {short_repr(args.seed + args.episodes - 1)}"
             )
         if args.attackers is None:
             names = default_attackers()

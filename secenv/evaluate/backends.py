@@ -38,6 +38,49 @@ BACKENDS = ("process", "ray", "serial")
 
 #: Smallest chunk a cell is split into for the pools (episodes).
 MIN_CHUNK = 50
+#: Most episodes in a cell (``episodes``): more would run for days; checked before any work.
+MAX_EPISODES = 10**8
+#: Largest episode seed (numpy and the policies take seeds as 64-bit integers).
+MAX_SEED = 2**63 - 1
+#: Memory one batch of episodes may take (bytes, estimated from the positions it keeps): a
+#: cell that would need more runs in chunks of contiguous seeds, in this process too.
+BATCH_BYTES = 512 * 2**20
+
+
+def max_batch(plan: Plan) -> int:
+    """Most episodes of ``plan`` in one batch within :data:`BATCH_BYTES` (at least 1)."""
+    sc = plan.scenario
+    n_robots = sum(t.robots for t in sc.teams)
+    per_episode = 64 * (sc.horizon + 1) * n_robots  # positions kept twice, float64 x 2, slack
+    return max(1, BATCH_BYTES // per_episode)
+
+
+def check_budget(episodes: object, seed: object) -> None:
+    """``episodes`` in ``[1, MAX_EPISODES]`` and seeds ``seed .. seed + episodes - 1`` in
+    ``[0, MAX_SEED]``: ``ValueError`` naming the one that is not, before any work."""
+    from secenv.errors import check_int
+
+    check_int("episodes", episodes, 1, MAX_EPISODES)
+    check_int("seed", seed, 0, MAX_SEED)
+    if seed + episodes - 1 > MAX_SEED:  # type: ignore[operator]
+        raise InputError(
+            f"seed + episodes - 1 must be at most {MAX_SEED} (episode seeds are seed, seed + 1, "
+            "...)"
+        )
+
+
+def _serial(plan: Plan, factory: PolicyFactory, start: int, stop: int, defender: str) -> Runs:
+    """Seeds ``start .. stop - 1`` in this process: one batch, or chunks of at most
+    :func:`max_batch` episodes (a policy per chunk, as in the pools) merged in seed order."""
+    size = max_batch(plan)
+    if stop - start <= size:
+        return run_batch(plan, factory(plan), range(start, stop), defender)
+    return merge(
+        [
+            run_batch(plan, factory(plan), range(lo, min(lo + size, stop)), defender)
+            for lo in range(start, stop, size)
+        ]
+    )
 
 
 def evaluate_cell(
@@ -49,8 +92,17 @@ def evaluate_cell(
     seed: int = 0,
     defender: str = "assign",
 ) -> Cell:
-    """Run one cell in this process, in one batch (module docstring), and return its metrics."""
-    runs = run_batch(plan, policy, range(seed, seed + episodes), defender)
+    """Run one cell in this process, in one batch (module docstring), and return its metrics.
+    ``episodes`` and ``seed`` are checked first (:func:`check_budget`); a cell larger than
+    :func:`max_batch` runs in chunks of contiguous seeds (``policy`` reseeded for each)."""
+    check_budget(episodes, seed)
+    size = max_batch(plan)
+    runs = merge(
+        [
+            run_batch(plan, policy, range(lo, min(lo + size, seed + episodes)), defender)
+            for lo in range(seed, seed + episodes, size)
+        ]
+    )
     return cell_metrics(plan, name, attacker, runs, len(audit(plan).vulnerable))
 
 
@@ -199,12 +251,14 @@ def evaluate(
     ``chunk_size``: at most this many episodes per chunk for the pools, split evenly
     (default: just enough chunks to give
     every worker one, none under :data:`MIN_CHUNK` episodes; a cell is one batch otherwise,
-    which is fastest).
+    which is fastest). Whatever the backend, no batch holds more than :func:`max_batch`
+    episodes (memory); ``episodes`` and ``seed`` are checked first (:func:`check_budget`).
     """
-    if episodes < 1:
+    if isinstance(episodes, int) and episodes < 1:
         raise ValueError("episodes must be >= 1")
-    if seed < 0:
+    if isinstance(seed, int) and seed < 0:
         raise ValueError("seed must be >= 0 (episode seeds are seed .. seed + episodes - 1)")
+    check_budget(episodes, seed)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     workers = default_workers(backend) if workers is None else int(workers)
@@ -233,12 +287,7 @@ def evaluate(
     if backend == "serial" or (backend == "process" and workers == 1):
         return availability(
             [
-                finish(
-                    k,
-                    run_batch(
-                        plans[p], attackers[a](plans[p]), range(seed, seed + episodes), defender
-                    ),
-                )
+                finish(k, _serial(plans[p], attackers[a], seed, seed + episodes, defender))
                 for k, (p, a) in enumerate(keys)
             ]
         )
@@ -249,6 +298,8 @@ def evaluate(
         if chunk_size is None
         else math.ceil(episodes / chunk_size)
     )
+    # no chunk larger than one batch may be (memory), whatever the number of workers
+    per_cell = max(per_cell, math.ceil(episodes / min(max_batch(plans[p]) for p in plans)))
     bounds = np.linspace(seed, seed + episodes, per_cell + 1).round().astype(int)
     tasks = [
         _Task(k, plans[p], attackers[a], int(lo), int(hi), defender)

@@ -18,15 +18,19 @@ Array = NDArray[np.float64]
 
 #: Relative tolerance used to call a cross product zero when validating polygons.
 _DEGENERATE_TOL = 1e-12
+#: Largest vertex coordinate accepted: squared edge lengths and cross products of edges stay
+#: finite in float64 (at 1e300 they overflowed).
+MAX_COORDINATE = 1e100
 
 
 def check_convex_polygon(vertices: ArrayLike) -> Array:
     """Validate a convex polygon and return its vertices counter-clockwise.
 
     Raises ``ValueError`` (with a message saying what is wrong) when the vertices are not a
-    finite ``(m, 2)`` array with ``m >= 3``, when two consecutive vertices coincide, when three
-    consecutive vertices are collinear, when the polygon is not convex or is self-intersecting
-    (winds more than once), or when its area is zero.
+    finite ``(m, 2)`` array with ``m >= 3`` and coordinates at most :data:`MAX_COORDINATE`,
+    when two consecutive vertices coincide, when three consecutive vertices are collinear,
+    when the polygon is not convex or is self-intersecting (winds more than once), or when its
+    area is zero.
     """
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 2:
@@ -35,6 +39,11 @@ def check_convex_polygon(vertices: ArrayLike) -> Array:
         raise ValueError(f"polygon needs at least 3 vertices, got {v.shape[0]}")
     if not np.all(np.isfinite(v)):
         raise ValueError("polygon vertices must be finite")
+    if np.abs(v).max() > MAX_COORDINATE:  # edge products would overflow float64
+        raise ValueError(
+            f"polygon vertex coordinates must be at most {MAX_COORDINATE:g} in magnitude, got "
+            f"{np.abs(v).max():.3g}"
+        )
     scale = max(float(np.ptp(v, axis=0).max()), 1e-300)
     edges = np.roll(v, -1, axis=0) - v
     lengths = np.linalg.norm(edges, axis=1)
