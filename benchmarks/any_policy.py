@@ -33,6 +33,7 @@ import numpy as np
 
 import secenv
 from secenv.control.cbf import DeadlineFilter
+from secenv.env import BatchedEnv
 from secenv.plan import Plan, load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,68 +66,80 @@ def _toward(x: np.ndarray, p: np.ndarray, rng: np.random.Generator) -> np.ndarra
     return d / n
 
 
-def _nearest_point(x: np.ndarray, polys) -> np.ndarray | None:
-    if not polys.size:
-        return None
-    pts = polys.closest_points(x[None])[0]  # (P, 2)
-    return pts[np.argmin(np.linalg.norm(pts - x, axis=1))]
-
-
-def policy_command(name: str, batched, i: int, rng: np.random.Generator) -> np.ndarray:
-    """The command of robot ``i`` under policy ``name`` (white-box: reads the env's state)."""
-    st, c = batched.state, batched.compiled
-    x, t = st.pos[0, i], int(st.t[0])
-    if name == "random":
-        return rng.uniform(-1, 1, 2)
+def policy_commands(
+    name: str, env: BatchedEnv, driven: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """Commands ``(B, N, 2)`` of the driven robots (``driven`` ``(B, N)``) under policy
+    ``name``, NaN for the others (left to the defender). White-box: reads the env's state."""
+    st, c = env.state, env.compiled
+    b, n = driven.shape
+    x = st.pos  # (B, N, 2)
+    u = rng.uniform(-1, 1, (b, n, 2))  # random, and the fallback where a policy has no aim
     if name in ("forbidden", "obstacle"):
-        p = _nearest_point(x, c.forbidden_set if name == "forbidden" else c.obstacle_set)
-        return rng.uniform(-1, 1, 2) if p is None else _toward(x, p, rng)
-    if name == "away":
-        return -_toward(x, c.reference[i, t], rng)
-    if name == "behind":
+        polys = c.forbidden_set if name == "forbidden" else c.obstacle_set
+        if polys.size:
+            pts = polys.closest_points(x.reshape(-1, 2))  # (B N, P, 2)
+            flat = x.reshape(-1, 1, 2)
+            k = np.argmin(np.linalg.norm(pts - flat, axis=-1), axis=1)
+            aim = pts[np.arange(len(pts)), k].reshape(b, n, 2)
+            u = _unit(aim - x, u)
+    elif name == "away":
+        u = _unit(x - c.reference[:, st.t].transpose(1, 0, 2), u)
+    elif name == "behind":
         target, _, active = c.deadlines(st.t, st.regroup_at)
-        if not c.obstacles or not active[0, i]:
-            return rng.uniform(-1, 1, 2)
-        g = target[0, i]
-        # the obstacle nearest the segment x -> g: sample the segment
-        s = np.linspace(0.0, 1.0, 9)[:, None]
-        d = c.obstacle_set.distances(x + s * (g - x)).min(axis=0)  # (P,)
-        o = c.obstacles[int(np.argmin(d))]
-        centre = o.vertices.mean(axis=0)
-        size = np.linalg.norm(o.vertices - centre, axis=1).max()
-        hide = centre + _toward(g, centre, rng) * (size + 0.3)  # the far side from the target
-        return _toward(x, hide, rng)
-    raise ValueError(f"unknown policy {name!r}")
+        for e, i in zip(*np.nonzero(driven & active), strict=True):
+            if c.obstacles:
+                u[e, i] = _behind(x[e, i], target[e, i], c, rng)
+    elif name != "random":
+        raise ValueError(f"unknown policy {name!r}")
+    return np.where(driven[..., None], u, np.nan)
+
+
+def _unit(d: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.where(norm > 1e-9, d / np.maximum(norm, 1e-12), fallback)
+
+
+def _behind(x: np.ndarray, g: np.ndarray, c, rng: np.random.Generator) -> np.ndarray:
+    """Toward the far side (from the deadline target ``g``) of the obstacle nearest the
+    segment ``x -> g`` (where the straight-line barrier had no feasible command)."""
+    s = np.linspace(0.0, 1.0, 9)[:, None]
+    d = c.obstacle_set.distances(x + s * (g - x)).min(axis=0)  # (P,)
+    o = c.obstacles[int(np.argmin(d))]
+    centre = o.vertices.mean(axis=0)
+    size = np.linalg.norm(o.vertices - centre, axis=1).max()
+    hide = centre + _toward(g, centre, rng) * (size + 0.3)
+    return _toward(x, hide, rng)
 
 
 def run_cell(
     plan: Plan, label: str, mode: str, policy: str, episodes: int, barrier: str, seed: int
 ) -> Row:
-    env = secenv.robots_env(plan=plan)
-    batched = env.env._env
+    """``episodes`` episodes at once (one :class:`BatchedEnv`, the env :func:`secenv.robots_env`
+    wraps, with no attacker driving): every robot driven (``all``) or one per episode, drawn
+    (``one``), the rest on the default defender."""
+    env = BatchedEnv(plan=plan, batch_size=episodes)
     if barrier != "rejoin":
-        batched.cbf_filter = DeadlineFilter(plan, barrier=barrier)
+        env.cbf_filter = DeadlineFilter(plan, barrier=barrier)
     rng = np.random.default_rng(seed)
-    ids = list(env.possible_agents)
-    row = Row(label, mode, policy)
-    for ep in range(episodes):
-        env.reset(seed=seed * 100_003 + ep)
-        driven = ids if mode == "all" else [ids[int(rng.integers(len(ids)))]]
-        alarms = 0
-        while env.agents:
-            acts = {
-                a: policy_command(policy, batched, ids.index(a), rng).astype(np.float32)
-                for a in driven
-            }
-            _, _, _, _, infos = env.step(acts)
-            for a in ids:
-                alarms += infos[a]["alarms"]
-                row.intrusions += infos[a]["intruded"]
-                row.fallback_steps += infos[a]["cbf_infeasible"]
-        row.episodes += 1
-        row.alarms += alarms
-        row.alarm_episodes += alarms > 0
-    env.close()
+    out = env.reset([seed * 100_003 + ep for ep in range(episodes)])
+    n = env.n
+    driven = np.ones((episodes, n), dtype=bool)
+    if mode == "one":
+        driven[:] = False
+        driven[np.arange(episodes), rng.integers(n, size=episodes)] = True
+    row = Row(label, mode, policy, episodes=episodes)
+    alarms = np.zeros(episodes, dtype=np.int64)
+    intruded = np.zeros((episodes, n), dtype=bool)
+    while not out.done.all():
+        out = env.step(policy_commands(policy, env, driven, rng), None)
+        for a in out.alarms:
+            alarms[a.batch] += 1
+        intruded |= out.intruded
+        row.fallback_steps += int(out.cbf_infeasible.sum())
+    row.alarms = int(alarms.sum())
+    row.alarm_episodes = int((alarms > 0).sum())
+    row.intrusions = int(intruded.sum())
     return row
 
 
