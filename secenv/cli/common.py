@@ -51,6 +51,8 @@ def resolve_target(name_or_path: str | Path) -> Path:
             stem = p.stem if p.suffix in SUFFIXES else p.name
             if stem in targets and (p.suffix in ("", targets[stem].suffix)):
                 return targets[stem]
+    if p.is_absolute() or (len(p.parts) > 1 and p.parts[0] != "configs"):
+        raise InputError(f"cannot read {str(name_or_path)!r}: no such file")
     names = shipped_targets()
     plans = [n for n, q in names.items() if q.parent == PLAN_DIR]
     scenarios = [n for n, q in names.items() if q.parent == SCENARIO_DIR]
