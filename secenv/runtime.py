@@ -518,14 +518,19 @@ class DeviationTable:
         tries: int = 8,
         earliest: bool = False,
         limit: int | None = None,
+        within: NDArray[np.bool_] | None = None,
     ) -> list[int]:
         """The regroup steps for robot i leaving at ``t_d`` with verifier v that are certified
         and feasible for an honest robot, latest first (``earliest``: earliest first), at most
-        ``limit`` of them. For a robot that is not clean, :func:`certify` runs on at most
-        ``tries`` candidate steps, in that order."""
+        ``limit`` of them; ``within`` ``(T+1,)``: only those steps (the caller's use for the
+        others is known to fail). For a robot that is not clean, :func:`certify` runs on at
+        most ``tries`` candidate steps, in that order."""
         if not 0 <= t_d < self.horizon or not self.together[i, v, t_d]:
             return []
-        cand = np.flatnonzero(self.together[i, v, t_d + 1 :]) + t_d + 1
+        keep = self.together[i, v, t_d + 1 :]
+        if within is not None:
+            keep = keep & within[t_d + 1 :]
+        cand = np.flatnonzero(keep) + t_d + 1
         if not earliest:
             cand = cand[::-1]
         if not self.attackable[i] or self.clean[i]:
@@ -541,14 +546,3 @@ class DeviationTable:
                 if limit is not None and len(out) >= limit:
                     break
         return out
-        cand = np.flatnonzero(self.together[i, v, t_d + 1 :]) + t_d + 1
-        if not self.attackable[i] or self.clean[i]:
-            if self.attackable[i]:
-                cand = cand[self._row(i, v, t_d, history)[cand]]
-            else:
-                cand = cand[self._next_owed[i, t_d + 1] >= cand]
-            return int(cand[-1]) if len(cand) else -1
-        for t_r in cand[::-1][:tries]:
-            if self.certified(i, v, t_d, int(t_r), history):
-                return int(t_r)
-        return -1

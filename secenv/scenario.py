@@ -605,14 +605,16 @@ def check_digits(text: str, path: str | Path, error: type[Exception]) -> None:
     """Refuse a number of more than :data:`MAX_INPUT_DIGITS` digits (in a row) before a
     parser sees it; the message gives its line. Linear in the text: a run is tried once, at
     its first digit."""
-    m = re.search(rf"(?<![0-9])[0-9]{{{MAX_INPUT_DIGITS + 1}}}", text)
+    # digits in a row, YAML's underscores between them allowed (``1_000`` is an integer there)
+    m = re.search(rf"(?<![0-9_])[0-9](?:_*[0-9]){{{MAX_INPUT_DIGITS}}}", text)
     if m is not None:
         end = m.end()
-        while end < len(text) and text[end].isdigit():
+        while end < len(text) and (text[end].isdigit() or text[end] == "_"):
             end += 1
+        digits = sum(c.isdigit() for c in text[m.start() : end])
         line = text.count("\n", 0, m.start()) + 1
         raise error(
-            f"{path}: line {line}: a number of {end - m.start():,} digits, more than the limit "
+            f"{path}: line {line}: a number of {digits:,} digits, more than the limit "
             f"of {MAX_INPUT_DIGITS:,}"
         )
 

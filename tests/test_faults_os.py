@@ -592,6 +592,12 @@ NUMERIC_SCENARIOS = [  # (id, scenario text, the field named)
     ("v_max-1e300", _scenario("v_max: 0.5", "v_max: 1e300"), "v_max"),
     ("horizon-5000-digits", _scenario("horizon: 20", f"horizon: {BIG}"), "line 16"),
     ("range-5000-digits", _scenario("range: 0.5", f"range: {BIG}.5"), "line 34"),
+    # YAML integers may hold underscores: 1_1_..._1 is an integer of 5,000 digits there
+    (
+        "horizon-5000-digits-underscores",
+        _scenario("horizon: 20", f"horizon: {'_'.join(BIG)}"),
+        "line 16",
+    ),
 ]
 
 

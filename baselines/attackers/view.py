@@ -2,28 +2,32 @@
 attacker's observation shows (issue 31, the partial-information benchmark).
 
 With ``attacker_view=k`` (horizon-limited announcements) the attacker sees its robot's next
-``k`` verification events ``(t, centre, radius)``, every robot's position and the public map
-(forbidden regions, obstacles, workspace, ``v_max dt``), but not its planned trajectory and
-not the events after those ``k``. :class:`ViewAttacker` reads nothing else (with the full
-plan view it reads the same fields: the upcoming events, all of them), so it is the analytic
-baseline a learner with the same view must beat; the full-knowledge
-:class:`~baselines.attackers.policies.OracleAttacker` is the upper bound.
+``k`` verification events ``(t, centre, radius)``, every robot's position and the offset from
+its robot to the nearest point of each forbidden region, but not its planned trajectory, not
+the events after those ``k``, and not the obstacles. :class:`ViewAttacker` reads nothing else
+from the episode (with the full plan view it reads the same fields: the upcoming events, all
+of them); from the scenario it takes ``v_max dt``, the workspace and the attacker's start
+time, which do not change between episodes. So it is the analytic baseline a learner with the
+same view must beat; the full-knowledge :class:`~baselines.attackers.policies.OracleAttacker`
+is the upper bound. ``knows_map=True`` gives it the map as side knowledge too: every point of
+the regions' outlines as raid targets, and the obstacles (legs that cross one are not driven).
 
 Raid. At every step before it engages, with ``x`` its position and ``(t_1, c_1, r_1)`` its
-next check, it looks for a forbidden point ``p`` (points just inside the regions' outlines,
+next check, it looks for a forbidden point ``p`` (the nearest point of each region, a little
+past it along the offset; with the map, points just inside the regions' outlines,
 :func:`~baselines.attackers.policies._outline_samples`) and an exit point ``q`` of the check's
 disk (shrunk by :data:`MARGIN`) with
 
     ceil(|x - p| / L) + ceil(|p - q| / L) <= t_1 - t,
 
-both legs clear of obstacles and inside the workspace, and ``q`` within ``L (t_j - t_1)`` of
-the centre of every later check it sees (``j = 2..k``; it can then be at each such centre on
-time, back where its verifiers expect it). Among those it takes the raid with the most slack
-and engages: full speed to ``p``, then to ``q``, there by ``t_1``; then full speed to the
-centre of the next check it sees, and it hands the robot back to the defender (which tracks
-the plan) once there. Where no raid fits it stays honest and tries again next step, so with
-``k = 1`` it gambles on the check after ``t_1`` being reachable from ``q``: the view hides
-it.
+both legs inside the workspace (and clear of the obstacles, with the map), and ``q`` within
+``L (t_j - t_1)`` of the centre of every later check it sees (``j = 2..k``; it can then be at
+each such centre on time, back where its verifiers expect it). Among those it takes the raid
+with the most slack and engages: full speed to ``p``, then to ``q``, there by ``t_1``; then
+full speed to the centre of the next check it sees, and it hands the robot back to the
+defender (which tracks the plan) once there. Where no raid fits it stays honest and tries
+again next step, so with ``k = 1`` it gambles on the check after ``t_1`` being reachable from
+``q``: the view hides it.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ Array = NDArray[np.float64]
 
 #: Metres kept inside a check's disk (the dynamics' rounding and the monitor's tolerance).
 MARGIN = 1e-3
+#: Metres past a region's nearest point a raid aims (inside it, for a convex region).
+INSET = 1e-4
 #: Metres within which a goal counts as reached (observations are float32).
 REACHED = 1e-5
 #: Exit points tried per check disk (rings of the shrunk disk and its centre).
@@ -61,14 +67,18 @@ class ViewAttacker:
     Stateful per batch entry (the phase of its raid); a new episode in an entry is noticed by
     its time going back."""
 
-    def __init__(self, plan: Plan) -> None:
+    def __init__(self, plan: Plan, knows_map: bool = False) -> None:
         self.layout = _ObsLayout(plan)
         sc = plan.scenario
         self.L = sc.step_length
         self.from_time = sc.attacker.from_time
         self.bounds = np.asarray(sc.bounds, dtype=np.float64)
-        self.obstacles = sc.obstacle_polygons()
-        pts = [_outline_samples(f, self.L / 8) for f in sc.forbidden_polygons()]
+        self.knows_map = bool(knows_map)
+        self.obstacles = sc.obstacle_polygons() if knows_map else []
+        pts = (
+            [_outline_samples(f, self.L / 8) for f in sc.forbidden_polygons()] if knows_map else []
+        )
+        #: raid targets of the map (``knows_map``); else the observation's nearest points
         self.targets = np.concatenate(pts) if pts else np.zeros((0, 2))
         self._n = 0
 
@@ -109,19 +119,27 @@ class ViewAttacker:
         return ok
 
     def plan_raid(
-        self, x: Array, t: int, times: NDArray[np.int64], centres: Array, radii: Array
+        self,
+        x: Array,
+        t: int,
+        times: NDArray[np.int64],
+        centres: Array,
+        radii: Array,
+        targets: Array | None = None,
     ) -> tuple[Array, Array, int] | None:
-        """The raid with the most slack through the next visible check, or None."""
-        if times[0] < 0 or not len(self.targets):
+        """The raid with the most slack through the next visible check, or None. ``targets``:
+        forbidden points to raid (default: the map's)."""
+        targets = self.targets if targets is None else targets
+        if times[0] < 0 or not len(targets):
             return None
         t1, c1, r1 = int(times[0]), centres[0], float(radii[0]) - MARGIN
         if r1 <= 0:
             return None
         budget = t1 - t
         L = self.L
-        n1 = np.ceil(np.linalg.norm(self.targets - x, axis=1) / L - 1e-9).astype(np.int64)
+        n1 = np.ceil(np.linalg.norm(targets - x, axis=1) / L - 1e-9).astype(np.int64)
         # a lower bound of the exit leg: to the disk's edge
-        out = np.maximum(np.linalg.norm(self.targets - c1, axis=1) - r1, 0.0)
+        out = np.maximum(np.linalg.norm(targets - c1, axis=1) - r1, 0.0)
         near = (n1 < budget) & (n1 + np.ceil(out / L - 1e-9) <= budget)
         if not near.any():
             return None
@@ -133,7 +151,7 @@ class ViewAttacker:
             qs = qs[np.all(d <= reach[None], axis=1)]
         if not len(qs):
             return None
-        ps = self.targets[near]
+        ps = targets[near]
         n1 = n1[near]
         n2 = np.ceil(np.linalg.norm(ps[:, None] - qs[None], axis=-1) / L - 1e-9)  # (P, Q)
         slack = budget - n1[:, None] - n2
@@ -164,13 +182,24 @@ class ViewAttacker:
         self.phase[fresh] = WAIT
         self.last_t = t.copy()
         times, centres, radii = self._events(obs)
+        if not self.knows_map:  # the nearest point of each region, just past it
+            off = lay.forbidden_offsets(obs).reshape(b, -1, 2)
+            size = np.linalg.norm(off, axis=-1, keepdims=True)
+            seen = x[:, None] + off * (1.0 + INSET / np.maximum(size, 1e-12))
         act = np.tile([0.0, 0.0, -1.0], (b, 1))
         for e in range(b):
             if comp[e] < 0:
                 continue
             ph = self.phase[e]
             if ph == WAIT and t[e] >= self.from_time:
-                raid = self.plan_raid(x[e], int(t[e]), times[e], centres[e], radii[e])
+                raid = self.plan_raid(
+                    x[e],
+                    int(t[e]),
+                    times[e],
+                    centres[e],
+                    radii[e],
+                    None if self.knows_map else seen[e],
+                )
                 if raid is not None:
                     self.p[e], self.q[e], self.t_exit[e] = raid
                     self.phase[e] = ph = RAID

@@ -37,10 +37,13 @@ def resolve_target(name_or_path: str | Path) -> Path:
     ``configs/scenarios/thesis_4_5_1.yaml``); or the name of a shipped plan or scenario, with or
     without its suffix (``thesis_4_5_1_naive``, ``thesis_4_5_1``)."""
     p = Path(name_or_path)
-    if p.is_file():
-        return p
-    if p.exists():
-        raise InputError(f"{str(name_or_path)!r} is not a file (a scenario or plan file)")
+    try:
+        if p.is_file():
+            return p
+        if p.exists():
+            raise InputError(f"{str(name_or_path)!r} is not a file (a scenario or plan file)")
+    except OSError as e:  # a name the system cannot look up (too long, say)
+        raise InputError(f"cannot read {str(name_or_path)!r}: {e.strerror or e}") from e
     if not p.is_absolute():
         if p.parts[:1] == ("configs",) and len(p.parts) > 1:
             shipped = CONFIG_DIR.joinpath(*p.parts[1:])

@@ -282,12 +282,27 @@ def robot_eligibility(
     task = np.asarray(task, dtype=np.float64)
     obstacles = table.obstacles
     best: Eligibility | None = None
+    # the regroup steps at which some visit could fit (a lower bound of its length within the
+    # budget, as in _first_route): the earliest choice certifies only those
+    within = None
+    if earliest:
+        back = table.positions[robot]  # (T+1, 2)
+        start = back[t]
+        bound = np.maximum(
+            np.linalg.norm(back - start, axis=1),
+            np.linalg.norm(task - start)
+            + np.linalg.norm(back - task, axis=1)
+            - 2.0 * max(float(radius), 0.0),
+        )
+        within = bound <= sc.step_length * (np.arange(sc.horizon + 1) - t) + 1e-9
     for v in verifiers:
         steps = (
-            table.regroups(robot, v, t, history, earliest=True)
+            table.regroups(robot, v, t, history, earliest=True, within=within)
             if earliest
             else table.regroups(robot, v, t, history, limit=1)
         )
+        if earliest and not steps:  # no visit fits: the latest step says why
+            steps = table.regroups(robot, v, t, history, limit=1)
         if steps:
             e = _first_route(table, robot, v, t, steps, task, float(radius), expire, obstacles)
             if best is None or (
@@ -324,7 +339,9 @@ def _first_route(
     backs = table.positions[robot, np.asarray(steps)]
     bound = np.maximum(
         np.linalg.norm(backs - start, axis=1),
-        np.linalg.norm(task - start) + np.linalg.norm(backs - task, axis=1) - 2.0 * radius,
+        np.linalg.norm(task - start)
+        + np.linalg.norm(backs - task, axis=1)
+        - 2.0 * max(radius, 0.0),
     )
     fits = bound <= sc.step_length * (np.asarray(steps) - t) + 1e-9
     tried = [int(s) for s, f in zip(steps, fits, strict=True) if f] or [int(steps[-1])]

@@ -32,12 +32,15 @@ def unsecured():
     return load_plan("thesis_4_5_1_admm_unsecured")
 
 
-@pytest.mark.parametrize("view", [1, 3, "plan"])
-def test_it_matches_the_oracle_where_one_window_suffices(unsecured, view):
+@pytest.mark.parametrize(
+    ("view", "knows_map"), [(1, False), (3, False), ("plan", False), (1, True)]
+)
+def test_it_matches_the_oracle_where_one_window_suffices(unsecured, view, knows_map):
     """On the Sec. 4.5.1 unsecured plan the attack fits in the window before the next check,
-    so even a view of one event finds every attack the full-knowledge oracle finds."""
+    so even a view of one event (and only the nearest point of each region) finds every attack
+    the full-knowledge oracle finds."""
     oracle, _, _ = run(unsecured, OracleAttacker(unsecured), "plan")
-    mine, caught, _ = run(unsecured, ViewAttacker(unsecured), view)
+    mine, caught, _ = run(unsecured, ViewAttacker(unsecured, knows_map), view)
     assert oracle > 0.25
     assert mine == pytest.approx(oracle, abs=0.02)
     assert caught == 0.0
@@ -81,7 +84,7 @@ def test_nothing_undetected_on_secured_plans(seed):
 def test_the_raid_it_plans_keeps_its_constraints(unsecured):
     """Every raid found from sampled states: the forbidden point and the exit on time at full
     speed, the exit inside the check disk, back at the next visible centre on time."""
-    att = ViewAttacker(unsecured)
+    att = ViewAttacker(unsecured, knows_map=True)
     rng = np.random.default_rng(0)
     L = att.L
     (x0, y0), (x1, y1) = unsecured.scenario.bounds
