@@ -125,6 +125,16 @@ def os_error_message(exc: OSError, path: str | Path | None = None) -> str:
 
 
 def _umask() -> int:
+    """The process's umask, read without changing it where the system tells it (Linux:
+    ``/proc/self/status``); elsewhere set and restored, which another thread creating a file
+    in between would see."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -141,7 +151,8 @@ def _sweep_stale(path: Path) -> None:
     import time
 
     now = time.time()
-    for old in path.parent.glob(f".{glob_escape(path.name)}.*.tmp"):
+    # mkstemp's names: 8 random characters (a file ``run`` must not sweep ``run.json``'s)
+    for old in path.parent.glob(f".{glob_escape(path.name)}.{'?' * 8}.tmp"):
         try:
             if now - old.stat().st_mtime > STALE_TEMPORARY_S:
                 old.unlink()

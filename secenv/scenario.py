@@ -439,7 +439,8 @@ def read_input(path: str | Path, error: type[Exception], what: str = "file") -> 
     limit = MAX_INPUT_BYTES
 
     def too_large(size: str) -> Exception:
-        return error(f"{path}: {size} is larger than the {limit // 2**20} MiB limit for a {what}")
+        cap = f"{limit:,} bytes" + (f" ({limit / 2**20:g} MiB)" if limit >= 2**20 else "")
+        return error(f"{path}: {size}, larger than the limit of {cap} for a {what}")
 
     try:
         kind = _file_kind(os.stat(path).st_mode)
@@ -455,7 +456,7 @@ def read_input(path: str | Path, error: type[Exception], what: str = "file") -> 
             if kind is not None:
                 raise error(f"{path} is {kind}, not a regular file: give a {what}")
             if st.st_size > limit:
-                raise too_large(f"{st.st_size / 2**20:.1f} MiB")
+                raise too_large(f"{st.st_size:,} bytes")
             chunks, total = [], 0
             while total <= limit:
                 chunk = os.read(fd, min(limit + 1 - total, 2**20))
@@ -464,7 +465,7 @@ def read_input(path: str | Path, error: type[Exception], what: str = "file") -> 
                 chunks.append(chunk)
                 total += len(chunk)
             if total > limit:  # it grew while read, or its size lied
-                raise too_large("more than that")
+                raise too_large("more than the limit read")
         finally:
             os.close(fd)
         data = b"".join(chunks)

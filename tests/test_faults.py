@@ -395,7 +395,7 @@ def test_oversized_input_is_refused_before_it_is_read(tmp_path, capsys):
         with open(path, "wb") as fh:  # sparse: no disk used
             fh.truncate(MAX_INPUT_BYTES + 1)
         assert main(_command(kind, path, tmp_path)) == 2
-        assert "MiB limit" in capsys.readouterr().err
+        assert "larger than the limit of" in capsys.readouterr().err
         path.unlink()
 
 

@@ -159,7 +159,9 @@ def test_special_files_on_the_command_line_exit_2_at_once(tmp_path, kind, comman
     }[command]
     before = _files(tmp_path)
     code, err, elapsed = _bounded(lambda: main(argv))
-    assert code == 2 and elapsed < 1.0, (code, elapsed, err)
+    # refused before any read: well under the 5 s here (a command's first imports, matplotlib
+    # for show, fall in it on a loaded machine); a regression reads or blocks without end
+    assert code == 2 and elapsed < 5.0, (code, elapsed, err)
     _one_line_error(err, str(path))
     assert _files(tmp_path) == before
 
@@ -199,7 +201,7 @@ def test_reads_stop_at_the_limit_whatever_the_size_says(monkeypatch):
         return data
 
     monkeypatch.setattr(os, "read", counting)
-    with pytest.raises(InputError, match="larger than the 0 MiB limit"):
+    with pytest.raises(InputError, match="larger than the limit of 100 bytes"):
         read_input(proc, InputError, "plan file")
     assert 0 < sum(read) <= 101
 
@@ -213,7 +215,7 @@ def test_a_regular_file_under_the_limit_still_reads_whole(tmp_path, monkeypatch)
     p.write_text(text)
     assert read_input(p, InputError) == text
     p.write_text(text + "#" * 2**20)  # 3 MiB + a bit: one byte too many is refused
-    with pytest.raises(InputError, match="larger than the 3 MiB limit"):
+    with pytest.raises(InputError, match=r"larger than the limit of 3,145,728 bytes \(3 MiB\)"):
         read_input(p, InputError)
 
 
