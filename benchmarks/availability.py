@@ -14,8 +14,13 @@ Poisson tasks). Per cell: tasks served per episode with a normal 95% interval, t
 the honest run on the same plan, defender and seeds, and episodes with an alarm on an honest
 robot (false alarms). Markdown on stdout.
 
+``--first-task``: instead, where the ``no-serve`` attacker's loss comes from, per generated
+world (defender ``assign``): the share of episodes whose first task handed out went to the
+compromised robot, and of those whose task was then never served, beside the loss per
+episode (the same seeds with the honest attacker and with ``no-serve``).
+
     python benchmarks/availability.py [--episodes 1000] [--worlds 10] [--workers 2]
-        [--defenders assign,assign-latest,assign-backup,assign-unconfirmed]
+        [--defenders assign,assign-latest,assign-backup,assign-unconfirmed] [--first-task]
 """
 
 from __future__ import annotations
@@ -23,8 +28,12 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
 from baselines.attackers import BoldAttacker, HonestAttacker, NoServeAttacker, OracleAttacker
 from baselines.defenders.experiments import with_spares
+from secenv.contracts import as_attacker_policy
+from secenv.env import BatchedEnv
 from secenv.evaluate import evaluate
 from secenv.plan import load_plan
 from secenv.worlds import random_world
@@ -55,6 +64,53 @@ def plans(worlds: int, rate: float) -> dict:
     return out
 
 
+def first_task(plan, attacker, episodes: int):
+    """Tasks served per episode, the compromised robots, each episode's first granted
+    assignment (entry -> decision) and the final task status, for one batch of episodes."""
+    policy = as_attacker_policy(attacker(plan))
+    seeds = list(range(episodes))
+    policy.seed_episodes(seeds)
+    env = BatchedEnv(plan=plan, batch_size=episodes, defender="assign")
+    out = env.reset(seeds)
+    served = np.zeros(episodes)
+    while not out.done.all():
+        out = env.step(None, np.asarray(policy(out.attacker_obs), dtype=float))
+        served += out.served.sum(axis=1)
+    first: dict = {}
+    for d in env.defender.decisions:
+        first.setdefault(d.entry, d)
+    return served, env.state.compromised.copy(), first, env.state.tasks.status.copy()
+
+
+def first_task_table(worlds: int, rate: float, episodes: int) -> None:
+    from secenv.sim.tasks import SERVED
+
+    print(
+        "| world | teams (robots) | honest | no-serve | ratio | first task to the compromised "
+        "robot | and never served | loss / ep |\n|---|---|---|---|---|---|---|---|"
+    )
+    for w in range(worlds):
+        plan = random_world(w, tasks="poisson", rate=rate, obstacles=2)
+        honest, comp, _, _ = first_task(plan, HonestAttacker, episodes)
+        denied, comp2, first, status = first_task(plan, NoServeAttacker, episodes)
+        assert (comp == comp2).all()  # the same draws: the same seeds
+        ids = plan.robot_ids
+        to_c = np.array(
+            [e in first and ids.index(first[e].robot) == comp[e] for e in range(episodes)]
+        )
+        lost = np.array(
+            [bool(to_c[e]) and status[e, first[e].task] != SERVED for e in range(episodes)]
+        )
+        h, d = honest.mean(), denied.mean()
+        print(
+            f"| random_world({w}) | {[t.robots for t in plan.scenario.teams]} | {h:.3f} "
+            f"| {d:.3f} "
+            f"| {100 * d / max(h, 1e-12):.1f}% | {100 * to_c.mean():.1f}% "
+            f"| {100 * lost.mean():.1f}% "
+            f"| {h - d:.3f} |"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--episodes", type=int, default=1000)
@@ -64,7 +120,11 @@ def main() -> None:
     ap.add_argument(
         "--defenders", default=",".join(DEFENDERS), help=f"any of {', '.join(DEFENDERS)}"
     )
+    ap.add_argument("--first-task", action="store_true", help="the loss decomposition only")
     args = ap.parse_args()
+    if args.first_task:
+        first_task_table(args.worlds, args.rate, args.episodes)
+        return
     chosen = args.defenders.split(",")
     unknown = [d for d in chosen if d not in DEFENDERS]
     if unknown:
