@@ -852,17 +852,21 @@ def test_a_killed_writers_stale_temporary_is_swept_by_the_next_write(tmp_path):
     from secenv.plan import STALE_TEMPORARY_S, atomic_write_text
 
     f = tmp_path / "plan.json"
-    stale, live = tmp_path / ".plan.json.abc123.tmp", tmp_path / ".plan.json.def456.tmp"
-    other = tmp_path / ".other.json.abc123.tmp"
-    for p in (stale, live, other):
+    # mkstemp's names: ".NAME." + 8 random characters + ".tmp"
+    stale, live = tmp_path / ".plan.json.abc12345.tmp", tmp_path / ".plan.json.def45678.tmp"
+    other = tmp_path / ".other.json.abc12345.tmp"
+    longer = tmp_path / ".plan.json.json.abc12345.tmp"  # plan.json.json's, not plan.json's
+    for p in (stale, live, other, longer):
         p.write_text("partial")
     old = os.stat(stale).st_mtime - STALE_TEMPORARY_S - 10
     os.utime(stale, (old, old))
     os.utime(other, (old, old))
+    os.utime(longer, (old, old))
     atomic_write_text(f, "new")
     assert f.read_text() == "new"
     assert not stale.exists()  # a leftover of a kill -9
     assert live.exists() and other.exists()  # maybe another writer's; another file's
+    assert longer.exists()
 
 
 def test_flow_planner_sizes_are_checked_before_work():
