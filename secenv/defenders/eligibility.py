@@ -286,15 +286,7 @@ def robot_eligibility(
     # budget, as in _first_route): the earliest choice certifies only those
     within = None
     if earliest:
-        back = table.positions[robot]  # (T+1, 2)
-        start = back[t]
-        bound = np.maximum(
-            np.linalg.norm(back - start, axis=1),
-            np.linalg.norm(task - start)
-            + np.linalg.norm(back - task, axis=1)
-            - 2.0 * max(float(radius), 0.0),
-        )
-        within = bound <= sc.step_length * (np.arange(sc.horizon + 1) - t) + 1e-9
+        within = _visit_may_fit(table, robot, t, np.arange(sc.horizon + 1), task, float(radius))
     for v in verifiers:
         steps = (
             table.regroups(robot, v, t, history, earliest=True, within=within)
@@ -318,6 +310,29 @@ def robot_eligibility(
     return best
 
 
+def _visit_may_fit(
+    table: DeviationTable,
+    robot: int,
+    t: int,
+    steps: NDArray[np.int64],
+    task: Array,
+    radius: float,
+) -> NDArray[np.bool_]:
+    """Per regroup step of ``steps``: a lower bound of the length of every visit of the task
+    disk from the robot's planned position at ``t`` back to its planned position there (the
+    chord, and the two legs to the disk's centre less the radius twice) is within the budget
+    ``v_max dt (t_r - t)``. Where it is not, no visit fits, and the exact test is skipped."""
+    start = table.positions[robot, t]
+    backs = table.positions[robot, steps]
+    bound = np.maximum(
+        np.linalg.norm(backs - start, axis=1),
+        np.linalg.norm(task - start)
+        + np.linalg.norm(backs - task, axis=1)
+        - 2.0 * max(radius, 0.0),
+    )
+    return bound <= table.step * (steps - t) + 1e-9
+
+
 def _first_route(
     table: DeviationTable,
     robot: int,
@@ -333,17 +348,7 @@ def _first_route(
     by ``v``) can visit the task on a drivable route; the last step's reason when none can."""
     sc = table.plan.scenario
     rid = table.ids[robot]
-    # a lower bound of every visit's length (the chord, and the two legs to the disk's centre
-    # less the radius twice) drops the steps no visit fits, without the exact test
-    start = table.positions[robot, t]
-    backs = table.positions[robot, np.asarray(steps)]
-    bound = np.maximum(
-        np.linalg.norm(backs - start, axis=1),
-        np.linalg.norm(task - start)
-        + np.linalg.norm(backs - task, axis=1)
-        - 2.0 * max(radius, 0.0),
-    )
-    fits = bound <= sc.step_length * (np.asarray(steps) - t) + 1e-9
+    fits = _visit_may_fit(table, robot, t, np.asarray(steps), task, radius)
     tried = [int(s) for s, f in zip(steps, fits, strict=True) if f] or [int(steps[-1])]
     e: Eligibility | None = None
     for t_r in tried:
