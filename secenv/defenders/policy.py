@@ -53,9 +53,10 @@ Regroup step (``earliest=True``, the default). The thesis regroups at the latest
 step (``earliest=False``, defender ``"assign-latest"``; ``"assign-unconfirmed"`` is that and no
 confirmation): the robot then stays away, unable to serve or to verify, long after its visit.
 Regrouping as soon as the visit allows is as secure (the same certificate, on a shorter window)
-and frees the robot: on ``thesis_6_6_admm`` the task that the ``no-serve`` attacker refuses at
-t = 4 is then served by a team-mate that is back in time for the tasks of t = 15
-(``benchmarks/availability.py``, ``docs/results/guarantees.md``).
+and frees the robot: on ``thesis_6_6_admm`` the robot sent at t = 4 is back at t = 9, not 20, so
+when the ``no-serve`` attacker refuses that task a team-mate takes it and two robots are free
+again for the tasks of t = 15 (service under ``no-serve`` 100% of honest against 86.5%;
+``benchmarks/availability.py``, ``docs/results/guarantees.md``).
 
 Backup robot (``backup=True``, defender ``"assign-backup"``): every task sent to a robot also
 gets a second spare robot that stays on its route now and verifies nobody, where one is
