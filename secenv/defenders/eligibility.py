@@ -283,20 +283,20 @@ def robot_eligibility(
     obstacles = table.obstacles
     best: Eligibility | None = None
     # the regroup steps at which some visit could fit (a lower bound of its length within the
-    # budget, as in _first_route): the earliest choice certifies only those
-    within = None
-    if earliest:
-        within = _visit_may_fit(table, robot, t, np.arange(sc.horizon + 1), task, float(radius))
+    # budget): the earliest choice certifies only those, and only those get the exact test
+    fits = _visit_may_fit(table, robot, t, task, float(radius))
     for v in verifiers:
         steps = (
-            table.regroups(robot, v, t, history, earliest=True, within=within)
+            table.regroups(robot, v, t, history, earliest=True, within=fits)
             if earliest
             else table.regroups(robot, v, t, history, limit=1)
         )
         if earliest and not steps:  # no visit fits: the latest step says why
             steps = table.regroups(robot, v, t, history, limit=1)
         if steps:
-            e = _first_route(table, robot, v, t, steps, task, float(radius), expire, obstacles)
+            e = _first_route(
+                table, robot, v, t, steps, fits, task, float(radius), expire, obstacles
+            )
             if best is None or (
                 e.eligible
                 and (
@@ -314,23 +314,22 @@ def _visit_may_fit(
     table: DeviationTable,
     robot: int,
     t: int,
-    steps: NDArray[np.int64],
     task: Array,
     radius: float,
 ) -> NDArray[np.bool_]:
-    """Per regroup step of ``steps``: a lower bound of the length of every visit of the task
+    """Per regroup step ``t_r`` ``(T+1,)``: a lower bound of the length of every visit of the task
     disk from the robot's planned position at ``t`` back to its planned position there (the
     chord, and the two legs to the disk's centre less the radius twice) is within the budget
     ``v_max dt (t_r - t)``. Where it is not, no visit fits, and the exact test is skipped."""
-    start = table.positions[robot, t]
-    backs = table.positions[robot, steps]
+    backs = table.positions[robot]
+    start = backs[t]
     bound = np.maximum(
         np.linalg.norm(backs - start, axis=1),
         np.linalg.norm(task - start)
         + np.linalg.norm(backs - task, axis=1)
         - 2.0 * max(radius, 0.0),
     )
-    return bound <= table.step * (steps - t) + 1e-9
+    return bound <= table.step * (np.arange(len(backs)) - t) + 1e-9
 
 
 def _first_route(
@@ -339,17 +338,18 @@ def _first_route(
     v: int,
     t: int,
     steps: Sequence[int],
+    fits: NDArray[np.bool_],
     task: Array,
     radius: float,
     expire: int | None,
     obstacles: list,
 ) -> Eligibility:
     """The decision for the first regroup step of ``steps`` from which robot ``robot`` (checked
-    by ``v``) can visit the task on a drivable route; the last step's reason when none can."""
+    by ``v``) can visit the task on a drivable route (only the steps ``fits`` (T+1,) keeps get
+    the exact test); the last step's reason when none can."""
     sc = table.plan.scenario
     rid = table.ids[robot]
-    fits = _visit_may_fit(table, robot, t, np.asarray(steps), task, radius)
-    tried = [int(s) for s, f in zip(steps, fits, strict=True) if f] or [int(steps[-1])]
+    tried = [int(s) for s in steps if fits[s]] or [int(steps[-1])]
     e: Eligibility | None = None
     for t_r in tried:
         start, back = table.positions[robot, t], table.positions[robot, t_r]
