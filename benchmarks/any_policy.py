@@ -85,12 +85,11 @@ def policy_commands(
             u = _unit(aim - x, u)
     elif name == "away":
         u = _unit(x - c.reference[:, st.t].transpose(1, 0, 2), u)
-    elif name == "behind":
+    elif name == "behind" and c.obstacles:  # without obstacles: random
         target, _, active = c.deadlines(st.t, st.regroup_at)
         for e, i in zip(*np.nonzero(driven & active), strict=True):
-            if c.obstacles:
-                u[e, i] = _behind(x[e, i], target[e, i], c, rng)
-    elif name != "random":
+            u[e, i] = _behind(x[e, i], target[e, i], c, rng)
+    elif name not in ("random", "behind"):
         raise ValueError(f"unknown policy {name!r}")
     return np.where(driven[..., None], u, np.nan)
 
