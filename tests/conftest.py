@@ -73,3 +73,20 @@ def tiny_training(**overrides):
         validation_episodes=0,
     )
     return replace(TrainingConfig.load("default"), **{**small, **overrides})
+
+
+def raise_in_a_command(monkeypatch: pytest.MonkeyPatch, exc: BaseException) -> None:
+    """Make ``secenv scenarios`` raise ``exc`` (the CLI's error handling, tested alone)."""
+    import secenv.cli as cli
+
+    def boom(args):
+        raise exc
+
+    parser = cli.build_parser
+
+    def patched():
+        ap = parser()
+        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
+        return ap
+
+    monkeypatch.setattr(cli, "build_parser", patched)

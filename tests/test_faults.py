@@ -18,7 +18,7 @@ from secenv.cli import main, plan_names
 from secenv.errors import ConfigError, InputError
 from secenv.plan import load_plan
 from secenv.scenario import MAX_INPUT_BYTES, load_scenario
-from tests.conftest import ROOT
+from tests.conftest import ROOT, raise_in_a_command
 
 PLANS = ROOT / "configs" / "plans"
 SCENARIOS = ROOT / "configs" / "scenarios"
@@ -661,17 +661,7 @@ def test_internal_errors_exit_4_with_a_traceback(monkeypatch, capsys):
 def test_interrupts_exit_130_without_a_traceback(monkeypatch, capsys):
     import secenv.cli as cli
 
-    def interrupted(args):
-        raise KeyboardInterrupt
-
-    parser = cli.build_parser
-
-    def patched():
-        ap = parser()
-        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=interrupted)
-        return ap
-
-    monkeypatch.setattr(cli, "build_parser", patched)
+    raise_in_a_command(monkeypatch, KeyboardInterrupt())
     assert cli.main(["scenarios"]) == 130
     err = capsys.readouterr().err
     assert "interrupted" in err and "Traceback" not in err

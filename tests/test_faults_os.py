@@ -24,7 +24,7 @@ from secenv.cli import main
 from secenv.errors import InputError
 from secenv.plan import load_plan
 from secenv.scenario import load_scenario, read_input
-from tests.conftest import ROOT
+from tests.conftest import ROOT, raise_in_a_command
 
 PLANS = ROOT / "configs" / "plans"
 UNSECURED = PLANS / "thesis_4_5_1_admm_unsecured.json"
@@ -523,28 +523,12 @@ def test_os_errors_while_writing_are_exit_2_naming_the_file(
     assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
 
 
-def _patched_command(monkeypatch, exc: BaseException) -> None:
-    import secenv.cli as cli
-
-    def boom(args):
-        raise exc
-
-    parser = cli.build_parser
-
-    def patched():
-        ap = parser()
-        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
-        return ap
-
-    monkeypatch.setattr(cli, "build_parser", patched)
-
-
 def test_os_errors_of_the_machine_are_exit_2_and_others_stay_bugs(monkeypatch, capsys):
-    _patched_command(monkeypatch, OSError(28, "No space left on device", "/data/out.json"))
+    raise_in_a_command(monkeypatch, OSError(28, "No space left on device", "/data/out.json"))
     assert main(["scenarios"]) == 2
     err = capsys.readouterr().err
     _one_line_error(err, "/data/out.json: No space left on device")
-    _patched_command(monkeypatch, OSError(9, "Bad file descriptor"))  # ours: a bug
+    raise_in_a_command(monkeypatch, OSError(9, "Bad file descriptor"))  # ours: a bug
     assert main(["scenarios"]) == 4
     err = capsys.readouterr().err
     assert "Traceback" in err and "internal error" in err
