@@ -96,13 +96,7 @@ def evaluate_cell(
     ``episodes`` and ``seed`` are checked first (:func:`check_budget`); a cell larger than
     :func:`max_batch` runs in chunks of contiguous seeds (``policy`` reseeded for each)."""
     check_budget(episodes, seed)
-    size = max_batch(plan)
-    runs = merge(
-        [
-            run_batch(plan, policy, range(lo, min(lo + size, seed + episodes)), defender)
-            for lo in range(seed, seed + episodes, size)
-        ]
-    )
+    runs = _serial(plan, lambda _: policy, seed, seed + episodes, defender)
     return cell_metrics(plan, name, attacker, runs, len(audit(plan).vulnerable))
 
 
