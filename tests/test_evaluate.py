@@ -1,3 +1,4 @@
+import math
 import sys
 
 import numpy as np
@@ -26,10 +27,31 @@ def same_metrics(a, b):
         np.testing.assert_array_equal(x.example.positions, y.example.positions)
 
 
-@pytest.mark.parametrize(("k", "n"), [(0, 10), (3, 10), (10, 10), (354, 1000)])
-def test_wilson_interval_matches_scipy(k, n):
-    ci = binomtest(k, n).proportion_ci(method="wilson")
-    np.testing.assert_allclose(wilson(k, n), (ci.low, ci.high), atol=1e-12)
+def wilson_by_hand(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval as secenv wrote it before it took scipy's (the reference)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@pytest.mark.parametrize(
+    ("k", "n"), [(0, 10), (3, 10), (10, 10), (1, 1), (354, 1000), (0, 300), (7, 10**8)]
+)
+def test_wilson_interval_is_the_hand_written_one(k, n):
+    lo, hi = wilson(k, n)
+    assert isinstance(lo, float) and isinstance(hi, float)
+    np.testing.assert_allclose((lo, hi), wilson_by_hand(k, n), rtol=1e-12, atol=1e-15)
+    if k == 0:
+        assert lo == 0.0
+    if k == n:
+        assert hi == 1.0
+    assert wilson(0, 0) == (0.0, 1.0)  # no episodes: no information
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.99, method="wilson")
+    assert wilson(k, n, confidence=0.99) == (ci.low, ci.high)
 
 
 def test_matrix_on_the_shipped_plans(tmp_path):
