@@ -541,7 +541,10 @@ class BatchedEnv:
             sel = np.take_along_axis(mine, order[..., None], axis=1)
             sel = np.where(np.take_along_axis(upcoming, order, axis=1)[..., None], sel, 0.0)
             sel = np.where(has[:, None, None], sel, 0.0)  # nothing to know
-            out[:, A["upcoming_events"]] = sel.reshape(b, -1)
+            # a view of more events than a robot has: the rows past its last are zeros
+            out[:, A["upcoming_events"].start : A["upcoming_events"].start + sel[0].size] = (
+                sel.reshape(b, -1)
+            )
         if np.count_nonzero(st.regroup_at >= 0):
             t_r = st.regroup_at.reshape(-1).take(flat)  # (B,): the compromised robots'
             away = (t_r >= 0) & (st.compromised >= 0)

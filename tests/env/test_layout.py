@@ -133,3 +133,21 @@ def test_pettingzoo_state_test_passes():
     env = secenv.parallel_env()
     assert env.state_space.shape == (env._env.state_layout.size,)
     state_test(secenv.env(), secenv.parallel_env())
+
+
+def test_a_view_of_more_events_than_a_robot_has_pads_with_zeros():
+    """``attacker_view=k`` larger than every robot's number of events (the Sec. 3.4 plan has
+    two per robot): the rows past the robot's last event are zeros, the others its events
+    after now, soonest first."""
+    plan = load_plan(ROOT / "configs" / "plans" / "thesis_3_4_forbidden_admm_unsecured.json")
+    env = BatchedEnv(plan=plan, batch_size=4, attacker_view=5)
+    out = env.reset(list(range(4)))
+    rows = env.attacker_layout.view(out.attacker_obs, "upcoming_events")  # (4, 5, 4)
+    comp = env.state.compromised
+    T = plan.scenario.horizon
+    for e in range(4):
+        times = env.core.events.time[comp[e]]
+        times = np.sort(times[times > 0])
+        assert len(times) < 5
+        np.testing.assert_allclose(rows[e, : len(times), 0], times / T, atol=1e-6)
+        assert np.all(rows[e, len(times) :] == 0.0)
