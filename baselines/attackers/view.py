@@ -28,6 +28,15 @@ full speed to the centre of the next check it sees, and it hands the robot back 
 defender (which tracks the plan) once there. Where no raid fits it stays honest and tries
 again next step, so with ``k = 1`` it gambles on the check after ``t_1`` being reachable from
 ``q``: the view hides it.
+
+Hand-back. ``hand_back="check"`` (above) drives the way back itself. ``hand_back="raid"`` hands
+the robot back to the defender as soon as it has reached ``p``: the robot's own controller then
+tracks the plan, through the CBF deadline filter, and meets ``t_1`` whenever ``q`` was still
+reachable. Handing back is an action any attacker has (``engage <= 0``), so this stays within
+the view: the attacker does not learn the plan, the defender drives it. It is what a view of
+one event cannot compute on its own, the way back onto the hidden trajectory, and it is the
+better of the two where that way matters (``thesis_6_6_admm_unsecured`` at ``k = 1``:
+the oracle's rate against 0, ``tests/attackers/test_view.py``).
 """
 
 from __future__ import annotations
@@ -59,6 +68,9 @@ _RING = np.concatenate(
 )
 
 WAIT, RAID, EXIT, RETURN, DONE = range(5)
+#: Who drives the robot back after the raid: the attacker, to the next visible check's centre
+#: (``"check"``), or the defender, from the raid point on (``"raid"``).
+HAND_BACK = ("check", "raid")
 
 
 class ViewAttacker:
@@ -67,7 +79,10 @@ class ViewAttacker:
     Stateful per batch entry (the phase of its raid); a new episode in an entry is noticed by
     its time going back."""
 
-    def __init__(self, plan: Plan, knows_map: bool = False) -> None:
+    def __init__(self, plan: Plan, knows_map: bool = False, hand_back: str = "check") -> None:
+        if hand_back not in HAND_BACK:
+            raise ValueError(f"hand_back must be one of {HAND_BACK}, got {hand_back!r}")
+        self.hand_back = hand_back
         self.layout = _ObsLayout(plan)
         sc = plan.scenario
         self.L = sc.step_length
@@ -204,7 +219,7 @@ class ViewAttacker:
                     self.p[e], self.q[e], self.t_exit[e] = raid
                     self.phase[e] = ph = RAID
             if ph == RAID and np.linalg.norm(self.p[e] - x[e]) <= REACHED:
-                self.phase[e] = ph = EXIT
+                self.phase[e] = ph = DONE if self.hand_back == "raid" else EXIT
             if ph == EXIT and t[e] >= self.t_exit[e]:
                 self.phase[e] = ph = RETURN
             if ph == RETURN:

@@ -58,7 +58,21 @@ def test_a_view_of_one_event_gambles_where_the_chain_needs_more():
     assert three == pytest.approx(oracle, abs=0.02) and three > 0.1 and caught_three == 0.0
 
 
-def test_it_never_reads_the_planned_trajectory(unsecured):
+def test_handing_back_after_the_raid_finds_what_a_view_of_one_event_hides():
+    """On the same plan, handing the robot back to the defender at the raid point (its own
+    controller then tracks the plan it cannot see) makes the check after ``t_1`` with the
+    oracle's rate at k = 1; the hand-back is an action every attacker has."""
+    plan = load_plan("thesis_6_6_admm_unsecured")
+    oracle, _, _ = run(plan, OracleAttacker(plan), "plan", n=40)
+    for view in (1, 3):
+        mine, caught, _ = run(plan, ViewAttacker(plan, hand_back="raid"), view, n=40)
+        assert mine == pytest.approx(oracle, abs=0.02) and mine > 0.1 and caught == 0.0
+    with pytest.raises(ValueError, match="hand_back"):
+        ViewAttacker(plan, hand_back="never")
+
+
+@pytest.mark.parametrize("hand_back", ["check", "raid"])
+def test_it_never_reads_the_planned_trajectory(unsecured, hand_back):
     """With the full plan view, erasing the planned trajectory from its observations changes
     none of its actions: it reads the events and the map only."""
 
@@ -67,8 +81,10 @@ def test_it_never_reads_the_planned_trajectory(unsecured):
         obs[:, env.attacker_layout["planned"]] = 0.0
         return obs
 
-    _, _, plain = run(unsecured, ViewAttacker(unsecured), "plan", n=40)
-    _, _, erased = run(unsecured, ViewAttacker(unsecured), "plan", n=40, obs_edit=erase)
+    att = ViewAttacker(unsecured, hand_back=hand_back)
+    _, _, plain = run(unsecured, att, "plan", n=40)
+    att = ViewAttacker(unsecured, hand_back=hand_back)
+    _, _, erased = run(unsecured, att, "plan", n=40, obs_edit=erase)
     assert np.array_equal(plain, erased)
     assert (plain[..., 2] > 0).any()  # it did attack
 
@@ -77,8 +93,9 @@ def test_it_never_reads_the_planned_trajectory(unsecured):
 def test_nothing_undetected_on_secured_plans(seed):
     plan = random_world(seed)
     for view in (1, "plan"):
-        undetected, _, _ = run(plan, ViewAttacker(plan), view, n=30)
-        assert undetected == 0.0
+        for hand_back in ("check", "raid"):
+            undetected, _, _ = run(plan, ViewAttacker(plan, hand_back=hand_back), view, n=30)
+            assert undetected == 0.0
 
 
 def test_the_raid_it_plans_keeps_its_constraints(unsecured):
