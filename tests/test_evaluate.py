@@ -10,6 +10,7 @@ from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker, Ra
 from secenv.errors import InputError
 from secenv.evaluate import evaluate, evaluate_cell, wilson, write_report
 from secenv.plan import load_plan
+from secenv.viz.viewer import read_viewer
 from tests.attackers.test_policies import episodes as run_episodes
 from tests.conftest import ROOT
 
@@ -144,8 +145,10 @@ def test_report_draws_an_example_episode_per_cell(tmp_path):
     names = sorted(p.relative_to(tmp_path).as_posix() for p in files)
     assert names == [
         "examples/secured__bold.gif",
+        "examples/secured__bold.html",
         "examples/secured__bold.png",
         "examples/unsecured__oracle.gif",
+        "examples/unsecured__oracle.html",
         "examples/unsecured__oracle.png",
         "matrix.csv",
         "matrix.md",
@@ -157,9 +160,15 @@ def test_report_draws_an_example_episode_per_cell(tmp_path):
         if p.suffix == ".gif":
             with Image.open(p) as im:
                 assert im.n_frames > 1 and im.n_frames <= 60
+        if p.suffix == ".html":  # the viewer of the cell's example episode (tests/viz)
+            data = read_viewer(p)
+            ex = next(c.example for c in cells if p.stem == f"{c.plan}__{c.attacker}")
+            assert data["seed"] == ex.seed and data["outcome"] == ex.outcome
+            np.testing.assert_array_equal(data["positions"], ex.positions)
     md = (tmp_path / "matrix.md").read_text()
     assert "![unsecured vs oracle](examples/unsecured__oracle.png)" in md
     assert "[animation](examples/secured__bold.gif)" in md
+    assert "[viewer](examples/secured__bold.html)" in md
     assert "**undetected intrusion**" in md and "**attack detected**" in md
     header = (tmp_path / "matrix.csv").read_text().splitlines()[0]
     assert "example" not in header and header.startswith("plan,attacker,episodes")

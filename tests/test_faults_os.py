@@ -240,6 +240,7 @@ def writers():
     from secenv.outputs import atomic_write_text
     from secenv.viz.episodes import bar_chart, example_figures
     from secenv.viz.plotting import figure
+    from secenv.viz.viewer import write_viewer
 
     plan = load_plan(UNSECURED)
     cell = evaluate_cell(plan, "u", "oracle", OracleAttacker(plan), 3)
@@ -254,11 +255,12 @@ def writers():
             ["e.png", "e.gif"],
             lambda d: example_figures(cell.example, d / "e.png", d / "e.gif", "t", max_frames=5),
         ),
+        "viewer": (["e.html"], lambda d: write_viewer(cell.example, d / "e.html")),
         "model": (["model.zip"], lambda d: _atomic_save(model, d / "model.zip")),
     }
 
 
-WRITERS = ["plan", "text", "show", "show-svg", "matrix", "example", "model"]
+WRITERS = ["plan", "text", "show", "show-svg", "matrix", "example", "viewer", "model"]
 
 
 def _write_cut_at(fn, folder: Path, cut: int) -> tuple[int, str, float]:
@@ -311,6 +313,8 @@ def _readable(path: Path) -> None:
         PPO.load(path, device="cpu")
     elif path.suffix == ".svg":
         assert path.read_text().rstrip().endswith("</svg>")
+    elif path.suffix == ".html":
+        assert path.read_text().rstrip().endswith("</html>")
     else:
         assert path.read_text().endswith("row\n")
 

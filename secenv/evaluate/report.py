@@ -15,6 +15,7 @@ from secenv.evaluate.rollout import Episode
 from secenv.plan import atomic_write_text
 from secenv.security import audit
 from secenv.viz.episodes import bar_chart, example_figures
+from secenv.viz.viewer import write_viewer
 
 
 def _pct(x: float, ci: tuple[float, float] | None = None) -> str:
@@ -78,6 +79,15 @@ def describe(ep: Episode) -> str:
     return "; ".join(parts)
 
 
+def example_files(
+    ep: Episode, png: Path, gif: Path, html: Path, title: str, report: Any = None
+) -> tuple[Path | None, Path, Path]:
+    """A cell's example episode as a still, an animated GIF (:func:`example_figures`) and the
+    HTML viewer (:func:`secenv.viz.viewer.write_viewer`)."""
+    png_, gif_ = example_figures(ep, png, gif, title, report)
+    return png_, gif_, write_viewer(ep, html, title)
+
+
 def write_report(
     cells: list[Cell], out: str | Path, examples: bool = True, workers: int = 1
 ) -> list[Path]:
@@ -86,8 +96,9 @@ def write_report(
     ``matrix.md`` (table and, per cell, its example episode with links to the figures),
     ``matrix.csv`` (metrics only), ``matrix.png`` (undetected rate per cell), and with
     ``examples`` for every cell with an example episode ``examples/<plan>__<attacker>.png``
-    (scenario, plan, actual paths, compromised robot, intrusion and alarm points) and ``.gif``
-    (the same, animated; :func:`example_figures`), drawn on ``workers`` local processes.
+    (scenario, plan, actual paths, compromised robot, intrusion and alarm points), ``.gif``
+    (the same, animated; :func:`example_figures`) and ``.html`` (the episode in a
+    self-contained viewer, :mod:`secenv.viz.viewer`), drawn on ``workers`` local processes.
     """
     out = Path(out)
     written: list[Path] = []
@@ -104,20 +115,21 @@ def write_report(
                 reports[digest] = audit(ep.plan)
             title = f"{c.plan} vs {c.attacker}: {ep.outcome}"
             png = out / "examples" / f"{_slug(c)}.png"
-            gif = png.with_suffix(".gif")
-            jobs.append((ep, png, gif, title, reports[digest]))
-            written += [png, gif]
-            rel_png, rel_gif = png.relative_to(out).as_posix(), gif.relative_to(out).as_posix()
+            gif, html = png.with_suffix(".gif"), png.with_suffix(".html")
+            jobs.append((ep, png, gif, html, title, reports[digest]))
+            written += [png, gif, html]
+            rel_png, rel_gif, rel_html = (p.relative_to(out).as_posix() for p in (png, gif, html))
             sections.append(
                 f"### {c.plan} vs {c.attacker}\n\n{describe(ep)}.\n\n"
-                f"![{c.plan} vs {c.attacker}]({rel_png}) [animation]({rel_gif})\n"
+                f"![{c.plan} vs {c.attacker}]({rel_png}) [animation]({rel_gif}) "
+                f"[viewer]({rel_html})\n"
             )
     if workers > 1 and len(jobs) > 1:
         with executor(min(workers, len(jobs))) as pool:
-            list(pool.map(example_figures, *zip(*jobs, strict=True)))
+            list(pool.map(example_files, *zip(*jobs, strict=True)))
     else:
         for job in jobs:
-            example_figures(*job)
+            example_files(*job)
     text = "# Planner x attacker evaluation\n\n" + markdown(cells)
     if sections:
         text += (
@@ -127,8 +139,10 @@ def write_report(
             "trajectories are solid lines (verification meetings as squares, reachable regions "
             "between checks outlined, red where an intrusion is possible), the robots' actual "
             "paths dotted, the compromised robot's path thick black; a red cross marks where "
-            "it entered a forbidden region and an orange ! each failed check (alarm).\n\n"
-            + "\n".join(sections)
+            "it entered a forbidden region and an orange ! each failed check (alarm). The "
+            "viewer (one HTML file, no network) steps through the episode with a slider: "
+            "every robot's current window, its verification disks, alarms and intrusions."
+            "\n\n" + "\n".join(sections)
         )
     md = out / "matrix.md"
     atomic_write_text(md, text)

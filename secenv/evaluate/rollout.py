@@ -14,6 +14,7 @@ from secenv.contracts import RobotsPolicy, as_attacker_policy, as_robots_policy
 from secenv.env.batched import BatchedEnv
 from secenv.mapping import InformationField, softmin
 from secenv.plan import Plan
+from secenv.runtime import Deviation
 
 
 @dataclass(frozen=True, eq=False)
@@ -24,7 +25,10 @@ class Episode:
     ``first_attempt`` the step the attacker first drove its robot (-1: never);
     ``first_intrusion`` ``(N,)`` per robot the step ``k`` of the segment ``k -> k+1`` that
     first entered a forbidden region (-1: none); ``alarms`` ``(step, robot index)`` of every
-    failed check. ``plan`` is attached by the evaluation (not shipped back by workers).
+    failed check; ``deviations`` every deviation for an online task granted in the episode
+    (with the plan, each robot's realized chain of checks:
+    :func:`secenv.runtime.realized_chain`). ``plan`` is attached by the evaluation (not
+    shipped back by workers).
     """
 
     seed: int
@@ -34,6 +38,7 @@ class Episode:
     first_intrusion: NDArray[np.int64]
     alarms: tuple[tuple[int, int], ...]
     undetected: bool
+    deviations: tuple[Deviation, ...] = ()
     plan: Plan | None = field(default=None, compare=False, repr=False)
 
     @property
@@ -130,6 +135,7 @@ def run_batch(
             first_intrusion=st.first_intrusion[e].copy(),
             alarms=tuple((t, r) for i, t, r in alarms if i == e),
             undetected=bool(undetected[e]),
+            deviations=tuple(st.deviations[e]),
         )
         for e in chosen
     ]

@@ -83,44 +83,20 @@ def _path_style(ep: Episode, i: int) -> dict[str, Any]:
     return {"color": TEAM_COLORS[(team - 1) % len(TEAM_COLORS)], "lw": 1.2, "ls": ":"}
 
 
-def example_figures(
+def _still(
     ep: Episode,
-    png: str | Path,
-    gif: str | Path,
-    title: str,
-    report: Any = None,
-    max_frames: int = 60,
-) -> tuple[Path, Path]:
-    """The example episode as a still (``png``) and an animated GIF (``gif``).
-
-    Both show the scenario and the plan (with its audited windows when ``report`` is given),
-    the robots' actual paths (the compromised robot's thick black), where a robot entered a
-    forbidden region (red cross) and every failed check (orange !). The GIF has at most
-    ``max_frames`` frames at 60 dpi, 5 per second; the scenario and plan are drawn once and
-    kept as a picture behind the moving robots, so a frame only redraws the paths (text
-    layout is what makes matplotlib frames slow).
-    """
-    from PIL import Image
-
-    from secenv.viz.plotting import draw_plan, draw_scenario, plt
-
+    ax: Any,
+    fig: Any,
+    png: Path,
+    intrusions: list[tuple[int, Any]],
+    alarms: list[tuple[int, Any]],
+) -> None:
+    """The still of :func:`example_figures`: actual paths and events on top of the scenario
+    and plan, at full resolution."""
     assert ep.plan is not None
-    png, gif = Path(png), Path(gif)
-    dpi = 60
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=dpi)
-    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.94)
-    draw_scenario(ax, ep.plan.scenario)
-    draw_plan(ax, ep.plan, report)
-    ax.set_title(title, fontsize=9)
-    fig.canvas.draw()
-    background = np.asarray(fig.canvas.buffer_rgba()).copy()
-    limits = ax.get_xlim(), ax.get_ylim()
-    # the still: actual paths and events on top, at full resolution
-    n = ep.positions.shape[1]
     for i, rid in enumerate(ep.plan.robot_ids):
         label = f"{rid} (compromised)" if i == ep.compromised else None
         ax.plot(*ep.positions[:, i].T, **_path_style(ep, i), label=label)
-    intrusions, alarms = _events(ep)
     middle = float(np.mean(ep.plan.scenario.bounds, axis=0)[0])
 
     def label(text: str, p: Array, below: bool, size: float) -> None:
@@ -151,6 +127,44 @@ def example_figures(
         label(f"alarm{'s' if len(times) > 1 else ''} t={shown}", p, False, 7)
     ax.legend(loc="upper right", fontsize=7)
     save_figure(fig, png, dpi=100)
+
+
+def example_figures(
+    ep: Episode,
+    png: str | Path | None,
+    gif: str | Path,
+    title: str,
+    report: Any = None,
+    max_frames: int = 60,
+) -> tuple[Path | None, Path]:
+    """The example episode as a still (``png``; ``None``: none) and an animated GIF (``gif``).
+
+    Both show the scenario and the plan (with its audited windows when ``report`` is given),
+    the robots' actual paths (the compromised robot's thick black), where a robot entered a
+    forbidden region (red cross) and every failed check (orange !). The GIF has at most
+    ``max_frames`` frames at 60 dpi, 5 per second; the scenario and plan are drawn once and
+    kept as a picture behind the moving robots, so a frame only redraws the paths (text
+    layout is what makes matplotlib frames slow).
+    """
+    from PIL import Image
+
+    from secenv.viz.plotting import draw_plan, draw_scenario, plt
+
+    assert ep.plan is not None
+    png, gif = (None if png is None else Path(png)), Path(gif)
+    dpi = 60
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=dpi)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.94)
+    draw_scenario(ax, ep.plan.scenario)
+    draw_plan(ax, ep.plan, report)
+    ax.set_title(title, fontsize=9)
+    fig.canvas.draw()
+    background = np.asarray(fig.canvas.buffer_rgba()).copy()
+    limits = ax.get_xlim(), ax.get_ylim()
+    n = ep.positions.shape[1]
+    intrusions, alarms = _events(ep)
+    if png is not None:
+        _still(ep, ax, fig, png, intrusions, alarms)
     # the animation: the picture of scenario and plan behind fresh artists
     for artist in ax.get_children():
         if artist is not ax.patch:
