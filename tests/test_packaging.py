@@ -55,6 +55,7 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
     shipped = {p.relative_to(data.parent).as_posix() for p in data.rglob("*.*")}
     assert shipped <= {n.removeprefix("secenv/") for n in names}
     assert not any(n.startswith(("tests/", "benchmarks/", "examples/")) for n in names)
+    assert "secenv/viz/viewer.html" in names  # the episode viewer's page (secenv record)
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
     pip = [str(python), "-m", "pip", *quiet, "install", "--no-compile"]  # (no .pyc: 2x faster)
@@ -84,6 +85,19 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
         timeout=300,
     )
     assert cli.returncode == 1 and "NOT SECURE" in cli.stdout, (cli.returncode, cli.stdout)
+    for out in ("episode.html", "episode.gif"):  # issue 34: record and watch, from the wheel
+        rec = subprocess.run(
+            [str(venv / "bin" / "secenv"), "record", "thesis_4_5_1_admm_unsecured", "-o", out],
+            cwd=tmp_path,
+            env=clean,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert rec.returncode == 0 and (tmp_path / out).stat().st_size > 1000, rec.stderr
+    from secenv.viz.viewer import read_viewer
+
+    assert read_viewer(tmp_path / "episode.html")["outcome"] == "undetected intrusion"
 
 
 def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, monkeypatch):
