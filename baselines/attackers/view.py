@@ -79,10 +79,17 @@ class ViewAttacker:
     Stateful per batch entry (the phase of its raid); a new episode in an entry is noticed by
     its time going back."""
 
-    def __init__(self, plan: Plan, knows_map: bool = False, hand_back: str = "check") -> None:
+    def __init__(
+        self,
+        plan: Plan,
+        knows_map: bool = False,
+        hand_back: str = "check",
+        pre_position: bool = False,
+    ) -> None:
         if hand_back not in HAND_BACK:
             raise ValueError(f"hand_back must be one of {HAND_BACK}, got {hand_back!r}")
         self.hand_back = hand_back
+        self.pre_position = bool(pre_position)
         self.layout = _ObsLayout(plan)
         sc = plan.scenario
         self.L = sc.step_length
@@ -179,6 +186,39 @@ class ViewAttacker:
                 return p, q, t1
         return None
 
+    def pre_point(
+        self,
+        x: Array,
+        t: int,
+        times: NDArray[np.int64],
+        centres: Array,
+        radii: Array,
+        targets: Array,
+    ) -> Array | None:
+        """Where to wait for the next check when no raid fits now (``pre_position``): the point
+        of its disk (shrunk by :data:`MARGIN`) nearest to the nearest forbidden target,
+        reachable by ``t_1`` and within ``L (t_j - t_1)`` of every later visible check's
+        centre; ``None`` when there is no such point or no next check."""
+        if times[0] < 0 or not len(targets):
+            return None
+        c1, r1 = centres[0], float(radii[0]) - MARGIN
+        if r1 <= 0:
+            return None
+        f = targets[np.argmin(np.linalg.norm(targets - c1, axis=1))]
+        d = f - c1
+        size = float(np.linalg.norm(d))
+        q = c1 + (d * (r1 / size) if size > r1 else d)
+        if np.ceil(np.linalg.norm(q - x) / self.L - 1e-9) > times[0] - t:
+            return None
+        later = times[1:] >= 0
+        if later.any():
+            reach = self.L * (times[1:][later] - times[0])
+            if np.any(np.linalg.norm(centres[1:][later] - q, axis=1) > reach):
+                return None
+        if not self._clear(np.stack([x]), np.stack([q])).all():
+            return None
+        return q
+
     # --- acting ------------------------------------------------------------------------------
     def _toward(self, x: Array, goal: Array) -> Array:
         u = (goal - x) / self.L
@@ -218,6 +258,12 @@ class ViewAttacker:
                 if raid is not None:
                     self.p[e], self.q[e], self.t_exit[e] = raid
                     self.phase[e] = ph = RAID
+                elif self.pre_position:
+                    targets = self.targets if self.knows_map else seen[e]
+                    q = self.pre_point(x[e], int(t[e]), times[e], centres[e], radii[e], targets)
+                    if q is not None:
+                        act[e] = [*self._toward(x[e], q), 1.0]
+                        continue
             if ph == RAID and np.linalg.norm(self.p[e] - x[e]) <= REACHED:
                 self.phase[e] = ph = DONE if self.hand_back == "raid" else EXIT
             if ph == EXIT and t[e] >= self.t_exit[e]:

@@ -71,8 +71,10 @@ def test_handing_back_after_the_raid_finds_what_a_view_of_one_event_hides():
         ViewAttacker(plan, hand_back="never")
 
 
-@pytest.mark.parametrize("hand_back", ["check", "raid"])
-def test_it_never_reads_the_planned_trajectory(unsecured, hand_back):
+@pytest.mark.parametrize(
+    ("hand_back", "pre"), [("check", False), ("raid", False), ("check", True), ("raid", True)]
+)
+def test_it_never_reads_the_planned_trajectory(unsecured, hand_back, pre):
     """With the full plan view, erasing the planned trajectory from its observations changes
     none of its actions: it reads the events and the map only."""
 
@@ -81,9 +83,9 @@ def test_it_never_reads_the_planned_trajectory(unsecured, hand_back):
         obs[:, env.attacker_layout["planned"]] = 0.0
         return obs
 
-    att = ViewAttacker(unsecured, hand_back=hand_back)
+    att = ViewAttacker(unsecured, hand_back=hand_back, pre_position=pre)
     _, _, plain = run(unsecured, att, "plan", n=40)
-    att = ViewAttacker(unsecured, hand_back=hand_back)
+    att = ViewAttacker(unsecured, hand_back=hand_back, pre_position=pre)
     _, _, erased = run(unsecured, att, "plan", n=40, obs_edit=erase)
     assert np.array_equal(plain, erased)
     assert (plain[..., 2] > 0).any()  # it did attack
@@ -94,8 +96,10 @@ def test_nothing_undetected_on_secured_plans(seed):
     plan = random_world(seed)
     for view in (1, "plan"):
         for hand_back in ("check", "raid"):
-            undetected, _, _ = run(plan, ViewAttacker(plan, hand_back=hand_back), view, n=30)
-            assert undetected == 0.0
+            for pre in (False, True):
+                att = ViewAttacker(plan, hand_back=hand_back, pre_position=pre)
+                undetected, _, _ = run(plan, att, view, n=30)
+                assert undetected == 0.0
 
 
 def test_the_raid_it_plans_keeps_its_constraints(unsecured):
@@ -126,3 +130,18 @@ def test_the_raid_it_plans_keeps_its_constraints(unsecured):
         assert np.linalg.norm(q - centres[1]) <= L * (times[1] - times[0]) + 1e-9
         assert any(f.contains(p[None])[0] for f in unsecured.scenario.forbidden_polygons())
     assert found > 10
+
+
+def test_pre_positioning_finds_the_naive_plans_attack():
+    """On the Sec. 4.5.1 naive plan no raid from a check's centre fits (0 undetected); waiting
+    at the edge of the check's disk nearest to the region first, it reaches the oracle's rate
+    with three visible events and is never caught; with one it gets the same intrusions but
+    is caught where a hidden check was out of reach (the gamble of a view of one event)."""
+    plan = load_plan("thesis_4_5_1_naive")
+    oracle, _, _ = run(plan, OracleAttacker(plan), "plan", n=60)
+    plain, _, _ = run(plan, ViewAttacker(plan), 3, n=60)
+    pre3, caught3, _ = run(plan, ViewAttacker(plan, pre_position=True), 3, n=60)
+    pre1, caught1, _ = run(plan, ViewAttacker(plan, pre_position=True), 1, n=60)
+    assert oracle > 0.25 and plain == 0.0
+    assert pre3 == pytest.approx(oracle, abs=0.02) and caught3 == 0.0
+    assert pre1 == pytest.approx(oracle, abs=0.02) and caught1 > 0.1
