@@ -228,7 +228,7 @@ class AttackerVecEnv(InProcessVecEnv):
         if self._actions is None:
             raise RuntimeError("step_async() first")
         ra = _robot_actions(self._env, self.robots, self._robot_obs)
-        out = self._env._step(ra, self._actions)  # checked and clipped by step_async
+        out = self._env.step_checked(ra, self._actions)  # checked and clipped by step_async
         self._actions = None
         self._robot_obs = out.robot_obs
         obs = out.attacker_obs.copy()

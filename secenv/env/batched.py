@@ -97,12 +97,12 @@ def resolve(scenario: Scenario | str | None, plan: Plan | str | None) -> Plan:
                 )
         return plan
     if plan is not None:
-        sc = (
+        given = (
             None
             if scenario is None
             else (load_scenario(scenario) if isinstance(scenario, str) else scenario)
         )
-        return load_plan(plan, scenario=sc)
+        return load_plan(plan, scenario=given)
     sc = (
         load_scenario(scenario or DEFAULT_SCENARIO)
         if not isinstance(scenario, Scenario)
@@ -244,7 +244,7 @@ class BatchedEnv:
         self.state_layout = state_layout(self.plan, self.max_tasks)
         self.robot_obs_dim = self.robot_layout.size
         self.attacker_obs_dim = self.attacker_layout.size
-        self.state: SimState | None = None
+        self._state: SimState | None = None  # read through :attr:`state`
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         #: ``(B, N)`` the CBF filter changed the robot's command in the last step (None before)
         self.last_intervened: NDArray[np.bool_] | None = None
@@ -259,6 +259,18 @@ class BatchedEnv:
         self._robot_rows_by_t, self._slack_by_t = self._plan_columns()
         self._time_by_t = np.arange(self.T + 1) / self.T  # t / T
 
+    @property
+    def state(self) -> SimState:
+        """The batched state of the current episodes (raises before :meth:`reset`)."""
+        if self._state is None:
+            raise RuntimeError("call reset() first")
+        return self._state
+
+    @property
+    def started(self) -> bool:
+        """:meth:`reset` has been called: :attr:`state` exists."""
+        return self._state is not None
+
     # --- episode control ----------------------------------------------------------------------
     def _compromised_for(self, k: int) -> list[int] | None:
         if self.compromised_option == "scenario":
@@ -270,8 +282,8 @@ class BatchedEnv:
     def reset(self, seeds: Sequence[int | None]) -> StepOutput:
         if len(seeds) != self.batch_size:
             raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
-        self.state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
-        self.engaged = self.state.engaged  # one array: the defender reads who lies from it
+        self._state = self.core.reset(list(seeds), self._compromised_for(len(seeds)))
+        self.engaged = self._state.engaged  # one array: the defender reads who lies from it
         if self.defender is not None:
             self.defender.reset()
         return self._output(np.zeros((self.batch_size, self.n)), np.zeros(self.batch_size))
@@ -296,25 +308,23 @@ class BatchedEnv:
         idx = np.flatnonzero(mask)
         if len(idx) != len(seeds):
             raise ValueError("one seed per entry to reset")
-        if self.state is None:
-            raise RuntimeError("call reset() first")
+        st = self.state  # raises before reset()
         if len(idx):
             fresh = self.core.reset(list(seeds), self._compromised_for(len(idx)))
-            _scatter(self.state, idx, fresh)
+            _scatter(st, idx, fresh)
             self.engaged[idx] = False
         return self.observations()
 
     def observations(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The observations of the current state: ``(robot (B, N, Dr), attacker (B, Da))``."""
-        if self.state is None:
-            raise RuntimeError("call reset() first")
-        return self._robot_obs(self.state), self._attacker_obs(self.state)
+        st = self.state  # raises before reset()
+        return self._robot_obs(st), self._attacker_obs(st)
 
     # --- stepping -----------------------------------------------------------------------------
     def step(self, robot_actions: Array | None, attacker_action: Array | None) -> StepOutput:
         """One step of every entry: robot actions ``(B, N, 2)`` (a NaN row: that robot has no
         action), attacker actions ``(B, 3)``; either may be ``None``."""
-        if self.state is None:
+        if self._state is None:
             raise RuntimeError("call reset() first")
         b = self.batch_size
         ra = (
@@ -327,24 +337,29 @@ class BatchedEnv:
             if attacker_action is None
             else check_batch_action(attacker_action, (b, 3), "attacker")
         )
-        return self._step(ra, aa)
+        return self.step_checked(ra, aa)
 
-    def _step(self, ra: Array | None, aa: Array | None, complete: bool = False) -> StepOutput:
-        """:meth:`step` for actions already checked and clipped by :func:`_check_action` (the
-        single env checks them itself, to name the agent in its errors). ``complete``: ``ra``
-        is known to have no NaN row (every robot acts)."""
-        st = self.state
+    def step_checked(
+        self, ra: Array | None, aa: Array | None, complete: bool = False
+    ) -> StepOutput:
+        """:meth:`step` for actions already checked and clipped to ``[-1, 1]`` by the caller
+        (:func:`secenv.env.actions.check_batch_action`, or the single env's per-agent checks,
+        which name the agent in their errors). ``complete``: ``ra`` is known to have no NaN row
+        (every robot acts)."""
+        st = self.state  # raises before reset()
         b = self.batch_size
         nominal = self.core.reference_commands(st)
         missing = None if ra is None or complete else np.isnan(ra[..., 0])  # (B, N)
-        if ra is not None and (complete or not np.count_nonzero(missing)):
+        # missing is None exactly when ra is None or complete
+        if ra is not None and (missing is None or not np.count_nonzero(missing)):
             nominal = ra  # every robot acts: the defender commands nobody
         else:
             if self.defender is not None:
-                nominal = self._defend(st, nominal, None if ra is None else ~missing)
-            if ra is not None:
+                acted = None if missing is None else ~missing
+                nominal = self._defend(self.defender, st, nominal, acted)
+            if ra is not None and missing is not None:
                 nominal = np.where(missing[..., None], nominal, ra)
-        if self.cbf:
+        if self.cbf_filter is not None:  # None exactly when cbf=False
             u, info = self.cbf_filter.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
         else:
@@ -368,12 +383,18 @@ class BatchedEnv:
         out.driven = driven
         return out
 
-    def _defend(self, st: SimState, tracking: Array, acted: NDArray[np.bool_] | None) -> Array:
+    def _defend(
+        self,
+        defender: DefenderPolicy,
+        st: SimState,
+        tracking: Array,
+        acted: NDArray[np.bool_] | None,
+    ) -> Array:
         """The defender's commands, with its deviation requests applied in order (a robot
         whose departure check fails, an alarm, keeps its tracking command). ``acted``
         ``(B, N)``: robots given an action this step; the defender does not send them on a
         deviation (their requests are not granted: the trainer controls them)."""
-        out = self.defender.commands(self.core, st, tracking)
+        out = defender.commands(self.core, st, tracking)
         if not isinstance(out, DefenderCommands):
             return out
         u = out.commands
@@ -406,9 +427,7 @@ class BatchedEnv:
 
     def global_state(self) -> NDArray[np.float32]:
         """The global state ``(B, Ds)`` of every entry (fields: :attr:`state_layout`)."""
-        if self.state is None:
-            raise RuntimeError("call reset() first")
-        st, S = self.state, self.state_layout
+        st, S = self.state, self.state_layout  # raises before reset()
         b, T = self.batch_size, self.T
         out = np.zeros((b, S.size), dtype=np.float32)
         out[:, S.index("time")] = st.t / T
@@ -516,10 +535,11 @@ class BatchedEnv:
         # fixed per episode: looked up when the compromised robots change (by content, so
         # a reset of some entries or an edit of the state needs no invalidation)
         key = st.compromised.tobytes()
-        if key != self._template_for:
-            self._template = self._attacker_template(st.compromised)
+        template = self._template
+        if template is None or key != self._template_for:
+            template = self._template = self._attacker_template(st.compromised)
             self._template_for = key
-        rows, comp, flat, every = self._template
+        rows, comp, flat, every = template
         A = self.attacker_layout
         out = rows.copy()
         out[:, A.index("time")] = self._time_by_t.take(st.t)
@@ -549,14 +569,14 @@ class BatchedEnv:
             t_r = st.regroup_at.reshape(-1).take(flat)  # (B,): the compromised robots'
             away = (t_r >= 0) & (st.compromised >= 0)
             if away.any():
-                rows = np.flatnonzero(away)
-                v = st.regroup_with[rows, comp[rows]]
-                dev = out[rows, A["deviation"]]
+                entries = np.flatnonzero(away)
+                v = st.regroup_with[entries, comp[entries]]
+                dev = out[entries, A["deviation"]]
                 dev[:, 0] = 1.0
-                dev[:, 1] = t_r[rows] / self.T
-                dev[:, 2:4] = self.core.reference[v, t_r[rows]]
+                dev[:, 1] = t_r[entries] / self.T
+                dev[:, 2:4] = self.core.reference[v, t_r[entries]]
                 dev[:, 4] = self.scenario.d_max
-                out[rows, A["deviation"]] = dev
+                out[entries, A["deviation"]] = dev
         return out
 
 

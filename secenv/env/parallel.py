@@ -23,7 +23,7 @@ Either way, :meth:`SecEnvParallel.alarms` gives this step's alarms in readable f
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -135,7 +135,8 @@ class SecEnvParallel(ParallelEnv):
         elif self._seeds is not None:
             seed = int(self._seeds.integers(2**32))
         else:
-            seed = int(np.random.SeedSequence().entropy % (2**32))
+            # a fresh SeedSequence's entropy is an int (the Sequence case is a given one)
+            seed = cast(int, np.random.SeedSequence().entropy) % (2**32)
         #: the seed of the current episode
         self.episode_seed = seed
         out = self._env.reset([seed])
@@ -155,7 +156,7 @@ class SecEnvParallel(ParallelEnv):
         if not self._agent_set.issuperset(actions):
             unknown = set(actions) - self._agent_set
             raise ValueError(f"unknown agents in actions: {sorted(unknown)}")
-        out = self._env._step(*self._actions(actions))  # checked here, naming the agent
+        out = self._env.step_checked(*self._actions(actions))  # checked here, naming the agent
         self._last = out
         obs = self._obs(out)
         rewards = dict(zip(self._env.robot_ids, out.robot_reward[0].tolist(), strict=True))
@@ -175,7 +176,7 @@ class SecEnvParallel(ParallelEnv):
     def state(self) -> NDArray[np.float32]:
         """The global state for a centralized critic (fields, documented one by one:
         ``env.state_layout``, :func:`secenv.env.layout.state_layout`; zeros before reset)."""
-        if self._env.state is None:
+        if not self._env.started:
             return np.zeros(self._env.state_layout.size, dtype=np.float32)
         return self._env.global_state()[0]
 
@@ -270,9 +271,10 @@ class SecEnvParallel(ParallelEnv):
         t = int(self._env.state.t[0])
         ids = self._env.robot_ids
         n = len(ids)
-        res = out.result
-        stepped = res is not None
-        alarms = self.alarms() if stepped and (len(res.failures) or res.regroup_alarms) else []
+        res = out.result  # None after a reset; a step sets it with the per-step arrays below
+        alarms = (
+            self.alarms() if res is not None and (len(res.failures) or res.regroup_alarms) else []
+        )
         served = out.served[0] if out.served is not None else None
         served_by: list[list[int]] = [[] for _ in ids]
         if served is not None and np.count_nonzero(served):
@@ -280,13 +282,13 @@ class SecEnvParallel(ParallelEnv):
             for m in served.nonzero()[0].tolist():
                 served_by[int(by[m])].append(m)
         none = [False] * n
-        intruded = out.intruded[0].tolist() if stepped else none
-        intervened = out.cbf_intervened[0].tolist() if stepped else none
-        infeasible = out.cbf_infeasible[0].tolist() if stepped else none
+        intruded = out.intruded[0].tolist() if out.intruded is not None else none
+        intervened = out.cbf_intervened[0].tolist() if out.cbf_intervened is not None else none
+        infeasible = out.cbf_infeasible[0].tolist() if out.cbf_infeasible is not None else none
         mine = [[a for a in alarms if a["robot"] == rid] for rid in ids] if alarms else [[]] * n
         intrusions = [ids[i] for i, hit in enumerate(intruded) if hit]
         comp = int(self._env.state.compromised[0])
-        driven = stepped and bool(out.driven[0])  # the attacker drove its robot this step
+        driven = out.driven is not None and bool(out.driven[0])  # it drove its robot this step
         readable = self.infos == "readable"
 
         def count(x: list) -> list | int:

@@ -134,7 +134,7 @@ class SecEnvTorch(EnvBase):
                 if flag is not None:
                     entry = flag.reshape(B, -1).any(dim=1).numpy()
                     mask = entry if mask is None else mask | entry
-        if mask is None or self.core.state is None or mask.all():
+        if mask is None or not self.core.started or mask.all():
             out = self.core.reset(self._next_seeds(self.core.batch_size))
             return self._observe(out, out.robot_obs, out.attacker_obs)
         robot_obs, attacker_obs = self.core.reset_entries(mask, self._next_seeds(int(mask.sum())))
@@ -148,7 +148,7 @@ class SecEnvTorch(EnvBase):
         aa = check_batch_action(
             tensordict["attacker", "action"].detach().numpy(), (B, 1, 3), "attacker"
         )[:, 0]
-        out = self.core._step(ra, aa)
+        out = self.core.step_checked(ra, aa)
         td = self._observe(out, out.robot_obs, out.attacker_obs)
         td["robots", "reward"] = torch.from_numpy(out.robot_reward.astype(np.float32))[..., None]
         td["attacker", "reward"] = torch.from_numpy(out.attacker_reward.astype(np.float32)).reshape(

@@ -11,6 +11,7 @@ from the same seed, where an episode needs a stream (seeded Poisson task arrival
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +27,8 @@ def normalize_seeds(seeds: Sequence[int | None]) -> list[int]:
     out = []
     for s in seeds:
         if s is None:
-            out.append(int(np.random.SeedSequence().entropy) & _MASK)
+            # a fresh SeedSequence's entropy is an int (the Sequence case is a given one)
+            out.append(cast(int, np.random.SeedSequence().entropy) & _MASK)
         elif isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0:
             out.append(int(s))
         else:

@@ -89,7 +89,7 @@ class Renderer:
 
     def _update(self, out: StepOutput | None) -> None:
         env = self.env
-        st = env.state
+        st = env.state if env.started else None
         t = int(st.t[0]) if st is not None else 0
         for patch in self.windows:
             patch.set_visible(False)
