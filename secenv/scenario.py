@@ -244,9 +244,9 @@ class Scenario(_Model):
                         )
         blocked = [("obstacle", r) for r in self.obstacles]
         blocked += [("forbidden region", r) for r in self.forbidden]
-        for i, team in enumerate(self.teams):
+        for i, spec in enumerate(self.teams):
             for key in ("start", "goal"):
-                p = getattr(team, key)
+                p = getattr(spec, key)
                 if not inside(p):
                     errors.append(f"teams[{i}].{key}: {p} is outside the bounds")
                 for g, reg in blocked:
@@ -293,8 +293,8 @@ class Scenario(_Model):
             ("obstacles", self.obstacles),
             ("forbidden", self.forbidden),
         ):
-            names = [x.name for x in items]
-            dup = sorted({n for n in names if names.count(n) > 1})
+            listed = [x.name for x in items]
+            dup = sorted({n for n in listed if listed.count(n) > 1})
             if dup:  # events and reports name them: two of one name cannot be told apart
                 errors.append(f"{what}: duplicate names {dup}")
         for i, cam in enumerate(self.cameras):
