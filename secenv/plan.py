@@ -26,7 +26,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -340,7 +340,7 @@ class Plan:
         scenario's schedule; items are ``{"teams": [a, b], "t": t}``.
         """
         traj = np.asarray(trajectories, dtype=np.float64)
-        items = (
+        items: list[Mapping[str, Any]] = (
             [{"teams": c.teams, "t": c.t} for c in scenario.schedule]
             if coobservations is None
             else list(coobservations)
@@ -596,9 +596,8 @@ def _robots(items: Any, source: str) -> tuple[RobotPlan, ...]:
             verifier = e.get("verifier", BASE)
             if not isinstance(e["kind"], str) or not isinstance(verifier, str):
                 raise PlanError(f"{source}: {at}: kind and verifier must be strings")
-            events.append(
-                VerificationEvent(_strict_int(e["t"], f"{at}.t", source), e["kind"], verifier)
-            )
+            kind = cast(EventKind, e["kind"])  # any string here: Plan.check names unknown kinds
+            events.append(VerificationEvent(_strict_int(e["t"], f"{at}.t", source), kind, verifier))
         route = r.get("route")
         out.append(
             RobotPlan(

@@ -429,16 +429,17 @@ class DeviationTable:
             rid = self.ids[i]
             evs = self.plan.robot(rid).events
             nxt = [next((e for e in evs if e.t >= t), None) for t in range(T + 1)]
-            has = [t for t in range(T + 1) if nxt[t] is not None]
+            due = [(t, e) for t, e in enumerate(nxt) if e is not None]
+            has = [t for t, _ in due]
             if has:
-                disks = [self.plan.disk(rid, nxt[t]) for t in has]
+                disks = [self.plan.disk(rid, e) for _, e in due]
                 c_ok[has] = (
                     self._margins(
                         pv[has],
                         np.full(len(has), d),
                         np.array([c for c, _ in disks]),
-                        accepted(np.array([r for _, r in disks], dtype=float)),
-                        L * np.array([nxt[t].t - t for t in has], dtype=float),
+                        accepted(np.array([r for _, r in disks], dtype=np.float64)),
+                        L * np.array([e.t - t for t, e in due], dtype=np.float64),
                     )
                     > 0.0
                 )

@@ -434,12 +434,12 @@ def audit(plan: Plan) -> AuditReport:
         return AuditReport(sc.name, plan.digest(), [], plan_intrusions(plan))
     c1 = np.array([w["c1"] for w in rows])
     c2 = np.array([w["c2"] for w in rows])
-    r1 = np.array([w["r1"] for w in rows], dtype=np.float64)
-    r2 = np.array([w["r2"] for w in rows], dtype=np.float64)
+    radii1 = np.array([w["r1"] for w in rows], dtype=np.float64)
+    radii2 = np.array([w["r2"] for w in rows], dtype=np.float64)
     budget = step * np.array([w["t2"] - w["t1"] for w in rows], dtype=np.float64)
     # stage 1 per polygon; stages 2-3 run only where it cannot prove a window safe
     per_poly = np.array(
-        [min_disk_distance_sum(poly.vertices, c1, r1, c2, r2)[0] - budget for poly in polys]
+        [min_disk_distance_sum(poly.vertices, c1, radii1, c2, radii2)[0] - budget for poly in polys]
     ).reshape(len(polys), len(rows))
     margin = per_poly.min(axis=0, initial=np.inf)
     which = np.argmin(per_poly, axis=0) if polys else np.full(len(rows), -1)
@@ -483,9 +483,9 @@ def audit(plan: Plan) -> AuditReport:
                 t1=w["t1"],
                 t2=w["t2"],
                 centre1=c1[k],
-                radius1=float(r1[k]),
+                radius1=float(radii1[k]),
                 centre2=c2[k],
-                radius2=float(r2[k]),
+                radius2=float(radii2[k]),
                 budget=float(budget[k]),
                 margin=float(margin[k]),
                 chain_margin=chain_margin,

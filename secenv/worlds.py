@@ -109,11 +109,11 @@ def random_world(
     for name, value in (("max_teams", max_teams), ("max_robots", max_robots)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer of at least 1, got {value!r}")
-    for name, value in (("teams", teams), ("robots_per_team", robots_per_team)):
-        if value is not None and (
-            isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 8
+    for name, given in (("teams", teams), ("robots_per_team", robots_per_team)):
+        if given is not None and (
+            isinstance(given, bool) or not isinstance(given, int) or not 1 <= given <= 8
         ):
-            raise ValueError(f"{name} must be an integer from 1 to 8, got {value!r}")
+            raise ValueError(f"{name} must be an integer from 1 to 8, got {given!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
@@ -286,10 +286,11 @@ def _draw(
     for k in range(tries):
         c = rng.uniform(1.0, W - 1.0, 2)
         w, h = rng.uniform(0.3, 1.2, 2)
-        box = {"name": "O" if k == 0 else f"O{k}", "vertices": _box(c, float(w), float(h))}
+        vert = _box(c, float(w), float(h))
+        box = {"name": "O" if k == 0 else f"O{k}", "vertices": vert}
         trial = {**base, "obstacles": [*base["obstacles"], box]}
         cand = _plan(trial, traj)
-        clear = _clear(traj, box["vertices"], clearance)
+        clear = _clear(traj, vert, clearance)
         if not cand.check() and not _inside_any(cand) and clear:
             base, plan = trial, cand
     if tasks == "scripted":

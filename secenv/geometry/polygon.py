@@ -82,7 +82,9 @@ def _parts(poly: Any) -> tuple[Array, Array, Array, Array]:
     return v, np.roll(v, -1, axis=0) - v, a, b
 
 
-def contains(vertices: ArrayLike, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
+def contains(
+    vertices: ConvexPolygon | ArrayLike, points: ArrayLike, tol: float = 0.0
+) -> NDArray[np.bool_]:
     """Whether each point lies in the closed polygon (enlarged by ``tol`` metres)."""
     _, _, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
@@ -97,7 +99,7 @@ def _closest_on_edges(v0: Array, e: Array, points: Array) -> tuple[Array, Array]
     return q, np.linalg.norm(points[..., None, :] - q, axis=-1)
 
 
-def closest_point(vertices: ArrayLike, points: ArrayLike) -> Array:
+def closest_point(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> Array:
     """Closest point of the closed polygon to each query point (the point itself if inside)."""
     v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
@@ -107,7 +109,7 @@ def closest_point(vertices: ArrayLike, points: ArrayLike) -> Array:
     return np.where(inside[..., None], p, best)
 
 
-def signed_distance(vertices: ArrayLike, points: ArrayLike) -> Array:
+def signed_distance(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> Array:
     """Signed distance to the polygon boundary: positive outside, negative inside."""
     v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
@@ -117,7 +119,7 @@ def signed_distance(vertices: ArrayLike, points: ArrayLike) -> Array:
 
 
 def segment_hits(
-    vertices: ArrayLike, start: ArrayLike, end: ArrayLike, tol: float = 0.0
+    vertices: ConvexPolygon | ArrayLike, start: ArrayLike, end: ArrayLike, tol: float = 0.0
 ) -> tuple[NDArray[np.bool_], Array]:
     """Whether each segment ``[start, end]`` meets the closed polygon (swept-motion test).
 

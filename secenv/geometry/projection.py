@@ -69,8 +69,10 @@ def _frame(f1: Array, f2: Array, a: Array) -> _Frame:
     n = len(f1)
     # the four directions theta_k in one batch, direction-major: row k * n + i
     e = np.repeat(_BASIS, n, axis=0)
-    dR = canonical_frame_differential(np.tile(f1, (4, 1)), np.tile(f2, (4, 1)), e[:, :2], e[:, 2:])
-    dR = dR[0].reshape(4, n, 2, 2).transpose(1, 0, 2, 3)
+    dR_rows, _ = canonical_frame_differential(
+        np.tile(f1, (4, 1)), np.tile(f2, (4, 1)), e[:, :2], e[:, 2:]
+    )
+    dR = dR_rows.reshape(4, n, 2, 2).transpose(1, 0, 2, 3)
     do = np.concatenate([0.5 * np.eye(2), 0.5 * np.eye(2)], axis=0)  # rows: theta_k
     v = f2 - f1
     length = np.linalg.norm(v, axis=-1)

@@ -103,7 +103,8 @@ class CompiledPlan:
         target = np.where(
             away[..., None], self.reference[n, np.maximum(tm, 0)], self.deadline_target_by_t[t]
         )
-        return target, self.step_length * (tm - t[:, None] - 1), tm >= 0
+        # a float64 scalar: numpy's stubs type a Python float times an int array as floating[Any]
+        return target, np.float64(self.step_length) * (tm - t[:, None] - 1), tm >= 0
 
 
 def compile_plan(plan: Plan) -> CompiledPlan:

@@ -166,12 +166,12 @@ class SimCore:
         scenario's attackable robots is drawn from each entry's seed
         (:func:`secenv.sim.seeding.seed_uniform`). ``None`` seeds draw fresh entropy.
         """
-        seeds = normalize_seeds(seeds)
-        b = len(seeds)
+        known = normalize_seeds(seeds)  # None -> fresh entropy
+        b = len(known)
         if compromised is None:
             choices = np.flatnonzero(self.attackable)
             if len(choices):
-                pick = (seed_uniform(seeds, 0) * len(choices)).astype(np.int64)
+                pick = (seed_uniform(known, 0) * len(choices)).astype(np.int64)
                 comp = choices[np.minimum(pick, len(choices) - 1)]
             else:
                 comp = np.full(b, -1, dtype=np.int64)
@@ -193,7 +193,7 @@ class SimCore:
             first_alarm=first_alarm,
             last_alarm=last_alarm,
             robot_first_alarm=robot_first_alarm,
-            tasks=sample_tasks(self.scenario, seeds)
+            tasks=sample_tasks(self.scenario, known)
             if self._tasks is None
             else self._tasks.repeat(b),
             depart_at=depart_at,

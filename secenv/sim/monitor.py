@@ -90,7 +90,7 @@ class EventTable:
         if not 0 <= t < len(self.due_start) - 1 or self.due_start[t] == self.due_start[t + 1]:
             return None
         rows = slice(int(self.due_start[t]), int(self.due_start[t + 1]))
-        return DueEvents(*(a[rows] for a in self.due_all))
+        return DueEvents._make(a[rows] for a in self.due_all)
 
     @classmethod
     def from_plan(cls, plan: Plan, reference: NDArray[np.float64] | None = None) -> EventTable:

@@ -44,7 +44,10 @@ def _draw(
     if spec is None:
         return []
     if isinstance(spec, ScriptedTasks):
-        return [(it.t, *it.position, it.radius, it.lifetime or never) for it in spec.items]
+        return [
+            (it.t, it.position[0], it.position[1], it.radius, it.lifetime or never)
+            for it in spec.items
+        ]
     assert isinstance(spec, PoissonTasks) and rng is not None
     (x0, y0), (x1, y1) = spec.area if spec.area is not None else scenario.bounds
     out = []
