@@ -119,14 +119,17 @@ class AttackerEnv(gym.Env):
         out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
         self._robot_obs = out.robot_obs
         self._last = out
-        info = {"alarms": len(out.alarms), "intruded": bool(out.intruded[0].any())}
+        intruded = out.intruded is not None and bool(out.intruded[0].any())  # set by a step
+        info = {"alarms": len(out.alarms), "intruded": intruded}
         if out.done[0]:
             info["undetected_intrusion"] = bool(
                 self._env.core.undetected_intrusion(self._env.state)[0]
             )
         return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
-    def render(self) -> NDArray[np.uint8] | None:
+    # gymnasium types Env.render with a TypeVar (RenderFrame) of no class parameter, which no
+    # concrete frame type matches
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         """The current frame (``render_mode="rgb_array"``), or ``None`` without a render
         mode."""
         if self.render_mode is None:

@@ -119,6 +119,8 @@ class RobotsParallel(ParallelEnv):
 
     def attacker_info(self) -> dict[str, Any]:
         """The attacker agent's info of the last step (``compromised``, ``intrusions``, ...)."""
+        if self.env._last is None:
+            raise RuntimeError("call reset() first")
         return self.env._infos(self.env._last)[ATTACKER]
 
 

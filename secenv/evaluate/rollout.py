@@ -107,7 +107,8 @@ def run_batch(
         action = np.asarray(policy(out.attacker_obs), dtype=np.float64)
         t = st.t.copy()
         out = env.step(None if robots is None else robots(out.robot_obs), action)
-        first_attempt = np.where((first_attempt < 0) & out.driven, t, first_attempt)
+        if out.driven is not None:  # set by every step
+            first_attempt = np.where((first_attempt < 0) & out.driven, t, first_attempt)
         positions.append(st.pos.copy())
         alarms += [(a.batch, a.t, env.robot_ids.index(a.robot)) for a in out.alarms]
         served += out.served.sum(axis=1) if out.served is not None else 0.0
