@@ -101,13 +101,12 @@ def load_suite(name_or_path: str | Path) -> Suite:
         if gen not in GENERATORS:
             raise InputError(f"{at}.generator must be one of {list(GENERATORS)}, got {gen!r}")
         seeds = w.get("seeds")
-        ok = (
+        if not (
             isinstance(seeds, list)
             and len(seeds) == 2
             and all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
             and 0 <= seeds[0] < seeds[1]
-        )
-        if not ok:
+        ):
             raise InputError(
                 f"{at}.seeds must be [start, stop) with 0 <= start < stop, got {seeds!r}"
             )

@@ -356,7 +356,9 @@ def _first_route(
         length, p = _shortest_visit(start, task, float(radius), back)
         budget = sc.step_length * (t_r - t)
         point = (float(back[0]), float(back[1]))
-        common = dict(robot=rid, verifier=table.ids[v], detour=length, budget=budget)
+        common: dict[str, Any] = dict(
+            robot=rid, verifier=table.ids[v], detour=length, budget=budget
+        )
         route = None
         if length <= budget:
             route = visit_route(

@@ -178,7 +178,7 @@ class AssignmentDefender:
         if not active.any():
             return DefenderCommands(u, requests)
         taken = {(k[0], m) for k, m in self.serving.items() if k not in self.released}
-        for b in np.flatnonzero(active.any(axis=1)):
+        for b in np.flatnonzero(active.any(axis=1)).tolist():
             t = int(state.t[b])
             if t >= core.horizon:
                 continue
@@ -294,7 +294,7 @@ class AssignmentDefender:
         away = {r for r, _, _ in sent}
         verifiers = [v for v in staying if v != i and v not in away]
         e = _eligibility(table, tasks, b, m, i, t, verifiers, history, self.earliest)
-        if not e.eligible:
+        if not e.eligible or e.verifier is None:  # an eligible decision names its verifier
             return False  # no team-mate that stays can check it: the task waits
         # the route from where the robot reports it is (an honest robot: where it is, its
         # planned position unless a filter moved it; the compromised robot, once the attacker

@@ -4,7 +4,7 @@ matrix's bar chart."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,6 +12,9 @@ from numpy.typing import NDArray
 from secenv.outputs import atomic_open, save_figure
 
 if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     from secenv.evaluate.metrics import Cell
     from secenv.evaluate.rollout import Episode
 
@@ -95,8 +98,8 @@ def _still(
     and plan, at full resolution."""
     assert ep.plan is not None
     for i, rid in enumerate(ep.plan.robot_ids):
-        label = f"{rid} (compromised)" if i == ep.compromised else None
-        ax.plot(*ep.positions[:, i].T, **_path_style(ep, i), label=label)
+        name = f"{rid} (compromised)" if i == ep.compromised else None
+        ax.plot(*ep.positions[:, i].T, **_path_style(ep, i), label=name)
     middle = float(np.mean(ep.plan.scenario.bounds, axis=0)[0])
 
     def label(text: str, p: Array, below: bool, size: float) -> None:
@@ -129,6 +132,12 @@ def _still(
     save_figure(fig, png, dpi=100)
 
 
+def _pixels(fig: Figure) -> NDArray[np.uint8]:
+    """The drawn figure's pixels ``(H, W, 4)``, from its canvas (Agg: these figures are
+    off-screen)."""
+    return np.asarray(cast("FigureCanvasAgg", fig.canvas).buffer_rgba())
+
+
 def example_figures(
     ep: Episode,
     png: str | Path | None,
@@ -159,7 +168,7 @@ def example_figures(
     draw_plan(ax, ep.plan, report)
     ax.set_title(title, fontsize=9)
     fig.canvas.draw()
-    background = np.asarray(fig.canvas.buffer_rgba()).copy()
+    background = _pixels(fig).copy()
     limits = ax.get_xlim(), ax.get_ylim()
     n = ep.positions.shape[1]
     intrusions, alarms = _events(ep)
@@ -203,7 +212,7 @@ def example_figures(
     for t in frames:
         draw(int(t))
         fig.canvas.draw()
-        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
+        images.append(Image.fromarray(_pixels(fig)[..., :3].copy()))
     palette = images[-1].quantize(colors=128, method=Image.Quantize.FASTOCTREE)
     gifs = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     with atomic_open(gif) as fh:

@@ -21,6 +21,11 @@ from secenv.security import AuditReport
 TEAM_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
+def _xy(p: list[float]) -> tuple[float, float]:
+    """A scenario point as the pair matplotlib's annotations and patches are typed with."""
+    return p[0], p[1]
+
+
 def draw_scenario(ax: Axes, sc: Scenario) -> None:
     """Bounds, obstacles (grey), forbidden regions (red), bases, cameras and waypoints."""
     (x0, y0), (x1, y1) = sc.bounds
@@ -46,7 +51,7 @@ def draw_scenario(ax: Axes, sc: Scenario) -> None:
         ax.plot(*team.goal, "*", color=c, ms=11)
         ax.annotate(
             f"team {p}",
-            team.start,
+            _xy(team.start),
             xytext=(4, -10),
             textcoords="offset points",
             fontsize=7,
@@ -54,10 +59,10 @@ def draw_scenario(ax: Axes, sc: Scenario) -> None:
         )
     for cam in sc.cameras:
         ax.plot(*cam.position, "^", color="k", ms=8)
-        ax.add_patch(Circle(cam.position, cam.range, fill=False, ls=":", color="k"))
+        ax.add_patch(Circle(_xy(cam.position), cam.range, fill=False, ls=":", color="k"))
         ax.annotate(
             f"{cam.name} t={cam.times}",
-            cam.position,
+            _xy(cam.position),
             xytext=(5, 5),
             textcoords="offset points",
             fontsize=7,
@@ -69,7 +74,7 @@ def draw_scenario(ax: Axes, sc: Scenario) -> None:
             ax.plot(*task.position, "P", color="tab:purple", ms=8)
             ax.annotate(
                 f"task {k} t={task.t}",
-                task.position,
+                _xy(task.position),
                 xytext=(5, -9),
                 textcoords="offset points",
                 fontsize=7,

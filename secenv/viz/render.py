@@ -10,7 +10,7 @@ the GUI's own redraws would drop blitted artists.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import matplotlib
 import numpy as np
@@ -19,6 +19,9 @@ from numpy.typing import NDArray
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.geometry.ellipse import reach_boundary
 from secenv.sim.tasks import ACTIVE
+
+if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 #: alarm lines shown (the latest)
 ALARM_LINES = 4
@@ -51,15 +54,16 @@ class Renderer:
             ax.plot(ref[i, :, 0], ref[i, :, 1], "-", color=colors[i], alpha=0.35, lw=1)
         limits = ax.get_xlim(), ax.get_ylim()
         self.windows = [
-            ax.add_patch(
-                Polygon(np.zeros((3, 2)), closed=True, fill=False, ec="0.5", lw=0.6, visible=False)
-            )
+            Polygon(np.zeros((3, 2)), closed=True, fill=False, ec="0.5", lw=0.6, visible=False)
             for _ in range(env.n)
         ]
+        for window in self.windows:
+            ax.add_patch(window)
         self.robots = ax.scatter(
             ref[:, 0, 0], ref[:, 0, 1], s=64, c=colors, edgecolors="k", zorder=5
         )
-        self.ring = ax.add_patch(Circle((0.0, 0.0), 0.25, fill=False, ec="red", lw=2, zorder=6))
+        self.ring = Circle((0.0, 0.0), 0.25, fill=False, ec="red", lw=2, zorder=6)
+        ax.add_patch(self.ring)
         (self.tasks,) = ax.plot([], [], "P", color="tab:purple", ms=9, zorder=5)
         self.texts = [
             ax.text(
@@ -85,7 +89,7 @@ class Renderer:
             self.fig.canvas.draw()
 
     def _save_background(self, _event: Any = None) -> None:
-        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+        self.background = self._canvas().copy_from_bbox(self.fig.bbox)
 
     def _update(self, out: StepOutput | None) -> None:
         env = self.env
@@ -129,7 +133,7 @@ class Renderer:
     def draw(self, out: StepOutput | None) -> NDArray[np.uint8]:
         """The frame ``(H, W, 3)`` of the current state (and the alarms of ``out``)."""
         self._update(out)
-        canvas = self.fig.canvas
+        canvas = self._canvas()
         if self.human:
             canvas.draw()
             self.plt.pause(0.001)
@@ -138,6 +142,11 @@ class Renderer:
             for artist in self.moving:
                 self.ax.draw_artist(artist)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def _canvas(self) -> FigureCanvasAgg:
+        """The figure's canvas, an Agg one: off-screen frames are Agg's, and the interactive
+        backends that give frames (TkAgg, QtAgg, ...) draw with Agg."""
+        return cast("FigureCanvasAgg", self.fig.canvas)
 
     def close(self) -> None:
         self.plt.close(self.fig)
