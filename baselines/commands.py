@@ -11,7 +11,7 @@ from pathlib import Path
 
 from secenv.cli.common import PLAN_DIR, attacker_factories, run_matrix
 from secenv.errors import InputError
-from secenv.outputs import check_dir, dumps
+from secenv.outputs import check_dir, dumps, run_folder
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR
 
@@ -54,13 +54,15 @@ class Train:
         cfg = TrainingConfig.load(args.config)
         if args.timesteps is not None:
             cfg = replace(cfg, timesteps=args.timesteps)  # validated like the file's value
-        path = train(cfg, args.out, resume=args.resume)
-        print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {Path(args.out)})")
-        if args.curve:
-            print(
-                f"learning curve: every checkpoint against the oracle, {args.curve} episodes each"
-            )
-            print(f"wrote {learning_curve(args.out, episodes=args.curve)} (and .csv)")
+        with run_folder(args.out, "output folder (--out)"):  # the run and its curve
+            path = train(cfg, args.out, resume=args.resume)
+            print(f"wrote {path} and {path.with_suffix('.json')} (checkpoints in {args.out})")
+            if args.curve:
+                print(
+                    f"learning curve: every checkpoint against the oracle, {args.curve} "
+                    "episodes each"
+                )
+                print(f"wrote {learning_curve(args.out, episodes=args.curve)} (and .csv)")
         return 0
 
 
@@ -79,12 +81,16 @@ class Demo:
 
     def run(self, args: argparse.Namespace) -> int:
         """Audit the shipped plans, then evaluate them against the scripted attackers."""
-        from secenv.security import audit
-        from secenv.viz.plotting import figure
-
         out = check_dir(args.out, "output folder (--out)")
         if args.episodes < 1 or args.ppo_steps < 0:
             raise InputError("--episodes must be at least 1 and --ppo-steps at least 0")
+        with run_folder(out, "output folder (--out)"):  # one run writes it at a time
+            return self._run(args, out)
+
+    def _run(self, args: argparse.Namespace, out: Path) -> int:
+        from secenv.security import audit
+        from secenv.viz.plotting import figure
+
         rows = []
         plans = {}
         for i, path in enumerate(DEMO_PLANS, 1):

@@ -20,10 +20,12 @@ described.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from glob import escape as glob_escape
 from pathlib import Path
@@ -241,6 +243,222 @@ def save_figure(fig: Any, path: str | Path, **kwargs: Any) -> Path:
     with atomic_open(path) as fh:
         fig.savefig(fh, format=fmt, **kwargs)
     return path
+
+
+#: The lock file of a run folder (:func:`run_folder`): its owner's pid, host, command and
+#: start time, one JSON line.
+LOCK_NAME = ".secenv.lock"
+
+
+class FolderInUse(OutputError):
+    """An output folder another run is writing (:func:`run_folder`): exit 2, naming the
+    folder and the other run's pid and host."""
+
+
+#: The run folders this process holds: real path -> [owning thread, depth].
+_HELD: dict[str, list[int]] = {}
+_HELD_GUARD = threading.Lock()
+
+#: errnos of a file system that has no POSIX record locks (some network file systems)
+_NO_LOCKS = frozenset(
+    getattr(errno, n) for n in ("ENOLCK", "EOPNOTSUPP", "ENOTSUP", "EINVAL") if hasattr(errno, n)
+)
+
+
+def _owner(fd: int) -> dict[str, Any] | None:
+    """The owner a lock file names (its JSON line), ``None`` when empty or not ours."""
+    try:
+        data = json.loads(os.pread(fd, 4096, 0).decode("utf-8", "replace"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("pid"), int):
+        return None
+    return data
+
+
+def _describe(owner: dict[str, Any] | None) -> str:
+    if owner is None:
+        return "pid unknown (an empty or unreadable lock file)"
+    extra = ", ".join(
+        str(owner[k])[:80] for k in ("command", "started") if isinstance(owner.get(k), str)
+    )
+    return f"pid {owner['pid']} on {str(owner.get('host', '?'))[:64]}" + (
+        f" ({extra})" if extra else ""
+    )
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host (``EPERM``: it does, another user's)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:  # pragma: no cover - a pid out of range
+        return False
+    return True
+
+
+def _command_line() -> str:
+    import sys
+
+    words = [Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "python", *sys.argv[1:]]
+    line = " ".join(words)
+    return line if len(line) <= 100 else line[:97] + "..."
+
+
+@contextlib.contextmanager
+def run_folder(path: str | Path, what: str = "output folder") -> Iterator[Path]:
+    """Hold ``path`` as a run folder with one writer at a time (``secenv train`` and
+    ``secenv evaluate --out``): made when missing, with a lock file :data:`LOCK_NAME` in it
+    naming this process (pid, host, command, start) while the block runs.
+
+    The lock is a POSIX record lock on that file (``fcntl.lockf``): atomic, not inherited by
+    worker processes, and released by the system when its owner dies, even by ``kill -9``.
+    The file is removed when the block ends (normally, on an error, on Ctrl-C or SIGTERM),
+    with the folders made for it when still empty. A second run into a held folder is
+    refused with :class:`FolderInUse` (exit 2) naming the folder and the owner's pid and
+    host. A lock file nobody holds (its owner was killed) is taken over, with a note on
+    stderr naming the old owner. Where the file system has no record locks, the pid in the
+    file decides: a live process of this host, or any process of another host, holds it.
+
+    Re-entered by the same thread (the CLI's ``train`` around the library's), it is held
+    once; another thread of this process is refused like another process."""
+    import socket
+    import time
+
+    folder = Path(path)
+    lock = folder / LOCK_NAME
+    me = threading.get_ident()
+    created: list[Path] = []  # folders made for this run, deepest first
+    try:
+        a = folder
+        while not a.exists() and a.parent != a:
+            created.append(a)
+            a = a.parent
+        folder.mkdir(parents=True, exist_ok=True)
+        key = os.path.realpath(folder)
+    except OSError as exc:
+        _remove_empty(created)
+        raise WriteError(f"cannot write {os_error_message(exc, lock)}", exc, lock) from exc
+    with _HELD_GUARD:
+        held = _HELD.get(key)
+        if held is not None and held[0] == me:
+            held[1] += 1
+    if held is not None and held[0] != me:
+        raise FolderInUse(
+            f"{what} {folder} is in use by another run of this process (thread {held[0]}): "
+            "give another folder"
+        )
+    if held is not None:  # re-entered by this thread: held once, by the outer block
+        try:
+            yield folder
+        finally:
+            with _HELD_GUARD:
+                held[1] -= 1
+        return
+    fd: int | None = None
+    try:
+        try:
+            fd = _take(lock, folder, what)
+            with _HELD_GUARD:
+                _HELD[key] = [me, 1]
+            mine = {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "command": _command_line(),
+                "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+            }
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps(mine) + "\n").encode(), 0)
+            os.fsync(fd)
+        except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
+            raise WriteError(f"cannot write {os_error_message(exc, lock)}", exc, lock) from exc
+        yield folder
+    finally:
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                if os.path.samestat(os.fstat(fd), os.stat(lock)):
+                    os.unlink(lock)  # still ours (not removed by hand and taken by another)
+            os.close(fd)  # releases the record lock
+            with _HELD_GUARD:
+                _HELD.pop(key, None)
+        _remove_empty(created)
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove ``folders`` (deepest first) while they are empty."""
+    for d in folders:
+        try:
+            d.rmdir()
+        except OSError:  # not empty (the run wrote there), or not ours to remove
+            break
+
+
+def _take(lock: Path, folder: Path, what: str) -> int:
+    """Open and lock ``lock``, returning its descriptor; :class:`FolderInUse` when another
+    process holds it. A lock file removed and made again between our open and our lock
+    (its owner ending) is opened again."""
+    import fcntl
+    import sys
+    import time
+
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        fd = os.open(lock, flags, 0o644)
+        try:
+            try:
+                fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                locked = True
+            except OSError as exc:
+                if exc.errno in (errno.EACCES, errno.EAGAIN):
+                    locked = False
+                elif exc.errno in _NO_LOCKS:
+                    locked = None
+                else:
+                    raise
+            if locked is False:
+                owner = _owner(fd)
+                deadline = time.monotonic() + 0.5
+                while owner is None and time.monotonic() < deadline:
+                    time.sleep(0.01)  # its owner has locked it and is writing its line
+                    owner = _owner(fd)
+                raise FolderInUse(
+                    f"{what} {folder} is in use by another run: {_describe(owner)}; wait for "
+                    f"it to end or give another folder"
+                )
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(lock))
+            except FileNotFoundError:
+                same = False
+            if not same:  # its owner removed it as we opened it: try the new one
+                os.close(fd)
+                continue
+            owner = _owner(fd)
+            if locked is None and owner is not None and owner["pid"] != os.getpid():
+                import socket
+
+                if owner.get("host") != socket.gethostname() or _alive(owner["pid"]):
+                    raise FolderInUse(
+                        f"{what} {folder} is in use by another run: {_describe(owner)} (no "
+                        f"file locks here: remove {lock} if that run is over)"
+                    )
+            if owner is not None:
+                print(
+                    f"note: {folder}: took over the lock left by {_describe(owner)}, which is "
+                    "no longer running",
+                    file=sys.stderr,
+                )
+            return fd
+        except BaseException:
+            os.close(fd)
+            raise
+    raise FolderInUse(f"{what} {folder}: its lock file {lock} keeps changing")  # pragma: no cover
 
 
 def json_safe(obj: Any) -> Any:

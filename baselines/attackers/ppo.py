@@ -74,7 +74,7 @@ from baselines.attackers.check_filter import CheckFilter
 from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
 from secenv.errors import ConfigError, check_int, check_number
-from secenv.outputs import atomic_open, save_figure
+from secenv.outputs import atomic_open, run_folder, save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
 
@@ -384,11 +384,24 @@ def train(
     instance; :class:`secenv.contracts.RobotsPolicy`), in training and validation alike;
     ``None``: the built-in defender. Its name (``robots.name``, else its type) is recorded in
     ``run.json`` and ``model.json``, and a resumed run must name the same.
+
+    ``out`` has one writer at a time (:func:`secenv.outputs.run_folder`): a second run into
+    it while this one runs is refused (:class:`secenv.outputs.FolderInUse`).
     """
+    with run_folder(out, "training folder"):
+        return _train(config, Path(out), resume, progress, robots)
+
+
+def _train(
+    config: TrainingConfig,
+    out: Path,
+    resume: bool,
+    progress: bool,
+    robots: RobotsPolicy | None,
+) -> Path:
     import torch
 
     torch.set_num_threads(config.torch_threads)
-    out = Path(out)
     plan = _resolve_plan(config.plan)
     env: VecEnv = AttackerVecEnv(
         config.n_envs,

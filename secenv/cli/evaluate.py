@@ -14,7 +14,7 @@ from secenv.cli.common import (
     run_matrix,
 )
 from secenv.errors import InputError, short_repr
-from secenv.outputs import OutputError, atomic_write_text, check_dir
+from secenv.outputs import OutputError, atomic_write_text, check_dir, run_folder
 from secenv.plan import Plan, PlanError
 
 
@@ -109,6 +109,10 @@ class Evaluate:
             raise InputError(f"--defender {args.defender!r} is not a factory plan -> policy")
         if bool(args.plans) == (args.suite is not None):
             raise InputError("give plans or --suite NAME, not both and not neither")
+        with run_folder(args.out, "output folder (--out)"):  # one run writes it at a time
+            return self._run(args, names)
+
+    def _run(self, args: argparse.Namespace, names: list[str]) -> int:
         suite = None
         if args.suite is not None:
             from tqdm import tqdm
