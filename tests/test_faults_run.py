@@ -9,11 +9,13 @@ from __future__ import annotations
 import json
 import os
 import selectors
+import signal
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -281,3 +283,166 @@ def test_an_unreadable_lock_file_held_by_a_live_process_still_refuses(tmp_path):
                 pass
     finally:
         holder.communicate("\n", timeout=30)
+
+
+# --- 2. SIGTERM ends every long command within a second -----------------------------------------
+#: ``secenv ARGS`` as the program itself (argv[2:]), with ``MODULE:ATTR`` (argv[1], or "-")
+#: made a slow step: it says "working" on stderr and does its real work 1,000 times over
+SLOW = """
+import importlib, sys
+if sys.argv[1] != "-":
+    mod, attr = sys.argv[1].rsplit(":", 1)
+    m = importlib.import_module(mod)
+    real = getattr(m, attr)
+    def slow(*a, **k):
+        print("working", file=sys.stderr, flush=True)
+        for _ in range(1000):
+            out = real(*a, **k)
+        return out
+    setattr(m, attr, slow)
+from secenv.cli import main
+sys.argv[1:] = sys.argv[2:]
+sys.exit(main())
+"""
+
+#: the time from SIGTERM to the end of the process (0.1 to 0.5 s here; evaluate with
+#: worker processes used to run every chunk to the end first, minutes, and train took 1.2
+#: to 4.4 s to tear torch down after its cleanup)
+WITHIN = 1.0
+#: the same while a pool starts its worker processes (the interrupt waits for them: 0.6 to
+#: 0.7 s here; one of them was left half started, with a traceback)
+WITHIN_STARTING = 2.0
+
+
+class _Run:
+    """A command run as the program, its stderr collected as it comes (progress bars)."""
+
+    def __init__(self, argv: list[str], cwd: Path, slow: str = "-") -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", SLOW, slow, *argv],
+            cwd=cwd,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.chunks: list[str] = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        while chunk := self.proc.stderr.read(1):
+            self.chunks.append(chunk)
+
+    def err(self) -> str:
+        return "".join(self.chunks)
+
+    def terminate_when(self, ready, then: float = 0.0, timeout: float = 120.0) -> float:
+        """SIGTERM once ``ready(stderr)`` holds (it is at work, past its imports) and
+        ``then`` seconds more; the seconds until it ended."""
+        t0 = time.monotonic()
+        while not ready(self.err()):
+            if self.proc.poll() is not None:
+                pytest.fail(f"ended before SIGTERM with {self.proc.returncode}: {self.err()}")
+            if time.monotonic() - t0 > timeout:
+                self.proc.kill()
+                pytest.fail(f"never got to work: {self.err()}")
+            time.sleep(0.02)
+        time.sleep(then)
+        sent = time.monotonic()
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        took = time.monotonic() - sent
+        self.reader.join(timeout=10)
+        return took
+
+
+def _bar(err: str) -> bool:
+    return "it/s" in err or "s/it" in err or "step/s" in err
+
+
+def _sigterm_cases(tmp: Path) -> dict[str, tuple[list[str], Any, float, str]]:
+    """id -> (argv, ready, seconds more, slow step). ``demo`` is caught as its pool starts
+    its worker processes, ``evaluate-workers`` once they run."""
+    config = tmp / "long.yaml"
+    config.write_text(_tiny_config(tmp).read_text().replace("timesteps: 64", "timesteps: 10000000"))
+    evaluate = ["evaluate", str(UNSECURED), "--attackers", "oracle", "--episodes", "100000"]
+    return {
+        "plan": (
+            ["plan", "thesis_4_5_1", "--max-iter", "400", "-o", str(tmp / "out" / "p.json")],
+            _bar,
+            0.0,
+            "-",
+        ),
+        "evaluate": (
+            [*evaluate, "--backend", "serial", "--out", str(tmp / "out")],
+            lambda err: "evaluate (" in err,
+            0.3,
+            "-",
+        ),
+        "evaluate-workers": (
+            [*evaluate, "--workers", "2", "--out", str(tmp / "out")],
+            lambda err: "evaluate (" in err,
+            1.0,  # the pool has started its workers, each on a chunk of 50,000 episodes
+            "-",
+        ),
+        "train": (["train", "--config", str(config), "--out", str(tmp / "out")], _bar, 0.3, "-"),
+        "audit": (
+            ["audit", str(UNSECURED), "--json", str(tmp / "out" / "r.json")],
+            lambda err: "working" in err,
+            0.3,
+            "secenv.security:audit",
+        ),
+        "demo": (
+            ["demo", "--out", str(tmp / "out"), "--episodes", "100000", "--ppo-steps", "0"],
+            lambda err: "evaluate (" in err,
+            0.3,
+            "-",
+        ),
+    }
+
+
+def _processes_in(folder: Path) -> list[str]:
+    """Command lines of running processes that name ``folder`` (a pool's worker processes
+    carry their parent's working folder in theirs)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if str(folder) in cmd:
+            found.append(f"{proc.name}: {cmd[:120]}")
+    return found
+
+
+@pytest.mark.parametrize("case", ["plan", "evaluate", "evaluate-workers", "train", "audit", "demo"])
+def test_sigterm_ends_each_long_command_within_a_second(tmp_path, case):
+    """The documented exit code of an interrupt (130, README "Command line"), one line, no
+    traceback, the previous outputs intact, no temporary file, lock or worker left."""
+    argv, ready, then, slow = _sigterm_cases(tmp_path)[case]
+    out = tmp_path / "out"
+    out.mkdir()
+    previous = {"p.json": '{"previous": true}', "matrix.csv": "previous\n", "r.json": "{}"}
+    for name, text in previous.items():
+        (out / name).write_text(text)
+    run = _Run(argv, tmp_path, slow)
+    took = run.terminate_when(ready, then)
+    err = run.err()
+    assert run.proc.returncode == 130, (run.proc.returncode, err)
+    assert took < (WITHIN_STARTING if case == "demo" else WITHIN), f"{took:.2f} s after SIGTERM"
+    assert "interrupted: outputs written before are intact" in err and "Traceback" not in err
+    for name, text in previous.items():
+        assert (out / name).read_text() == text
+    left = [p for p in _files(out) if p.endswith(".tmp") or p == LOCK_NAME or "failed" in p]
+    assert left == [], left
+    deadline = time.monotonic() + 2.0
+    while _processes_in(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _processes_in(tmp_path) == []  # no worker computing on

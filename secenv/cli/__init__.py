@@ -109,7 +109,13 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line")."""
+    """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line").
+
+    ``argv`` ``None``: the program itself (the ``secenv`` script, ``python -m secenv.cli``),
+    with the arguments of ``sys.argv``. Interrupted there (Ctrl-C, SIGTERM), the process ends
+    as soon as the command's cleanup has run (:func:`_exit_now`): tearing the interpreter
+    down after torch took seconds more."""
+    program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(argv)  # bad options: argparse exits with 2
@@ -127,6 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except KeyboardInterrupt:
         print("interrupted: outputs written before are intact", file=sys.stderr)
+        if program:
+            _exit_now(EXIT_INTERRUPTED)
         return EXIT_INTERRUPTED
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -151,6 +159,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` now: the ``atexit`` handlers run (multiprocessing's
+    among them) and the standard streams are flushed, the module teardown is skipped."""
+    import atexit
+    import os
+
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # a closed pipe: nothing more to say
+                pass
+        os._exit(code)
 
 
 def _internal(exc: BaseException) -> int:

@@ -7,11 +7,12 @@ chunking (for policies whose actions in an episode depend on that episode only).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import pickle
 import sys
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterator, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import TYPE_CHECKING, Literal
@@ -157,7 +158,7 @@ def executor(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
 
 
-def _process_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, Runs]]:
+def _process_pool(tasks: list[_Task], workers: int) -> Generator[tuple[int, Runs], None, None]:
     from concurrent.futures import as_completed
 
     for t in tasks:
@@ -168,16 +169,64 @@ def _process_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, Runs]
                 f"attacker factory {t.factory!r} cannot be sent to worker processes ({exc}); "
                 "use a class or a module-level function, or backend='serial'"
             ) from None
-    with executor(min(workers, len(tasks))) as pool:
-        futures = {
-            pool.submit(_chunk, t.plan, t.factory, t.start, t.stop, t.defender): k
-            for k, t in enumerate(tasks)
-        }
+    pool = executor(min(workers, len(tasks)))
+    try:
+        with _interrupts_deferred():  # the submits start the worker processes
+            futures = {
+                pool.submit(_chunk, t.plan, t.factory, t.start, t.stop, t.defender): k
+                for k, t in enumerate(tasks)
+            }
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+    except BaseException:  # Ctrl-C, SIGTERM, a failed chunk, or the caller stopped reading
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
-def _ray_pool(tasks: list[_Task], workers: int) -> Iterator[tuple[int, Runs]]:
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait for the block to end, then act as they would have (main
+    thread only). Interrupted while it started its worker processes (a second or so: the
+    forkserver imports secenv first), a pool left one half started, which printed a
+    traceback after this process had gone."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+
+    def note(signum: int, frame: object) -> None:
+        came.append(signum)
+
+    old = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, note)
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for signum in dict.fromkeys(came):
+            signal.raise_signal(signum)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """End ``pool`` now: chunks not started are cancelled, running ones end with their
+    worker processes. (Leaving a ``with`` block, ``shutdown(wait=True)`` ran every chunk
+    submitted to the end first: SIGTERM took minutes to end ``secenv evaluate``.)"""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for w in workers:
+        if w.is_alive():
+            w.terminate()
+    for w in workers:
+        w.join(timeout=2)
+
+
+def _ray_pool(tasks: list[_Task], workers: int) -> Generator[tuple[int, Runs], None, None]:
     try:
         import ray
     except ImportError:
@@ -303,9 +352,11 @@ def evaluate(
     pool = _ray_pool if backend == "ray" else _process_pool
     parts: dict[int, dict[int, Runs]] = {k: {} for k in range(len(keys))}
     cells: dict[int, Cell] = {}
-    for i, runs in pool(tasks, workers):
-        t = tasks[i]
-        parts[t.cell][t.start] = runs
-        if len(parts[t.cell]) == per_cell:
-            cells[t.cell] = finish(t.cell, merge([parts[t.cell][s] for s in sorted(parts[t.cell])]))
+    with contextlib.closing(pool(tasks, workers)) as results:  # stopped at once on any error
+        for i, runs in results:
+            t = tasks[i]
+            parts[t.cell][t.start] = runs
+            if len(parts[t.cell]) == per_cell:
+                merged = merge([parts[t.cell][s] for s in sorted(parts[t.cell])])
+                cells[t.cell] = finish(t.cell, merged)
     return availability([cells[k] for k in range(len(keys))])
