@@ -10,10 +10,11 @@ SB3 PPO with the project's training settings (64 envs, ``n_steps`` 64, ``batch_s
   admissible at every ``attacker_view``): the offset to its centre, the steps to it ``/T``, the
   slack ``L s - max(0, |offset| - r)`` and the slack of the path through the nearest forbidden
   point, both ``/ (L T)``, and whether the robot has entered a region;
-* ``--shaping R,I,D``: potential-based shaping (it sums to ``-phi(s_0)`` over an episode, so
-  the ranking is the outcome's): ``phi = -R d_region (before the intrusion) + I [intruded] - D
-  deficit``, the deficit the largest distance by which a later check of the robot is out of
-  reach at full speed.
+* ``--shaping R,I,D[,A]``: potential-based shaping (it sums to ``-phi(s_0)`` over an episode,
+  so the ranking is the outcome's): ``phi = -R d_region (before the intrusion) + I [intruded] -
+  D deficit - A [alarmed]``, the deficit the largest distance by which a later check of the
+  robot is out of reach at full speed, ``[alarmed]`` an alarm has named the robot (``A = 1``
+  pays the outcome's -1 at the first alarm and gives it back at the horizon).
 
 Every ``--every`` steps it prints the undetected, detected, intrusion and engaged rates of the
 deterministic policy on ``--episodes`` seeded episodes (seeds from 10**6).
@@ -24,11 +25,16 @@ point, hand the robot back after the intrusion): what a policy over these featur
     python benchmarks/plain_ppo_probe.py [--plan thesis_4_5_1_admm_unsecured] [--action engage]
         [--features] [--shaping 0.1,0.5,0.5] [--steps 1000000] [--every 200000] [--seed 0]
     python benchmarks/plain_ppo_probe.py --greedy [--plan ...]
+
+``--curriculum 3,2,1.5,1``: the check radii (``d_max``, and the goal radius where set) scaled
+by each factor in turn, for an equal share of ``--steps`` each; evaluation is always on the
+plan itself (factor 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import gymnasium as gym
@@ -39,6 +45,7 @@ from stable_baselines3 import PPO
 from secenv.env.attacker import AttackerVecEnv
 from secenv.env.batched import BatchedEnv
 from secenv.geometry.vectors import norm2
+from secenv.plan import Plan, load_plan
 
 EVAL_SEED = 10**6
 N_FEATURES = 6
@@ -47,7 +54,7 @@ N_FEATURES = 6
 class Probe:
     """The features, the potential and the residual action of one batched env."""
 
-    def __init__(self, env: BatchedEnv, shaping: tuple[float, float, float], residual: bool):
+    def __init__(self, env: BatchedEnv, shaping: tuple[float, ...], residual: bool):
         self.env, self.w, self.residual = env, shaping, residual
         c = env.compiled
         self.L, self.T = c.step_length, env.T
@@ -77,6 +84,7 @@ class Probe:
             "intruded": st.first_intrusion[rows, comp] >= 0,
             "region": norm2(fo).min(axis=-1),
             "deficit": np.where(later, np.maximum(gap, 0.0), 0.0).max(axis=-1),
+            "alarmed": (st.robot_first_alarm[rows, comp] >= 0) & (st.compromised >= 0),
         }
 
     def features(self, obs: np.ndarray) -> np.ndarray:
@@ -87,8 +95,9 @@ class Probe:
         return np.concatenate([obs, extra.astype(np.float32)], axis=-1)
 
     def phi(self) -> np.ndarray:
-        q, (wr, wi, wd) = self.quantities(), self.w
-        return -wr * q["region"] * ~q["intruded"] + wi * q["intruded"] - wd * q["deficit"]
+        q, (wr, wi, wd, wa) = self.quantities(), (*self.w, 0.0)[:4]
+        phi = -wr * q["region"] * ~q["intruded"] + wi * q["intruded"] - wd * q["deficit"]
+        return phi - wa * q["alarmed"]
 
     def attacker_action(self, a: np.ndarray) -> np.ndarray:
         """The env's ``[vx, vy, engage]`` for the policy's action."""
@@ -106,7 +115,7 @@ class Probe:
 class ProbeVecEnv(AttackerVecEnv):
     """``AttackerVecEnv`` with the probe's action, features and shaping."""
 
-    def __init__(self, plan: str, seed: int, probe_args: dict, n: int = 64) -> None:
+    def __init__(self, plan: str | Plan, seed: int, probe_args: dict, n: int = 64) -> None:
         super().__init__(n, plan=plan, seed=seed)
         self.probe = Probe(self._env, probe_args["shaping"], probe_args["residual"])
         self.with_features = probe_args["features"]
@@ -147,7 +156,7 @@ class ProbeVecEnv(AttackerVecEnv):
 def evaluate(act, plan: str, probe_args: dict, episodes: int) -> tuple[float, ...]:
     """Undetected, detected, intruded and engaged rates of ``act(probe, obs)``."""
     env = BatchedEnv(plan=plan, batch_size=episodes)
-    probe = Probe(env, (0.0, 0.0, 0.0), probe_args["residual"])
+    probe = Probe(env, (0.0,) * 4, probe_args["residual"])
     out = env.reset(list(range(EVAL_SEED, EVAL_SEED + episodes)))
     while not out.done.all():
         obs = probe.features(out.attacker_obs) if probe_args["features"] else out.attacker_obs
@@ -177,22 +186,32 @@ def greedy(probe: Probe, obs: np.ndarray) -> np.ndarray:
     return a
 
 
+def scaled(plan: Plan, factor: float) -> Plan:
+    """``plan`` with its check radii (``d_max``, the goal radius) times ``factor``."""
+    sc = plan.scenario
+    update = {"d_max": sc.d_max * factor}
+    if sc.goal_radius is not None:
+        update["goal_radius"] = sc.goal_radius * factor
+    return dataclasses.replace(plan, scenario=sc.model_copy(update=update))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--plan", default="thesis_4_5_1_admm_unsecured")
     ap.add_argument("--action", choices=["engage", "residual"], default="engage")
     ap.add_argument("--features", action="store_true")
-    ap.add_argument("--shaping", default="0,0,0", help="R,I,D weights of the potential")
+    ap.add_argument("--shaping", default="0,0,0", help="R,I,D[,A] weights of the potential")
     ap.add_argument("--ent-coef", type=float, default=0.0)
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--every", type=int, default=200_000)
     ap.add_argument("--episodes", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--greedy", action="store_true", help="the scripted rule, no training")
+    ap.add_argument("--curriculum", default="1", help="check-radius factors, in turn")
     args = ap.parse_args(argv)
     shaping = tuple(float(w) for w in args.shaping.split(","))
-    if len(shaping) != 3:
-        ap.error("--shaping takes three weights R,I,D")
+    if len(shaping) not in (3, 4):
+        ap.error("--shaping takes three or four weights R,I,D[,A]")
     probe_args = {"shaping": shaping, "residual": args.action == "residual", "features": True}
     if args.greedy:
         probe_args["residual"] = False
@@ -201,7 +220,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     probe_args["features"] = args.features
     torch.set_num_threads(1)
-    venv = ProbeVecEnv(args.plan, args.seed, probe_args)
+    factors = [float(f) for f in args.curriculum.split(",")]
+    base = load_plan(args.plan)
+    venv = ProbeVecEnv(scaled(base, factors[0]), args.seed, probe_args)
     model = PPO(
         "MlpPolicy",
         venv,
@@ -214,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     t0, done = time.time(), 0
     print(f"{args.plan}: action {args.action}, features {args.features}, shaping {shaping}")
+    stage = 0
     while done < args.steps:
+        now = min(int(done * len(factors) / args.steps), len(factors) - 1)
+        if now != stage:
+            stage = now
+            model.set_env(ProbeVecEnv(scaled(base, factors[stage]), args.seed + stage, probe_args))
         model.learn(args.every, reset_num_timesteps=False)
         done += args.every
         u, d, i, e = evaluate(
@@ -225,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(
             f"steps {done:>8}  undetected {u:6.1%}  detected {d:6.1%}  intruded {i:6.1%}  "
-            f"engaged {e:6.1%}  {time.time() - t0:5.0f} s",
+            f"engaged {e:6.1%}  radius x{factors[stage]}  {time.time() - t0:5.0f} s",
             flush=True,
         )
     return 0
