@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from secenv import registry
 from secenv.contracts import AttackerFamily
 from secenv.errors import InputError
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, SCENARIO_DIR, Scenario, load_scenario, load_yaml
+
+if TYPE_CHECKING:
+    from secenv.evaluate.backends import Backend
 
 PLAN_DIR = CONFIG_DIR / "plans"
 
@@ -158,7 +161,7 @@ def run_matrix(
     episodes: int,
     seed: int,
     out: Path,
-    backend: str = "process",
+    backend: Backend = "process",
     workers: int | None = None,
     defender: str = "assign",
     examples: bool = True,

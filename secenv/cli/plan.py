@@ -7,6 +7,7 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 from secenv import registry
 from secenv.cli.common import load_any
@@ -30,7 +31,7 @@ class _Bar:
     """Planner progress: a tqdm bar for counted steps, a line for each phase."""
 
     def __init__(self) -> None:
-        self.bar = None
+        self.bar: Any = None  # a tqdm bar while a counted phase runs
 
     def __call__(self, p: Progress) -> None:
         if p.total is None:
