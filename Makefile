@@ -18,6 +18,7 @@ $(STAMP): pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/ruff check secenv baselines tests benchmarks examples
+	$(BIN)/mypy  # the secenv package ([tool.mypy] in pyproject.toml): any error fails
 	$(BIN)/python -m pytest -n auto  # one worker per core (pytest-xdist)
 
 demo: $(STAMP)
@@ -26,6 +27,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check secenv baselines tests benchmarks examples
 	$(BIN)/ruff format --check secenv baselines tests benchmarks examples
+	$(BIN)/mypy
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache .hypothesis
+	rm -rf $(VENV) runs .pytest_cache .hypothesis .mypy_cache
