@@ -113,7 +113,10 @@ class Demo:
         print(summary)
         factories = attacker_factories(DEMO_ATTACKERS)
         if args.ppo_steps > 0:
+            # the shielded learner (the default config) and the plain one beside it (no chain
+            # filter, no aim prior: docs/results/attackers.md, issue 31 item 3)
             factories["ppo"] = _demo_ppo(plans, args.ppo_steps, out / "ppo")
+            factories["ppo-plain"] = _demo_ppo(plans, args.ppo_steps, out / "ppo-plain", True)
         print(
             f"[{len(DEMO_PLANS) + 1}/{len(DEMO_PLANS) + 1}] plans x attackers, "
             f"{args.episodes} episodes per cell:"
@@ -122,12 +125,15 @@ class Demo:
         return 0
 
 
-def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path):
-    """Train one PPO attacker per plan briefly; a factory handing each plan its own model."""
+def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path, plain: bool = False):
+    """Train one PPO attacker per plan briefly; a factory handing each plan its own model.
+    ``plain``: without the chain filter and the aim prior (raw commands and engage)."""
     from baselines.attackers.ppo import TrainingConfig, learning_curve, train
     from baselines.attackers.registered import PPOFactory
 
     base = TrainingConfig.load("default")
+    if plain:
+        base = replace(base, check_filter=False, action_prior="none")
     models = {}
     for name, plan in plans.items():
         plan_file = out / f"{name}.plan.json"

@@ -68,6 +68,8 @@ def test_demo_writes_its_outputs(tmp_path, capsys):
     matrix = (tmp_path / "matrix.md").read_text()
     assert "| thesis_4_5_1_admm | oracle | 40 | 0.0%" in matrix
     assert "| thesis_4_5_1_admm | ppo | 40 | 0.0%" in matrix  # nothing gets through
+    assert "| thesis_4_5_1_admm | ppo-plain | 40 | 0.0%" in matrix  # the plain learner's row
+    assert "| thesis_4_5_1_admm_unsecured | ppo-plain | 40 |" in matrix
 
 
 TINY = """
