@@ -27,12 +27,13 @@ from typing import Any
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from secenv.env.actions import check_batch_action
-from secenv.env.batched import BatchedEnv, StepOutput
+from secenv.env.batched import BatchedEnv
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
@@ -97,9 +98,9 @@ class SecEnvTorch(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         self._seeds = np.random.SeedSequence(seed)
 
-    def _observe(self, out: StepOutput, robot_obs: Any, attacker_obs: Any) -> TensorDict:
+    def _observe(self, ended: NDArray[np.bool_], robot_obs: Any, attacker_obs: Any) -> TensorDict:
         B, N = self.core.batch_size, self.core.n
-        done = torch.from_numpy(np.asarray(out.done, dtype=bool)).reshape(B, 1)
+        done = torch.from_numpy(np.asarray(ended, dtype=bool)).reshape(B, 1)
         never = torch.zeros_like(done)
 
         def flags(k: int) -> dict[str, torch.Tensor]:
@@ -136,11 +137,9 @@ class SecEnvTorch(EnvBase):
                     mask = entry if mask is None else mask | entry
         if mask is None or not self.core.started or mask.all():
             out = self.core.reset(self._next_seeds(self.core.batch_size))
-            return self._observe(out, out.robot_obs, out.attacker_obs)
+            return self._observe(out.done, out.robot_obs, out.attacker_obs)
         robot_obs, attacker_obs = self.core.reset_entries(mask, self._next_seeds(int(mask.sum())))
-        done = self.core.state.t >= self.core.T
-        stub = StepOutput(robot_obs, attacker_obs, None, None, done)  # type: ignore[arg-type]
-        return self._observe(stub, robot_obs, attacker_obs)
+        return self._observe(self.core.state.t >= self.core.T, robot_obs, attacker_obs)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         B, N = self.core.batch_size, self.core.n
@@ -149,7 +148,7 @@ class SecEnvTorch(EnvBase):
             tensordict["attacker", "action"].detach().numpy(), (B, 1, 3), "attacker"
         )[:, 0]
         out = self.core.step_checked(ra, aa)
-        td = self._observe(out, out.robot_obs, out.attacker_obs)
+        td = self._observe(out.done, out.robot_obs, out.attacker_obs)
         td["robots", "reward"] = torch.from_numpy(out.robot_reward.astype(np.float32))[..., None]
         td["attacker", "reward"] = torch.from_numpy(out.attacker_reward.astype(np.float32)).reshape(
             B, 1, 1
