@@ -208,6 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--greedy", action="store_true", help="the scripted rule, no training")
     ap.add_argument("--curriculum", default="1", help="check-radius factors, in turn")
+    ap.add_argument(
+        "--sb3-defaults",
+        action="store_true",
+        help="SB3's own PPO settings (n_steps 2048, batch 64, 10 epochs) on 8 envs",
+    )
     args = ap.parse_args(argv)
     shaping = tuple(float(w) for w in args.shaping.split(","))
     if len(shaping) not in (3, 4):
@@ -222,17 +227,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     factors = [float(f) for f in args.curriculum.split(",")]
     base = load_plan(args.plan)
-    venv = ProbeVecEnv(scaled(base, factors[0]), args.seed, probe_args)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=64,
-        batch_size=1024,
-        n_epochs=5,
-        ent_coef=args.ent_coef,
-        seed=args.seed,
-        verbose=0,
-    )
+    n_envs = 8 if args.sb3_defaults else 64
+    settings = {} if args.sb3_defaults else {"n_steps": 64, "batch_size": 1024, "n_epochs": 5}
+    venv = ProbeVecEnv(scaled(base, factors[0]), args.seed, probe_args, n_envs)
+    model = PPO("MlpPolicy", venv, ent_coef=args.ent_coef, seed=args.seed, verbose=0, **settings)
     t0, done = time.time(), 0
     print(f"{args.plan}: action {args.action}, features {args.features}, shaping {shaping}")
     stage = 0
@@ -240,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         now = min(int(done * len(factors) / args.steps), len(factors) - 1)
         if now != stage:
             stage = now
-            model.set_env(ProbeVecEnv(scaled(base, factors[stage]), args.seed + stage, probe_args))
+            plan = scaled(base, factors[stage])
+            model.set_env(ProbeVecEnv(plan, args.seed + stage, probe_args, n_envs))
         model.learn(args.every, reset_num_timesteps=False)
         done += args.every
         u, d, i, e = evaluate(
