@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/secenv warmup  # numba compiles the kernels once here, not in the first run's workers
 	touch $(STAMP)
 
 test: $(STAMP)

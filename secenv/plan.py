@@ -35,6 +35,8 @@ from secenv.errors import InputError
 from secenv.outputs import STALE_TEMPORARY_S, atomic_write_text  # noqa: F401 (re-exported)
 from secenv.scenario import (
     CONFIG_DIR,
+    MAX_ITEMS,
+    MAX_ROBOTS,
     Scenario,
     ScenarioError,
     check_digits,
@@ -42,6 +44,7 @@ from secenv.scenario import (
     exists,
     load_scenario,
     load_yaml,
+    no_gc,
     read_input,
     robot_id,
     shipped_path,
@@ -53,6 +56,13 @@ PLAN_SUFFIXES = (".json", ".yaml")
 EventKind = Literal["start", "goal", "coobs", "camera", "regroup"]
 EVENT_KINDS: tuple[str, ...] = ("start", "goal", "coobs", "camera", "regroup")
 BASE = "base"
+#: Most verification events of a plan file, all robots together (with its robots, flows,
+#: regroup tables and trajectories at most :data:`secenv.scenario.MAX_ROBOTS`, legs of all
+#: flows and co-observations of a simple plan at most :data:`secenv.scenario.MAX_ITEMS`),
+#: checked before its entries are read: a file of 40,000 robot entries ran past 120 s, one
+#: robot of 440,000 events took 27 s to load. (The check of a plan's events costs about
+#: 30 us each.)
+MAX_EVENTS = 100_000
 #: Slack (m) of every distance check: plans come from numerical optimizers. A check of radius
 #: ``r`` accepts a robot within ``r + CHECK_TOL`` of its centre (:func:`accepted`), and that one
 #: rule serves the monitor and every proof about it (the audit, the certifier of run-time
@@ -136,9 +146,20 @@ class Plan:
 
     # --- queries ------------------------------------------------------------------------------
     def robot(self, rid: str) -> RobotPlan:
-        for r in self.robots:
-            if r.id == rid:
-                return r
+        """The robot ``rid`` (the first of that id), looked up in an index of
+        :attr:`robots` made again whenever that tuple is replaced (a scan of all robots per
+        lookup made the check of a 1,000-robot plan O(events x robots): 24 s)."""
+        cached = self.__dict__.get("_robot_index")
+        if cached is None or cached[0] is not self.robots:
+            index: dict[str, RobotPlan] = {}
+            for r in self.robots:
+                index.setdefault(r.id, r)
+            cached = (self.robots, index)
+            self.__dict__["_robot_index"] = cached
+        try:
+            return cached[1][rid]
+        except (KeyError, TypeError):  # (an unhashable id cannot name a robot either)
+            pass
         raise KeyError(f"no robot {rid!r} in the plan (robots: {[r.id for r in self.robots]})")
 
     @property
@@ -229,6 +250,9 @@ class Plan:
         if shape:
             return errs + shape
         cams = {c.name: c for c in sc.cameras}
+        # sets for the membership tests of every event (lists made them O(events x robots))
+        known = set(ids)
+        active = {c.name: set(c.times) for c in sc.cameras}
         paths: list[tuple[str, NDArray[np.float64]]] = [
             (f"team {p}", traj[p - 1]) for p in range(1, len(sc.teams) + 1)
         ]
@@ -256,7 +280,7 @@ class Plan:
                     errs.append(f"{at}: time outside [0, {T}]")
                     continue
                 if e.kind in ("coobs", "regroup"):
-                    if e.verifier not in ids or e.verifier == r.id:
+                    if e.verifier not in known or e.verifier == r.id:
                         errs.append(
                             f"{at}: verifier {e.verifier!r} is not another robot of the plan"
                         )
@@ -267,7 +291,7 @@ class Plan:
                     if e.verifier not in cams:
                         errs.append(f"{at}: unknown camera {e.verifier!r}")
                         continue
-                    if e.t not in cams[e.verifier].times:
+                    if e.t not in active[e.verifier]:
                         errs.append(f"{at}: camera {e.verifier!r} is not active at t={e.t}")
                 centre, radius = self.disk(r.id, e)
                 gap = float(np.linalg.norm(pos[e.t] - centre))
@@ -392,6 +416,7 @@ class Plan:
         """Parse a full (``format`` key) or simple plan mapping; does not validate consistency."""
         if not isinstance(data, dict):
             raise PlanError(f"{source}: a plan must be a mapping, got {type(data).__name__}")
+        _check_sizes(data, source)
         scenario = _scenario_of(data, source, base_dir)
         if "format" not in data:
             unknown = set(data) - {"scenario", "trajectories", "coobservations", "metadata"}
@@ -556,6 +581,33 @@ def _check_shipped(scenario: Scenario, metadata: dict[str, Any], source: str) ->
     )
 
 
+def _check_sizes(data: dict[str, Any], source: str) -> None:
+    """The size limits (:data:`MAX_EVENTS`) on a plan mapping's lists, before any entry is
+    read; every one over its limit named."""
+
+    def n(value: Any) -> int:
+        return len(value) if isinstance(value, (list, dict)) else 0
+
+    errors = []
+    for key, limit in (
+        ("trajectories", MAX_ROBOTS),
+        ("robots", MAX_ROBOTS),
+        ("flows", MAX_ROBOTS),
+        ("regroup", MAX_ROBOTS),
+        ("coobservations", MAX_ITEMS),
+    ):
+        if n(data.get(key)) > limit:
+            errors.append(f"{key}: {n(data.get(key)):,} entries, more than the limit {limit:,}")
+    for key, inner, limit in (("robots", "events", MAX_EVENTS), ("flows", "legs", MAX_ITEMS)):
+        entries = data.get(key)
+        if isinstance(entries, list) and len(entries) <= MAX_ROBOTS:
+            total = sum(n(e.get(inner)) for e in entries if isinstance(e, dict))
+            if total > limit:
+                errors.append(f"{key}: {total:,} {inner} in all, more than the limit {limit:,}")
+    if errors:
+        raise PlanError(f"{source}: " + "; ".join(errors))
+
+
 def _strict_int(v: Any, where: str, source: str) -> int:
     """An integer field: ``8.9``, ``"8"`` and ``true`` are refused, not coerced."""
     if isinstance(v, bool) or not isinstance(v, int):
@@ -672,12 +724,13 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
         check_nesting(text, path, PlanError)
         check_digits(text, path, PlanError)
         try:
-            data = json.loads(
-                text,
-                parse_constant=_reject_constant,
-                parse_float=_finite_float,
-                object_pairs_hook=_unique_keys,
-            )
+            with no_gc():
+                data = json.loads(
+                    text,
+                    parse_constant=_reject_constant,
+                    parse_float=_finite_float,
+                    object_pairs_hook=_unique_keys,
+                )
         except json.JSONDecodeError as exc:
             raise PlanError(
                 f"{path}: not valid JSON (truncated or corrupt file?): {exc.msg} at "

@@ -16,6 +16,8 @@ Numbering: teams are numbered from 1 in the order they are listed (as in the the
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import hashlib
 import importlib.resources
 import json
@@ -23,6 +25,7 @@ import math
 import os
 import re
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -58,6 +61,24 @@ MAX_MAGNITUDE = 1e9
 MIN_POSITIVE = 1e-9
 
 
+#: Size limits of a scenario (documented in the README), checked on the file's lists before
+#: any of their items is validated: robots in all (and teams), positions per episode
+#: (horizon x robots), information-field points; vertices of one polygon and of all, regions
+#: (obstacles and forbidden regions together); items of the other lists (co-observations,
+#: waypoints, cameras, the cameras' times together, scripted tasks); a name's characters.
+#: The horizon (10,000 steps) and robots per team (1,000) are bounded in the fields.
+#: (A 5,000-gon obstacle ran past 120 s of planning at --max-iter 20; a plan file with a
+#: camera of 8 million times took 9 s to load, one of 700,000 co-observations 27 s.)
+MAX_ROBOTS = 1_000
+MAX_ROBOT_STEPS = 2_000_000
+MAX_FIELD_POINTS = 1_000_000
+MAX_POLYGON_VERTICES = 1_000
+MAX_VERTICES = 10_000
+MAX_REGIONS = 1_000
+MAX_ITEMS = 10_000
+MAX_NAME = 200
+
+
 def _not_tiny(x: float) -> float:
     if x < MIN_POSITIVE:
         raise ValueError(f"{x:.3g} is too small: give at least {MIN_POSITIVE:g}")
@@ -69,6 +90,7 @@ Point = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
 NonNegInt = Annotated[int, Field(ge=0)]
 Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE), AfterValidator(_not_tiny)]
 NonNeg = Annotated[float, Field(ge=0, le=MAX_MAGNITUDE)]
+Name = Annotated[str, Field(max_length=MAX_NAME)]
 
 
 class ScenarioError(InputError):
@@ -87,7 +109,7 @@ class _Model(BaseModel):
 class Region(_Model):
     """A named convex polygon; vertices are validated and stored counter-clockwise."""
 
-    name: str
+    name: Name
     vertices: Annotated[list[Point], Field(min_length=3)]
 
     @field_validator("vertices")
@@ -126,7 +148,7 @@ class Waypoint(_Model):
 class Camera(_Model):
     """A fixed camera (checkpoint) verifying robots of ``teams`` within ``range`` at ``times``."""
 
-    name: str
+    name: Name
     position: Point
     range: Positive
     times: Annotated[list[NonNegInt], Field(min_length=1)]
@@ -177,7 +199,7 @@ class PoissonTasks(_Model):
 class Attacker(_Model):
     """Which robots may be compromised (``None``: any) and from which step on."""
 
-    robots: list[str] | None = None
+    robots: list[Name] | None = None
     from_time: NonNegInt = 0
 
 
@@ -201,8 +223,8 @@ def _loc(loc: tuple[Any, ...]) -> str:
 class Scenario(_Model):
     """A validated world. Build it with :func:`load_scenario` or :meth:`from_dict`."""
 
-    name: str
-    description: str = ""
+    name: Name
+    description: Annotated[str, Field(max_length=100 * MAX_NAME)] = ""
     bounds: Annotated[list[Point], Field(min_length=2, max_length=2)]
     horizon: Annotated[int, Field(ge=1, le=10_000)]
     dt: Positive = 1.0
@@ -218,6 +240,50 @@ class Scenario(_Model):
     tasks: Annotated[ScriptedTasks | PoissonTasks, Field(discriminator="kind")] | None = None
     attacker: Attacker = Attacker()
     security: Security = Security()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _sizes(cls, data: Any) -> Any:
+        """The size limits on the lists as given, before their items are validated (a
+        list of a million items took seconds to validate, then its checks more)."""
+        if not isinstance(data, dict):
+            return data
+
+        def items(value: Any) -> list[Any]:
+            return value if isinstance(value, list) else []
+
+        errors: list[str] = []
+
+        def over(what: str, n: int, limit: int, unit: str = "items") -> None:
+            if n > limit:
+                errors.append(f"{what}: {n:,} {unit}, more than the limit {limit:,}")
+
+        over("teams", len(items(data.get("teams"))), MAX_ROBOTS, "teams")
+        regions = len(items(data.get("obstacles"))) + len(items(data.get("forbidden")))
+        over("obstacles and forbidden", regions, MAX_REGIONS, "regions")
+        vertices = 0
+        for group in ("obstacles", "forbidden"):
+            for i, reg in enumerate(items(data.get(group))[: MAX_REGIONS + 1]):
+                n = len(items(reg.get("vertices"))) if isinstance(reg, dict) else 0
+                vertices += n
+                over(f"{group}[{i}].vertices", n, MAX_POLYGON_VERTICES, "vertices")
+        over("obstacles and forbidden", vertices, MAX_VERTICES, "vertices in all")
+        for key in ("schedule", "waypoints", "cameras"):
+            over(key, len(items(data.get(key))), MAX_ITEMS)
+        times = sum(
+            len(items(c.get("times")))
+            for c in items(data.get("cameras"))[: MAX_ITEMS + 1]
+            if isinstance(c, dict)
+        )
+        over("cameras", times, MAX_ITEMS, "times in all")
+        tasks, attacker = data.get("tasks"), data.get("attacker")
+        if isinstance(tasks, dict):
+            over("tasks.items", len(items(tasks.get("items"))), MAX_ITEMS)
+        if isinstance(attacker, dict):
+            over("attacker.robots", len(items(attacker.get("robots"))), MAX_ROBOTS, "robots")
+        if errors:
+            raise ValueError("; ".join(errors))
+        return data
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
@@ -244,14 +310,20 @@ class Scenario(_Model):
                         )
         blocked = [("obstacle", r) for r in self.obstacles]
         blocked += [("forbidden region", r) for r in self.forbidden]
-        for i, spec in enumerate(self.teams):
-            for key in ("start", "goal"):
-                p = getattr(spec, key)
-                if not inside(p):
-                    errors.append(f"teams[{i}].{key}: {p} is outside the bounds")
-                for g, reg in blocked:
-                    if reg.polygon().contains(np.asarray(p))[()]:
-                        errors.append(f"teams[{i}].{key}: {p} lies inside {g} {reg.name!r}")
+        ends = [
+            (i, key, getattr(spec, key))
+            for i, spec in enumerate(self.teams)
+            for key in ("start", "goal")
+        ]
+        points = np.asarray([p for _, _, p in ends], dtype=np.float64).reshape(-1, 2)
+        # each region once, all starts and goals at a time (it was a polygon per point)
+        within = [reg.polygon().contains(points) for _, reg in blocked]
+        for k, (i, key, p) in enumerate(ends):
+            if not inside(p):
+                errors.append(f"teams[{i}].{key}: {p} is outside the bounds")
+            for (g, reg), hit in zip(blocked, within, strict=True):
+                if hit[k]:
+                    errors.append(f"teams[{i}].{key}: {p} lies inside {g} {reg.name!r}")
         n_teams = len(self.teams)
         T = self.horizon
         n_robots = sum(t.robots for t in self.teams)
@@ -392,18 +464,18 @@ class Scenario(_Model):
         return self.attacker.robots is None or robot in self.attacker.robots
 
 
-#: Size limits of a scenario (documented in the README): robots in all, positions per
-#: episode (horizon x robots) and information-field points; the horizon (10,000 steps) and
-#: robots per team (1,000) are bounded in the fields themselves.
-MAX_ROBOTS = 1_000
-MAX_ROBOT_STEPS = 2_000_000
-MAX_FIELD_POINTS = 1_000_000
 #: Largest input file read (bytes): scenarios and plans are kilobytes; a bigger file is a
 #: mistake or an attack, refused before it is parsed.
 MAX_INPUT_BYTES = 16 * 2**20
 #: Most YAML/JSON values a document may expand to, aliases counted once per use (an
 #: "alias bomb" of a kilobyte expands to billions).
 MAX_INPUT_NODES = 1_000_000
+#: Most values (scalars, lists and mappings, each alias once) a YAML document may hold,
+#: counted while it is parsed: the parse stops there. Scenarios and configs hold hundreds,
+#: a hand-written plan thousands; a larger plan is a JSON file (``Plan.save``). (A 9.7 MB
+#: YAML list took 31.7 s to parse before the size of its result was refused; the parse of
+#: 100,000 values takes a second or two, with libyaml.)
+MAX_YAML_NODES = 100_000
 #: Deepest nesting of lists and mappings accepted.
 MAX_INPUT_DEPTH = 64
 #: Most digits in a row in an input file: Python refuses to read an integer of more (its
@@ -480,9 +552,47 @@ def read_input(path: str | Path, error: type[Exception], what: str = "file") -> 
         ) from None
 
 
-class _StrictLoader(yaml.SafeLoader):
+class _Bound(Exception):
+    """A YAML document past :data:`MAX_YAML_NODES` values or :data:`MAX_INPUT_DEPTH` levels,
+    found while it is parsed (``what``: the limit, for the message)."""
+
+    def __init__(self, what: str, line: int) -> None:
+        super().__init__(what)
+        self.what, self.line = what, line
+
+
+#: libyaml's parser where PyYAML has it (its wheels do), else PyYAML's own (5 to 10 times
+#: slower): the node counts and the constructors are the same
+_BaseLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _StrictLoader(_BaseLoader):
     """SafeLoader that rejects duplicate mapping keys (PyYAML silently keeps the last one) and
-    reads integers and floats the YAML 1.2 way: no base-60 (``1:00`` is a string, not 60)."""
+    reads integers and floats the YAML 1.2 way: no base-60 (``1:00`` is a string, not 60).
+
+    Its values and their nesting are counted as they are parsed (each node descends once),
+    so a document past :data:`MAX_YAML_NODES` values or :data:`MAX_INPUT_DEPTH` levels stops
+    there (:class:`_Bound`) instead of being parsed whole first."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._nodes = 0
+        self._level = 0
+
+    def descend_resolver(self, current_node: Any, current_index: Any) -> None:
+        self._nodes += 1
+        self._level += 1
+        if self._nodes > MAX_YAML_NODES or self._level > MAX_INPUT_DEPTH:
+            mark = getattr(current_node, "start_mark", None)  # of the list or mapping
+            line = mark.line + 1 if mark is not None else 0
+            if self._nodes > MAX_YAML_NODES:
+                raise _Bound(f"more than {MAX_YAML_NODES:,} values", line)
+            raise _Bound(f"nested deeper than {MAX_INPUT_DEPTH} levels", line)
+        super().descend_resolver(current_node, current_index)
+
+    def ascend_resolver(self) -> None:
+        self._level -= 1
+        super().ascend_resolver()
 
 
 # YAML 1.1's implicit int and float resolvers, minus their sexagesimal alternatives
@@ -572,9 +682,9 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 
 
 def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file strictly (duplicate keys rejected; size, expansion and nesting
-    bounded: :data:`MAX_INPUT_BYTES`, :data:`MAX_INPUT_NODES`, :data:`MAX_INPUT_DEPTH`);
-    errors carry line and column."""
+    """Parse a YAML file strictly (duplicate keys rejected; size, values, expansion and
+    nesting bounded: :data:`MAX_INPUT_BYTES`, :data:`MAX_YAML_NODES` (while parsing),
+    :data:`MAX_INPUT_NODES`, :data:`MAX_INPUT_DEPTH`); errors carry line and column."""
     path = Path(path)
     text = read_input(path, ScenarioError, "YAML file")
     check_nesting(text, path, ScenarioError)
@@ -582,7 +692,8 @@ def load_yaml(path: str | Path) -> Any:
     loader = None
     try:
         loader = _StrictLoader(text)
-        node = loader.get_single_node()
+        with no_gc():
+            node = loader.get_single_node()
         if node is None:
             return None
         if _depth(node) > MAX_INPUT_DEPTH:
@@ -592,9 +703,14 @@ def load_yaml(path: str | Path) -> Any:
                 f"{path}: expands to more than {MAX_INPUT_NODES:,} values (YAML aliases "
                 "'*name' reused too often?)"
             )
-        return loader.construct_document(node)
+        with no_gc():
+            return loader.construct_document(node)
+    except _Bound as exc:
+        at = f" (in the list or mapping of line {exc.line:,})" if exc.line else ""
+        hint = " (a large plan is a JSON file)" if exc.what.startswith("more") else ""
+        raise ScenarioError(f"{path}: {exc.what}{at}, the limit of a YAML file{hint}") from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+        raise ScenarioError(f"{path}: malformed YAML: {exc}{_snippet(exc, text)}") from None
     except RecursionError:
         raise ScenarioError(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels") from None
     finally:
@@ -602,10 +718,64 @@ def load_yaml(path: str | Path) -> Any:
             loader.dispose()
 
 
+#: per byte: 1 for a digit or ``_``, else 0 (:func:`check_digits`)
+_DIGIT_OR_UNDERSCORE = np.zeros(256, dtype=np.int8)
+_DIGIT_OR_UNDERSCORE[[*range(0x30, 0x3A), 0x5F]] = 1
+#: per byte: +1 for ``[`` and ``{``, -1 for ``]`` and ``}`` (:func:`check_nesting`)
+_BRACKET_STEP = np.zeros(256, dtype=np.int8)
+_BRACKET_STEP[[0x5B, 0x7B]] = 1
+_BRACKET_STEP[[0x5D, 0x7D]] = -1
+
+
+def _snippet(exc: yaml.YAMLError, text: str) -> str:
+    """The lines a YAML error points at (where it was, what was found), each with a caret
+    under its column, where the error does not show them itself (libyaml's marks hold no
+    text; PyYAML's own parser shows them)."""
+    out, seen = "", set()
+    for mark in (getattr(exc, "context_mark", None), getattr(exc, "problem_mark", None)):
+        if mark is None or getattr(mark, "buffer", None) is not None:
+            continue
+        if (mark.line, mark.column) in seen:
+            continue
+        seen.add((mark.line, mark.column))
+        start = 0
+        for _ in range(mark.line):  # the start of its line, without splitting the text
+            start = text.find("\n", start) + 1
+            if start == 0:
+                break
+        else:
+            end = text.find("\n", start)
+            line = text[start : end if end >= 0 else len(text)]
+            lo = max(0, mark.column - 40)
+            out += f"\n    {line[lo : lo + 80]}\n    {' ' * (mark.column - lo)}^"
+    return out
+
+
+@contextlib.contextmanager
+def no_gc() -> Iterator[None]:
+    """Python's cyclic garbage collector paused for the block: parsing makes millions of
+    lists and dicts and no cycles, and each collection it set off walked all of them again
+    (half the time of a 16 MiB JSON file)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def check_digits(text: str, path: str | Path, error: type[Exception]) -> None:
     """Refuse a number of more than :data:`MAX_INPUT_DIGITS` digits (in a row) before a
     parser sees it; the message gives its line. Linear in the text: a run is tried once, at
-    its first digit."""
+    its first digit, and only when a window of that many digits or underscores exists."""
+    b = np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    run = MAX_INPUT_DIGITS + 1
+    if b.size < run:
+        return
+    counts = np.cumsum(_DIGIT_OR_UNDERSCORE[b], dtype=np.int32)
+    if counts[run - 1] < run and not np.any(counts[run:] - counts[:-run] == run):
+        return  # no run that long: the common case, in a tenth of a second for 16 MiB
     # digits in a row, YAML's underscores between them allowed (``1_000`` is an integer there)
     m = re.search(rf"(?<![0-9_])[0-9](?:_*[0-9]){{{MAX_INPUT_DIGITS}}}", text)
     if m is not None:
@@ -625,8 +795,7 @@ def check_nesting(text: str, path: str | Path, error: type[Exception]) -> None:
     style), before a recursive parser sees it. Brackets inside strings count too: an
     over-estimate, which only matters for files no one writes."""
     b = np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
-    step = (b == 0x5B).astype(np.int32) + (b == 0x7B) - (b == 0x5D) - (b == 0x7D)
-    if int(np.cumsum(step).max(initial=0)) > MAX_INPUT_DEPTH:
+    if int(np.cumsum(_BRACKET_STEP[b], dtype=np.int32).max(initial=0)) > MAX_INPUT_DEPTH:
         raise error(f"{path}: nested deeper than {MAX_INPUT_DEPTH} levels")
 
 

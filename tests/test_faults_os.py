@@ -750,3 +750,302 @@ def test_large_cells_run_in_chunks_of_bounded_memory_with_the_same_metrics(monke
     np.testing.assert_equal(metrics(chunked[0]), metrics(whole[0]))
     np.testing.assert_equal(metrics(cell), metrics(one))
     assert chunked[0].example.seed == whole[0].example.seed == cell.example.seed
+
+
+# --- 5. bounded parse work: values, list lengths and vertices limited before the work ----
+def _big_yaml(shape: str, path: Path) -> Path:
+    """A YAML file of ``shape`` near the size limit: the issue's 9.7 MB list (it took 31.7 s
+    to parse before its size was refused; 154 s and 2 GB here), scripted tasks (267 s,
+    1.6 GB) and a 16 MiB flow list of 8 million integers."""
+    text = SCENARIO.read_text()
+    if shape == "list-9.7MB":
+        text += "\nextra: [" + "[1.0, 2.0], " * 808_000 + "]\n"
+    elif shape == "tasks-9.7MB":
+        text += (
+            "\ntasks:\n  kind: scripted\n  items:\n"
+            + "    - {t: 1, position: [1.0, 1.0]}\n" * 280_000
+        )
+    else:
+        n = (16 * 2**20 - 64) // 2
+        text = "a: [" + "1," * n + "1]\n"
+    path.write_text(text)
+    assert 9.5e6 < path.stat().st_size <= 16 * 2**20
+    return path
+
+
+@pytest.mark.parametrize("shape", ["list-9.7MB", "tasks-9.7MB", "ints-16MiB"])
+def test_a_yaml_near_the_size_limit_is_refused_in_seconds(tmp_path, shape):
+    path = _big_yaml(shape, tmp_path / "s.yaml")
+    code, err, elapsed = _bounded(lambda: main(["audit", str(path)]), timeout=20)
+    # about 1 s here (the values are counted as they are parsed, with libyaml; the size
+    # checks on the text take a tenth of a second)
+    assert code == 2 and elapsed < 6.0, (code, elapsed, err)
+    _one_line_error(err, str(path), "more than 100,000 values", "the limit of a YAML file")
+
+
+def test_yaml_values_are_counted_as_they_are_parsed(tmp_path, monkeypatch):
+    """Exactly the limit is accepted, one more is refused, before anything is constructed;
+    an alias is not parsed again (its expansion is bounded apart, MAX_INPUT_NODES)."""
+    import secenv.scenario as sc
+
+    monkeypatch.setattr(sc, "MAX_YAML_NODES", 9)
+    path = tmp_path / "c.yaml"
+    path.write_text("a: [1, 2, 3]\nb: &x {c: 4}\n")  # root, a, list, 1, 2, 3, b, map, c, 4
+    with pytest.raises(InputError, match=r"more than 9 values \(in the list or mapping of line 2"):
+        sc.load_yaml(path)
+    monkeypatch.setattr(sc, "MAX_YAML_NODES", 10)
+    assert sc.load_yaml(path) == {"a": [1, 2, 3], "b": {"c": 4}}
+    path.write_text("a: [1, 2, 3]\nb: &x {c: 4}\nd: *x\n")  # and d: 11
+    with pytest.raises(InputError, match="more than 10 values"):
+        sc.load_yaml(path)
+    monkeypatch.setattr(sc, "MAX_YAML_NODES", 11)
+    assert sc.load_yaml(path)["d"] == {"c": 4}
+    constructed = []
+    monkeypatch.setattr(sc._StrictLoader, "construct_document", lambda *a: constructed.append(a))
+    monkeypatch.setattr(sc, "MAX_YAML_NODES", 10)
+    with pytest.raises(InputError, match="more than 10 values"):
+        sc.load_yaml(path)
+    assert constructed == []  # refused while it was parsed
+
+
+def test_block_nesting_is_refused_as_it_is_parsed(tmp_path):
+    """``- - - ... 1`` nests a list per two characters, which no bracket count sees."""
+    path = tmp_path / "c.yaml"
+    path.write_text("- " * 100_000 + "1\n")
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match="nested deeper than 64 levels"):
+        load_scenario(path)
+    assert time.perf_counter() - t0 < 1.0
+
+
+def _scenario_dict() -> dict:
+    import yaml
+
+    return yaml.safe_load(SCENARIO.read_text())
+
+
+def _square(x: float, y: float, name: str) -> dict:
+    return {"name": name, "vertices": [[x, y], [x + 0.1, y], [x + 0.1, y + 0.1], [x, y + 0.1]]}
+
+
+def _gon(n: int) -> list[list[float]]:
+    import math
+
+    return [
+        [4 + math.cos(2 * math.pi * k / n), 3.7 + 0.7 * math.sin(2 * math.pi * k / n)]
+        for k in range(n)
+    ]
+
+
+SIZE_EDITS = [  # (id, edit of the scenario mapping, message)
+    (
+        "polygon-5000-vertices",  # the issue's case: it planned past 120 s at --max-iter 20
+        lambda d: d["obstacles"][0].update(vertices=_gon(5000)),
+        "obstacles[0].vertices: 5,000 vertices, more than the limit 1,000",
+    ),
+    (
+        "vertices-in-all",
+        lambda d: d.update(
+            forbidden=[{"name": f"f{i}", "vertices": _gon(1000)} for i in range(11)]
+        ),
+        "obstacles and forbidden: 11,004 vertices in all, more than the limit 10,000",
+    ),
+    (
+        "regions",
+        lambda d: d.update(forbidden=[_square(0.1, 0.1, f"f{i}") for i in range(1000)]),
+        "obstacles and forbidden: 1,001 regions, more than the limit 1,000",
+    ),
+    (
+        "teams",
+        lambda d: d.update(teams=d["teams"] * 334),
+        "teams: 1,002 teams, more than the limit 1,000",
+    ),
+    (
+        "schedule-1M",
+        lambda d: d.update(schedule=d["schedule"] * 333_334),
+        "schedule: 1,000,002 items, more than the limit 10,000",
+    ),
+    (
+        "waypoints",
+        lambda d: d.update(waypoints=[{"team": 1, "position": [1, 1], "window": [0, 5]}] * 10_001),
+        "waypoints: 10,001 items",
+    ),
+    (
+        "camera-times-1M",
+        lambda d: d["cameras"][0].update(times=[8] * 1_000_000),
+        "cameras: 1,000,000 times in all, more than the limit 10,000",
+    ),
+    (
+        "tasks",
+        lambda d: d.update(
+            tasks={"kind": "scripted", "items": [{"t": 1, "position": [1, 1]}] * 10_001}
+        ),
+        "tasks.items: 10,001 items",
+    ),
+    (
+        "attacker-robots",
+        lambda d: d["attacker"].update(robots=["robot_1_1"] * 1001),
+        "attacker.robots: 1,001 robots, more than the limit 1,000",
+    ),
+    (
+        "name-1MB",
+        lambda d: d["forbidden"][0].update(name="z" * 10**6),
+        "forbidden.0.name: String should have at most 200 characters",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"), [c[1:] for c in SIZE_EDITS], ids=[c[0] for c in SIZE_EDITS]
+)
+def test_scenario_lists_are_bounded_before_their_items_are_checked(edit, message):
+    from secenv.scenario import Scenario
+
+    data = _scenario_dict()
+    edit(data)
+
+    def load() -> int:
+        Scenario.from_dict(data, "s.yaml")
+        return 0
+
+    code, err, elapsed = _bounded(load, timeout=30)
+    assert code == 2 and elapsed < 1.0, (code, elapsed, err)
+    assert message.replace("forbidden.0", "forbidden[0]") in err, err
+    assert max(len(x) for x in err.splitlines()) < 300  # not the million names or items
+
+
+def test_a_5000_gon_obstacle_is_refused_by_plan_at_once(tmp_path):
+    path = tmp_path / "s.yaml"
+    text = SCENARIO.read_text().replace(ZONE1, str(_gon(5000)), 1)
+    path.write_text(text)
+    out = tmp_path / "p.json"
+    code, err, elapsed = _bounded(
+        lambda: main(["plan", str(path), "--max-iter", "20", "-o", str(out)])
+    )
+    assert code == 2 and elapsed < 5.0, (code, elapsed, err)
+    assert err.startswith("error: ") and "Traceback" not in err
+    assert "obstacles[0].vertices: 5,000 vertices, more than the limit 1,000" in err
+    assert not out.exists()
+
+
+def _plan_dict() -> dict:
+    import json
+
+    data = json.loads(UNSECURED.read_text())
+    data.pop("digest", None)
+    return data
+
+
+def _events(data: dict, n: int) -> None:
+    r = data["robots"][0]
+    coobs = next(e for e in r["events"] if e["kind"] == "coobs")
+    r["events"] = [r["events"][0], *[coobs] * n, r["events"][-1]]
+
+
+PLAN_SIZE_EDITS = [  # (id, edit of the plan mapping, message)
+    (
+        "robots-40000",  # ran past 120 s
+        lambda d: d.update(robots=d["robots"] * 13_334),
+        "robots: 40,002 entries, more than the limit 1,000",
+    ),
+    (
+        "events-300000",  # 440,000 took 27 s to load, and were accepted
+        lambda d: _events(d, 300_000),
+        "events in all, more than the limit 100,000",
+    ),
+    (
+        "flows-400000",  # 46 s
+        lambda d: d.update(flows=[{"robot": "robot_1_1", "legs": [[1, 0, 20]]}] * 400_000),
+        "flows: 400,000 entries, more than the limit 1,000",
+    ),
+    (
+        "legs",
+        lambda d: d.update(flows=[{"robot": "robot_1_1", "legs": [[1, 0, 20]] * 10_001}]),
+        "flows: 10,001 legs in all, more than the limit 10,000",
+    ),
+    (
+        "regroup-280000",  # 15 s, and a message of 280,000 lines
+        lambda d: d.update(regroup={str(k): [0] * 21 for k in range(280_000)}),
+        "regroup: 280,000 entries, more than the limit 1,000",
+    ),
+    (
+        "trajectories",
+        lambda d: d.update(trajectories=d["trajectories"] * 334),
+        "trajectories: 1,002 entries, more than the limit 1,000",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"), [c[1:] for c in PLAN_SIZE_EDITS], ids=[c[0] for c in PLAN_SIZE_EDITS]
+)
+def test_plan_lists_are_bounded_before_their_entries_are_read(tmp_path, edit, message):
+    import json
+
+    data = _plan_dict()
+    edit(data)
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(data, separators=(",", ":")))
+    assert path.stat().st_size < 16 * 2**20
+    code, err, elapsed = _bounded(lambda: main(["audit", str(path)]), timeout=30)
+    # about 1 to 2 s here: the JSON parse of 16 MiB with its checks of keys and numbers
+    assert code == 2 and elapsed < 6.0, (code, elapsed, err)
+    _one_line_error(err, str(path), message)
+
+
+def test_a_plan_at_the_size_limits_is_checked_in_seconds():
+    """1,000 robots with 100 events each (the limits): every event's verifier and disk were
+    found by a scan of all robots and a list, O(events x robots): 7.4 s for the check
+    (24 s of 33 s to load its file), 1.1 s now."""
+    import numpy as np
+
+    from secenv.plan import Plan
+    from secenv.scenario import Scenario
+
+    T = 99
+    sc = Scenario.from_dict(
+        {
+            "name": "limits",
+            "bounds": [[-1, 0], [11, 10]],
+            "horizon": T,
+            "v_max": 1.0,
+            "d_max": 2.0,
+            "teams": [{"start": [p, 0.5], "goal": [p, 9.5], "robots": 100} for p in range(10)],
+            "schedule": [
+                {"teams": [a, a + 1], "t": t} for t in range(1, T) for a in (1, 3, 5, 7, 9)
+            ],
+        }
+    )
+    line = np.linspace(0.5, 9.5, T + 1)
+    plan = Plan.from_simple(sc, [np.stack([np.full(T + 1, p), line], 1) for p in range(10)])
+    assert sum(len(r.events) for r in plan.robots) == 100_000
+    t0 = time.perf_counter()
+    assert plan.check() == []
+    assert time.perf_counter() - t0 < 4.0
+
+
+def test_robot_lookups_follow_the_robots_of_the_plan():
+    import dataclasses
+
+    plan = load_plan(UNSECURED)
+    first = plan.robots[0]
+    assert plan.robot(first.id) is first
+    other = dataclasses.replace(first, team=2)
+    plan.robots = (other, first, *plan.robots[1:])  # replaced: looked up again; first wins
+    assert plan.robot(first.id) is other
+    with pytest.raises(KeyError, match="no robot 'nobody'"):
+        plan.robot("nobody")
+    with pytest.raises(KeyError, match="no robot"):
+        plan.robot(["not", "hashable"])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("digits", [4300, 4301])
+def test_the_digit_limit_is_exact_with_the_fast_check(tmp_path, digits):
+    path = tmp_path / "c.yaml"
+    path.write_text("a: 1\nb: " + "_".join("9" * digits) + "\n")
+    if digits <= 4300:
+        with pytest.raises(InputError, match="unknown training settings"):  # read, then refused
+            TrainingConfig.load(path)
+    else:
+        with pytest.raises(InputError, match="line 2: a number of 4,301 digits"):
+            TrainingConfig.load(path)

@@ -1,7 +1,7 @@
 """``secenv`` command line: one module per command, each a :class:`secenv.contracts.Command`.
 
 The library's commands are ``show``, ``audit``, ``plan``, ``evaluate``, ``record``,
-``scenarios`` and ``list``; installed packages add theirs through
+``scenarios``, ``list`` and ``warmup``; installed packages add theirs through
 :data:`secenv.registry.commands` (this project's ``baselines`` adds ``train`` and ``demo``).
 Planners, attackers and defenders come from :mod:`secenv.registry`, so the command line names
 none of them.
@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from secenv import registry
-from secenv.cli import audit, evaluate, listing, plan, record, scenarios, show
+from secenv.cli import audit, evaluate, listing, plan, record, scenarios, show, warmup
 from secenv.cli.common import load_any, plan_names
 from secenv.errors import (
     EXIT_INPUT,
@@ -37,6 +37,7 @@ BUILTIN = {
     "evaluate": evaluate.COMMAND,
     "record": record.COMMAND,
     "list": listing.COMMAND,
+    "warmup": warmup.COMMAND,
 }
 
 EPILOG = (

@@ -25,6 +25,7 @@ from secenv.evaluate.metrics import Cell, cell_metrics, with_service_ratios
 from secenv.evaluate.rollout import Runs, merge, run_batch
 from secenv.plan import Plan
 from secenv.security import audit
+from secenv.warmup import ensure_cached
 
 if TYPE_CHECKING:
     from concurrent.futures import ProcessPoolExecutor
@@ -169,6 +170,9 @@ def _process_pool(tasks: list[_Task], workers: int) -> Generator[tuple[int, Runs
                 f"attacker factory {t.factory!r} cannot be sent to worker processes ({exc}); "
                 "use a class or a module-level function, or backend='serial'"
             ) from None
+    # a cold numba cache is filled here, once, rather than by every worker at the same time
+    # (interruptible: before the workers start); a warm one costs a look at its index files
+    ensure_cached()
     pool = executor(min(workers, len(tasks)))
     try:
         with _interrupts_deferred():  # the submits start the worker processes
@@ -234,7 +238,8 @@ def _ray_pool(tasks: list[_Task], workers: int) -> Generator[tuple[int, Runs], N
             "backend 'ray' needs Ray, which is not installed: pip install -e '.[ray]'"
         ) from None
     started = not ray.is_initialized()
-    if started:
+    if started:  # a local Ray: its workers share this machine's numba cache
+        ensure_cached()
         ray.init(
             num_cpus=workers,
             include_dashboard=False,
