@@ -23,7 +23,7 @@ Either way, :meth:`SecEnvParallel.alarms` gives this step's alarms in readable f
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, cast
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -36,6 +36,9 @@ from secenv.env.layout import ObservationLayout
 from secenv.errors import check_int
 from secenv.plan import Plan
 from secenv.scenario import Scenario
+
+if TYPE_CHECKING:
+    from secenv.env.homogeneous import HomogeneousParallel
 
 ATTACKER = "attacker"
 #: the ``infos=`` options (see the module docstring)
@@ -317,18 +320,31 @@ class SecEnvParallel(ParallelEnv):
 
 
 def parallel_env(
-    scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
-) -> SecEnvParallel:
-    """The PettingZoo parallel env (see :mod:`secenv.env.batched` for the options)."""
-    return SecEnvParallel(scenario, plan, **options)
+    scenario: Scenario | str | None = None,
+    plan: Plan | str | None = None,
+    *,
+    homogeneous: bool = False,
+    **options: Any,
+) -> SecEnvParallel | HomogeneousParallel:
+    """The PettingZoo parallel env (see :mod:`secenv.env.batched` for the options);
+    ``homogeneous=True``: one observation and one action space for every agent, padded
+    (:mod:`secenv.env.homogeneous`)."""
+    from secenv.env.homogeneous import padded_if
+
+    return padded_if(homogeneous, SecEnvParallel(scenario, plan, **options))
 
 
 def env(
-    scenario: Scenario | str | None = None, plan: Plan | str | None = None, **options: Any
+    scenario: Scenario | str | None = None,
+    plan: Plan | str | None = None,
+    *,
+    homogeneous: bool = False,
+    **options: Any,
 ) -> Any:
     """The AEC version, through PettingZoo's ``parallel_to_aec`` conversion, with each action
     checked at its agent's own turn (the conversion buffers actions, so the parallel env
-    would see a bad one only at the last agent's turn)."""
+    would see a bad one only at the last agent's turn); ``homogeneous`` as in
+    :func:`parallel_env`."""
     from pettingzoo.utils.conversions import parallel_to_aec
     from pettingzoo.utils.wrappers import BaseWrapper
 
@@ -337,7 +353,8 @@ def env(
             agent = self.agent_selection
             dead = self.terminations.get(agent) or self.truncations.get(agent)
             if action is not None and not dead:
-                check_agent_action(action, agent, 3 if agent == ATTACKER else 2)
+                check_agent_action(action, agent, self.action_space(agent).shape[0])
             super().step(action)
 
-    return CheckedAEC(parallel_to_aec(parallel_env(scenario, plan, **options)))
+    par = parallel_env(scenario, plan, homogeneous=homogeneous, **options)
+    return CheckedAEC(parallel_to_aec(par))
