@@ -1049,3 +1049,87 @@ def test_the_digit_limit_is_exact_with_the_fast_check(tmp_path, digits):
     else:
         with pytest.raises(InputError, match="line 2: a number of 4,301 digits"):
             TrainingConfig.load(path)
+
+
+# --- 6. env budgets against memory; seeds in our words ----------------------------------------
+def test_a_batch_larger_than_memory_is_refused_before_it_is_allocated():
+    """``BatchedEnv(batch_size=10**9)`` was accepted, then allocated until memory ran out
+    (here: a MemoryError under the child's 1 GiB allowance, exit 4)."""
+    from secenv.env.attacker import AttackerVecEnv
+    from secenv.env.batched import BatchedEnv
+
+    plan = load_plan(UNSECURED)
+    for make in (
+        lambda: BatchedEnv(plan=plan, batch_size=10**9),
+        lambda: AttackerVecEnv(10**9, plan=plan),
+    ):
+
+        def build(make=make) -> int:
+            make()
+            return 0
+
+        code, err, elapsed = _bounded(build)
+        assert code == 2 and elapsed < 2.0, (code, elapsed, err)
+        _one_line_error(err, "batch_size 1,000,000,000 needs about 3.6 TiB", "bytes per entry")
+        assert "at most" in err and "entries fit" in err
+
+
+def test_the_batch_estimate_is_checked_against_the_memory_there_is(monkeypatch):
+    import secenv.env.batched as batched
+
+    plan = load_plan(UNSECURED)
+    per_entry = batched.BYTES_PER_VALUE * (3 * 27 + 82)
+    monkeypatch.setattr(batched, "_memory_bytes", lambda: 50 * per_entry)
+    assert batched.BatchedEnv(plan=plan, batch_size=50).batch_size == 50
+    with pytest.raises(InputError, match=r"batch_size 51 needs .*; at most 50 entries fit"):
+        batched.BatchedEnv(plan=plan, batch_size=51)
+    monkeypatch.setattr(batched, "_memory_bytes", lambda: None)  # unknown: not checked
+    assert batched.BatchedEnv(plan=plan, batch_size=51).batch_size == 51
+
+
+def _seeded(entry: str):
+    """A function seed -> None that seeds an env through ``entry``."""
+    import secenv
+    from secenv.env.attacker import AttackerEnv, AttackerVecEnv
+
+    plan = load_plan(UNSECURED)
+    if entry == "pettingzoo-reset":
+        env = secenv.parallel_env(plan=plan)
+        return lambda s: env.reset(seed=s)
+    if entry == "gymnasium-reset":
+        single = AttackerEnv(plan=plan)
+        return lambda s: single.reset(seed=s)
+    if entry == "vecenv-seed":
+        vec = AttackerVecEnv(2, plan=plan)
+        return lambda s: vec.seed(s)
+    if entry == "vecenv-init":
+        return lambda s: AttackerVecEnv(2, plan=plan, seed=s)
+    from secenv.env.batched import BatchedEnv
+
+    batch = BatchedEnv(plan=plan, batch_size=1)
+    return lambda s: batch.reset([s])
+
+
+SEED_ENTRIES = [
+    "pettingzoo-reset",
+    "gymnasium-reset",
+    "vecenv-seed",
+    "vecenv-init",
+    "batched-reset",
+]
+
+
+@pytest.mark.parametrize("entry", SEED_ENTRIES)
+def test_bad_seeds_are_refused_in_our_words(entry):
+    """-1 and 3.5 ended in numpy's "expected non-negative integer" and "SeedSequence expects
+    int or sequence of ints for entropy"."""
+    seed = _seeded(entry)
+    for bad, shown in ((-1, "-1"), (3.5, "3.5"), (True, "True"), ("7", "'7'")):
+        with pytest.raises(
+            InputError,
+            match=r"seeds? must be (None or an integer >= 0|non-negative integers or None)",
+        ) as err:
+            seed(bad)
+        assert str(err.value).endswith(f"got {shown}")
+    seed(0)
+    seed(2**70)  # numpy's seeds are integers of any size

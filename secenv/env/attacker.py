@@ -32,6 +32,7 @@ from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
 from secenv.plan import Plan
 from secenv.scenario import Scenario
+from secenv.sim.seeding import check_seed
 
 
 def _spaces(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
@@ -106,6 +107,7 @@ class AttackerEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[NDArray[np.float32], dict]:
+        seed = check_seed(seed)
         super().reset(seed=seed)
         if seed is None:
             seed = int(self.np_random.integers(2**31))
@@ -203,7 +205,7 @@ class AttackerVecEnv(InProcessVecEnv):
         self._robot_obs: NDArray[np.float32] | None = None
         obs, act = _spaces(self._env)
         super().__init__(num_envs, obs, act)
-        self._seed_seq = np.random.SeedSequence(seed)
+        self._seed_seq = np.random.SeedSequence(check_seed(seed))
         self._actions: NDArray[np.float64] | None = None
         self._episode_return = np.zeros(num_envs)
         self._episode_len = np.zeros(num_envs, dtype=np.int64)
@@ -212,7 +214,7 @@ class AttackerVecEnv(InProcessVecEnv):
         return [int(s.generate_state(1)[0]) for s in self._seed_seq.spawn(k)]
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        self._seed_seq = np.random.SeedSequence(seed)
+        self._seed_seq = np.random.SeedSequence(check_seed(seed))
         return [seed] * self.num_envs
 
     def reset(self) -> NDArray[np.float32]:

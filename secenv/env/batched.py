@@ -244,6 +244,7 @@ class BatchedEnv:
         self.state_layout = state_layout(self.plan, self.max_tasks)
         self.robot_obs_dim = self.robot_layout.size
         self.attacker_obs_dim = self.attacker_layout.size
+        _check_memory(self.batch_size, self.n, self.robot_obs_dim, self.attacker_obs_dim)
         self._state: SimState | None = None  # read through :attr:`state`
         self.engaged = np.zeros(self.batch_size, dtype=bool)
         #: ``(B, N)`` the CBF filter changed the robot's command in the last step (None before)
@@ -597,6 +598,51 @@ def _check_options(**options: Any) -> None:
             ) from None
     for name in ("attacker_shaping", "info_reward"):
         check_number(name, options[name], 0.0)
+
+
+#: Bytes a batch entry takes per observation value (robots' and attacker's) in a step: the
+#: measured peaks (reset and three steps) were 12 to 19 on the shipped plans, with the state,
+#: tasks and rewards.
+BYTES_PER_VALUE = 24
+
+
+def _check_memory(batch_size: int, n: int, robot_dim: int, attacker_dim: int) -> None:
+    """``batch_size`` entries within this machine's memory, estimated before any batch array
+    is made (``BatchedEnv(batch_size=10**9)`` was accepted and allocated until it failed)."""
+    per_entry = BYTES_PER_VALUE * (n * robot_dim + attacker_dim)
+    need, have = batch_size * per_entry, _memory_bytes()
+    if have is not None and need > have:
+        raise ConfigError(
+            f"batch_size {batch_size:,} needs about {_size(need)} ({per_entry:,} bytes per "
+            f"entry: {n} robots x {robot_dim} + {attacker_dim} observation values), more than "
+            f"the {_size(have)} of memory here; at most {have // per_entry:,} entries fit"
+        )
+
+
+def _memory_bytes() -> int | None:
+    """This machine's memory (its cgroup's limit where lower), ``None`` where unknown."""
+    import os
+
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+    try:
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as fh:
+            limit = fh.read().strip()
+        if limit.isdigit():
+            total = min(total, int(limit))
+    except OSError:
+        pass
+    return total
+
+
+def _size(n: float) -> str:
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:,.0f} {unit}" if unit == "bytes" else f"{n:,.1f} {unit}"
+        n /= 1024
+    raise AssertionError  # pragma: no cover
 
 
 def _steps_to_go(budget: Array, active: NDArray[np.bool_], step: float) -> Array:

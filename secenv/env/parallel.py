@@ -36,6 +36,7 @@ from secenv.env.layout import ObservationLayout
 from secenv.errors import check_int
 from secenv.plan import Plan
 from secenv.scenario import Scenario
+from secenv.sim.seeding import check_seed
 
 if TYPE_CHECKING:
     from secenv.env.homogeneous import HomogeneousParallel
@@ -134,7 +135,7 @@ class SecEnvParallel(ParallelEnv):
         seeded reset (Gymnasium's convention: seed once, every later episode follows from it),
         or draws fresh entropy when the env was never seeded."""
         if seed is not None:
-            self._seeds = np.random.default_rng(seed)
+            self._seeds = np.random.default_rng(check_seed(seed))
         elif self._seeds is not None:
             seed = int(self._seeds.integers(2**32))
         else:

@@ -36,6 +36,7 @@ from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv
 from secenv.plan import Plan
 from secenv.scenario import Scenario
+from secenv.sim.seeding import check_seed
 
 
 class SecEnvTorch(EnvBase):
@@ -90,13 +91,13 @@ class SecEnvTorch(EnvBase):
             attacker=done((B, 1)),
             shape=(B,),
         )
-        self._seeds = np.random.SeedSequence(seed)
+        self._seeds = np.random.SeedSequence(check_seed(seed))
 
     def _next_seeds(self, k: int) -> list[int]:
         return [int(s.generate_state(1)[0]) for s in self._seeds.spawn(k)]
 
     def _set_seed(self, seed: int | None) -> None:
-        self._seeds = np.random.SeedSequence(seed)
+        self._seeds = np.random.SeedSequence(check_seed(seed))
 
     def _observe(self, ended: NDArray[np.bool_], robot_obs: Any, attacker_obs: Any) -> TensorDict:
         B, N = self.core.batch_size, self.core.n

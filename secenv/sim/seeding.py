@@ -22,6 +22,21 @@ _MIX2 = np.uint64(0x94D049BB133111EB)
 _MASK = (1 << 64) - 1
 
 
+def check_seed(seed: object, name: str = "seed") -> int | None:
+    """``seed`` as an episode seed: ``None`` (fresh entropy) or an integer >= 0, numpy's
+    seeds (a ``ConfigError`` naming what is accepted; numpy said "expected non-negative
+    integer" for -1 and "SeedSequence expects int or sequence of ints" for 3.5)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
+        return int(seed)
+    from secenv.errors import ConfigError, short_repr
+
+    raise ConfigError(
+        f"{name} must be None or an integer >= 0 (numpy's seeds), got {short_repr(seed)}"
+    )
+
+
 def normalize_seeds(seeds: Sequence[int | None]) -> list[int]:
     """Non-negative integer seeds; ``None`` becomes fresh OS entropy (so it can be recorded)."""
     out = []
@@ -32,7 +47,9 @@ def normalize_seeds(seeds: Sequence[int | None]) -> list[int]:
         elif isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0:
             out.append(int(s))
         else:
-            raise ValueError(f"seeds must be non-negative integers or None, got {s!r}")
+            from secenv.errors import ConfigError, short_repr
+
+            raise ConfigError(f"seeds must be non-negative integers or None, got {short_repr(s)}")
     return out
 
 
