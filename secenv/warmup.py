@@ -12,12 +12,22 @@ library gives it and writes the cache; later processes, pool workers included, l
 Two places use it: ``make venv`` runs ``secenv warmup`` once after installing, and the process
 and Ray pools of :func:`secenv.evaluate.evaluate` call :func:`ensure_cached` before they start
 their workers, so that a pool on a cache nobody warmed compiles once, in the parent, rather
-than once per worker at the same time. Measured in one run (``secenv evaluate
-configs/plans/thesis_4_5_1_admm.json --episodes 200``, 2 workers, each on a fresh
-``NUMBA_CACHE_DIR``, this repository's 2-core machine under a load of 4 to 6): before, the first
-run took 74.4 s and the second 22.8 s; with the pool's :func:`ensure_cached` alone 48.7 s and
-20.2 s; after ``secenv warmup`` (25.4 s, at install) the first run took 15.7 s and the second
-19.0 s: the first run is a warm one.
+than once per worker at the same time. Measured by ``benchmarks/cold_start.py`` (``secenv
+evaluate configs/plans/thesis_4_5_1_admm.json --episodes 200``, 2 workers, each case on a fresh
+``NUMBA_CACHE_DIR``; "before" is the code without this module) on this repository's shared
+2-core machine, three runs on 2026-12-22, each column one run (the load varied):
+
+==========================  ===============  ===============  ===============
+first run / second run      run 1, load 4-6  run 2, load ~2   run 3, load ~2
+==========================  ===============  ===============  ===============
+before                      74.4 s / 22.8 s  24.0 s / 8.4 s   45.8 s / 13.9 s
+pool's ensure_cached alone  48.7 s / 20.2 s  23.3 s / 9.4 s   29.4 s / 12.4 s
+after ``secenv warmup``     15.7 s / 19.0 s  8.7 s / 6.6 s    12.3 s / 14.3 s
+``secenv warmup`` itself    25.4 s           15.2 s           21.2 s
+==========================  ===============  ===============  ===============
+
+After ``secenv warmup`` the first run is a warm one. The pool's warm-up helps where the cores
+are busy (one compile rather than two competing), less on idle ones.
 """
 
 from __future__ import annotations
