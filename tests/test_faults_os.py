@@ -6,6 +6,7 @@ intact and readable, nothing left behind."""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -245,6 +246,7 @@ def writers():
     plan = load_plan(UNSECURED)
     cell = evaluate_cell(plan, "u", "oracle", OracleAttacker(plan), 3)
     model = new_model(AttackerVecEnv(2), TrainingConfig(n_envs=2, n_steps=8, batch_size=16))
+    robots = _mappo_robots(plan)
     return {
         "plan": (["p.json"], lambda d: plan.save(d / "p.json")),
         "text": (["t.md"], lambda d: atomic_write_text(d / "t.md", "row\n" * 20000)),
@@ -257,10 +259,23 @@ def writers():
         ),
         "viewer": (["e.html"], lambda d: write_viewer(cell.example, d / "e.html")),
         "model": (["model.zip"], lambda d: _atomic_save(model, d / "model.zip")),
+        # MAPPO robots: their weights (torch.save wrote them in place) and their .json
+        "mappo": (["m.pt", "m.json"], lambda d: robots.save(d / "m.pt")),
     }
 
 
-WRITERS = ["plan", "text", "show", "show-svg", "matrix", "example", "viewer", "model"]
+WRITERS = ["plan", "text", "show", "show-svg", "matrix", "example", "viewer", "model", "mappo"]
+
+
+def _mappo_robots(plan):
+    """Untrained MAPPO robots for ``plan`` (their weights are what is written)."""
+    from baselines.defenders.mappo import MappoConfig, MappoRobots, _modules
+    from secenv.env.batched import BatchedEnv
+
+    cfg = MappoConfig()
+    env = BatchedEnv(plan=plan, batch_size=1, **cfg.env_options)
+    actor, _ = _modules(env.n, env.robot_obs_dim, cfg)
+    return MappoRobots(actor, plan.digest(), cfg, "m", (env.n, env.robot_obs_dim))
 
 
 def _write_cut_at(fn, folder: Path, cut: int) -> tuple[int, str, float]:
@@ -305,8 +320,14 @@ def _readable(path: Path) -> None:
 
         with Image.open(path) as im:
             im.load()
+    elif path.name == "m.json":  # the MAPPO robots' metadata
+        assert "plan_digest" in json.loads(path.read_text())
     elif path.suffix == ".json":
         load_plan(path)
+    elif path.suffix == ".pt":
+        import torch
+
+        torch.load(path, weights_only=True)
     elif path.suffix == ".zip":
         from stable_baselines3 import PPO
 
@@ -334,6 +355,45 @@ def test_a_disk_full_at_any_byte_of_any_writer_keeps_the_previous_file(
 ):
     with tempfile.TemporaryDirectory(dir=tmp_path) as d:
         _check_cut(writers, name, Path(d), cut)
+
+
+def test_no_writer_of_the_tools_bypasses_the_atomic_writer():
+    """Every figure goes through :func:`save_figure` (``savefig`` into an atomic file) and
+    every ``torch.save`` into an :func:`atomic_open` file or into memory (``io.BytesIO``,
+    then written atomically): the baselines' figures (defender, flow and APMAPF experiments,
+    the generalist's learning curve) and MAPPO's weights were written in place."""
+    import ast
+
+    offenders = []
+    for f in sorted([*(ROOT / "secenv").rglob("*.py"), *(ROOT / "baselines").rglob("*.py")]):
+        if f == ROOT / "secenv" / "outputs.py":  # the atomic writer itself
+            continue
+        tree = ast.parse(f.read_text())
+        atomic = set()  # the nodes inside ``with atomic_open(...)`` blocks
+        for node in ast.walk(tree):
+            if isinstance(node, ast.With) and any(
+                isinstance(item.context_expr, ast.Call)
+                and ast.unparse(item.context_expr.func).endswith("atomic_open")
+                for item in node.items
+            ):
+                atomic.update(id(n) for n in ast.walk(node))
+        memory = {  # names bound to an in-memory file
+            t.id
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Assign) and ast.unparse(node.value).endswith("BytesIO()")
+            for t in node.targets
+            if isinstance(t, ast.Name)
+        }
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)):
+                continue
+            call = ast.unparse(node.func)
+            target = node.args[1] if len(node.args) > 1 else None
+            if call == "torch.save" and isinstance(target, ast.Name) and target.id in memory:
+                continue
+            if (call.endswith(".savefig") or call == "torch.save") and id(node) not in atomic:
+                offenders.append(f"{f.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)[:70]}")
+    assert offenders == []
 
 
 def test_writers_of_one_file_never_share_a_temporary(tmp_path):
@@ -929,8 +989,6 @@ def test_a_5000_gon_obstacle_is_refused_by_plan_at_once(tmp_path):
 
 
 def _plan_dict() -> dict:
-    import json
-
     data = json.loads(UNSECURED.read_text())
     data.pop("digest", None)
     return data
@@ -980,8 +1038,6 @@ PLAN_SIZE_EDITS = [  # (id, edit of the plan mapping, message)
     ("edit", "message"), [c[1:] for c in PLAN_SIZE_EDITS], ids=[c[0] for c in PLAN_SIZE_EDITS]
 )
 def test_plan_lists_are_bounded_before_their_entries_are_read(tmp_path, edit, message):
-    import json
-
     data = _plan_dict()
     edit(data)
     path = tmp_path / "p.json"

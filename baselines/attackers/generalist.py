@@ -53,6 +53,7 @@ from baselines.attackers.policies import _ObsLayout
 from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
 from secenv.geometry.polygon import closest_point
+from secenv.outputs import save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.sim.compiled import compile_plan
 from secenv.worlds import random_world, vulnerable_world
@@ -690,7 +691,7 @@ def learning_curve(
     )
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(run / "learning_curve.png", dpi=110)
+    save_figure(fig, run / "learning_curve.png", dpi=110)
     plt.close(fig)
     return run / "learning_curve.png"
 

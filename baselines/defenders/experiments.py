@@ -29,6 +29,7 @@ from baselines.attackers import OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
 from secenv.defenders.eligibility import eligibility
 from secenv.env import BatchedEnv
+from secenv.outputs import save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.runtime import DeviationTable
 from secenv.scenario import CONFIG_DIR, Scenario
@@ -158,7 +159,7 @@ def sec_6_6(out: Path) -> list[str]:
         fig, ax = plt.subplots(figsize=(6.5, 6.5))
         snapshot(ax, plan, env, pos, t)
         fig.tight_layout()
-        fig.savefig(out / f"{name}.png", dpi=110)
+        save_figure(fig, out / f"{name}.png", dpi=110)
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.5, 4))
     t = np.arange(sc.horizon + 1)
@@ -175,7 +176,7 @@ def sec_6_6(out: Path) -> list[str]:
     ax.legend(fontsize=8)
     ax.set_title("regroup steps of team 1 (verifier robot_1_1)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out / "regroup_table.png", dpi=110)
+    save_figure(fig, out / "regroup_table.png", dpi=110)
     plt.close(fig)
     return rows
 

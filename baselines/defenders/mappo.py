@@ -19,6 +19,7 @@ does not resolve with the ``torchrl`` 0.14 of this project.
 
 from __future__ import annotations
 
+import io
 import json
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.errors import ConfigError, check_int, check_number
+from secenv.outputs import atomic_open
 from secenv.plan import Plan, atomic_write_text
 
 
@@ -173,8 +175,10 @@ class MappoRobots:
         path = Path(path)
         if path.suffix == ".json":
             raise ValueError(f"{path}: the weights need a name not ending in .json (e.g. .pt)")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(self.actor.state_dict(), path)
+        buf = io.BytesIO()  # (torch's zip writer turns a full disk into a RuntimeError)
+        torch.save(self.actor.state_dict(), buf)
+        with atomic_open(path) as fh:  # a full disk or a kill leaves the previous weights
+            fh.write(buf.getvalue())
         meta = {
             "plan_digest": self.plan_digest,
             "config": asdict(self.config),

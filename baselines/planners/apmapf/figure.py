@@ -17,6 +17,7 @@ import argparse
 import sys
 from typing import Any
 
+from secenv.outputs import save_figure
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
@@ -120,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         f"iterations, converged {m['converged']}, objective {m['objective']:.3f}; audit "
         f"{'secure' if audit(plan).secure else 'NOT SECURE'}"
     )
-    draw_pipeline(scenario, grid, plan).savefig(args.out, dpi=80)
+    save_figure(draw_pipeline(scenario, grid, plan), args.out, dpi=80)
     print(f"wrote {args.out}")
     if args.plan_out:
         print(f"wrote {plan.save(args.plan_out)}")

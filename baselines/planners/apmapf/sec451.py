@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from secenv.outputs import save_figure
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             from baselines.planners.apmapf.figure import draw_pipeline
 
-            draw_pipeline(r["scenario"], r["grid"], r["plan"]).savefig(args.out, dpi=110)
+            save_figure(draw_pipeline(r["scenario"], r["grid"], r["plan"]), args.out, dpi=110)
             print(f"  figure: {args.out}")
     sched = ", ".join(f"{a}-{b}@{t}" for (a, b), t in shipped["schedule"])
     word = "secure" if shipped["secure"] else f"{shipped['vulnerable']} vulnerable windows"

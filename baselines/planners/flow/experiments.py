@@ -29,6 +29,7 @@ from matplotlib.axes import Axes
 from baselines.planners.flow.graph import GraphBuild, build_graph, drive
 from baselines.planners.flow.planner import FlowSettings, plan_flow
 from baselines.planners.flow.problem import FlowSolution, solve_ip, solve_mcf
+from secenv.outputs import save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR, load_scenario
 from secenv.security import audit
@@ -103,8 +104,7 @@ def draw_flows(ax: Axes, plan: Plan, build: GraphBuild, sol: FlowSolution) -> No
 
 def _save(fig: plt.Figure, path: Path) -> None:
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)  # (the folder made, removed again on a failure)
     plt.close(fig)
 
 
