@@ -37,6 +37,19 @@ the view: the attacker does not learn the plan, the defender drives it. It is wh
 one event cannot compute on its own, the way back onto the hidden trajectory, and it is the
 better of the two where that way matters (``thesis_6_6_admm_unsecured`` at ``k = 1``:
 the oracle's rate against 0, ``tests/attackers/test_view.py``).
+
+Pre-positioning (``pre_position=True``). Where no raid fits now, it drives to the point of the
+next check's disk nearest to the nearest forbidden point (:meth:`ViewAttacker.pre_point`),
+there by the check and within reach of every later visible check, and waits: the raid of the
+next window then starts from the disk's edge, not its centre. It is engaged from then on, so
+with ``k = 1`` it also gambles on the hidden checks. On ``thesis_4_5_1_naive`` the attack
+needs it (0% undetected without, the oracle's rate with).
+
+Which rule to use. On 56 vulnerable plans (the shipped ones and ``vulnerable_world(5000..5049)``,
+``benchmarks/view_attackers.py``, ``docs/results/attackers.md``), ``hand_back="raid",
+pre_position=True`` is the strongest single rule measured: 97.1% of the oracle's summed
+undetected rate at k = 1, 3 and the full plan, against 85.4-85.9% for the default
+(``"check"``, no pre-positioning, kept as the default so earlier figures keep their meaning).
 """
 
 from __future__ import annotations
