@@ -642,17 +642,7 @@ def test_evaluate_names_plans_with_the_same_stem_apart(tmp_path):
 def test_internal_errors_exit_4_with_a_traceback(monkeypatch, capsys):
     import secenv.cli as cli
 
-    def boom(args):
-        raise ZeroDivisionError("a bug")
-
-    parser = cli.build_parser
-
-    def patched():
-        ap = parser()
-        ap._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
-        return ap
-
-    monkeypatch.setattr(cli, "build_parser", patched)
+    raise_in_a_command(monkeypatch, ZeroDivisionError("a bug"))
     assert cli.main(["scenarios"]) == 4
     err = capsys.readouterr().err
     assert "Traceback" in err and "internal error" in err and "report" in err
