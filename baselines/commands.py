@@ -12,7 +12,7 @@ from pathlib import Path
 from secenv.cli.common import PLAN_DIR, attacker_factories, run_matrix
 from secenv.errors import InputError
 from secenv.outputs import check_dir, dumps, run_folder
-from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.plan import Plan, atomic_write_text, load_plan, resolve_plan_path
 from secenv.scenario import CONFIG_DIR
 
 #: the plans the demo audits and evaluates: secured ADMM, unsecured ADMM, hand-written
@@ -31,6 +31,12 @@ class Train:
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--config", default="default", help="configs/training/NAME.yaml or a path"
+        )
+        parser.add_argument(
+            "--plan",
+            metavar="PLAN",
+            help="attack this plan (a file, configs/plans/..., or a shipped plan's name) "
+            "instead of the config's",
         )
         parser.add_argument("--timesteps", type=int, help="override the config's total timesteps")
         parser.add_argument(
@@ -52,6 +58,10 @@ class Train:
 
         check_dir(args.out, "output folder (--out)")
         cfg = TrainingConfig.load(args.config)
+        if args.plan is not None:
+            plan_path = resolve_plan_path(args.plan)
+            load_plan(plan_path)  # a bad plan is an input error before any work (exit 2)
+            cfg = replace(cfg, plan=str(plan_path.resolve()))
         if args.timesteps is not None:
             cfg = replace(cfg, timesteps=args.timesteps)  # validated like the file's value
         with run_folder(args.out, "output folder (--out)"):  # the run and its curve

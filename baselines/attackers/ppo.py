@@ -11,7 +11,12 @@ and writes into its output folder:
   one); ``resume=True`` continues from the newest checkpoint that loads up to ``timesteps``,
   and refuses a folder whose ``run.json`` names another plan or other settings (only
   ``timesteps``, ``checkpoint_every`` and ``torch_threads`` may change);
-- ``tb/``: TensorBoard logs (when the ``tensorboard`` package is installed).
+- ``tb/``: TensorBoard logs (when the ``tensorboard`` package is installed): SB3's scalars and
+  the attack's rates (:data:`ATTACK_TAGS`), each the share of the episodes that ended in the
+  last rollout (``attack/``) and, at every validation, of the validation episodes
+  (``validation/``), by the one outcome rule (:meth:`secenv.sim.core.SimCore.outcome`):
+  undetected intrusions, detected attacks (driven and an alarm named the robot) and attempts
+  (driven at least once).
 
 Torch runs on ``torch_threads`` threads (default 1: faster for these small networks on small
 machines). The policy returned by :func:`load_policy` maps attacker observations ``(B, D)`` to
@@ -81,6 +86,14 @@ from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
 TRAINING_DIR = CONFIG_DIR / "training"
 #: First seed of the validation episodes that select the best checkpoint.
 VALIDATION_SEED = 2 * 10**6
+#: The attack rates logged to TensorBoard (and SB3's logger) under ``attack/`` (training
+#: rollouts) and ``validation/`` (validation episodes): info key of a finished episode ->
+#: scalar name.
+ATTACK_TAGS = {
+    "undetected_intrusion": "undetected_rate",
+    "detected": "detected_rate",
+    "attempted": "attempt_rate",
+}
 #: Largest training seed: PPO seeds numpy's legacy generator, which takes 32 bits.
 MAX_SEED = 2**32 - 1
 
@@ -210,7 +223,8 @@ class _Validation(BaseCallback):
         self.history: list[dict[str, float]] = []
 
     def score(self) -> tuple[float, float]:
-        """Undetected-intrusion and detection rates of the deterministic policy."""
+        """Undetected-intrusion and detection rates of the deterministic policy (also logged,
+        with the attempt rate, under ``validation/``)."""
         from secenv.env import BatchedEnv
 
         env = BatchedEnv(plan=self.plan, batch_size=self.episodes)
@@ -224,6 +238,9 @@ class _Validation(BaseCallback):
         st = env.state
         undetected = env.core.undetected_intrusion(st)
         detected = env.core.detected(st, env.engaged)
+        rates = {"undetected_intrusion": undetected, "detected": detected, "attempted": env.engaged}
+        for key, tag in ATTACK_TAGS.items():
+            self.logger.record(f"validation/{tag}", float(rates[key].mean()))
         return float(undetected.mean()), float(detected.mean())
 
     def _on_step(self) -> bool:
@@ -235,6 +252,7 @@ class _Validation(BaseCallback):
         if self.history and self.history[-1]["timesteps"] == self.num_timesteps:
             return
         self._evaluate()
+        self.logger.dump(self.num_timesteps)  # no rollout follows to write the last scores
 
     def _evaluate(self) -> None:
         und, det = self.score()
@@ -243,6 +261,33 @@ class _Validation(BaseCallback):
         if self.best is None or key > self.best:
             self.best, self.best_steps = key, self.num_timesteps
             _atomic_save(self.model, self.out / "best.zip")
+
+
+class _AttackRates(BaseCallback):
+    """Logs the attack rates of the episodes that ended in each rollout (``attack/`` +
+    :data:`ATTACK_TAGS`, and ``attack/episodes``), from the outcome the vector env puts in the
+    info of every finished episode; SB3 writes them with its own scalars."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.counts = dict.fromkeys(ATTACK_TAGS, 0)
+        self.episodes = 0
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            if "undetected_intrusion" in info:
+                self.episodes += 1
+                for key in ATTACK_TAGS:
+                    self.counts[key] += bool(info.get(key, False))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.episodes:
+            for key, tag in ATTACK_TAGS.items():
+                self.logger.record(f"attack/{tag}", self.counts[key] / self.episodes)
+            self.logger.record("attack/episodes", self.episodes)
+        self.counts = dict.fromkeys(ATTACK_TAGS, 0)
+        self.episodes = 0
 
 
 class _Progress(BaseCallback):
@@ -265,8 +310,9 @@ class _Progress(BaseCallback):
 
 
 def _resolve_plan(path: str) -> Plan:
-    p = Path(path)
-    return load_plan(p if p.is_absolute() or exists(p) else CONFIG_DIR.parent / p)
+    """A config's plan: a file (relative to the working directory), a ``configs/...`` path of
+    the shipped data or a shipped plan's name (:func:`secenv.plan.load_plan`)."""
+    return load_plan(path)
 
 
 def _checkpoints(folder: Path) -> list[tuple[Path, int]]:
@@ -428,7 +474,8 @@ def _train(
     else:
         model = new_model(env, config, tensorboard_log=tb)
     callbacks: list[BaseCallback] = [
-        _Checkpoint(max(1, config.checkpoint_every // config.n_envs), ckpt_dir)
+        _Checkpoint(max(1, config.checkpoint_every // config.n_envs), ckpt_dir),
+        _AttackRates(),
     ]
     if progress:
         callbacks.append(_Progress(config.timesteps, start))

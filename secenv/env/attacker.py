@@ -12,7 +12,9 @@ compromised robot: drawn per episode from the scenario's attacker settings
 :class:`AttackerVecEnv` steps ``num_envs`` episodes in one :class:`BatchedEnv` (no subprocesses,
 no SuperSuit) and resets finished entries on its own, SB3-style: the returned observation of a
 finished entry is the first of its next episode and ``infos[i]["terminal_observation"]`` holds
-the last one.
+the last one. The info of a finished episode also holds its outcome
+(:meth:`secenv.sim.core.SimCore.outcome`): ``undetected_intrusion``, ``detected`` (the attacker
+drove its robot and an alarm named it) and ``attempted`` (it drove its robot at least once).
 """
 
 from __future__ import annotations
@@ -124,9 +126,11 @@ class AttackerEnv(gym.Env):
         intruded = out.intruded is not None and bool(out.intruded[0].any())  # set by a step
         info = {"alarms": len(out.alarms), "intruded": intruded}
         if out.done[0]:
-            info["undetected_intrusion"] = bool(
-                self._env.core.undetected_intrusion(self._env.state)[0]
-            )
+            outcome = self._env.core.outcome(self._env.state)
+            attempted = bool(self._env.engaged[0])
+            info["undetected_intrusion"] = bool(outcome.undetected[0])
+            info["detected"] = attempted and bool(outcome.alarmed[0])
+            info["attempted"] = attempted
         return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
     # gymnasium types Env.render with a TypeVar (RenderFrame) of no class parameter, which no
@@ -243,12 +247,15 @@ class AttackerVecEnv(InProcessVecEnv):
         self._episode_len += 1
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if dones.any():
-            undetected = self._env.core.undetected_intrusion(self._env.state)
+            outcome = self._env.core.outcome(self._env.state)
+            attempted = self._env.engaged
             idx = np.flatnonzero(dones)
             for i in idx:
                 infos[i] = {
                     "terminal_observation": obs[i].copy(),
-                    "undetected_intrusion": bool(undetected[i]),
+                    "undetected_intrusion": bool(outcome.undetected[i]),
+                    "detected": bool(attempted[i] and outcome.alarmed[i]),
+                    "attempted": bool(attempted[i]),
                     "episode": {
                         "r": float(self._episode_return[i]),
                         "l": int(self._episode_len[i]),
