@@ -25,7 +25,7 @@ for an honest ``i``, whose chain is then irrelevant.
 A change is **certified** when every window of the robot's *realized* chain (its planned
 events, minus those removed, plus the departure and regroup checks of every deviation granted
 so far and of the proposed one) is safe in the audit's exact sense: no path that passes every
-check on time visits a forbidden region (stages 1 and 2 of :mod:`secenv.security`, on the
+check on time visits a forbidden region (stages 1 and 2 of the audit, :mod:`secenv.chain`, on the
 realized chain). The windows a deviation creates are
 
 * (a) the robot's **last passed check -> departure**: the one the regroup table of eq. (6.2)
@@ -61,15 +61,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.chain import Attack, Chain, Status, best_attack, region_margins, window_status
 from secenv.plan import Plan, accepted
-from secenv.security import (
-    Attack,
-    Status,
-    _Chain,
-    _chain_attack,
-    _rank,
-    region_margins,
-)
 
 Array = NDArray[np.float64]
 
@@ -244,7 +237,7 @@ def certify(plan: Plan, deviations: Sequence[Deviation]) -> Certificate:
             s, anchor = len(checks), None
         head = [anchor] if anchor is not None else []
         attacked = head + checks[s:]
-        chain = _Chain(
+        chain = Chain(
             np.array([c.t for c in attacked], dtype=np.int64),
             np.array([c.centre for c in attacked]).reshape(-1, 2),
             np.array([c.radius for c in attacked], dtype=np.float64),
@@ -261,7 +254,7 @@ def certify(plan: Plan, deviations: Sequence[Deviation]) -> Certificate:
 
 
 def _window(
-    rid: str, chain: _Chain, w: int, c1: Check, c2: Check, polys: list, step: float
+    rid: str, chain: Chain, w: int, c1: Check, c2: Check, polys: list, step: float
 ) -> ChainWindow:
     """Stage 1 for one window of a realized chain; stages 2-3 (window ``w`` of the attacker's
     ``chain``) where stage 1 cannot prove it, against every region it cannot clear."""
@@ -283,16 +276,8 @@ def _window(
         m = min(per_poly, default=math.inf)
         region = polys[int(np.argmin(per_poly))].name if polys else None
         return ChainWindow(rid, c1, c2, m, None, region, "safe", None)
-    best: tuple[float, Attack | None, str | None] = (math.inf, None, None)
-    for poly, m in zip(polys, per_poly, strict=True):
-        if m > 0.0:
-            continue
-        cm, att = _chain_attack(chain, w, poly, step)
-        if (_rank(att), -cm) > (_rank(best[1]), -best[0]):
-            best = (cm, att, poly.name)
-    cm, att, region = best
-    status: Status = "safe" if att is None else ("vulnerable" if att.realizable else "marginal")
-    return ChainWindow(rid, c1, c2, min(per_poly), cm, region, status, att)
+    cm, att, region = best_attack(chain, w, polys, per_poly, step)
+    return ChainWindow(rid, c1, c2, min(per_poly), cm, region, window_status(att), att)
 
 
 class DeviationTable:

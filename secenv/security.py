@@ -52,75 +52,53 @@ The audit proves the *planned* chains. The environment changes a chain at run ti
 robot deviates for an online task (a departure check is added, the events until the regroup
 are removed, a regroup check is added). The security model of those changes and their
 certifier, which applies stages 1-3 above to the *realized* chain, are in
-:mod:`secenv.runtime`; :func:`certify` is re-exported here. The environment applies only
-certified changes, so a plan this audit calls secure stays secure with online tasks.
+:mod:`secenv.runtime` (``secenv.runtime.certify``, also ``secenv.certify``). The environment
+applies only certified changes, so a plan this audit calls secure stays secure with online
+tasks.
+
+Where the code is
+-----------------
+The stages themselves (the attacker's chain, stage-1 margins, the chain program, the ranking of
+attacks) are :mod:`secenv.chain`, shared with the certifier; this module builds the *planned*
+chains, runs the stages on every window and reports.
 """
 
 from __future__ import annotations
 
-import math
-import warnings
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from secenv.chain import (
+    CHAIN_TOL,
+    ROBUST,
+    Attack,
+    Chain,
+    Status,
+    best_attack,
+    region_margins,
+    window_status,
+)
 from secenv.geometry.ellipse import min_disk_distance_sum
-from secenv.geometry.polygon import ConvexPolygon, halfspaces
 from secenv.plan import Plan, VerificationEvent, accepted
 
-if TYPE_CHECKING:
-    import cvxpy as cp  # imported where the exact attack search runs (0.5 s)
+__all__ = [
+    "CHAIN_TOL",
+    "ROBUST",
+    "Attack",
+    "AuditReport",
+    "Status",
+    "WindowAudit",
+    "audit",
+    "plan_intrusions",
+    "region_margins",
+    "regroup_table",
+    "window_margins",
+]
 
 Array = NDArray[np.float64]
-Status = Literal["safe", "vulnerable", "marginal", "not attackable"]
-
-#: Chain margins at or below this (metres) count as reachable (solver accuracy is ~1e-8).
-CHAIN_TOL = 1e-7
-#: Every constraint of a realized per-step attack is tightened by this much (metres).
-ROBUST = 1e-6
-
-
-@dataclass(frozen=True)
-class Attack:
-    """An undetected route through a forbidden region, as a time-stamped polyline.
-
-    The route runs from the compromise (or the first check after it) to the robot's last check,
-    through every verification disk on time, and visits ``target`` (inside ``region``) at
-    ``intrusion_time``. Between consecutive points the robot drives straight at constant speed,
-    never faster than ``v_max``. ``realizable``: the intrusion happens at an integer step, so
-    :meth:`steps` is a per-step path that really enters the region.
-    """
-
-    region: str
-    target: Array
-    intrusion_time: float
-    times: Array
-    points: Array
-    realizable: bool
-
-    def position(self, t: float | Array) -> Array:
-        """Position on the route at time(s) ``t`` (in steps)."""
-        t = np.asarray(t, dtype=np.float64)
-        x = np.interp(t, self.times, self.points[:, 0])
-        y = np.interp(t, self.times, self.points[:, 1])
-        return np.stack([x, y], axis=-1)
-
-    def steps(self) -> tuple[NDArray[np.int64], Array]:
-        """Integer steps from the first to the last point and the positions at them."""
-        ts = np.arange(math.ceil(self.times[0]), math.floor(self.times[-1]) + 1)
-        return ts, self.position(ts)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "region": self.region,
-            "target": self.target.tolist(),
-            "intrusion_time": self.intrusion_time,
-            "times": self.times.tolist(),
-            "points": self.points.tolist(),
-            "realizable": self.realizable,
-        }
 
 
 @dataclass(frozen=True)
@@ -238,34 +216,7 @@ def window_margins(
     return region_margins(plan.scenario.forbidden_polygons(), c1, r1, c2, r2, budget)
 
 
-def region_margins(
-    regions: list[ConvexPolygon], c1: Array, r1: Array, c2: Array, r2: Array, budget: Array
-) -> tuple[Array, NDArray[np.int64], Array]:
-    """:func:`window_margins` against an explicit list of forbidden polygons."""
-    n = len(budget)
-    best = np.full(n, np.inf)
-    which = np.full(n, -1, dtype=np.int64)
-    target = np.full((n, 2), np.nan)
-    for k, poly in enumerate(regions):
-        g, p = min_disk_distance_sum(poly.vertices, c1, r1, c2, r2)
-        m = g - budget
-        better = m < best
-        best = np.where(better, m, best)
-        which = np.where(better, k, which)
-        target = np.where(better[:, None], p, target)
-    return best, which, target
-
-
-@dataclass(frozen=True)
-class _Chain:
-    """The checks a compromised robot must pass: times, disk centres and radii (from t_c)."""
-
-    times: NDArray[np.int64]
-    centres: Array
-    radii: Array
-
-
-def _chain(plan: Plan, rid: str, t_c: int) -> tuple[_Chain, int]:
+def _planned_chain(plan: Plan, rid: str, t_c: int) -> tuple[Chain, int]:
     """Checks after the compromise, anchored at the exact planned position at ``t_c``.
 
     Returns the chain and the index of the first event that is after ``t_c``.
@@ -278,124 +229,7 @@ def _chain(plan: Plan, rid: str, t_c: int) -> tuple[_Chain, int]:
         times.append(e.t)
         centres.append(c)
         radii.append(accepted(rad))
-    return _Chain(np.array(times), np.array(centres), np.array(radii)), first_after
-
-
-def _chain_program(
-    chain: _Chain, w: int, poly: ConvexPolygon, step: float, seg: tuple[int, float] | None
-) -> tuple[cp.Problem, cp.Variable, cp.Variable]:
-    """Stage 2 (``seg=None``) or stage 3 (``seg=(k, lam)``) for window ``w`` and polygon ``F``.
-
-    Stage 2 minimizes the detour through a point of ``F`` (variables: chain points ``y`` and the
-    point ``p``). Stage 3 asks for the positions ``p[0], p[1]`` at steps ``k, k+1`` of the window
-    such that the point at fraction ``lam`` of the step's segment lies in ``F``, every bound
-    tightened by :data:`ROBUST`.
-    """
-    import cvxpy as cp
-
-    m = len(chain.times)
-    a, b = halfspaces(poly.vertices)
-    y = cp.Variable((m, 2))
-    shrink = 0.0 if seg is None else ROBUST
-
-    def within(x: cp.Expression, bound: float) -> cp.Constraint:
-        # a zero bound is an equality: conic solvers handle ``norm <= 0`` poorly
-        return cp.norm(x) <= bound - shrink if bound - shrink > 0 else x == 0
-
-    cons = [within(y[j] - chain.centres[j], float(chain.radii[j])) for j in range(m)]
-    cons += [
-        within(y[j + 1] - y[j], step * float(chain.times[j + 1] - chain.times[j]))
-        for j in range(m - 1)
-        if j != w
-    ]
-    t_w, t_n = float(chain.times[w]), float(chain.times[w + 1])
-    if seg is None:
-        p = cp.Variable(2)
-        cons.append(a @ p <= b)
-        detour = cp.norm(y[w] - p) + cp.norm(p - y[w + 1]) - step * (t_n - t_w)
-        return cp.Problem(cp.Minimize(detour), cons), y, p
-    k, lam = seg
-    p = cp.Variable((2, 2))
-    cons.append(a @ ((1 - lam) * p[0] + lam * p[1]) <= b - shrink)
-    cons.append(within(p[0] - y[w], step * (k - t_w)))
-    cons.append(within(p[1] - p[0], step))
-    cons.append(within(y[w + 1] - p[1], step * (t_n - k - 1)))
-    return cp.Problem(cp.Minimize(0), cons), y, p
-
-
-def _solve(prob: cp.Problem) -> bool:
-    """Solve with Clarabel; inaccurate solutions are accepted here and verified by the caller."""
-    import cvxpy as cp
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "solution may be inaccurate"
-            prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        return False
-    return prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
-def _route(
-    chain: _Chain, w: int, y: Array, times_in: list[float], pts_in: Array
-) -> tuple[Array, Array]:
-    """The chain's points with extra points inserted inside window ``w``."""
-    times = np.concatenate([chain.times[: w + 1], times_in, chain.times[w + 1 :]]).astype(float)
-    points = np.concatenate([y[: w + 1], pts_in, y[w + 1 :]])
-    return times, points
-
-
-def _route_ok(
-    chain: _Chain, times: Array, points: Array, poly: ConvexPolygon, step: float, target: Array
-) -> bool:
-    """Independent check of a realized route: disks on time, speed limit, target in ``F``."""
-    at = np.stack([np.interp(chain.times, times, points[:, i]) for i in (0, 1)], axis=1)
-    in_disks = np.all(np.linalg.norm(at - chain.centres, axis=1) <= chain.radii + 1e-9)
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    fast = np.all(seg <= step * np.diff(times) + 1e-9)
-    return bool(in_disks and fast and poly.contains(target, tol=0.0))
-
-
-#: Fractions of a step tried for an intrusion between two steps (stage 3): sixteenths, coarse
-#: to fine. A region thinner than 1/16 of a step, crossed mid-step, can stay "marginal".
-_LAMBDAS = tuple(i / n for n in (2, 4, 8, 16) for i in range(1, n, 2))
-
-
-def _chain_attack(
-    chain: _Chain, w: int, poly: ConvexPolygon, step: float
-) -> tuple[float, Attack | None]:
-    """Stages 2 and 3 for one window ``w`` of a chain and one polygon."""
-    prob, y, p = _chain_program(chain, w, poly, step, None)
-    if not _solve(prob):  # no consistent route at all (the plan itself is not followable)
-        return math.inf, None
-    chain_margin = float(prob.value)
-    if chain_margin > CHAIN_TOL:
-        return chain_margin, None
-    y_c, p_c = np.array(y.value), np.array(p.value)
-    t_w, t_n = int(chain.times[w]), int(chain.times[w + 1])
-    tau = t_w + float(np.linalg.norm(p_c - y_c[w])) / step
-    # steps k (segment k -> k+1) nearest the continuous intrusion time first
-    ks = sorted(range(t_w, t_n), key=lambda k: abs(k + 0.5 - tau))
-    frac = tau - math.floor(tau)
-    tries = [(k, 0.0) for k in ks] + [(k, 1.0) for k in ks[:1]]
-    tries += [(k, lam) for k in ks[:2] for lam in (frac, *_LAMBDAS) if 0.0 < lam < 1.0]
-    for k, lam in tries:
-        prob_k, y_k, p_k = _chain_program(chain, w, poly, step, (k, lam))
-        if not _solve(prob_k):
-            continue
-        yk, pk = np.array(y_k.value), np.array(p_k.value)
-        target = (1 - lam) * pk[0] + lam * pk[1]
-        times, points = _route(chain, w, yk, [float(k), float(k + 1)], pk)
-        if _route_ok(chain, times, points, poly, step, target):
-            return chain_margin, Attack(poly.name, target, k + lam, times, points, True)
-    # continuous-time attack only: no per-step route found that enters F
-    t_p = min(max(tau, float(t_w)), float(t_n))
-    times, points = _route(chain, w, y_c, [t_p], p_c[None])
-    return chain_margin, Attack(poly.name, p_c, t_p, times, points, False)
-
-
-def _rank(attack: Attack | None) -> int:
-    return 0 if attack is None else (2 if attack.realizable else 1)
+    return Chain(np.array(times), np.array(centres), np.array(radii)), first_after
 
 
 def audit(plan: Plan) -> AuditReport:
@@ -448,7 +282,7 @@ def audit(plan: Plan) -> AuditReport:
     x2 = np.array([w["x2"] for w in rows])
     spans = step * np.array([w["second"].t - w["first"].t for w in rows], dtype=np.float64)
     thesis, _, _ = window_margins(plan, x1, zeros, x2, zeros, spans)
-    chains: dict[str, tuple[_Chain, int]] = {}
+    chains: dict[str, tuple[Chain, int]] = {}
     windows = []
     for k, w in enumerate(rows):
         region = polys[which[k]].name if which[k] >= 0 else None
@@ -459,21 +293,13 @@ def audit(plan: Plan) -> AuditReport:
             status = "not attackable"
         elif margin[k] <= 0.0:
             if w["robot"] not in chains:
-                chains[w["robot"]] = _chain(plan, w["robot"], t_c)
+                chains[w["robot"]] = _planned_chain(plan, w["robot"], t_c)
             chain, first_after = chains[w["robot"]]
             wc = max(w["index"] - first_after + 1, 0)  # window index within the chain
-            best: tuple[float, Attack | None, str] = (math.inf, None, "")
-            for poly, m in zip(polys, per_poly[:, k], strict=True):
-                if m > 0.0:
-                    continue
-                cm, att = _chain_attack(chain, wc, poly, step)
-                # prefer a per-step attack, then any attack, then the smallest margin
-                if (_rank(att), -cm) > (_rank(best[1]), -best[0]):
-                    best = (cm, att, poly.name)
-            chain_margin, attack = best[0], best[1]
+            chain_margin, attack, best_region = best_attack(chain, wc, polys, per_poly[:, k], step)
             if attack is not None:
-                region = best[2]
-                status = "vulnerable" if attack.realizable else "marginal"
+                region = best_region
+                status = window_status(attack)
         windows.append(
             WindowAudit(
                 robot=w["robot"],
@@ -563,10 +389,3 @@ def regroup_table(plan: Plan, team: int) -> NDArray[np.int64]:
     table = np.full(T + 1, -1, dtype=np.int64)
     np.maximum.at(table, td[ok], tr[ok])
     return table
-
-
-def certify(plan: Plan, deviations: Any) -> Any:
-    """:func:`secenv.runtime.certify`: the exact certificate of run-time deviations."""
-    from secenv.runtime import certify as _certify
-
-    return _certify(plan, deviations)
