@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-#: Exit codes of the ``secenv`` command line (README "Command line").
+#: Exit codes of the ``secenv`` command line (``docs/cli.md``, "Exit status").
 EXIT_OK = 0
 #: the answer is "not secure" (audit) or a deviation is not certified
 EXIT_NOT_SECURE = 1

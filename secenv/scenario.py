@@ -61,7 +61,7 @@ MAX_MAGNITUDE = 1e9
 MIN_POSITIVE = 1e-9
 
 
-#: Size limits of a scenario (documented in the README), checked on the file's lists before
+#: Size limits of a scenario (documented in ``docs/cli.md``), checked on the file's lists before
 #: any of their items is validated: robots in all (and teams), positions per episode
 #: (horizon x robots), information-field points; vertices of one polygon and of all, regions
 #: (obstacles and forbidden regions together); items of the other lists (co-observations,

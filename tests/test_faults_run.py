@@ -424,7 +424,7 @@ def _processes_in(folder: Path) -> list[str]:
 
 @pytest.mark.parametrize("case", ["plan", "evaluate", "evaluate-workers", "train", "audit", "demo"])
 def test_sigterm_ends_each_long_command_within_a_second(tmp_path, case):
-    """The documented exit code of an interrupt (130, README "Command line"), one line, no
+    """The documented exit code of an interrupt (130, docs/cli.md), one line, no
     traceback, the previous outputs intact, no temporary file, lock or worker left."""
     argv, ready, then, slow = _sigterm_cases(tmp_path)[case]
     out = tmp_path / "out"

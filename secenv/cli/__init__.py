@@ -110,7 +110,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; the exit code follows :mod:`secenv.errors` (README "Command line").
+    """Run one command; the exit code follows :mod:`secenv.errors` (``docs/cli.md``).
 
     ``argv`` ``None``: the program itself (the ``secenv`` script, ``python -m secenv.cli``),
     with the arguments of ``sys.argv``. Interrupted there (Ctrl-C, SIGTERM), the process ends

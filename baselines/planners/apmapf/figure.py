@@ -4,11 +4,12 @@ continuous plan the secured ADMM makes of it, with its audited windows.
     .venv/bin/python -m baselines.planners.apmapf.figure [--out docs/results/apmapf_pipeline.png]
         [--plan-out PLAN.json]
 
-draws the pipeline on the generated world of the README (three forbidden regions, no
+draws the pipeline on the generated world of ``docs/planners.md`` (three forbidden regions, no
 schedule): ``random_world(6, teams=2, robots_per_team=1, cameras=False, meet=1.0,
 forbidden=3, clearance=0.5)``, or on a scenario file given with ``--scenario``. It prints the
 grid stage (SAT time, co-observations) and the ADMM stage (time, iterations, objective, audit);
-``--plan-out`` keeps the plan, for ``secenv evaluate`` (the README's 1,000-episode figures).
+``--plan-out`` keeps the plan, for ``secenv evaluate`` (the 1,000-episode figures of
+``docs/planners.md``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from secenv.outputs import save_figure
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 
-#: the README's world (see the module docstring)
+#: the world of docs/planners.md (see the module docstring)
 WORLD: dict[str, Any] = {
     "seed": 6,
     "teams": 2,
