@@ -105,6 +105,31 @@ def commands(block: Block) -> list[tuple[list[str], int, int]]:
     return out
 
 
+def readme_cli_block() -> Block:
+    """The README's command-line block (the runnable one, starting with ``secenv scenarios``),
+    which the wheel test also runs from outside the checkout."""
+    (block,) = [
+        b
+        for b in blocks(ROOT / "README.md")
+        if b.lang == "sh" and b.skip is None and "secenv scenarios" in b.code
+    ]
+    return block
+
+
+#: runs ``(argv, expected exit code)`` pairs (JSON in ``sys.argv[1]``) through the command
+#: line's entry in one process; prints ``ran [argv, want, code, seconds]`` per command
+CLI_SCRIPT = """
+import json, sys, time
+from secenv.cli import main
+
+if __name__ == "__main__":
+    for argv, want in json.loads(sys.argv[1]):
+        t = time.perf_counter()
+        code = main(argv)
+        print("ran", json.dumps([argv, want, code, round(time.perf_counter() - t, 2)]), flush=True)
+"""
+
+
 def _all() -> list[Block]:
     return [b for f in FILES for b in blocks(f)]
 

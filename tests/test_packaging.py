@@ -98,6 +98,24 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
     from secenv.viz.viewer import read_viewer
 
     assert read_viewer(tmp_path / "episode.html")["outcome"] == "undetected intrusion"
+    # issue 34: the README's command-line block, from outside the checkout, through the
+    # installed command line's entry (one process: a cold start per command would double it)
+    from tests.test_docs_blocks import CLI_SCRIPT, commands, readme_cli_block
+
+    cmds = [(argv[1:], want) for argv, want, _ in commands(readme_cli_block())]
+    (tmp_path / "readme_cli.py").write_text(CLI_SCRIPT)
+    block = subprocess.run(
+        [str(python), "readme_cli.py", json.dumps(cmds)],
+        cwd=tmp_path,
+        env=clean,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert block.returncode == 0, block.stderr
+    ran = [json.loads(line[4:]) for line in block.stdout.splitlines() if line.startswith("ran [")]
+    assert [(argv, want) for argv, want, _, _ in ran] == [tuple(c) for c in cmds], block.stdout
+    assert all(code == want for _, want, code, _ in ran), (ran, block.stderr[-2000:])
 
 
 def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, monkeypatch):
