@@ -91,14 +91,15 @@ schedule:
 def test_plan_command_writes_a_secured_plan_and_reports_failure(tmp_path, write, capsys):
     sc = write("tiny.yaml", TINY.format(T=10, t=5))
     out = tmp_path / "p.json"
-    assert main(["plan", str(sc), "--planner", "admm", "-o", str(out)]) == 0
+    args = ["--planner", "admm", "--solver", "admm"]  # the ADMM's stages (auto: IPOPT here)
+    assert main(["plan", str(sc), *args, "-o", str(out)]) == 0
     text = capsys.readouterr().out
     assert "0 vulnerable windows" in text and "stage 1 of 3" in text
     assert "  stage velocity (bounds, velocity): " in text and "  stage reachability (" in text
     assert main(["audit", str(out)]) == 0
     assert load_plan(out).metadata["strategy"] == "continuation"
     single = tmp_path / "single.json"
-    assert main(["plan", str(sc), "--strategy", "single", "-o", str(single)]) == 0
+    assert main(["plan", str(sc), *args, "--strategy", "single", "-o", str(single)]) == 0
     assert "  stage single (" in capsys.readouterr().out
     with pytest.raises(SystemExit) as info:  # argparse refuses an unknown strategy
         main(["plan", str(sc), "--strategy", "greedy", "-o", str(single)])
@@ -170,7 +171,8 @@ def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
     assert not (tmp_path / "b.json").exists() and not (tmp_path / "b.failed.json").exists()
     sc = write("tiny.yaml", TINY.format(T=10, t=5))
     out = tmp_path / "p.json"
-    assert main(["plan", str(sc), "--time-budget", "0.001", "-o", str(out)]) == 3
+    budget = ["--time-budget", "0.001", "--solver", "admm"]
+    assert main(["plan", str(sc), *budget, "-o", str(out)]) == 3
     err = capsys.readouterr().err
     assert "time budget of 0.001 s ran out after 1 iteration (" in err and "most violated" in err
     assert (tmp_path / "p.failed.json").exists() and not out.exists()

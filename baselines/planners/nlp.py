@@ -24,6 +24,7 @@ functions that use it.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +51,23 @@ def boundary(vertices: Array, n: int = 64) -> Array:
     return np.vstack([pts, v])
 
 
+def unsupported(scenario: Scenario, secured: bool) -> str | None:
+    """What of ``scenario`` the program has no rows for (``None``: it expresses all of it):
+    obstacles, waypoints, cameras, and the forbidden regions of an unsecured problem."""
+    missing = [
+        name
+        for name, items in (
+            ("obstacle", scenario.obstacles),
+            ("waypoint", scenario.waypoints),
+            ("camera", scenario.cameras),
+        )
+        if items
+    ]
+    if scenario.forbidden and not secured:
+        missing.append("region-avoidance (unsecured, with forbidden regions)")
+    return ", ".join(missing) if missing else None
+
+
 @dataclass
 class NLP:
     """One planning problem (module docstring); build it with :meth:`build`."""
@@ -68,12 +86,22 @@ class NLP:
     samples: Array = field(default_factory=lambda: np.zeros((0, 2)))
 
     @classmethod
-    def build(cls, scenario: Scenario, secured: bool, margins: Margins | None = None) -> NLP:
+    def build(
+        cls,
+        scenario: Scenario,
+        secured: bool,
+        margins: Margins | None = None,
+        schedule: list[dict[str, Any]] | None = None,
+        init: Array | None = None,
+    ) -> NLP:
+        """``schedule``: the co-observations (default: the scenario's); ``init``: trajectories
+        ``(P, T+1, 2)`` to start from (default: straight lines; starts and goals stay the
+        scenario's, waypoints are clipped into the variable bounds). Raises ``ValueError``
+        naming what the program cannot express (:func:`unsupported`)."""
         m = margins or Margins()
-        if scenario.obstacles or scenario.waypoints or scenario.cameras:
-            raise ValueError("the reference NLP has no obstacle, waypoint or camera rows")
-        if scenario.forbidden and not secured:
-            raise ValueError("the reference NLP has no region-avoidance rows (secured only)")
+        why = unsupported(scenario, secured)
+        if why is not None:
+            raise ValueError(f"the reference NLP has no {why} rows")
         T = scenario.horizon
         X0 = straight_lines(scenario)
         free = np.zeros_like(X0, dtype=bool)
@@ -81,7 +109,13 @@ class NLP:
         (x0b, y0b), (x1b, y1b) = scenario.bounds
         lo = np.broadcast_to([x0b + m.bounds, y0b + m.bounds], X0.shape)[free]
         hi = np.broadcast_to([x1b - m.bounds, y1b - m.bounds], X0.shape)[free]
-        schedule = [{"teams": list(c.teams), "t": c.t} for c in scenario.schedule]
+        if init is not None:
+            given = np.asarray(init, dtype=np.float64)
+            if given.shape != X0.shape:
+                raise ValueError(f"init trajectories have shape {given.shape}, need {X0.shape}")
+            X0[free] = np.clip(given[free], lo, hi)
+        if schedule is None:
+            schedule = [{"teams": list(c.teams), "t": c.t} for c in scenario.schedule]
         pairs = [(c["teams"][0] - 1, c["teams"][1] - 1, c["t"]) for c in schedule]
         windows: list[tuple[Focus, Focus, float]] = []
         samples = np.zeros((0, 2))
@@ -106,6 +140,12 @@ class NLP:
     @property
     def n(self) -> int:
         return int(self.free.sum())
+
+    @property
+    def n_rows(self) -> int:
+        """Rows of :meth:`constraints`: velocity, co-observations, sampled reachability."""
+        P, T = self.X0.shape[0], self.X0.shape[1] - 1
+        return P * T + len(self.pairs) + len(self.windows) * len(self.samples)
 
     @property
     def schedule(self) -> list[dict[str, Any]]:
@@ -284,9 +324,11 @@ class IpoptResult:
     X: Array
     time: float  # wall seconds of IPOPT's solve
     setup: float  # wall seconds to build the expressions, their derivatives and the solver
-    status: str  # IPOPT's return status
+    status: str  # IPOPT's return status (``Maximum_WallTime_Exceeded`` at the time budget)
     iterations: int
     success: bool
+    stop: str = "converged"  # or "time_budget", "max_iter", "caller", "failed"
+    log: list[dict[str, float]] = field(default_factory=list)  # iter, objective, primal
 
 
 FORMULATIONS = ("lifted", "direct", "callback")
@@ -302,6 +344,97 @@ FORMULATIONS = ("lifted", "direct", "callback")
   (limited-memory Hessian only); the constraint rows stay symbolic.
 """
 
+#: IPOPT's return statuses that count as converged
+CONVERGED = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+
+
+class _HeldSignals:
+    """SIGINT and SIGTERM held while IPOPT runs, delivered to their handlers after it.
+
+    CasADi turns a ``KeyboardInterrupt`` raised inside its solve (by Python's handler, in the
+    iteration callback or CasADi's own signal check) into a warning and a failed solve
+    (``NonIpopt_Exception_Thrown``): the interrupt would be lost and the command go on. Here the
+    signal only sets :attr:`caught`; the iteration callback then stops IPOPT, and on leaving
+    the block the signal's own handler runs (``KeyboardInterrupt`` for Ctrl-C, and for SIGTERM
+    under ``secenv``'s CLI). Outside the main thread nothing is held."""
+
+    def __init__(self) -> None:
+        self.caught: list[int] = []
+        self.previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _HeldSignals:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(sig)
+            if handler is None or handler == signal.SIG_IGN:  # not Python's, or ignored
+                continue
+            self.previous[sig] = signal.signal(sig, self._hold)
+        return self
+
+    def _hold(self, signum: int, frame: Any) -> None:
+        self.caught.append(signum)
+
+    def __exit__(self, *exc: object) -> None:
+        import os
+        import signal
+
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        if not self.caught:
+            return
+        sig = self.caught[0]
+        handler = self.previous[sig]
+        if callable(handler):
+            handler(sig, None)
+        elif sig == signal.SIGINT:
+            raise KeyboardInterrupt
+        else:  # SIG_DFL: the default action, now that it is restored
+            os.kill(os.getpid(), sig)
+
+
+def _iteration_callback(n_x: int, n_g: int, on_iteration: Callable[[Any, Any, Any], bool]) -> Any:
+    """A CasADi ``iteration_callback``: ``on_iteration(x, f, g)`` each IPOPT iteration (its
+    truth stops the solve: ``User_Requested_Stop``)."""
+    import casadi as ca
+
+    class Iteration(ca.Callback):
+        def __init__(self) -> None:
+            ca.Callback.__init__(self)
+            self.construct("iteration", {})
+
+        def get_n_in(self) -> int:
+            return int(ca.nlpsol_n_out())
+
+        def get_n_out(self) -> int:
+            return 1
+
+        def get_name_in(self, i: int) -> str:
+            return str(ca.nlpsol_out(i))
+
+        def get_name_out(self, i: int) -> str:
+            return "ret"
+
+        def get_sparsity_in(self, i: int) -> Any:
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(n_x)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(n_g)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg: Any) -> list[Any]:
+            out = ca.nlpsol_out()
+            get = {name: arg[i] for i, name in enumerate(out)}
+            return [1 if on_iteration(get["x"], get["f"], get["g"]) else 0]
+
+    return Iteration()
+
 
 def solve_ipopt(
     nlp: NLP,
@@ -310,13 +443,21 @@ def solve_ipopt(
     formulation: str = "lifted",
     tol: float = 1e-8,
     max_iter: int = 3000,
+    on_iteration: Callable[[dict[str, float]], bool] | None = None,
 ) -> IpoptResult:
-    """IPOPT (through CasADi) on ``nlp`` from the straight lines.
+    """IPOPT (through CasADi) on ``nlp`` from ``nlp.X0`` (straight lines unless built from an
+    ``init``).
 
     ``hessian``: ``"exact"`` (CasADi's AD) or ``"limited-memory"`` (IPOPT's L-BFGS);
     ``formulation``: one of :data:`FORMULATIONS`. ``time_budget`` caps the whole call in wall
-    seconds: IPOPT's ``max_wall_time`` is what the set-up left of it (status
-    ``Maximum_WallTime_Exceeded`` when it ran out).
+    seconds, set-up included: IPOPT's ``max_wall_time`` is what the set-up left of it, and the
+    iteration callback stops the solve at the first iteration past the budget (CasADi's solver
+    construction, which cannot be cut short, comes before it); either way the status is
+    ``Maximum_WallTime_Exceeded``. ``on_iteration`` gets each iteration's ``iter``,
+    ``objective`` (the information objective, ``-f``) and ``primal`` (the largest row
+    violation, margins included); a true return stops the solve (``stop = "caller"``).
+    Ctrl-C and SIGTERM stop the solve at the next iteration and are then delivered as usual
+    (:class:`_HeldSignals`): the call raises ``KeyboardInterrupt`` under the CLI.
     """
     import casadi as ca
 
@@ -342,6 +483,37 @@ def solve_ipopt(
             cb = _callback(nlp, keep)
             xm = ca.MX.sym("x", n)
             problem = {"x": xm, "f": cb(xm), "g": ca.Function("rows", [x], [rows])(xm)}
+    if time_budget is not None and time.perf_counter() - t0 > time_budget:  # before nlpsol
+        return IpoptResult(
+            nlp.X0.copy(),
+            0.0,
+            time.perf_counter() - t0,
+            "Maximum_WallTime_Exceeded",
+            0,
+            False,
+            "time_budget",
+        )
+    log: list[dict[str, float]] = []
+    why: dict[str, str] = {}
+    held = _HeldSignals()
+
+    def iteration(z: Any, f: Any, g: Any) -> bool:
+        gv = np.asarray(g).ravel()
+        primal = float(max(0.0, np.max(lbg - gv, initial=0.0), np.max(gv - ubg, initial=0.0)))
+        entry = {"iter": float(len(log)), "objective": -float(f), "primal": primal}
+        log.append(entry)
+        if held.caught:
+            why["stop"] = "interrupted"
+        elif time_budget is not None and time.perf_counter() - t0 > time_budget:
+            why["stop"] = "time_budget"
+        elif on_iteration is not None and on_iteration(entry):
+            why["stop"] = "caller"
+        return bool(why)
+
+    callback = _iteration_callback(
+        int(problem["x"].shape[0]), int(problem["g"].shape[0]), iteration
+    )
+    keep.append(callback)
     opts: dict[str, Any] = {
         "print_time": False,
         "ipopt.print_level": 0,
@@ -349,6 +521,7 @@ def solve_ipopt(
         "ipopt.tol": tol,
         "ipopt.max_iter": max_iter,
         "ipopt.hessian_approximation": hessian,
+        "iteration_callback": callback,
     }
     opts.update(derivatives if hessian == "exact" else {"jac_g": derivatives.get("jac_g")})
     opts = {k: v for k, v in opts.items() if v is not None}
@@ -357,17 +530,28 @@ def solve_ipopt(
     solver = ca.nlpsol("ipopt", "ipopt", problem, opts)
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
-    res = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    with held:
+        res = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     elapsed = time.perf_counter() - t1
     stats = solver.stats()
+    status = str(stats["return_status"])
+    stop = "converged" if status in CONVERGED else "failed"
+    if status == "Maximum_WallTime_Exceeded" or why.get("stop") == "time_budget":
+        status, stop = "Maximum_WallTime_Exceeded", "time_budget"
+    elif status == "Maximum_Iterations_Exceeded":
+        stop = "max_iter"
+    elif why.get("stop") == "caller":
+        stop = "caller"
     X = nlp.full(np.asarray(res["x"]).ravel()[:n])
     return IpoptResult(
         X,
         elapsed,
         setup,
-        str(stats["return_status"]),
+        status,
         int(stats.get("iter_count", -1)),
         bool(stats["success"]),
+        stop,
+        log,
     )
 
 

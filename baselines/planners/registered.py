@@ -10,6 +10,7 @@ This module imports the planners only when one plans, so listing them stays fast
 from __future__ import annotations
 
 import argparse
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -28,7 +29,13 @@ ADMM_DEFAULTS: dict[str, Any] = {
     "rho": 1.0,
     "clearance": None,  # metres kept from regions beyond v_max dt / 2 (Margins.region)
     "strategy": "continuation",  # or "single" (baselines.planners.admm.STRATEGIES)
+    # "auto" (IPOPT where it was measured to win, else the ADMM), "admm" or "ipopt"
+    # (baselines.planners.ipopt)
+    "solver": "auto",
 }
+#: the values of the ``solver`` setting of the ADMM planners (``--solver``; the IPOPT backend
+#: and the rule of ``auto``: :mod:`baselines.planners.ipopt`)
+SOLVERS = ("auto", "admm", "ipopt")
 #: settings of :class:`FlowPlanner` (a scenario source is planned admm-unsecured first, with
 #: the ADMM settings above)
 FLOW_DEFAULTS: dict[str, Any] = {
@@ -163,6 +170,17 @@ class ADMMPlanner:
             default=None,
             help="metres kept from regions beyond v_max dt / 2 (default 0.02)",
         )
+        g.add_argument(
+            "--solver",
+            choices=SOLVERS,
+            default="auto",
+            help="auto (default): IPOPT for secured problems of at most 8 teams and 25,000 "
+            "program rows without obstacles, waypoints or cameras (measured 5-14x faster at "
+            "equal objective, docs/results/planner_ipopt.md), the ADMM otherwise or when "
+            "IPOPT does not converge (half of --time-budget, 1000 iterations); a line says "
+            "which ran and why. ipopt: the same problem by IPOPT (CasADi); admm: the ADMM "
+            "(--strategy, --max-iter and --rho are the ADMM's)",
+        )
 
     def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
         return {k: getattr(args, k) for k in ADMM_DEFAULTS}
@@ -173,12 +191,14 @@ class ADMMPlanner:
         settings: Mapping[str, Any] | None = None,
         progress: ProgressFn | None = None,
     ) -> Plan:
-        from baselines.planners.admm import ADMMError, ADMMSettings, Margins, plan_admm
+        """The plan by the solver of ``settings["solver"]`` (:func:`_solve`)."""
+        from baselines.planners.admm import Margins
 
         name = "admm" if self.secured else "admm-unsecured"
         s = _settings(settings, ADMM_DEFAULTS, name)
         _check_limits(s)
-        budget = s["time_budget"]
+        if s["solver"] not in SOLVERS:
+            raise InputError(f"--solver must be one of {list(SOLVERS)}, got {s['solver']!r}")
         scenario = source.scenario if isinstance(source, Plan) else source
         init = source if isinstance(source, Plan) else None
         if s["init"] is not None:
@@ -187,10 +207,108 @@ class ADMMPlanner:
                 init = load_plan(init, scenario=scenario)
         schedule = _schedule(scenario, s["coobs"])
         margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
+        return self._solve(scenario, schedule, init, margins, s, progress)
+
+    def _solve(
+        self,
+        scenario: Scenario,
+        schedule: list[dict[str, Any]],
+        init: Plan | None,
+        margins: Any,
+        s: Mapping[str, Any],
+        progress: ProgressFn | None,
+    ) -> Plan:
+        """``--solver admm``: the ADMM; ``ipopt``: IPOPT (:func:`~baselines.planners.ipopt.
+        plan_ipopt`); ``auto``: :func:`~baselines.planners.ipopt.choose_solver`'s pick, and
+        the ADMM with the rest of the time budget when IPOPT does not converge in its share
+        (:data:`~baselines.planners.ipopt.AUTO_BUDGET_SHARE`, at most
+        :data:`~baselines.planners.ipopt.AUTO_MAX_ITER` iterations); were the ADMM to fail
+        then, IPOPT's unconverged iterate that meets the constraints is returned.
+        ``metadata["solver"]`` names the solver that made the plan, ``metadata["solver_choice"]``
+        what was asked and why it ran."""
+        from baselines.planners import ipopt
+        from baselines.planners.admm import ADMMError
+
+        def say(message: str) -> None:
+            if progress is not None:
+                progress(Progress(0, None, message))
+
+        def chose(plan: Plan, reason: str, **more: Any) -> Plan:
+            plan.metadata["solver_choice"] = {
+                "requested": s["solver"],
+                "solver": plan.metadata["solver"],
+                "reason": reason,
+                **more,
+            }
+            return plan
+
+        budget = s["time_budget"]
+        if s["solver"] == "admm":
+            return chose(
+                self._admm(scenario, schedule, init, margins, s, budget, progress), "--solver admm"
+            )
+        if s["solver"] == "ipopt":
+            plan = ipopt.plan_ipopt(
+                scenario, schedule, init, self.secured, margins, budget, ipopt.MAX_ITER, progress
+            )
+            return chose(plan, "--solver ipopt")
+        solver, reason = ipopt.choose_solver(scenario, schedule, self.secured, margins)
+        say(f"solver: {solver} (auto: {reason})")
+        if solver == "admm":
+            return chose(self._admm(scenario, schedule, init, margins, s, budget, progress), reason)
+        start = time.perf_counter()
+        share = None if budget is None else budget * ipopt.AUTO_BUDGET_SHARE
+        kept: Plan | None = None
+        try:
+            plan = ipopt.plan_ipopt(
+                scenario,
+                schedule,
+                init,
+                self.secured,
+                margins,
+                share,
+                ipopt.AUTO_MAX_ITER,
+                progress,
+            )
+        except ipopt.IpoptError as exc:
+            failed = str(exc).split("; to try:")[0]
+        else:
+            if plan.metadata["converged"]:
+                return chose(plan, reason)
+            kept = plan
+            failed = (
+                f"stopped unconverged ({plan.metadata['stop']}, {plan.metadata['ipopt_status']}) "
+                f"after {plan.metadata['iterations']} iterations"
+            )
+        spent = time.perf_counter() - start
+        say(f"solver: admm (auto fallback: ipopt {failed}, {spent:.1f} s)")
+        rest = None if budget is None else max(budget - spent, 1e-3)
+        try:
+            plan = self._admm(scenario, schedule, init, margins, s, rest, progress)
+        except ADMMError as exc:
+            if kept is None:
+                raise
+            say(f"solver: ipopt's unconverged plan kept (the admm fallback failed: {exc})")
+            return chose(kept, f"{reason}; the admm fallback failed", admm_error=str(exc))
+        return chose(plan, f"auto fallback: ipopt {failed}", ipopt_time_s=spent)
+
+    def _admm(
+        self,
+        scenario: Scenario,
+        schedule: list[dict[str, Any]],
+        init: Plan | None,
+        margins: Any,
+        s: Mapping[str, Any],
+        budget: float | None,
+        progress: ProgressFn | None,
+    ) -> Plan:
+        from baselines.planners.admm import ADMMError, ADMMSettings, plan_admm
+
+        name = "admm" if self.secured else "admm-unsecured"
         cfg = ADMMSettings(max_iter=s["max_iter"], rho=s["rho"], time_budget=budget)
         on_iteration = _stage_bars(progress, f"{name} {scenario.name}", cfg.max_iter)
         try:
-            return plan_admm(
+            plan = plan_admm(
                 scenario,
                 schedule=schedule,
                 init=init,
@@ -210,12 +328,17 @@ class ADMMPlanner:
                     "log": exc.result.log,
                 }
             raise
+        plan.metadata["solver"] = "admm"
+        return plan
 
     def summary_lines(self, plan: Plan) -> list[str]:
         m = plan.metadata
+        solver = m.get("solver", "admm")
         lines = [
-            f"{m['planner']}: objective {m['objective']:.4f}, diag(Y_T) min {m['info_min']:.3f} "
-            f"max {m['info_max']:.3f}, {m['iterations']} iterations, {m['solve_time_s']:.1f} s"
+            f"{m['planner']} ({solver}): objective {m['objective']:.4f}, diag(Y_T) min "
+            f"{m['info_min']:.3f} max {m['info_max']:.3f}, {m['iterations']} iterations, "
+            f"{m['solve_time_s']:.1f} s"
+            + (f" (IPOPT {m['ipopt_status']})" if solver == "ipopt" else "")
         ]
         for st in m.get("stages", ()):
             if "error" in st:
@@ -228,8 +351,9 @@ class ADMMPlanner:
                 )
         if not m["converged"]:
             why = "time budget" if m["stop"] == "time_budget" else "iteration limit"
+            which = "the last iterate" if solver == "ipopt" else "the best feasible iterate"
             lines.append(
-                f"not converged: the best feasible iterate (iteration {m['kept_iteration']}) at "
+                f"not converged: {which} (iteration {m['kept_iteration']}) at "
                 f"the {why} (stop = {m['stop']})"
             )
         lines.append(
