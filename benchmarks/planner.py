@@ -357,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         raise SystemExit(
             "benchmarks/planner.py: CasADi (the IPOPT reference) is not installed; "
-            "pip install -e '.[dev]' (or pip install casadi)"
+            "pip install -e . (a core dependency since issue 33; or pip install 'casadi>=3.8,<4')"
         ) from None
     sc = load_scenario(args.scenario)
     if sc.forbidden or sc.obstacles or sc.schedule or sc.waypoints or sc.cameras:

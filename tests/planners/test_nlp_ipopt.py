@@ -12,7 +12,7 @@ from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.security import audit
 
-ca = pytest.importorskip("casadi", reason="casadi is not installed (pip install -e '.[dev]')")
+ca = pytest.importorskip("casadi", reason="casadi is not installed (pip install -e .)")
 
 
 def _nlp(process_noise: float = 0.0) -> NLP:
