@@ -22,14 +22,11 @@ Array = NDArray[np.float64]
 
 
 def bar_chart(cells: list[Cell], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from secenv.viz.plotting import offscreen
 
     plans = list(dict.fromkeys(c.plan for c in cells))
     attackers = list(dict.fromkeys(c.attacker for c in cells))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.5 * len(plans) * max(1, len(attackers)) / 3, 4))
+    fig, ax = offscreen(figsize=(1.6 + 1.5 * len(plans) * max(1, len(attackers)) / 3, 4))
     width = 0.8 / max(1, len(attackers))
     by_key = {(c.plan, c.attacker): c for c in cells}
     for j, a in enumerate(attackers):
@@ -53,7 +50,6 @@ def bar_chart(cells: list[Cell], path: Path) -> None:
     ax.set_title("undetected-intrusion rate (95% Wilson intervals)", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
-    plt.close(fig)
 
 
 def _events(ep: Episode) -> tuple[list[tuple[int, Any]], list[tuple[int, Any]]]:
@@ -157,12 +153,12 @@ def example_figures(
     """
     from PIL import Image
 
-    from secenv.viz.plotting import draw_plan, draw_scenario, plt
+    from secenv.viz.plotting import draw_plan, draw_scenario, offscreen
 
     assert ep.plan is not None
     png, gif = (None if png is None else Path(png)), Path(gif)
     dpi = 60
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=dpi)
+    fig, ax = offscreen(figsize=(6, 6), dpi=dpi)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.94)
     draw_scenario(ax, ep.plan.scenario)
     draw_plan(ax, ep.plan, report)
@@ -217,5 +213,4 @@ def example_figures(
     gifs = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     with atomic_open(gif) as fh:
         gifs[0].save(fh, format="GIF", save_all=True, append_images=gifs[1:], duration=200, loop=0)
-    plt.close(fig)
     return png, gif

@@ -1,15 +1,20 @@
-"""Static figures of scenarios, plans and audits (matplotlib, headless)."""
+"""Static figures of scenarios, plans and audits (matplotlib, headless).
+
+Figures are drawn on matplotlib's object API (:func:`offscreen`: a ``Figure`` on an Agg
+canvas), not through pyplot: importing or drawing never switches the user's backend, so a
+notebook or a ``render_mode="human"`` window keeps its own.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
 from secenv.geometry.ellipse import reach_boundary
@@ -18,7 +23,15 @@ from secenv.plan import Plan
 from secenv.scenario import Scenario, ScriptedTasks
 from secenv.security import AuditReport
 
-TEAM_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+TEAM_COLORS = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def offscreen(**figure_kwargs: Any) -> tuple[Figure, Axes]:
+    """A figure and its one axes on an Agg canvas of their own, outside pyplot: nothing to
+    close, no global backend or figure state touched (``figure_kwargs`` go to ``Figure``)."""
+    fig = Figure(**figure_kwargs)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
 
 
 def _xy(p: list[float]) -> tuple[float, float]:
@@ -159,7 +172,7 @@ def figure(
     information: bool = False,
 ) -> Path:
     """Draw a scenario or a plan (with its audit, optionally the map information) and save it."""
-    fig, ax = plt.subplots(figsize=(7.5, 7) if information else (7, 7))
+    fig, ax = offscreen(figsize=(7.5, 7) if information else (7, 7))
     sc = obj if isinstance(obj, Scenario) else obj.scenario
     if information and isinstance(obj, Plan):
         draw_information(ax, obj)
@@ -173,7 +186,4 @@ def figure(
             title += f": {len(report.vulnerable)} of {len(report.windows)} windows vulnerable"
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    try:
-        return save_figure(fig, path, dpi=120)
-    finally:
-        plt.close(fig)
+    return save_figure(fig, path, dpi=120)

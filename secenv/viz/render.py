@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, cast
 
-import matplotlib
 import numpy as np
 from numpy.typing import NDArray
 
@@ -31,17 +30,18 @@ class Renderer:
     """Draws regions, planned trajectories, robots, current windows, tasks and alarms."""
 
     def __init__(self, env: BatchedEnv, human: bool = False) -> None:
-        if not human:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
         from matplotlib.patches import Circle, Polygon
 
-        from secenv.viz.plotting import TEAM_COLORS, draw_scenario
+        from secenv.viz.plotting import TEAM_COLORS, draw_scenario, offscreen
 
-        self.plt = plt
         self.env = env
         self.human = human
-        self.fig, self.ax = plt.subplots(figsize=(5, 5), dpi=80)
+        if human:  # a window of the user's interactive backend (pyplot's)
+            import matplotlib.pyplot as plt
+
+            self.fig, self.ax = plt.subplots(figsize=(5, 5), dpi=80)
+        else:  # off-screen: an Agg canvas of its own; the user's backend is left alone
+            self.fig, self.ax = offscreen(figsize=(5, 5), dpi=80)
         self.alarm_log: list[str] = []
         #: each robot's window outline, by (robot, its last event, its next event)
         self._rings: dict[tuple[int, int, int], Any] = {}
@@ -135,8 +135,10 @@ class Renderer:
         self._update(out)
         canvas = self._canvas()
         if self.human:
+            import matplotlib.pyplot as plt
+
             canvas.draw()
-            self.plt.pause(0.001)
+            plt.pause(0.001)
         else:
             canvas.restore_region(self.background)
             for artist in self.moving:
@@ -149,7 +151,10 @@ class Renderer:
         return cast("FigureCanvasAgg", self.fig.canvas)
 
     def close(self) -> None:
-        self.plt.close(self.fig)
+        if self.human:  # only pyplot's windows need closing; an off-screen figure is freed
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
 
     def __getstate__(self) -> dict[str, Any]:  # figures do not pickle; a copy draws anew
         raise TypeError("renderers are not picklable")
