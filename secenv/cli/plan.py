@@ -25,6 +25,14 @@ EPILOG = (
     "feasible point in --max-iter iterations or --time-budget seconds, or the flow planner "
     "failed; the last iterate goes to OUTPUT.failed.json)"
 )
+SOLVER_EPILOG = (
+    "solver of admm and admm-unsecured: --solver auto (default) runs IPOPT on secured problems "
+    "of at most 8 teams and 25,000 program rows without obstacles, waypoints or cameras, where "
+    "it was measured 5-14x faster at equal objective (docs/results/planner_ipopt.md), and the "
+    "ADMM otherwise or when IPOPT does not converge in half of --time-budget; a line says "
+    "which ran and why. With --solver ipopt an iterate that misses the true constraints is "
+    "exit 3, and a missing casadi exit 2 (pip install 'casadi>=3.8,<4')"
+)
 
 
 class _Bar:
@@ -60,7 +68,7 @@ def _summary(name: str) -> str:
 
 class PlanCommand:
     help = "plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
-    epilog = EPILOG
+    epilog = f"{EPILOG}. {SOLVER_EPILOG}"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
