@@ -171,7 +171,7 @@ def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
     assert not (tmp_path / "b.json").exists() and not (tmp_path / "b.failed.json").exists()
     sc = write("tiny.yaml", TINY.format(T=10, t=5))
     out = tmp_path / "p.json"
-    budget = ["--time-budget", "0.001", "--solver", "admm"]
+    budget = ["--planner", "admm", "--time-budget", "0.001", "--solver", "admm"]
     assert main(["plan", str(sc), *budget, "-o", str(out)]) == 3
     err = capsys.readouterr().err
     assert "time budget of 0.001 s ran out after 1 iteration (" in err and "most violated" in err

@@ -39,7 +39,7 @@ def small(tmp_path):
 
 def test_solver_ipopt_plans_the_small_secured_problem(small, tmp_path, capsys):
     out = tmp_path / "p.json"
-    assert main(["plan", str(small), "--solver", "ipopt", "-o", str(out)]) == 0
+    assert main(["plan", str(small), "--planner", "admm", "--solver", "ipopt", "-o", str(out)]) == 0
     text = capsys.readouterr().out
     assert "admm (ipopt): objective" in text and "Solve_Succeeded" in text
     assert "ipopt small: building the program (60 variables, 579 rows" in text  # a phase line
@@ -116,7 +116,7 @@ def test_auto_falls_back_to_the_admm_when_ipopt_does_not_converge(monkeypatch):
 def test_missing_casadi_is_one_line_with_the_install_command(small, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "casadi", None)  # import casadi raises ImportError
     out = tmp_path / "p.json"
-    assert main(["plan", str(small), "--solver", "ipopt", "-o", str(out)]) == 2
+    assert main(["plan", str(small), "--planner", "admm", "--solver", "ipopt", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --solver ipopt: casadi is not installed")
     assert ipopt.CASADI_INSTALL in err[0] and not out.exists()
@@ -128,15 +128,18 @@ def test_missing_casadi_is_one_line_with_the_install_command(small, tmp_path, ca
 def test_solver_exit_codes(small, tmp_path, capsys):
     out = tmp_path / "p.json"
     with pytest.raises(SystemExit) as info:
-        main(["plan", str(small), "--solver", "snopt", "-o", str(out)])
+        main(["plan", str(small), "--planner", "admm", "--solver", "snopt", "-o", str(out)])
     assert info.value.code == 2
     capsys.readouterr()
     # a scenario the program cannot express: 2, one line, nothing written
-    assert main(["plan", "thesis_4_5_1", "--solver", "ipopt", "-o", str(out)]) == 2
+    assert (
+        main(["plan", "thesis_4_5_1", "--planner", "admm", "--solver", "ipopt", "-o", str(out)])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs obstacle, camera rows" in err[0] and "--solver admm" in err[0]
     # the time budget: IPOPT stops at once, its iterate is not a plan: 3, the iterate kept
-    args = ["--solver", "ipopt", "--time-budget", "0.001"]
+    args = ["--planner", "admm", "--solver", "ipopt", "--time-budget", "0.001"]
     assert main(["plan", str(small), *args, "-o", str(out)]) == 3
     err = capsys.readouterr().err
     assert "time budget of 0.001 s ran out" in err and "reachability" in err
@@ -163,7 +166,10 @@ def test_an_interrupted_ipopt_solve_exits_130_and_writes_nothing(small, tmp_path
     monkeypatch.setattr(plan_cli._Bar, "__call__", bar)
     out = tmp_path / "p.json"
     out.write_text("before")
-    assert main(["plan", str(small), "--solver", "ipopt", "-o", str(out)]) == EXIT_INTERRUPTED
+    assert (
+        main(["plan", str(small), "--planner", "admm", "--solver", "ipopt", "-o", str(out)])
+        == EXIT_INTERRUPTED
+    )
     steps = [p.step for p in seen if p.total is not None]
     assert max(steps) <= 6, steps  # stopped at the next iteration, not at the end (88)
     assert out.read_text() == "before" and not (tmp_path / "p.failed.json").exists()
