@@ -173,3 +173,62 @@ def test_an_interrupted_ipopt_solve_exits_130_and_writes_nothing(small, tmp_path
     steps = [p.step for p in seen if p.total is not None]
     assert max(steps) <= 6, steps  # stopped at the next iteration, not at the end (88)
     assert out.read_text() == "before" and not (tmp_path / "p.failed.json").exists()
+
+
+def _ladder():
+    """``lanes(teams, T)`` of ``benchmarks/planner.py``: the problems of the measurement."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "planner.py"
+    spec = importlib.util.spec_from_file_location("planner_benchmark", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod.lanes
+
+
+@pytest.mark.parametrize(
+    ("teams", "horizon", "secured", "solver"),
+    [  # docs/results/planner_ipopt.md: IPOPT won the secured rungs up to 8 x 40 (22,116 rows)
+        (2, 20, True, "ipopt"),
+        (4, 30, True, "ipopt"),
+        (8, 40, True, "ipopt"),
+        (16, 60, True, "admm"),  # only the ADMM converged (420 s)
+        (8, 60, True, "admm"),  # more rows than any rung IPOPT won: not measured, the ADMM
+        (8, 40, False, "admm"),  # unsecured: the ADMM as fast or faster
+    ],
+)
+def test_auto_follows_the_measured_ladder(teams, horizon, secured, solver):
+    spec = _ladder()(teams, horizon)
+    if not secured:
+        spec = {**spec, "forbidden": []}
+    sc = Scenario.from_dict(spec)
+    assert ipopt.choose_solver(sc, _schedule(sc), secured, Margins())[0] == solver
+
+
+def test_auto_keeps_ipopts_feasible_iterate_when_the_admm_fallback_fails(monkeypatch):
+    from baselines.planners.admm import ADMMError
+    from baselines.planners.registered import ADMMPlanner
+
+    real = ipopt.plan_ipopt
+
+    def unconverged(*args, **kwargs):  # IPOPT's plan, as if its budget had run out
+        plan = real(*args, **kwargs)
+        plan.metadata.update(converged=False, stop="time_budget")
+        return plan
+
+    def admm_fails(*args, **kwargs):
+        raise ADMMError("time budget of 1 s ran out")
+
+    monkeypatch.setattr(ipopt, "plan_ipopt", unconverged)
+    monkeypatch.setattr(ADMMPlanner, "_admm", admm_fails)
+    lines = []
+    plan = SECURED.plan(Scenario.from_dict(SMALL_SECURED), {}, lambda p: lines.append(p.message))
+    assert any(
+        x.startswith("solver: admm (auto fallback: ipopt stopped unconverged") for x in lines
+    )
+    assert any(x.startswith("solver: ipopt's unconverged plan kept") for x in lines)
+    m = plan.metadata
+    assert m["solver"] == "ipopt" and not m["converged"] and audit(plan).secure
+    assert m["solver_choice"]["admm_error"] == "time budget of 1 s ran out"
