@@ -10,10 +10,11 @@ included) and refused (:class:`IpoptError`, CLI exit 3) when it does not meet th
 
 :func:`choose_solver` is the rule of ``--solver auto``, from the measurement in
 ``docs/results/planner_ipopt.md`` (issue 33 item 4): IPOPT for a secured problem of at most
-:data:`AUTO_MAX_TEAMS` teams whose program has at most :data:`AUTO_MAX_ROWS` rows (IPOPT
-5-14x faster at equal objective up to 4 teams, 21% higher objective at equal time at 8 teams
-x 40 steps, 22,116 rows); the ADMM otherwise: unsecured problems (the ADMM 3.9x faster on
-Sec. 3.4 at equal objective), more teams or rows (16 teams x 60, 131,632 rows: only the ADMM
+:data:`AUTO_MAX_TEAMS` teams whose program has at most :data:`AUTO_MAX_ROWS` rows and whose
+field at most :data:`AUTO_MAX_FIELD_POINTS` points (IPOPT 5-14x faster at equal objective up
+to 4 teams, 21% higher objective at equal time at 8 teams x 40 steps, 22,116 rows); the ADMM
+otherwise: unsecured problems (the ADMM 3.9x faster on Sec. 3.4 at equal objective), more
+teams, rows or field points than measured (16 teams x 60, 131,632 rows: only the ADMM
 converged, in 420 s), what the program has no rows for (obstacles, waypoints, cameras), or
 CasADi missing.
 """
@@ -37,8 +38,11 @@ from secenv.scenario import Scenario
 
 #: ``auto`` picks IPOPT for secured problems of at most this many teams ...
 AUTO_MAX_TEAMS = 8
-#: ... whose program has at most this many rows (the largest rung IPOPT won had 22,116)
+#: ... whose program has at most this many rows (the largest rung IPOPT won had 22,116) ...
 AUTO_MAX_ROWS = 25_000
+#: ... and whose field has at most this many points (the largest measured: Sec. 3.4's 100; the
+#: secured rungs had 20-77). IPOPT's Hessian has a dense block of field points x field points
+AUTO_MAX_FIELD_POINTS = 100
 #: IPOPT's iteration limit with ``--solver ipopt`` (``--max-iter`` is the ADMM's, per stage)
 MAX_ITER = 3000
 #: IPOPT's iteration limit under ``auto`` before it falls back to the ADMM (the measured
@@ -96,6 +100,12 @@ def choose_solver(
     missing = unsupported(scenario, secured)
     if missing is not None:
         return "admm", f"the IPOPT program has no {missing} rows"
+    points = len(scenario.field_points())
+    if points > AUTO_MAX_FIELD_POINTS:
+        return "admm", (
+            f"{points:,} field points > {AUTO_MAX_FIELD_POINTS}: IPOPT was measured up to "
+            f"{AUTO_MAX_FIELD_POINTS} ({MEASURED})"
+        )
     rows = program_rows(scenario, schedule, secured, margins)
     if rows > AUTO_MAX_ROWS:
         return "admm", (
@@ -106,8 +116,9 @@ def choose_solver(
     if why is not None:
         return "admm", why
     return "ipopt", (
-        f"secured, {teams} teams <= {AUTO_MAX_TEAMS}, {rows:,} rows <= {AUTO_MAX_ROWS:,}: IPOPT "
-        f"was 5-14x faster at equal objective there ({MEASURED})"
+        f"secured, {teams} teams <= {AUTO_MAX_TEAMS}, {rows:,} rows <= {AUTO_MAX_ROWS:,}, "
+        f"{points} field points <= {AUTO_MAX_FIELD_POINTS}: IPOPT was 5-14x faster at equal "
+        f"objective there ({MEASURED})"
     )
 
 

@@ -174,8 +174,9 @@ class ADMMPlanner:
             "--solver",
             choices=SOLVERS,
             default="auto",
-            help="auto (default): IPOPT for secured problems of at most 8 teams and 25,000 "
-            "program rows without obstacles, waypoints or cameras (measured 5-14x faster at "
+            help="auto (default): IPOPT for secured problems of at most 8 teams, 25,000 "
+            "program rows and 100 field points without obstacles, waypoints or cameras "
+            "(measured 5-14x faster at "
             "equal objective, docs/results/planner_ipopt.md), the ADMM otherwise or when "
             "IPOPT does not converge (half of --time-budget, 1000 iterations); a line says "
             "which ran and why. ipopt: the same problem by IPOPT (CasADi); admm: the ADMM "

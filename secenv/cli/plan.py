@@ -27,7 +27,8 @@ EPILOG = (
 )
 SOLVER_EPILOG = (
     "solver of admm and admm-unsecured: --solver auto (default) runs IPOPT on secured problems "
-    "of at most 8 teams and 25,000 program rows without obstacles, waypoints or cameras, where "
+    "of at most 8 teams, 25,000 program rows and 100 field points without obstacles, "
+    "waypoints or cameras, where "
     "it was measured 5-14x faster at equal objective (docs/results/planner_ipopt.md), and the "
     "ADMM otherwise or when IPOPT does not converge in half of --time-budget; a line says "
     "which ran and why. With --solver ipopt an iterate that misses the true constraints is "

@@ -79,6 +79,9 @@ def test_auto_picks_ipopt_when_secured_and_small_and_the_admm_otherwise(small, t
     many = {**SMALL_SECURED, "teams": SMALL_SECURED["teams"] * 5, "schedule": []}
     solver, why = ipopt.choose_solver(Scenario.from_dict(many), [], True, m)
     assert solver == "admm" and "10 teams > 8" in why
+    dense = Scenario.from_dict({**SMALL_SECURED, "field": {"spacing": 0.25}})
+    solver, why = ipopt.choose_solver(dense, _schedule(dense), True, m)
+    assert solver == "admm" and "320 field points > 100" in why
     # through the command line: the default is auto, and a line says what ran and why (one
     # ADMM iteration a stage: the line comes before the ADMM, its own failure after it)
     args = ["--planner", "admm-unsecured", "--max-iter", "1"]
