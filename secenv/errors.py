@@ -26,6 +26,16 @@ class InputError(ValueError):
     """A bad input: a file, a field, an option or an output path (CLI exit code 2)."""
 
 
+class InfeasibleProblem(InputError):
+    """A problem *proved* to have no solution before any solving (CLI exit 2), e.g. a
+    schedule no secure plan can meet; ``reasons`` lists the proofs. ``secenv plan`` with no
+    ``--planner`` goes on to its next stage after one (a bad option or file stops it)."""
+
+    def __init__(self, message: str, reasons: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.reasons = list(reasons or [])
+
+
 class ConfigError(InputError):
     """A bad training configuration or option value."""
 

@@ -184,7 +184,8 @@ def test_plan_command_exit_codes_infeasible_2_budget_3(tmp_path, write, capsys):
 
 def test_plan_command_refuses_thesis_6_6_whose_shipped_secured_plan_audits_clean(tmp_path, capsys):
     out = tmp_path / "s.json"
-    assert main(["plan", "thesis_6_6", "-o", str(out)]) == 2  # in about a second
+    # the secured ADMM alone (with no --planner the flow planner would run next)
+    assert main(["plan", "thesis_6_6", "--planner", "admm", "-o", str(out)]) == 2  # at once
     assert "team 3: window start@0 -> coobs@18 is attackable" in capsys.readouterr().err
     assert main(["audit", "thesis_6_6_admm"]) == 0  # the shipped secured plan
     assert "21 windows, 0 vulnerable: plan is SECURE" in capsys.readouterr().out

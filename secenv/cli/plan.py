@@ -11,19 +11,26 @@ from typing import Any
 
 from secenv import registry
 from secenv.cli.common import load_any
+from secenv.cli.front import AUTO
 from secenv.contracts import PlannerOptions, Progress
 from secenv.errors import EXIT_SOLVER, InputError, SolverError
 from secenv.outputs import PLAN_SUFFIXES, OutputError, check_file, dumps
 from secenv.plan import atomic_write_text
 
 EPILOG = (
-    "exit status: 0 plan written (a feasible ADMM iterate at the iteration limit or the time "
-    "budget is written too, reported as not converged); 2 bad input, including a problem "
-    "proved to have no plan before iterating (the reasons are printed: a goal out of reach, a "
-    "waypoint or camera that cannot be visited in time, teams that cannot meet for a "
-    "co-observation, a window attackable in every plan); 3 no plan found (ADMM did not reach a "
+    "with no --planner (or --planner auto) the stages run in turn until one finds a plan: the "
+    "secured ADMM on the given schedule (the scenario's and --coobs), schedule synthesis (not "
+    "available yet: skipped, said so), then the flow planner (extra robots co-observe the "
+    "teams); each stage says what it did and why the next runs, the plan records which found "
+    "it (metadata front_door). exit status: 0 plan written (a feasible ADMM iterate at the "
+    "iteration limit or the time budget is written too, reported as not converged); 2 bad "
+    "input, including a problem proved to have no plan before iterating (the reasons are "
+    "printed: a goal out of reach, a waypoint or camera that cannot be visited in time, teams "
+    "that cannot meet for a co-observation, a window attackable in every plan, a "
+    "co-observation whose two teams have no places from which their windows can be secured), "
+    "and with no --planner: the last stage proved it; 3 no plan found (ADMM did not reach a "
     "feasible point in --max-iter iterations or --time-budget seconds, or the flow planner "
-    "failed; the last iterate goes to OUTPUT.failed.json)"
+    "failed; the last iterate goes to OUTPUT.failed.json); 4 internal error; 130 interrupted"
 )
 SOLVER_EPILOG = (
     "solver of admm and admm-unsecured: --solver auto (default) runs IPOPT on secured problems "
@@ -78,8 +85,10 @@ class PlanCommand:
         names = registry.planners.names()
         parser.add_argument(
             "--planner",
-            default="admm" if "admm" in names else (names[0] if names else None),
-            help="; ".join(f"{n}: {_summary(n)}" for n in names)
+            default=AUTO,
+            help=f"{AUTO} (default): the stages in turn, the secured ADMM, schedule synthesis "
+            "(not available yet), the flow planner, until one finds a plan; "
+            + "; ".join(f"{n}: {_summary(n)}" for n in names)
             + " (or a package.module:planner reference; secenv list planners)",
         )
         parser.add_argument("-o", "--output", default="plan.json", help="plan file to write")
@@ -95,9 +104,9 @@ class PlanCommand:
                 planner.add_arguments(parser)
 
     def run(self, args: argparse.Namespace) -> int:
-        from secenv.security import audit
-
         check_file(args.output, PLAN_SUFFIXES, "plan file (-o)")
+        if args.planner == AUTO:
+            return self._front_door(args)
         planner = registry.planners.get(args.planner)
         settings = planner.settings_from_args(args) if isinstance(planner, PlannerOptions) else {}
         target = load_any(args.target)
@@ -109,17 +118,32 @@ class PlanCommand:
         except SolverError as exc:
             bar.close()
             print(f"error: {exc}", file=sys.stderr)
-            if exc.partial is not None:  # keep the last iterate and the log (not a valid plan)
-                failed = Path(args.output).with_suffix(".failed.json")
-                try:
-                    atomic_write_text(failed, dumps(exc.partial))
-                except OutputError as lost:  # the solver's failure stays the answer (exit 3)
-                    print(f"the last iterate was not kept: {lost}", file=sys.stderr)
-                else:
-                    print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
+            _keep_partial(args, exc.partial)
             return EXIT_SOLVER
         finally:
             bar.close()
+        return self._finish(args, planner, plan)
+
+    def _front_door(self, args: argparse.Namespace) -> int:
+        """No ``--planner``: the stages of :mod:`secenv.cli.front` in turn."""
+        from secenv.cli.front import front_door, progress_line
+
+        target = load_any(args.target)
+        bar = _Bar()
+        try:
+            out = front_door(target, args, bar, progress_line(bar))
+        finally:
+            bar.close()
+        if out.plan is None:
+            print(f"error: {out.error}", file=sys.stderr)
+            _keep_partial(args, out.partial)
+            return out.code
+        return self._finish(args, out.planner, out.plan)
+
+    def _finish(self, args: argparse.Namespace, planner: Any, plan: Any) -> int:
+        """The plan found: its summary, its audit, the file."""
+        from secenv.security import audit
+
         argv = getattr(args, "argv", None)
         if argv is not None:
             plan.metadata["command"] = shlex.join(["secenv", *argv])
@@ -130,6 +154,19 @@ class PlanCommand:
         print(f"audit: {len(report.vulnerable)} vulnerable windows of {len(report.windows)}")
         print(f"wrote {plan.save(args.output)}")
         return 0
+
+
+def _keep_partial(args: argparse.Namespace, partial: dict | None) -> None:
+    """Keep a failed solve's last iterate and log (not a valid plan) in OUTPUT.failed.json."""
+    if partial is None:
+        return
+    failed = Path(args.output).with_suffix(".failed.json")
+    try:
+        atomic_write_text(failed, dumps(partial))
+    except OutputError as lost:  # the solver's failure stays the answer (exit 3)
+        print(f"the last iterate was not kept: {lost}", file=sys.stderr)
+    else:
+        print(f"last iterate and iteration log written to {failed}", file=sys.stderr)
 
 
 COMMAND = PlanCommand()

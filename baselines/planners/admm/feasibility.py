@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.planners.admm.solver import ADMMError
-from secenv.errors import InputError
+from secenv.errors import InfeasibleProblem
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.scenario import Scenario
 
@@ -63,16 +63,16 @@ Array = NDArray[np.float64]
 _GRID = 24  # forbidden points sampled per axis of a region's bounding box (plus its boundary)
 
 
-class InfeasibleError(ADMMError, InputError):
+class InfeasibleError(ADMMError, InfeasibleProblem):
     """The problem has no solution; ``reasons`` lists every proof found (no iterate attached).
 
-    Also an :class:`~secenv.errors.InputError`: proved before iterating, it is a fault of the
-    input (CLI exit 2), not of the solver."""
+    Also an :class:`~secenv.errors.InfeasibleProblem` (an ``InputError``): proved before
+    iterating, it is a fault of the input (CLI exit 2), not of the solver."""
 
     def __init__(self, reasons: list[str]) -> None:
         n = len(reasons)
         head = "no plan exists" if n == 1 else f"no plan exists ({n} reasons)"
-        super().__init__(f"{head}: " + "; ".join(reasons), None)
+        ADMMError.__init__(self, f"{head}: " + "; ".join(reasons), None)
         self.reasons = list(reasons)
 
 
