@@ -86,6 +86,122 @@ class Deviation:
         }
 
 
+@dataclass(frozen=True, eq=False)
+class DeviationRules:
+    """The by-step tables of a plan that deviation decisions read, and the one admissibility
+    rule of a deviation (:meth:`problems`). Built once per plan by :func:`deviation_rules`
+    (the compiled plan, :attr:`secenv.sim.compiled.CompiledPlan.deviation`, holds them) and
+    read by the certifier, the fast tables, the simulation core and the defenders.
+
+    Indices: ``N`` robots in ``plan.robots`` order, steps ``0..T``.
+    """
+
+    robot_ids: tuple[str, ...]
+    team: NDArray[np.int64]  # (N,)
+    horizon: int
+    #: planned positions ``(N, T+1, 2)``
+    reference: Array
+    #: ``owes[i, t]``: robot i verifies another robot's planned event (a co-observation or
+    #: regroup it observes) at step t ``(N, T+1)``
+    owes: NDArray[np.bool_]
+    #: ``next_owed[i, t]``: the first step ``>= t`` with an owed check, ``T+1`` for none
+    #: ``(N, T+2)``
+    next_owed: NDArray[np.int64]
+    #: ``together[i, v, t]``: same team, ``i != v``, planned within ``d_max`` at step t
+    #: ``(N, N, T+1)``: an honest robot passes a departure or regroup check with ``v`` there
+    together: NDArray[np.bool_]
+    #: robot i's last planned event at or before step t: its time ``(N, T+1)`` (-1: none),
+    #: disk centre ``(N, T+1, 2)`` and accepted radius ``(N, T+1)``
+    last_time: NDArray[np.int64]
+    last_centre: Array
+    last_radius: Array
+    #: per robot, ``(step, robot id)`` of every check it owes another robot (for messages)
+    owed_to: tuple[tuple[tuple[int, str], ...], ...]
+
+    def owes_nothing(self, i: int, t_d: Any, t_r: Any) -> Any:
+        """Robot ``i`` owes no check to another robot strictly between ``t_d`` and ``t_r``
+        (scalars or arrays, broadcast; ``t_r <= T + 1``, ``T + 1``: to the horizon included)."""
+        return self.next_owed[i, np.asarray(t_d) + 1] >= t_r
+
+    def problems(self, i: int, v: int, t_d: int, t_r: int) -> list[str]:
+        """Why robot ``i`` may not deviate from step ``t_d`` to ``t_r`` checked by ``v``,
+        whatever the geometry (empty: admissible). The rule: the verifier is another robot
+        of the same team, ``0 <= t_d < t_r <= T``, and ``i`` owes no check to another robot
+        while away (strictly between the two steps). The run-time rules of the episode (who
+        is away now) are :meth:`secenv.sim.core.SimCore.deviation_problems`; whether the
+        deviation is safe is the certificate's."""
+        ids, T = self.robot_ids, self.horizon
+        out = []
+        if v == i or self.team[v] != self.team[i]:
+            out.append("the verifier must be another robot of the same team")
+        if not 0 <= t_d < t_r <= T:
+            out.append(f"regroup step {t_r} must lie in ({t_d}, {T}] (0 <= depart < regroup)")
+        elif not self.owes_nothing(i, t_d, t_r):
+            t = int(self.next_owed[i, t_d + 1])
+            whom = ", ".join(sorted({r for k, r in self.owed_to[i] if k == t}))
+            out.append(
+                f"{ids[i]} verifies another robot before step {t_r}: it must verify {whom} "
+                f"at t={t} while away"
+            )
+        return out
+
+
+def deviation_rules(plan: Plan, reference: Array | None = None) -> DeviationRules:
+    """The :class:`DeviationRules` of ``plan`` (``reference``: its planned positions
+    ``(N, T+1, 2)`` where the caller has them)."""
+    sc = plan.scenario
+    ids = plan.robot_ids
+    n, T = len(ids), sc.horizon
+    if reference is None:
+        reference = np.stack([plan.positions(r) for r in ids])
+    team = np.array([r.team for r in plan.robots], dtype=np.int64)
+    gap = np.linalg.norm(reference[:, None] - reference[None], axis=-1)
+    together = (
+        (team[:, None] == team[None, :])[..., None]
+        & ~np.eye(n, dtype=bool)[..., None]
+        & (gap <= sc.d_max)
+    )
+    owes = np.zeros((n, T + 1), dtype=bool)
+    owed: list[list[tuple[int, str]]] = [[] for _ in ids]
+    for r in plan.robots:
+        for e in r.events:
+            if e.kind in ("coobs", "regroup") and e.verifier in ids:
+                k = ids.index(e.verifier)
+                owes[k, e.t] = True
+                owed[k].append((e.t, r.id))
+    # the first step >= t with an owed check (T+1: none); (t_d, t_r) is free iff >= t_r
+    nxt = np.full((n, T + 2), T + 1, dtype=np.int64)
+    for t in range(T, -1, -1):
+        nxt[:, t] = np.where(owes[:, t], t, nxt[:, t + 1])
+    last_time = np.full((n, T + 1), -1, dtype=np.int64)
+    last_centre = np.zeros((n, T + 1, 2))
+    last_radius = np.zeros((n, T + 1))
+    for i, rid in enumerate(ids):
+        for e in plan.robot(rid).events:  # sorted by time
+            c, rad = plan.disk(rid, e)
+            last_time[i, e.t :], last_centre[i, e.t :], last_radius[i, e.t :] = (
+                e.t,
+                c,
+                accepted(rad),
+            )
+    out = DeviationRules(
+        robot_ids=tuple(ids),
+        team=team,
+        horizon=T,
+        reference=reference,
+        owes=owes,
+        next_owed=nxt,
+        together=together,
+        last_time=last_time,
+        last_centre=last_centre,
+        last_radius=last_radius,
+        owed_to=tuple(tuple(o) for o in owed),
+    )
+    for a in (team, reference, owes, nxt, together, last_time, last_centre, last_radius):
+        a.flags.writeable = False  # shared by every env and table of the plan
+    return out
+
+
 @dataclass(frozen=True)
 class Check:
     """One check of a realized chain: when, by whom, and the disk that accepts the robot."""
@@ -147,23 +263,17 @@ class Certificate:
         return "\n".join(rows)
 
 
-def _validate(plan: Plan, devs: Sequence[Deviation]) -> list[str]:
-    """Structural problems of a robot's deviations (sorted by departure)."""
-    sc = plan.scenario
-    ids = plan.robot_ids
+def _validate(rules: DeviationRules, devs: Sequence[Deviation]) -> list[str]:
+    """Problems of a robot's deviations (sorted by departure) whatever the geometry: each
+    admissible (:meth:`DeviationRules.problems`), none departing before the previous regroup."""
+    ids = rules.robot_ids
     out: list[str] = []
     for d in devs:
         if d.robot not in ids or d.verifier not in ids:
             out.append(f"{d}: unknown robot")
             continue
-        if d.verifier == d.robot or plan.robot(d.verifier).team != plan.robot(d.robot).team:
-            out.append(f"{d}: the verifier must be another robot of the same team")
-        if not 0 <= d.depart < d.regroup <= sc.horizon:
-            out.append(f"{d}: need 0 <= depart < regroup <= {sc.horizon}")
-        for r in plan.robots:  # checks the robot would owe others while away
-            for e in r.events:
-                if e.verifier == d.robot and d.depart < e.t < d.regroup:
-                    out.append(f"{d}: {d.robot} must verify {r.id} at t={e.t} while away")
+        i, v = ids.index(d.robot), ids.index(d.verifier)
+        out += [f"{d}: {p}" for p in rules.problems(i, v, d.depart, d.regroup)]
     for a, b in itertools.pairwise(devs):
         if b.depart < a.regroup:
             out.append(f"{b}: departs before the regroup of {a}")
@@ -212,14 +322,19 @@ def _attacker_chain(
     return s, Check(t_c, "takeover", "attacker", plan.positions(robot)[t_c].copy(), 0.0, True)
 
 
-def certify(plan: Plan, deviations: Sequence[Deviation]) -> Certificate:
+def certify(
+    plan: Plan, deviations: Sequence[Deviation], rules: DeviationRules | None = None
+) -> Certificate:
     """Exact certificate of ``deviations`` (any robots) on ``plan``: see the module docstring.
 
     Every window of the realized chain of every robot that deviates is tested by stage 1 and,
     where that cannot prove it, by the chain program of the audit on the realized chain
     (stage 2, with the step-realized attack of stage 3 for what it refuses). The window the
-    takeover falls in starts at the takeover point (``kind="takeover"``).
+    takeover falls in starts at the takeover point (``kind="takeover"``). ``rules``: the plan's
+    :class:`DeviationRules` where the caller has them (built otherwise).
     """
+    if rules is None:
+        rules = deviation_rules(plan)
     sc = plan.scenario
     step = sc.step_length
     polys = sc.forbidden_polygons()
@@ -227,7 +342,7 @@ def certify(plan: Plan, deviations: Sequence[Deviation]) -> Certificate:
     problems: list[str] = []
     for rid in sorted({d.robot for d in deviations}):
         devs = sorted((d for d in deviations if d.robot == rid), key=lambda d: d.depart)
-        issues = _validate(plan, devs)
+        issues = _validate(rules, devs)
         problems += issues
         if issues:
             continue
@@ -302,7 +417,13 @@ class DeviationTable:
       in between), as the regroup-time table of eq. (6.2) grants it.
     """
 
-    def __init__(self, plan: Plan, departure_window: bool = True, certificate: bool = True) -> None:
+    def __init__(
+        self,
+        plan: Plan,
+        departure_window: bool = True,
+        certificate: bool = True,
+        rules: DeviationRules | None = None,
+    ) -> None:
         self.plan = plan
         #: research switch: ``False`` tests no window (implies ``departure_window=False``)
         self.certificate = bool(certificate)
@@ -311,39 +432,24 @@ class DeviationTable:
         self.departure_window = bool(departure_window) and self.certificate
         sc = plan.scenario
         self.ids = plan.robot_ids
-        self.horizon = T = sc.horizon
+        self.horizon = sc.horizon
         self.d_max = sc.d_max
         #: the radius a departure or regroup check accepts (:func:`secenv.plan.accepted`)
         self.r_check = accepted(sc.d_max)
         self.step = sc.step_length
-        from secenv.sim.compiled import compile_plan  # here: secenv.sim imports this module
-
-        c = compile_plan(plan)
-        self.polys = list(c.forbidden)
-        self.positions = c.reference  # (N, T+1, 2)
-        n = len(self.ids)
-        team = c.team
-        self.attackable = c.attackable
-        gap = np.linalg.norm(self.positions[:, None] - self.positions[None], axis=-1)
-        #: ``together[i, v, t]``: same team, ``i != v``, planned within ``d_max`` at ``t``
-        self.together = (
-            (team[:, None] == team[None, :])[..., None]
-            & ~np.eye(n, dtype=bool)[..., None]
-            & (gap <= self.d_max)
-        )
-        #: ``owes[i, t]``: robot i verifies another robot's planned event at step t
-        self.owes = np.zeros((n, T + 1), dtype=bool)
-        for r in plan.robots:
-            for e in r.events:
-                if e.kind in ("coobs", "regroup") and e.verifier in self.ids:
-                    self.owes[self.ids.index(e.verifier), e.t] = True
-        # the first step >= t with an owed check (T+1: none); (t_d, t_r) is free iff >= t_r
-        nxt = np.full((n, T + 2), T + 1, dtype=np.int64)
-        for t in range(T, -1, -1):
-            nxt[:, t] = np.where(self.owes[:, t], t, nxt[:, t + 1])
-        self._next_owed = nxt
+        #: the plan's by-step tables and admissibility rule (the compiled plan's, when given)
+        self.rules = deviation_rules(plan) if rules is None else rules
+        self.polys = sc.forbidden_polygons()
+        self.positions = self.rules.reference  # (N, T+1, 2)
+        self.attackable = np.array([sc.attackable(r) for r in self.ids])
+        #: ``together[i, v, t]`` and ``owes[i, t]`` (:class:`DeviationRules`)
+        self.together = self.rules.together
+        self.owes = self.rules.owes
         #: per step t, robot i's last planned event <= t: time, disk centre and radius
-        self._last = [self._last_planned(rid) for rid in self.ids]
+        self._last = [
+            (self.rules.last_time[i], self.rules.last_centre[i], self.rules.last_radius[i])
+            for i in range(len(self.ids))
+        ]
         #: every planned window of the robot safe by stage 1 (without a certificate: all are
         #: treated as clean, and the tables test nothing)
         self.clean = np.array([not self.certificate or self._clean(r) for r in self.ids])
@@ -378,16 +484,6 @@ class DeviationTable:
         )
         return bool(np.all(m > 0.0))
 
-    def _last_planned(self, rid: str) -> tuple[NDArray[np.int64], Array, Array]:
-        T = self.horizon
-        times = np.full(T + 1, -1, dtype=np.int64)
-        centres = np.zeros((T + 1, 2))
-        radii = np.zeros(T + 1)
-        for e in self.plan.robot(rid).events:  # sorted by time
-            c, r = self.plan.disk(rid, e)
-            times[e.t :], centres[e.t :], radii[e.t :] = e.t, c, accepted(r)
-        return times, centres, radii
-
     def _tables(self, i: int, v: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         """``(ok, ok_bc)`` ``(T+1, T+1)`` for robot i verified by v: ``ok_bc[t_d, t_r]``:
         windows (b), (c) safe by stage 1 and nothing owed in between; ``ok``: also (a) from
@@ -401,7 +497,7 @@ class DeviationTable:
         tog = self.together[i, v]
         keep = tog[td] & tog[tr]  # only steps an honest robot can leave and rejoin at
         td, tr = td[keep], tr[keep]
-        free = self._next_owed[i, td + 1] >= tr
+        free = self.rules.owes_nothing(i, td, tr)
         a_ok = np.ones(T + 1, dtype=bool)
         b_ok = np.ones(len(td), dtype=bool)
         c_ok = np.ones(T + 1, dtype=bool)
@@ -472,17 +568,15 @@ class DeviationTable:
         robot's earlier deviations ``history`` in this episode (each ending by ``t_d``)? Only
         deviations that are feasible for an honest robot (planned together with ``v`` at
         ``t_d`` and ``t_r``) are considered; others are refused."""
-        if not 0 <= t_d < t_r <= self.horizon or i == v:
-            return False
+        if self.rules.problems(i, v, t_d, t_r):
+            return False  # not admissible whatever the geometry
         if not (self.together[i, v, t_d] and self.together[i, v, t_r]):
-            return False  # also: not team-mates (together is all False across teams)
-        if self._next_owed[i, t_d + 1] < t_r:
-            return False
+            return False  # an honest robot could not pass both checks
         if not self.attackable[i]:
             return True
         if not self.clean[i]:
             new = Deviation(self.ids[i], t_d, t_r, self.ids[v])
-            return certify(self.plan, [*history, new]).certified
+            return certify(self.plan, [*history, new], self.rules).certified
         return bool(self._row(i, v, t_d, history)[t_r])
 
     def latest_regroup(
@@ -523,7 +617,7 @@ class DeviationTable:
             if self.attackable[i]:
                 cand = cand[self._row(i, v, t_d, history)[cand]]
             else:
-                cand = cand[self._next_owed[i, t_d + 1] >= cand]
+                cand = cand[self.rules.owes_nothing(i, t_d, cand)]
             return [int(c) for c in cand[:limit]]
         out: list[int] = []
         for t_r in cand[:tries]:

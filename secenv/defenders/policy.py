@@ -203,7 +203,8 @@ class AssignmentDefender:
         free = mem[state.regroup_at[b, mem] < 0]  # on their routes now
         if len(free) < 2:
             return
-        checking = set(state.regroup_with[b][state.regroup_at[b] >= 0].tolist())
+        _, checking = core.busy(state, b)
+        rules = core.compiled.deviation
         history = {
             int(i): [d for d in state.deviations[b] if d.robot == self.ids[int(i)]] for i in free
         }
@@ -212,7 +213,7 @@ class AssignmentDefender:
         ]
         may_leave: dict[int, set[int]] = {}  # robot -> tasks it could leave for now
         for i in free.tolist():
-            if i in checking or table.owes[i, t + 1 :].any():
+            if checking[i] or not rules.owes_nothing(i, t, core.horizon + 1):
                 continue  # checks a team-mate's regroup, or makes the plan's co-observations
             if (b, i) in self.suspect:
                 continue  # took a task and did not serve it

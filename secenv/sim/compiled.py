@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.geometry.polygon_set import PolygonSet
 from secenv.plan import Plan
+from secenv.runtime import DeviationRules, deviation_rules
 from secenv.sim.monitor import EventTable
 
 Array = NDArray[np.float64]
@@ -76,6 +77,10 @@ class CompiledPlan:
     #: The CBF filter's anchors (:mod:`secenv.control.cbf`): following the plan from step ``s``
     #: to ``t_m`` is obstacle-free iff ``last_blocked[i, t_m - 1] < s``.
     last_blocked: Index
+    #: the deviation rules' by-step tables (who owes whom a check when, who is planned
+    #: together, each robot's last planned event) and the one admissibility rule
+    #: (:class:`secenv.runtime.DeviationRules`); its ``reference`` is :attr:`reference`
+    deviation: DeviationRules
 
     @property
     def n_robots(self) -> int:
@@ -193,6 +198,7 @@ def _compile(plan: Plan) -> CompiledPlan:
             0.0,
         ),
         last_blocked=np.ascontiguousarray(last_blocked, dtype=np.int64),
+        deviation=deviation_rules(plan, reference),
     )
     for name in (
         "team",

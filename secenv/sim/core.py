@@ -151,12 +151,15 @@ class SimCore:
     def deviation_table(self) -> DeviationTable:
         """The certifier of deviations for this plan (:mod:`secenv.runtime`), built on first
         use."""
-        return DeviationTable(self.plan, self.departure_window, self.deviation_certificate)
+        return DeviationTable(
+            self.plan, self.departure_window, self.deviation_certificate, self.compiled.deviation
+        )
 
     @property
     def verifies(self) -> NDArray[np.bool_]:
-        """``verifies[i, t]``: robot i checks another robot's planned event at step t."""
-        return self.deviation_table.owes
+        """``verifies[i, t]``: robot i checks another robot's planned event at step t
+        (:attr:`secenv.runtime.DeviationRules.owes` of the compiled plan)."""
+        return self.compiled.deviation.owes
 
     # --- reset --------------------------------------------------------------------------------
     def reset(self, seeds: list[int | None], compromised: list[int] | None = None) -> SimState:
@@ -257,19 +260,9 @@ class SimCore:
         """
         t = int(state.t[entry])
         ids = self.robot_ids
-        if state.regroup_at[entry, robot] >= 0:
-            raise ValueError(f"{ids[robot]} is already deviating")
-        if not t < regroup <= self.horizon:
-            raise ValueError(f"regroup step {regroup} must lie in ({t}, {self.horizon}]")
-        if verifier == robot or self.team[verifier] != self.team[robot]:
-            raise ValueError("the regroup verifier must be another robot of the same team")
-        if state.regroup_at[entry, verifier] >= 0:
-            raise ValueError(f"verifier {ids[verifier]} is itself deviating")
-        away = state.regroup_at[entry] >= 0
-        if np.any(state.regroup_with[entry][away] == robot):
-            raise ValueError(f"{ids[robot]} checks the regroup of a team-mate that is away")
-        if self.verifies[robot, t + 1 : regroup].any():
-            raise ValueError(f"{ids[robot]} verifies another robot before step {regroup}")
+        problems = self.deviation_problems(state, entry, robot, regroup, verifier)
+        if problems:
+            raise ValueError(problems[0])
         table = self.deviation_table
         history = [d for d in state.deviations[entry] if d.robot == ids[robot]]
         if not table.certified(robot, verifier, t, regroup, history):
@@ -297,6 +290,34 @@ class SimCore:
         state.regroup_with[entry, robot] = verifier
         state.deviations[entry].append(Deviation(ids[robot], t, regroup, ids[verifier]))
         return True
+
+    def busy(self, state: SimState, entry: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """``(away, checking)`` ``(N,)`` in batch entry ``entry``: the robots deviating now, and
+        those that check the regroup of a robot that is away. Neither may leave; a robot away
+        may not verify a deviation (:meth:`deviation_problems`)."""
+        away = state.regroup_at[entry] >= 0
+        checking = np.zeros(self.n_robots, dtype=bool)
+        checking[state.regroup_with[entry][away]] = True
+        return away, checking
+
+    def deviation_problems(
+        self, state: SimState, entry: int, robot: int, regroup: int, verifier: int
+    ) -> list[str]:
+        """Why ``robot`` of batch entry ``entry`` may not leave now until ``regroup``, checked by
+        ``verifier``, whatever the geometry (empty: admissible): the episode's rules (it is on
+        its route, checks no away team-mate's regroup, and its verifier is not away;
+        :meth:`busy`), then the plan's (:meth:`secenv.runtime.DeviationRules.problems`)."""
+        ids = self.robot_ids
+        away, checking = self.busy(state, entry)
+        out = []
+        if away[robot]:
+            out.append(f"{ids[robot]} is already deviating")
+        if 0 <= verifier < self.n_robots and away[verifier]:
+            out.append(f"verifier {ids[verifier]} is itself deviating")
+        if checking[robot]:
+            out.append(f"{ids[robot]} checks the regroup of a team-mate that is away")
+        t = int(state.t[entry])
+        return out + self.compiled.deviation.problems(robot, verifier, t, regroup)
 
     def _monitor(
         self, state: SimState, live: NDArray[np.bool_] | None = None
