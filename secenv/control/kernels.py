@@ -34,8 +34,11 @@ import math
 
 import numpy as np
 
-from secenv.control.qp2d import FEAS_TOL
 from secenv.geometry.kernels import jit
+
+#: Feasibility slack of a candidate command (in the units of ``u``): a candidate within it of
+#: every constraint counts as feasible (:func:`secenv.control.qp2d.project` and the filter).
+FEAS_TOL = 1e-9
 
 #: ``(ax, ay, b)``: a line no command with ``|u| <= 1`` can violate (an obstacle out of reach)
 FREE_LINE = (1.0, 0.0, 10.0)

@@ -17,9 +17,6 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-#: Feasibility slack of a candidate (in the units of ``u``).
-FEAS_TOL = 1e-9
-
 
 def project(
     u0: Array, centres: Array, radii: Array, a: Array, b: Array
@@ -29,7 +26,8 @@ def project(
     Shapes: ``u0 (..., 2)``, ``centres (..., D, 2)``, ``radii (..., D)``, ``a (..., K, 2)``
     with unit rows, ``b (..., K)``. Returns ``(u, feasible)``; where the set is empty ``u`` is
     ``u0`` and ``feasible`` is False (callers must handle it; it is never silently used).
-    Candidates within :data:`FEAS_TOL` of every constraint count as feasible.
+    Candidates within :data:`secenv.control.kernels.FEAS_TOL` of every constraint count as
+    feasible.
     """
     from secenv.control.kernels import project_rows
 

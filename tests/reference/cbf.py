@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.control.cbf import GAMMA_OBSTACLE, CBFInfo
-from secenv.control.qp2d import FEAS_TOL
+from secenv.control.kernels import FEAS_TOL
 from secenv.geometry.polygon import ConvexPolygon
 from tests.reference.polygon_set import NumpyPolygonSet, first_min
 
