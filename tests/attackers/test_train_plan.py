@@ -2,6 +2,8 @@
 TensorBoard (issue 34 item 5)."""
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -77,3 +79,30 @@ def test_vec_env_reports_each_finished_episodes_outcome(engage):
         assert info["undetected_intrusion"] <= info["attempted"]
     if engage > 0:  # driving the same way from every start: some robot is caught
         assert any(i["detected"] for i in infos)
+
+
+def test_train_plan_by_name_or_local_file_keeps_the_shipped_settings(tmp_path, monkeypatch):
+    """``--plan`` takes a shipped plan's name or a local file (recorded as an absolute path,
+    so the run does not depend on the directory it is resumed from); every other setting is
+    the config's."""
+    import baselines.attackers.ppo as ppo
+
+    seen = []
+
+    def fake_train(cfg, out, resume=False):
+        seen.append(cfg)
+        return Path(out) / "model.zip"
+
+    monkeypatch.setattr(ppo, "train", fake_train)
+    monkeypatch.chdir(tmp_path)
+    load_plan("thesis_4_5_1_naive").save("mine.json")
+    for i, given in enumerate(("thesis_4_5_1_naive", "mine.json")):
+        assert main(["train", "--plan", given, "--out", str(tmp_path / f"run{i}")]) == 0
+    default = TrainingConfig.load("default")
+    naive, mine = seen
+    assert (
+        Path(naive.plan).is_absolute()
+        and load_plan(naive.plan).digest() == load_plan("thesis_4_5_1_naive").digest()
+    )
+    assert mine.plan == str(tmp_path / "mine.json")
+    assert replace(naive, plan=default.plan) == default == replace(mine, plan=default.plan)
