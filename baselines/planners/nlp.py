@@ -467,6 +467,8 @@ def solve_ipopt(
         raise ValueError("a callback objective has no exact Hessian: use limited-memory")
     t0 = time.perf_counter()
     n = nlp.n
+    if n == 0:  # a horizon of one step: no waypoint is free, the plan is its start and goal
+        return IpoptResult(nlp.X0.copy(), 0.0, 0.0, "No_Free_Waypoints", 0, True, "converged")
     x = ca.SX.sym("x", n)
     rows = nlp.casadi_rows(x)
     lbg, ubg = np.zeros(rows.shape[0]), np.full(rows.shape[0], np.inf)

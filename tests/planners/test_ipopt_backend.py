@@ -235,3 +235,11 @@ def test_auto_keeps_ipopts_feasible_iterate_when_the_admm_fallback_fails(monkeyp
     m = plan.metadata
     assert m["solver"] == "ipopt" and not m["converged"] and audit(plan).secure
     assert m["solver_choice"]["admm_error"] == "time budget of 1 s ran out"
+
+
+def test_a_horizon_of_one_step_has_nothing_to_solve():
+    spec = {**SMALL_SECURED, "horizon": 1, "v_max": 10.0, "schedule": [], "forbidden": []}
+    plan = SECURED.plan(Scenario.from_dict(spec), {"solver": "ipopt"})
+    m = plan.metadata
+    assert m["converged"] and m["iterations"] == 0 and m["ipopt_status"] == "No_Free_Waypoints"
+    assert plan.trajectories.shape == (2, 2, 2)
