@@ -31,6 +31,7 @@ import numpy as np
 from baselines.planners.admm.check import violations
 from baselines.planners.admm.feasibility import check_feasible
 from baselines.planners.admm.planner import FEASIBILITY_TOL, Margins, check_size
+from baselines.planners.admm.planner import _schedule as checked_schedule
 from secenv.contracts import Progress, ProgressFn
 from secenv.errors import InputError, SolverError
 from secenv.plan import Plan
@@ -160,6 +161,10 @@ def plan_ipopt(
             "program does not have; use --solver admm (or auto)"
         )
     check_size(scenario)
+    try:
+        schedule = checked_schedule(scenario, schedule)
+    except ValueError as exc:
+        raise InputError(f"--solver ipopt: {exc}") from None
     check_feasible(scenario, schedule, secured, margins)
 
     def say(message: str) -> None:
