@@ -140,3 +140,12 @@ def test_windows_no_attacker_may_use_are_not_counted():
     late = yard(attacker={"robots": None, "from_time": 9})
     assert F._side(late, ONE, 1, 8, reachability_events).windows == []
     assert F.coupled_window_bounds(late, ONE, 0)["proved"] is False
+
+
+def test_a_co_observation_at_the_first_or_last_step_has_one_window_per_team():
+    for t in (0, 1, 15, 16):
+        items = [{"teams": [1, 2], "t": t}]
+        sc = yard(schedule=items)
+        side = F._side(sc, items, 1, t, reachability_events)
+        assert len(side.windows) == (1 if t in (0, 16) else 2) and side.free == (t not in (0, 16))
+        F.coupled_window_bounds(sc, items, 0)  # runs; the one-end checks answer for these

@@ -483,8 +483,13 @@ def _side(scenario: Scenario, items: list[dict[str, Any]], team: int, t: int, ev
     events = events_of(sc, items, team)
     at = [i for i, e in enumerate(events) if e.t == t]
     windows = []
-    if attackable and at:
-        for e1, e2 in ((events[at[0] - 1], events[at[0]]), (events[at[-1]], events[at[-1] + 1])):
+    pairs = []
+    if at and at[0] > 0:  # (a step 0 or T holds the start or the goal: nothing on that side)
+        pairs.append((events[at[0] - 1], events[at[0]]))
+    if at and at[-1] + 1 < len(events):
+        pairs.append((events[at[-1]], events[at[-1] + 1]))
+    if attackable:
+        for e1, e2 in pairs:
             if e1.t < t_c or e1.t == e2.t:
                 continue
             far = e1 if e2.t == t else e2
@@ -602,34 +607,50 @@ def coupled_window_bounds(
     For the co-observation of teams ``a`` and ``b`` at step ``t`` it covers, by cells, the set
     ``S_a`` of positions team ``a`` may have at ``t`` in a secure plan, and ``S_b`` alike, and
     bounds the distance between the two sets from below. What is proved: every valid plan
-    (:meth:`secenv.plan.Plan.check`) has ``x_a(t) in S_a`` and ``x_b(t) in S_b`` or is not
-    secure (:func:`secenv.security.audit`), where a point ``x`` is left out of ``S_a`` only
-    when
+    (:meth:`secenv.plan.Plan.check`) whose positions stay in the workspace (its walls: the
+    simulator keeps every robot inside, and so do the planners) has ``x_a(t) in S_a`` and
+    ``x_b(t) in S_b`` or is not secure (:func:`secenv.security.audit`: a window that is not
+    proved safe), where a point ``x`` is left out of ``S_a`` only when
 
     - it lies outside a position disk (:func:`_position_disks`: reach from the exact start,
       from the goal check's disk and from the team's camera checks at ``v_max dt`` plus the
       plan's tolerance per step), outside the workspace, or inside a forbidden region;
-    - or a window of ``a`` next to ``t`` (previous event ``-> t`` or ``t ->`` next event, its
-      other end ``y`` anywhere in that end's position disks) is attackable: some forbidden
-      point ``f`` has ``|x - f| + |f - y| <= v_max dt (t2 - t1)``. The attacker is honest up
-      to the first event (at the robot's own planned position, which passes every earlier
-      check), drives through ``f`` and is back on the plan at the second event (which passes
-      every later check): the audit's chain test finds that attack, so the window is not
-      safe. Only windows an attacker may use count (a robot of ``a`` attackable, the window
-      starting at or after ``attacker.from_time``).
+    - or a window of ``a`` next to ``t`` (previous event ``-> t`` or ``t ->`` next event) is
+      attackable from it (:func:`_window_kills`): the attacker is honest up to the window's
+      first event (at the robot's own planned position, which passes every earlier check),
+      drives through a forbidden point ``f`` and is back at the robot's own planned position
+      at the second event (which passes every later check) or, when that is the goal check,
+      anywhere in its disk, within ``v_max dt (t2 - t1)`` of path. The far end's position is
+      bounded by its position disks (the farthest point of each);
+    - or, with ``x`` the centre of team ``b``'s check disk ``B(x, d_max)`` at ``t``, a window of
+      ``b`` is attackable by a robot of ``b`` that stands at a point ``y`` of that disk at
+      ``t`` (:func:`_free_kills`): honest until its previous event, then to ``y`` and through
+      ``f`` to its next event, or through ``f`` to ``y`` and on to the next event, each leg
+      within its window's budget. ``y`` is tried at the cell's centre and at the point of
+      ``B(centre, d_max - rho)`` nearest ``f``, which lie in the check disk of every ``x`` of
+      the cell (of radius ``rho``).
+
+    Each such attack passes every check of the robot, so the audit's chain test cannot prove
+    the window safe (its margin is <= 0). The forbidden points are sampled on the regions'
+    boundaries (:func:`_boundary_points`): a sampled point is a real one, so every witness is
+    real (sampling only misses some). Attacks must spare :data:`_EPS` of path. Only windows an
+    attacker may use count (a robot of the team attackable, the window starting at or after
+    ``attacker.from_time``; one starting before it is left out).
 
     Cells carry their radius as slack (a cell is dropped only when *all* of it fails one of
-    the tests, with the exact minimum over each forbidden polygon and the farthest point of
-    the other end's disk), so the covered sets contain ``S_a`` and ``S_b`` and the gap between
-    them is a lower bound of ``min |x_a - x_b|``. A cell of one team farther than ``d_max``
-    from every cell of the other is dropped too (the co-observation needs ``|x_a(t) - x_b(t)|
-    <= d_max``, the monitor's tolerance included). The cells are split in four up to
-    :data:`_SPLITS` times. ``gap > d_max``, or an empty set, proves that no plan with this
-    schedule is secure. Everything else (obstacles, other co-observations, the plan's
-    waypoints) is left out, which only enlarges the sets: the test errs towards "feasible".
+    the tests), so the covered sets contain ``S_a`` and ``S_b`` and the gap between them is a
+    lower bound of ``min |x_a - x_b|``. A cell of one team farther than ``d_max`` from every
+    cell of the other is dropped too (the co-observation needs ``|x_a(t) - x_b(t)| <= d_max``,
+    the monitor's tolerance included). The survivors are split in four up to :data:`_SPLITS`
+    times (fewer when a split keeps :data:`_KEEP` of both sets or the sets would pass
+    :data:`_MAX_CELLS`: a heuristic stop, it costs only proofs). ``gap > d_max``, or an empty
+    set, proves that no plan with this schedule is secure. Everything else (obstacles, other
+    co-observations, the planners' waypoints and margins) is left out, which only enlarges the
+    sets: the test errs towards "feasible".
 
-    Returns ``{"proved": bool, "gap": float, "cells": {team: _Cells}, "windows": {team:
-    [names]}, "pair": (x_a, x_b)}``.
+    Returns ``{"proved": bool, "gap": float (inf when a set is empty), "empty": team or None,
+    "cells": {team: _Cells}, "windows": {team: [names]}, "pair": (x_a, x_b)}``, and when proved
+    ``"own"`` (each team's cells by its own windows alone, for the message) and ``"own_gap"``.
     """
     from baselines.planners.admm.planner import reachability_events
     from secenv.plan import accepted
