@@ -75,7 +75,10 @@ def _summary(name: str) -> str:
 
 
 class PlanCommand:
-    help = "plan trajectories for a scenario (ADMM, Ch. 3-4) or secure one (flow, Ch. 5)"
+    help = (
+        "plan a scenario: with no --planner the secured ADMM, then the flow planner's extra "
+        "robots; or one planner by name (ADMM, Ch. 3-4; flow, Ch. 5)"
+    )
     epilog = f"{EPILOG}. {SOLVER_EPILOG}"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:

@@ -374,9 +374,11 @@ class _Cells:
         return _Cells(self.centre[mask], self.half)
 
     def box(self) -> str:
+        """The cells' bounding box and their area, as a message says them."""
         lo = self.centre.min(axis=0) - self.half
         hi = self.centre.max(axis=0) + self.half
-        return f"[{lo[0]:.2f}, {hi[0]:.2f}] x [{lo[1]:.2f}, {hi[1]:.2f}]"
+        area = 4.0 * float(np.prod(self.half)) * len(self.centre)
+        return f"[{lo[0]:.2f}, {hi[0]:.2f}] x [{lo[1]:.2f}, {hi[1]:.2f}] ({area:.2f} m2 of it)"
 
 
 def _position_disks(scenario: Scenario, team: int, t: int) -> list[_Disk]:
