@@ -52,6 +52,7 @@ from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.policies import _ObsLayout
 from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
+from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
 from secenv.outputs import save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
@@ -429,23 +430,22 @@ def _run_policy(
     undetected intrusions happened (:func:`intrusion_windows`). ``policy="deviation"``: the
     white-box :class:`~baselines.attackers.deviation.DeviationAttacker` (reads the state)."""
     env = BatchedEnv(plan=tl.plan, batch_size=episodes, **env_options)
-    out = env.reset(list(range(seed, seed + episodes)))
-    white = None
     if policy == "deviation":
         from baselines.attackers.deviation import DeviationAttacker
 
         white = DeviationAttacker(env)
-    while not out.done.all():
-        act = white() if white is not None else policy(out.attacker_obs)
-        out = env.step(None, act)
-    st = env.state
-    undetected = env.core.undetected_intrusion(st)
-    detected = env.core.detected(st, env.engaged)
-    where = intrusion_windows(env, undetected)
-    honest = int(np.count_nonzero(env.core.honest_intrusion(st)))
+
+        def act(obs: Array) -> Array:
+            return white()
+
+    else:
+        act = policy
+    runs = rollout(env, act, range(seed, seed + episodes), mission=False)
+    where = intrusion_windows(env, runs.undetected)
+    honest = int(np.count_nonzero(env.core.honest_intrusion(env.state)))
     if honest:
         where["honest robot intruded"] = honest
-    return float(undetected.mean()), float(detected.mean()), where
+    return float(runs.undetected.mean()), float(runs.detected.mean()), where
 
 
 def intrusion_windows(env: BatchedEnv, undetected: NDArray[np.bool_]) -> dict[str, int]:

@@ -225,23 +225,23 @@ class _Validation(BaseCallback):
     def score(self) -> tuple[float, float]:
         """Undetected-intrusion and detection rates of the deterministic policy (also logged,
         with the attempt rate, under ``validation/``)."""
-        from secenv.env import BatchedEnv
+        from secenv.evaluate.rollout import run_batch
 
-        env = BatchedEnv(plan=self.plan, batch_size=self.episodes)
-        out = env.reset(list(range(VALIDATION_SEED, VALIDATION_SEED + self.episodes)))
-        while not out.done.all():
-            act, _ = self.model.predict(out.attacker_obs, deterministic=True)
+        def policy(obs: NDArray[np.float64]) -> NDArray[np.float64]:
+            act, _ = self.model.predict(obs, deterministic=True)
             act = np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
-            if self.check is not None:
-                act = self.check(out.attacker_obs, act)
-            out = env.step(None if self.robots is None else self.robots(out.robot_obs), act)
-        st = env.state
-        undetected = env.core.undetected_intrusion(st)
-        detected = env.core.detected(st, env.engaged)
-        rates = {"undetected_intrusion": undetected, "detected": detected, "attempted": env.engaged}
+            return act if self.check is None else self.check(obs, act)
+
+        seeds = range(VALIDATION_SEED, VALIDATION_SEED + self.episodes)
+        runs = run_batch(self.plan, policy, seeds, robots=self.robots, mission=False)
+        rates = {
+            "undetected_intrusion": runs.undetected,
+            "detected": runs.detected,
+            "attempted": runs.attempted,
+        }
         for key, tag in ATTACK_TAGS.items():
             self.logger.record(f"validation/{tag}", float(rates[key].mean()))
-        return float(undetected.mean()), float(detected.mean())
+        return float(runs.undetected.mean()), float(runs.detected.mean())
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every == 0:

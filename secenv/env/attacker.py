@@ -127,10 +127,9 @@ class AttackerEnv(gym.Env):
         info = {"alarms": len(out.alarms), "intruded": intruded}
         if out.done[0]:
             outcome = self._env.core.outcome(self._env.state)
-            attempted = bool(self._env.engaged[0])
             info["undetected_intrusion"] = bool(outcome.undetected[0])
-            info["detected"] = attempted and bool(outcome.alarmed[0])
-            info["attempted"] = attempted
+            info["detected"] = bool(outcome.detected[0])
+            info["attempted"] = bool(outcome.attempted[0])
         return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
     # gymnasium types Env.render with a TypeVar (RenderFrame) of no class parameter, which no
@@ -248,14 +247,13 @@ class AttackerVecEnv(InProcessVecEnv):
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if dones.any():
             outcome = self._env.core.outcome(self._env.state)
-            attempted = self._env.engaged
             idx = np.flatnonzero(dones)
             for i in idx:
                 infos[i] = {
                     "terminal_observation": obs[i].copy(),
                     "undetected_intrusion": bool(outcome.undetected[i]),
-                    "detected": bool(attempted[i] and outcome.alarmed[i]),
-                    "attempted": bool(attempted[i]),
+                    "detected": bool(outcome.detected[i]),
+                    "attempted": bool(outcome.attempted[i]),
                     "episode": {
                         "r": float(self._episode_return[i]),
                         "l": int(self._episode_len[i]),

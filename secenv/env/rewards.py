@@ -112,8 +112,7 @@ class AttackOutcome:
         if not np.count_nonzero(done):
             return None, None
         out = env.core.outcome(env.state)
-        detected = env.engaged & out.alarmed
-        score = np.where(out.undetected, 1.0, np.where(detected, -1.0, 0.0))
+        score = np.where(out.undetected, 1.0, np.where(out.detected, -1.0, 0.0))
         return None, np.where(done, score, 0.0)
 
 

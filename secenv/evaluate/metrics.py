@@ -91,7 +91,7 @@ def pick_example(runs: Runs) -> Episode:
     ex = runs.examples
     for good in (
         lambda e: e.undetected,
-        lambda e: e.first_attempt >= 0 and e.caught,
+        lambda e: e.detected,
         lambda e: e.first_attempt >= 0,
     ):
         hit = next((e for e in ex if good(e)), None)
@@ -104,7 +104,7 @@ def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: i
     """A cell's metrics from its per-episode outcomes."""
     n = len(runs.undetected)
     caught = runs.caught_at >= 0
-    detected = runs.attempted & caught
+    detected = runs.detected
     # an alarm on a robot the attacker did not drive: an honest one, or its own before it engaged
     false_alarm = runs.honest_alarm | (~runs.attempted & caught)
     intruded = runs.intruded_at >= 0

@@ -40,6 +40,8 @@ class Episode:
     undetected: bool
     deviations: tuple[Deviation, ...] = ()
     plan: Plan | None = field(default=None, compare=False, repr=False)
+    #: the attacker drove its robot and an alarm named it (:class:`secenv.sim.core.Outcome`)
+    detected: bool = False
 
     @property
     def caught(self) -> bool:
@@ -52,7 +54,7 @@ class Episode:
         if self.undetected:
             return "undetected intrusion"
         attacked = self.first_attempt >= 0
-        if attacked and self.caught:
+        if self.detected:
             return "attack detected"
         if attacked and self.alarms:
             return "attack not detected, alarm on an honest robot (false alarm)"
@@ -67,6 +69,8 @@ class Runs:
 
     undetected: NDArray[np.bool_]
     attempted: NDArray[np.bool_]
+    #: the attacker drove its robot and an alarm named it (:class:`secenv.sim.core.Outcome`)
+    detected: NDArray[np.bool_]
     #: the step of the first alarm on any robot, and on the compromised robot (-1: none)
     first_alarm: NDArray[np.int64]
     caught_at: NDArray[np.int64]
@@ -88,15 +92,40 @@ def run_batch(
     seeds: Sequence[int],
     defender: str = "assign",
     robots: RobotsPolicy | None = None,
+    *,
+    mission: bool = True,
+    **env_options: Any,
 ) -> Runs:
-    """Run one batch of episodes, one per seed, to the horizon. ``robots``: a robots policy
-    (:class:`secenv.contracts.RobotsPolicy`, learned robots for instance) that drives the
-    robots each step instead of ``defender`` (its NaN rows are left to the defender)."""
+    """Run one batch of episodes, one per seed, to the horizon (:func:`rollout` on a new
+    :class:`~secenv.env.batched.BatchedEnv` of the plan, ``defender`` and ``env_options``).
+    ``robots``: a robots policy (:class:`secenv.contracts.RobotsPolicy`, learned robots for
+    instance) that drives the robots each step instead of ``defender`` (its NaN rows are left
+    to the defender)."""
+    env = BatchedEnv(plan=plan, batch_size=len(seeds), defender=defender, **env_options)
+    return rollout(env, policy, seeds, robots, mission=mission)
+
+
+def rollout(
+    env: BatchedEnv,
+    policy: Any,
+    seeds: Sequence[int],
+    robots: RobotsPolicy | None = None,
+    *,
+    mission: bool = True,
+) -> Runs:
+    """The episode loop every evaluation, validation and benchmark of attackers runs: reset
+    ``env`` (``len(seeds)`` entries) to ``seeds``, step the attacker ``policy`` (and
+    ``robots``, as in :func:`run_batch`) to the horizon, and read the outcome the core defines
+    (:meth:`secenv.sim.core.SimCore.outcome`). The env's state stays for the caller to read.
+    ``mission=False`` skips the information-field metrics (``info_softmin`` and ``info_min``
+    are NaN): rates only."""
+    plan = env.plan
     policy = as_attacker_policy(policy)
     robots = as_robots_policy(robots, plan)
     policy.seed_episodes(list(seeds))
     b = len(seeds)
-    env = BatchedEnv(plan=plan, batch_size=b, defender=defender)
+    if env.batch_size != b:
+        raise ValueError(f"{b} seeds for an env of {env.batch_size} entries")
     out = env.reset(list(seeds))
     st = env.state
     first_attempt = np.full(b, -1)
@@ -114,17 +143,20 @@ def run_batch(
         served += out.served.sum(axis=1) if out.served is not None else 0.0
         if out.done.all():
             break
-    attempted = env.engaged.copy()
     outcome = env.core.outcome(st)
-    undetected = outcome.undetected
-    field_ = InformationField.from_scenario(plan.scenario)
+    undetected, attempted, detected = (
+        outcome.undetected,
+        outcome.attempted.copy(),
+        outcome.detected,
+    )
     traj = np.stack(positions, axis=1)  # (B, T+1, N, 2)
-    soft, mins = np.zeros(b), np.zeros(b)
-    for e in range(b):
-        y = field_.final_information(np.swapaxes(traj[e], 0, 1))
-        soft[e] = softmin(y, field_.beta)
-        mins[e] = float(y.min())
-    detected = attempted & outcome.alarmed
+    soft, mins = np.full(b, np.nan), np.full(b, np.nan)
+    if mission:
+        field_ = InformationField.from_scenario(plan.scenario)
+        for e in range(b):
+            y = field_.final_information(np.swapaxes(traj[e], 0, 1))
+            soft[e] = softmin(y, field_.beta)
+            mins[e] = float(y.min())
     picks = [np.flatnonzero(m)[:1] for m in (undetected, detected, attempted)]
     chosen = sorted({int(i) for p in picks for i in p} | {0})
     examples = [
@@ -137,21 +169,23 @@ def run_batch(
             alarms=tuple((t, r) for i, t, r in alarms if i == e),
             undetected=bool(undetected[e]),
             deviations=tuple(st.deviations[e]),
+            detected=bool(detected[e]),
         )
         for e in chosen
     ]
     return Runs(
-        undetected,
-        attempted,
-        st.first_alarm.copy(),
-        outcome.first_alarm,
-        outcome.first_intrusion,
-        env.core.honest_alarm(st),
-        first_attempt,
-        soft,
-        mins,
-        served,
-        examples,
+        undetected=undetected,
+        attempted=attempted,
+        detected=detected,
+        first_alarm=st.first_alarm.copy(),
+        caught_at=outcome.first_alarm,
+        intruded_at=outcome.first_intrusion,
+        honest_alarm=env.core.honest_alarm(st),
+        first_attempt=first_attempt,
+        info_softmin=soft,
+        info_min=mins,
+        served=served,
+        examples=examples,
     )
 
 

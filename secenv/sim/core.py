@@ -73,7 +73,9 @@ class Outcome(NamedTuple):
     segment began; ``detected_after``: intruded and first alarmed later (at the step the
     segment ended, or after); ``first_alarm``: the step of the first alarm on the compromised
     robot (-1: none); ``first_intrusion``: the step ``k`` of its first intruding segment
-    ``k -> k+1`` (-1: none).
+    ``k -> k+1`` (-1: none); ``attempted``: the attacker drove its robot (``engaged``);
+    ``detected``: it did, and an alarm named the robot (an alarm on a robot the attacker never
+    drove is a false alarm, not a detection).
     """
 
     intruded: NDArray[np.bool_]
@@ -83,6 +85,8 @@ class Outcome(NamedTuple):
     detected_after: NDArray[np.bool_]
     first_alarm: NDArray[np.int64]
     first_intrusion: NDArray[np.int64]
+    attempted: NDArray[np.bool_]
+    detected: NDArray[np.bool_]
 
 
 @dataclass
@@ -384,9 +388,12 @@ class SimCore:
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod
-    def outcome(state: SimState) -> Outcome:
+    def outcome(state: SimState, engaged: NDArray[np.bool_] | None = None) -> Outcome:
         """The attack outcome of every entry so far (:class:`Outcome`): the one definition of
-        "undetected" and "detected" (DESIGN.md, "Undetected intrusion")."""
+        "undetected" and "detected" (DESIGN.md, "Undetected intrusion"). ``engaged``: whether
+        the attacker drove its robot, per entry (default: ``state.engaged``, which the env
+        sets)."""
+        attempted = state.engaged if engaged is None else np.asarray(engaged, dtype=bool)
         b = np.arange(len(state.t))
         has = state.compromised >= 0
         comp = np.maximum(state.compromised, 0)
@@ -404,6 +411,8 @@ class SimCore:
             detected_after=intruded & alarmed & ~before,
             first_alarm=alarm,
             first_intrusion=first,
+            attempted=attempted,
+            detected=attempted & alarmed,
         )
 
     @classmethod
@@ -414,9 +423,12 @@ class SimCore:
         return cls.outcome(state).undetected
 
     @classmethod
-    def detected(cls, state: SimState, engaged: NDArray[np.bool_]) -> NDArray[np.bool_]:
-        """``(B,)``: the attacker drove its robot (``engaged``) and an alarm named that robot."""
-        return engaged & cls.outcome(state).alarmed
+    def detected(
+        cls, state: SimState, engaged: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.bool_]:
+        """``(B,)``: the attacker drove its robot (``engaged``, default ``state.engaged``) and an
+        alarm named that robot (:meth:`outcome`)."""
+        return cls.outcome(state, engaged).detected
 
     @staticmethod
     def honest_alarm(state: SimState) -> NDArray[np.bool_]:
