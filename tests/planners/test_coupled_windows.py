@@ -149,3 +149,41 @@ def test_a_co_observation_at_the_first_or_last_step_has_one_window_per_team():
         side = F._side(sc, items, 1, t, reachability_events)
         assert len(side.windows) == (1 if t in (0, 16) else 2) and side.free == (t not in (0, 16))
         F.coupled_window_bounds(sc, items, 0)  # runs; the one-end checks answer for these
+
+
+@pytest.mark.slow
+def test_no_sampled_plan_of_the_yard_audits_secure():
+    """A falsification attempt (slow: the audit's chain test on each of about 14 plans, 8 s):
+    plans through the places each robot's own windows allow, the two within d_max at t = 8,
+    straight legs at most v_max, ending in the goal check's disk; the audit finds each
+    attackable, as the proof says it must."""
+    sc = load_scenario(YARD)
+    own = F.coupled_window_bounds(sc, ONE, 0)["own"]
+    rng = np.random.default_rng(1)
+
+    def legs(s, m, g):
+        s, m, g = (np.asarray(v, dtype=float) for v in (s, m, g))
+        d = np.linalg.norm(g - m)
+        g = g if d <= 8 else m + (g - m) * (8 / d)
+        return np.concatenate([np.linspace(s, m, 9), np.linspace(m, g, 9)[1:]])
+
+    tried = 0
+    a, b = own[1].centre, own[2].centre
+    for _ in range(40):
+        xa = a[rng.integers(len(a))]
+        near = b[np.linalg.norm(b - xa, axis=1) <= 1.0]
+        if not len(near):
+            continue
+        xb = near[rng.integers(len(near))]
+        X = np.stack(
+            [
+                legs(sc.teams[0].start, xa, sc.teams[0].goal),
+                legs(sc.teams[1].start, xb, sc.teams[1].goal),
+            ]
+        )
+        plan = Plan.from_simple(sc, X, ONE)
+        if plan.check():  # e.g. the goal check's disk out of reach by straight legs
+            continue
+        tried += 1
+        assert not audit(plan).secure
+    assert tried >= 5
