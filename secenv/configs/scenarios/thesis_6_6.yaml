@@ -16,7 +16,8 @@
 # (6.5, 7.5) here and the Sec. 4.5.1 camera is left out.) Security: with this schedule no plan
 # is secure, whatever the trajectories: team 3's window from its start to the co-observation at
 # t = 18 reaches Zone 2 (1.5 m from its start, then at most 6.5 m to its position at t = 18,
-# within the 9 m of 18 steps); `secenv plan thesis_6_6` says so and exits 2. The secured plan
+# within the 9 m of 18 steps); `secenv plan thesis_6_6 --planner admm` says so and exits 2
+# (with no --planner the front door goes on to the flow planner). The secured plan
 # configs/plans/thesis_6_6_admm.json keeps this scenario unchanged and adds two co-observations
 # to its own verification events (teams 2-3 at t = 5, teams 1-3 at t = 13; its metadata has
 # the command line).
