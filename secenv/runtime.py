@@ -20,7 +20,11 @@ at the current step ``t_d`` and must be back at step ``t_r``, checked by a team-
 No other robot's chain changes: a deviation is refused when ``i`` would have to verify another
 robot before it is back, and a verifier may not leave while a team-mate it checks is away. A
 compromised verifier lies in its own favour (it never reports a failure), which only matters
-for an honest ``i``, whose chain is then irrelevant.
+for an honest ``i``, whose chain is then irrelevant. These rules, whatever the geometry, are
+written once: :meth:`DeviationRules.problems` (the plan's: a team-mate verifies, ``0 <= t_d <
+t_r <= T``, nothing owed while away; its tables are built once per plan and held by the
+compiled plan) and :meth:`secenv.sim.core.SimCore.deviation_problems` (the episode's: who is
+away now). The certifier, the fast tables, the core and the defender call them.
 
 A change is **certified** when every window of the robot's *realized* chain (its planned
 events, minus those removed, plus the departure and regroup checks of every deviation granted
