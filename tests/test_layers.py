@@ -34,7 +34,7 @@ from tests.conftest import ROOT
 PACKAGE = ROOT / "secenv"
 
 #: lowest first; a prefix ``secenv.x`` names ``secenv.x`` and ``secenv.x.*`` (the most specific
-#: prefix wins)
+#: prefix wins); ``secenv`` names the package's ``__init__`` only
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("secenv.errors", "secenv.outputs", "secenv.geometry")),
     ("scenario", ("secenv.scenario", "secenv.mapping")),
@@ -131,15 +131,15 @@ EDGES = {m: _imports(m) for m in MODULES}
 
 
 def layer(module: str) -> int:
-    """The index of ``module``'s layer in :data:`LAYERS` (the most specific prefix wins:
-    ``secenv`` itself names only the package's ``__init__``)."""
+    """The index of ``module``'s layer in :data:`LAYERS` (the most specific prefix wins;
+    ``secenv`` names only the package's ``__init__``, so a new module must be placed)."""
     hits = [
         (len(p), k)
         for k, (_, prefixes) in enumerate(LAYERS)
         for p in prefixes
-        if module == p or module.startswith(p + ".")
+        if module == p or (p != "secenv" and module.startswith(p + "."))
     ]
-    assert hits, f"{module} is in no layer: add it to LAYERS"
+    assert hits, f"{module} is in no layer: add it to LAYERS (tests/test_layers.py)"
     return max(hits)[1]
 
 
