@@ -91,22 +91,38 @@ def contains(
     return np.all(p @ a.T <= b + tol, axis=-1)
 
 
-def _closest_on_edges(v0: Array, e: Array, points: Array) -> tuple[Array, Array]:
-    """Closest point on each edge: returns ``(..., m, 2)`` points and ``(..., m)`` distances."""
-    rel = points[..., None, :] - v0
-    s = np.clip(np.sum(rel * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
-    q = v0 + s[..., None] * e
-    return q, np.linalg.norm(points[..., None, :] - q, axis=-1)
+def _edge_offsets(v0: Array, e: Array, points: Array) -> tuple[Array, Array, Array]:
+    """From each edge's closest point to each point: ``(dx, dy, s)``, each ``(..., m)``, with
+    ``s`` in ``[0, 1]`` the closest point's place along the edge. Coordinates apart rather than
+    ``(..., m, 2)`` stacks and ``np.linalg.norm``: about 2x faster (many-vertex polygons)."""
+    rx = points[..., None, 0] - v0[:, 0]
+    ry = points[..., None, 1] - v0[:, 1]
+    s = np.clip((rx * e[:, 0] + ry * e[:, 1]) / (e[:, 0] ** 2 + e[:, 1] ** 2), 0.0, 1.0)
+    return rx - s * e[:, 0], ry - s * e[:, 1], s
 
 
 def closest_point(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> Array:
     """Closest point of the closed polygon to each query point (the point itself if inside)."""
     v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
-    q, d = _closest_on_edges(v, e, p)
-    best = np.take_along_axis(q, np.argmin(d, axis=-1)[..., None, None], axis=-2)[..., 0, :]
+    dx, dy, s = _edge_offsets(v, e, p)
+    k = np.argmin(dx * dx + dy * dy, axis=-1)[..., None]
+    best = v[k[..., 0]] + np.take_along_axis(s, k, axis=-1) * e[k[..., 0]]
     inside = np.all(p @ a.T <= b, axis=-1)
     return np.where(inside[..., None], p, best)
+
+
+def depth(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> Array:
+    """How deep each point lies inside the closed polygon (its distance to the boundary),
+    0 outside: ``max(0, -max_k(a_k . p - b_k))``, exact for a convex polygon and one matrix
+    product (what a penetration check needs, without :func:`signed_distance`'s edges)."""
+    v, _, a, b = _parts(vertices)
+    p = np.asarray(points, dtype=np.float64)
+    out = np.zeros(p.shape[:-1])
+    near = np.all((p >= v.min(axis=0)) & (p <= v.max(axis=0)), axis=-1)  # the bounding box
+    if near.any():  # only points in the box can be inside: many-vertex polygons stay cheap
+        out[near] = np.maximum(0.0, -np.max(p[near] @ a.T - b, axis=-1))
+    return out
 
 
 def signed_distance(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> Array:
@@ -114,8 +130,9 @@ def signed_distance(vertices: ConvexPolygon | ArrayLike, points: ArrayLike) -> A
     v, e, a, b = _parts(vertices)
     p = np.asarray(points, dtype=np.float64)
     inside_depth = np.max(p @ a.T - b, axis=-1)  # exact inside a convex polygon
-    _, d = _closest_on_edges(v, e, p)
-    return np.where(inside_depth <= 0.0, inside_depth, np.min(d, axis=-1))
+    dx, dy, _ = _edge_offsets(v, e, p)
+    outside = np.sqrt(np.min(dx * dx + dy * dy, axis=-1))
+    return np.where(inside_depth <= 0.0, inside_depth, outside)
 
 
 def segment_hits(
@@ -174,6 +191,9 @@ class ConvexPolygon:
 
     def signed_distance(self, points: ArrayLike) -> Array:
         return signed_distance(self, points)
+
+    def depth(self, points: ArrayLike) -> Array:
+        return depth(self, points)
 
     def closest_point(self, points: ArrayLike) -> Array:
         return closest_point(self, points)

@@ -8,6 +8,7 @@ from secenv.geometry import (
     check_convex_polygon,
     closest_point,
     contains,
+    depth,
     halfspaces,
     segment_hits,
     signed_distance,
@@ -76,6 +77,7 @@ def test_closest_point_beats_dense_samples(poly, p):
         assert -sd <= np.min(np.linalg.norm(boundary - p, axis=1)) + 1e-9
     else:
         assert sd == pytest.approx(np.linalg.norm(q - p), abs=1e-12)
+    assert depth(poly, p) == pytest.approx(max(0.0, -sd), abs=1e-12)  # one matrix product
 
 
 @settings(max_examples=80, deadline=None)
@@ -109,5 +111,7 @@ def test_batched_shapes():
     assert contains(SQUARE, pts).shape == (3, 5)
     assert signed_distance(SQUARE, pts).shape == (3, 5)
     assert closest_point(SQUARE, pts).shape == (3, 5, 2)
+    assert depth(SQUARE, pts).shape == (3, 5)
+    assert closest_point(SQUARE, pts[0, 0]).shape == (2,)
     hit, s = segment_hits(SQUARE, pts, pts[::-1])
     assert hit.shape == s.shape == (3, 5)

@@ -150,3 +150,47 @@ def test_region_map_moves_a_crossing_run_and_linked_meetings_to_one_side():
     linked = RegionAvoidance(rect, 7, 2, inner, 0.0, links=[(0, 1, t_meet)]).evaluate(X)
     normals = linked.jac[:, 0][linked.value[:, 0] < 0]
     assert np.allclose(normals, normals[0])  # merged: both teams leave on the same side
+
+
+def _dense_region_avoidance(con: RegionAvoidance, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The region term as first written: every waypoint against every half-plane (the
+    reference for the bounding-box prefilter of :meth:`RegionAvoidance.evaluate`)."""
+    q = X[con._pt]
+    dist = q @ con.polygon.normals.T - con.polygon.offsets - con.margin
+    inside = dist.max(axis=1) < 0
+    ins = inside.reshape(con._shape)
+    starts = ins & ~np.pad(ins, ((0, 0), (1, 0)))[:, :-1]
+    run = (np.cumsum(starts.ravel()) - 1) * inside
+    n_runs = int(starts.sum())
+    if con._links:
+        run = con._merge(run, inside, n_runs)
+    total = np.zeros((max(n_runs, 1), dist.shape[1]))
+    np.add.at(total, run[inside], dist[inside])
+    k = np.where(inside, np.argmax(total, axis=1)[np.maximum(run, 0)], 0)
+    val = np.where(inside, dist[np.arange(len(q)), k], 0.0)[:, None]
+    jac = np.where(inside[:, None], con.polygon.normals[k], 0.0)[:, None, :]
+    return val, jac
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(3, 40),
+    st.floats(0.05, 1.0),
+    st.floats(-0.3, 1.0),
+    st.integers(0, 2**32 - 1),
+)
+def test_region_term_with_its_box_prefilter_equals_the_dense_one(sides, squash, margin, seed):
+    """Sharp, flat and many-sided polygons with inward and outward margins: the prefiltered
+    term (only waypoints in the box of the enlarged region are tested) is the dense one."""
+    rng = np.random.default_rng(seed)
+    ang = np.linspace(0, 2 * np.pi, sides, endpoint=False) + rng.uniform(0, 1)
+    poly = ConvexPolygon.from_vertices("p", np.c_[np.cos(ang), squash * np.sin(ang)])
+    T, P = 12, 2
+    X = rng.uniform(-2.5, 2.5, (P, T + 1, 2))
+    X[:, 3:9] *= 0.4  # runs of waypoints inside
+    con = RegionAvoidance(poly, T, P, range(1, T), margin, links=[(0, 1, 5)])
+    lin = con.evaluate(X)
+    val, jac = _dense_region_avoidance(con, X)
+    np.testing.assert_array_equal(lin.value != 0, val != 0)  # the same inside waypoints
+    np.testing.assert_allclose(lin.value, val, rtol=0, atol=1e-12)  # a row subset's BLAS sums
+    np.testing.assert_allclose(lin.jac, jac, rtol=0, atol=1e-12)

@@ -51,7 +51,7 @@ def violations(
     pts = _segments(X)
     region = 0.0
     for poly in scenario.obstacle_polygons() + scenario.forbidden_polygons():
-        depth = float((-poly.signed_distance(pts.reshape(-1, 2))).max(initial=0.0))
+        depth = float(poly.depth(pts.reshape(-1, 2)).max(initial=0.0))
         hit, _ = segment_hits(poly, X[:, :-1].reshape(-1, 2), X[:, 1:].reshape(-1, 2))
         region = max(region, depth, 1e-12 if hit.any() else 0.0)
     out["region"] = region

@@ -190,11 +190,23 @@ class RegionAvoidance(Constraint):
         i = flat_index(T1, *self._pt)
         self._idx = np.stack([i, i + 1], axis=1)
         self.size = len(i)
+        # Only waypoints in the bounding box of {a_k . x <= b_k + margin} can be inside. Its
+        # corners are the offset edges' crossings v_k + margin (n_{k-1} + n_k) / (1 + n_{k-1} .
+        # n_k) (a miter, farther out than margin at a sharp corner); inward (margin < 0) the
+        # region lies in the polygon itself.
+        v, n = polygon.vertices, polygon.normals
+        prev = np.roll(n, 1, axis=0)
+        corners = v + max(self.margin, 0.0) * (prev + n) / (1.0 + np.sum(prev * n, axis=1))[:, None]
+        self._box = (corners.min(axis=0) - 1e-9, corners.max(axis=0) + 1e-9)
 
     def evaluate(self, X: Array) -> Linearization:
         q = X[self._pt]
-        dist = q @ self.polygon.normals.T - self.polygon.offsets - self.margin  # (n, m)
-        inside = dist.max(axis=1) < 0
+        near = np.flatnonzero(np.all((q >= self._box[0]) & (q <= self._box[1]), axis=1))
+        dist_near = q[near] @ self.polygon.normals.T - self.polygon.offsets - self.margin
+        held = dist_near.max(axis=1, initial=-np.inf) < 0
+        rows, dist_in = near[held], dist_near[held]  # the inside waypoints, ascending
+        inside = np.zeros(len(q), dtype=bool)
+        inside[rows] = True
         # label runs of consecutive inside waypoints per team (items are team-major)
         ins = inside.reshape(self._shape)
         starts = ins & ~np.pad(ins, ((0, 0), (1, 0)))[:, :-1]
@@ -202,12 +214,13 @@ class RegionAvoidance(Constraint):
         n_runs = int(starts.sum())
         if self._links:
             run = self._merge(run, inside, n_runs)
-        total = np.zeros((max(n_runs, 1), dist.shape[1]))
-        np.add.at(total, run[inside], dist[inside])
-        k = np.where(inside, np.argmax(total, axis=1)[np.maximum(run, 0)], 0)
-        worst = dist[np.arange(len(q)), k]
-        val = np.where(inside, worst, 0.0)[:, None]
-        jac = np.where(inside[:, None], self.polygon.normals[k], 0.0)[:, None, :]
+        total = np.zeros((max(n_runs, 1), len(self.polygon.offsets)))
+        np.add.at(total, run[rows], dist_in)
+        k = np.argmax(total, axis=1)[run[rows]]  # each run's half-plane, for its waypoints
+        val = np.zeros((len(q), 1))
+        val[rows, 0] = dist_in[np.arange(len(rows)), k]
+        jac = np.zeros((len(q), 1, 2))
+        jac[rows, 0] = self.polygon.normals[k]
         return Linearization(val, self._idx, jac)
 
     def _merge(self, run: Index, inside: NDArray[np.bool_], n_runs: int) -> Index:

@@ -583,7 +583,7 @@ def _prune(scenario: Scenario, side: _Side, cells: _Cells, partner: _Side | None
         keep &= np.linalg.norm(cells.centre - np.asarray(k.centre), axis=1) - rho <= k.radius
     polys = scenario.forbidden_polygons()
     for poly in polys:
-        keep &= poly.signed_distance(cells.centre) >= -rho
+        keep &= poly.depth(cells.centre) <= rho  # no deeper inside than the cell radius
     cells = cells.keep(keep)
     points = _boundary_points(polys)
     for w in side.windows:
