@@ -218,6 +218,7 @@ def test_late_imports_are_function_local_above_the_core_and_still_needed():
         ("secenv.chain", "secenv.runtime"),
         ("secenv.security", "secenv.runtime"),
         ("secenv.runtime", "secenv.sim"),
+        ("secenv.sim", "secenv.security"),  # the example: the core never runs the audit
         ("secenv.plan", "secenv.security"),
         ("secenv.sim", "secenv.env"),
     ],
