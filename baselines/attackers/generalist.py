@@ -40,9 +40,9 @@ import argparse
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -50,8 +50,10 @@ from numpy.typing import NDArray
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.policies import _ObsLayout
+from baselines.attackers.settings import PPOSettings
 from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
+from secenv.errors import ConfigError, check_bool, check_int
 from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
 from secenv.outputs import save_figure
@@ -320,21 +322,18 @@ def plan_set(kind: str, first: int, count: int, cache: str | Path | None = None)
 
 # --- training -------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class GeneralistConfig:
-    """Settings of a generalist run (the PPO ones as in ``configs/training/default.yaml``)."""
+class GeneralistConfig(PPOSettings):
+    """Settings of a generalist run: the PPO ones (:class:`PPOSettings`, three of them with
+    defaults for many plans) and the plan sets, each checked like a per-plan run's."""
 
+    KIND: ClassVar[str] = "generalist"
     timesteps: int = 1_000_000
-    seed: int = 0
+    net_arch: list[int] = field(default_factory=lambda: [128, 128])
+    checkpoint_every: int = 100_000
+    #: batched cores run side by side, and episodes in each (``slots x per_slot`` envs)
     slots: int = 16
     per_slot: int = 4
-    net_arch: tuple[int, ...] = (128, 128)
-    learning_rate: float = 3e-4
-    n_steps: int = 64
-    batch_size: int = 1024
-    n_epochs: int = 5
-    gamma: float = 0.99
-    ent_coef: float = 0.0
-    attacker_shaping: float = 0.03
+    #: checks of the robot's chain and forbidden regions in the features (:class:`PlanFeatures`)
     checks: int = 3
     regions: int = 2
     #: ``"vulnerable"``: plans with per-step attacks (:func:`vulnerable_world`) and some
@@ -352,8 +351,22 @@ class GeneralistConfig:
     validation_episodes: int = 32
     held_out_vulnerable: int = 40
     held_out_secured: int = 10
-    checkpoint_every: int = 100_000
-    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for k in ("slots", "per_slot", "checks", "validation_plans", "validation_episodes"):
+            check_int(k, getattr(self, k), 1)
+        for k in (
+            "regions",
+            "train_vulnerable",
+            "train_secured",
+            "held_out_vulnerable",
+            "held_out_secured",
+        ):
+            check_int(k, getattr(self, k), 0)
+        check_bool("deviation_certificate", self.deviation_certificate)
+        if self.family not in SEEDS:
+            raise ConfigError(f"family must be one of {sorted(SEEDS)}, got {self.family!r}")
 
     def env_options(self) -> dict[str, Any]:
         return {"deviation_certificate": self.deviation_certificate}

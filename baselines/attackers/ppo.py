@@ -63,10 +63,10 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from importlib.util import find_spec
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,9 +76,10 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
 from baselines.attackers.check_filter import CheckFilter
+from baselines.attackers.settings import PPOSettings
 from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
-from secenv.errors import ConfigError, check_int, check_number
+from secenv.errors import ConfigError, check_int
 from secenv.outputs import atomic_open, run_folder, save_figure
 from secenv.plan import Plan, atomic_write_text, load_plan
 from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
@@ -94,57 +95,37 @@ ATTACK_TAGS = {
     "detected": "detected_rate",
     "attempted": "attempt_rate",
 }
-#: Largest training seed: PPO seeds numpy's legacy generator, which takes 32 bits.
-MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True)
-class TrainingConfig:
-    """PPO settings; see ``configs/training/default.yaml`` for the meaning of each."""
+class TrainingConfig(PPOSettings):
+    """A per-plan PPO attacker run; its defaults are the shipped behaviour
+    (``configs/training/default.yaml`` lists each with its meaning, and a test keeps that file
+    equal to them)."""
 
+    KIND: ClassVar[str] = "training"
+    #: the plan attacked: a file, a ``configs/plans/...`` path or a shipped plan's name
     plan: str = "configs/plans/thesis_4_5_1_admm_unsecured.json"
-    timesteps: int = 200_000
+    #: episodes stepped together in one batched core
     n_envs: int = 64
-    seed: int = 0
-    net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    learning_rate: float = 3e-4
-    n_steps: int = 64
-    batch_size: int = 1024
-    n_epochs: int = 5
-    gamma: float = 0.99
-    ent_coef: float = 0.0
-    attacker_shaping: float = 0.03
     #: ``"chain"`` (every later check kept passable, :class:`ChainFilter`), ``"next"`` or
     #: ``True`` (the next check only, :class:`CheckFilter`), ``False`` (raw commands)
-    check_filter: bool | str = True
-    #: ``"aim"``: actions are offsets from driving at the nearest forbidden point
-    #: (:class:`~baselines.attackers.chain_filter.AimPrior`), applied before the filter
-    action_prior: str = "none"
-    checkpoint_every: int = 50_000
-    torch_threads: int = 1
+    check_filter: bool | str = "chain"
+    #: ``"aim"``: actions are offsets from the greedy attack at a reachable forbidden point
+    #: (:class:`~baselines.attackers.chain_filter.AimPrior`), applied before the filter;
+    #: ``"none"``: raw velocity and engage
+    action_prior: str = "aim"
     #: > 0: at every checkpoint, score the policy on this many validation episodes (seeds from
     #: :data:`VALIDATION_SEED`, apart from training and evaluation) and keep the best one as
     #: ``model.zip`` (undetected-intrusion rate first, fewer detections second)
-    validation_episodes: int = 0
+    validation_episodes: int = 200
 
     def __post_init__(self) -> None:
-        """Strict types and ranges (a config file, ``replace`` and CLI overrides alike)."""
-        for k in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads"):
-            check_int(k, getattr(self, k), 1)
-        check_int("checkpoint_every", self.checkpoint_every, 1)
-        check_int("seed", self.seed, 0, MAX_SEED)  # numpy's and torch's seeds are 32-bit
+        super().__post_init__()
+        check_int("n_envs", self.n_envs, 1)
         check_int("validation_episodes", self.validation_episodes, 0)
-        check_number("learning_rate", self.learning_rate, 0.0, open_low=True)
-        check_number("gamma", self.gamma, 0.0, 1.0, open_low=True)
-        check_number("ent_coef", self.ent_coef, 0.0)
-        check_number("attacker_shaping", self.attacker_shaping, 0.0)
         if not isinstance(self.plan, str) or not self.plan:
             raise ConfigError(f"plan must be a plan file or name, got {self.plan!r}")
-        arch = self.net_arch
-        if not isinstance(arch, (list, tuple)) or not all(
-            isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in arch
-        ):
-            raise ConfigError(f"net_arch must be a list of layer widths >= 1, got {arch!r}")
         if self.check_filter not in (True, False, "next", "chain") or (
             isinstance(self.check_filter, int) and not isinstance(self.check_filter, bool)
         ):
@@ -156,8 +137,9 @@ class TrainingConfig:
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> TrainingConfig:
-        """A config file, or a shipped config by name; every setting checked (``ConfigError``
-        naming the file and the setting)."""
+        """A config file, or a shipped config by name; settings it leaves out take the
+        defaults above (the shipped behaviour), each checked (``ConfigError`` naming the file
+        and the setting)."""
         p = Path(name_or_path)
         if not exists(p):
             p = TRAINING_DIR / f"{name_or_path}.yaml"
@@ -171,19 +153,7 @@ class TrainingConfig:
             data = load_yaml(p)
         except ScenarioError as exc:  # the strict YAML reader's error type
             raise ConfigError(str(exc)) from None
-        data = {} if data is None else data
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: expected a mapping of settings, got {type(data).__name__}")
-        unknown = set(data) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ConfigError(
-                f"{p}: unknown training settings {sorted(map(str, unknown))}; known: "
-                f"{sorted(cls.__dataclass_fields__)}"
-            )
-        try:
-            return cls(**data)
-        except ConfigError as exc:
-            raise ConfigError(f"{p}: {exc}") from None
+        return cls.from_mapping(data, str(p))
 
 
 def make_filter(option: bool | str, plan: Plan, prior: str = "none") -> Any:
