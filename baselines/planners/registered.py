@@ -20,7 +20,8 @@ from secenv.errors import InputError
 from secenv.plan import Plan, load_plan
 from secenv.scenario import Scenario
 
-#: settings of :class:`ADMMPlanner` and their defaults (the ``secenv plan`` defaults)
+#: settings of :class:`ADMMPlanner` and their defaults (the ``secenv plan`` options' defaults
+#: are read from here; those the solver also has equal its ``ADMMSettings``'s, a test checks)
 ADMM_DEFAULTS: dict[str, Any] = {
     "init": None,  # a Plan or a plan file; default: the source plan, else straight lines
     "coobs": (),  # extra co-observations "A,B,T" (or (A, B, T)) added to the schedule
@@ -37,7 +38,8 @@ ADMM_DEFAULTS: dict[str, Any] = {
 #: and the rule of ``auto``: :mod:`baselines.planners.ipopt`)
 SOLVERS = ("auto", "admm", "ipopt")
 #: settings of :class:`FlowPlanner` (a scenario source is planned admm-unsecured first, with
-#: the ADMM settings above)
+#: the ADMM settings above); the options' defaults are read from here, and a test keeps them
+#: equal to ``FlowSettings``'s and ``RRTSettings``'s
 FLOW_DEFAULTS: dict[str, Any] = {
     "w_t": 1.0,
     "w_c": 10.0,
@@ -141,19 +143,22 @@ class ADMMPlanner:
         g.add_argument(
             "--strategy",
             choices=("continuation", "single"),
-            default="continuation",
+            default=ADMM_DEFAULTS["strategy"],
             help="continuation (default): velocity only, then regions, waypoints and "
             "co-observations, then reachability, each stage warm-started from the last (a "
             "single-shot solve follows if the last stage fails); single: one solve of the "
             "whole problem",
         )
         g.add_argument(
-            "--max-iter", type=int, default=400, help="ADMM iteration limit (of each stage)"
+            "--max-iter",
+            type=int,
+            default=ADMM_DEFAULTS["max_iter"],
+            help="ADMM iteration limit (of each stage)",
         )
         g.add_argument(
             "--time-budget",
             type=float,
-            default=None,
+            default=ADMM_DEFAULTS["time_budget"],
             metavar="S",
             help="ADMM wall-clock budget in seconds (default: none); at an infeasible iterate "
             "the error names the residuals and the most violated constraint family (exit 3)",
@@ -161,19 +166,19 @@ class ADMMPlanner:
         g.add_argument(
             "--rho",
             type=float,
-            default=1.0,
+            default=ADMM_DEFAULTS["rho"],
             help="initial ADMM penalty (smaller: the first iterations favour the objective)",
         )
         g.add_argument(
             "--clearance",
             type=float,
-            default=None,
+            default=ADMM_DEFAULTS["clearance"],
             help="metres kept from regions beyond v_max dt / 2 (default 0.02)",
         )
         g.add_argument(
             "--solver",
             choices=SOLVERS,
-            default="auto",
+            default=ADMM_DEFAULTS["solver"],
             help="auto (default): IPOPT for secured problems of at most 8 teams, 25,000 "
             "program rows and 100 field points without obstacles, waypoints or cameras "
             "(measured 5-14x faster at "
@@ -373,17 +378,23 @@ class FlowPlanner:
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         g = parser.add_argument_group("flow")
-        g.add_argument("--w-t", type=float, default=1.0, help="trajectory-edge weight (5.1)")
-        g.add_argument("--w-c", type=float, default=10.0, help="cross-edge weight (5.1)")
-        g.add_argument("--flow-rho", type=float, default=0.01, help="rho of (5.2a)")
+        d = FLOW_DEFAULTS
+        g.add_argument("--w-t", type=float, default=d["w_t"], help="trajectory-edge weight (5.1)")
+        g.add_argument("--w-c", type=float, default=d["w_c"], help="cross-edge weight (5.1)")
+        g.add_argument("--flow-rho", type=float, default=d["flow_rho"], help="rho of (5.2a)")
         g.add_argument(
             "--method",
             choices=["mcf", "ip"],
-            default="mcf",
+            default=d["method"],
             help="min-cost flow (default, faster) or the K-commodity integer program",
         )
-        g.add_argument("--rrt-iterations", type=int, default=400, help="RRT* samples per tree")
-        g.add_argument("--seed", type=int, default=0, help="RRT* seed")
+        g.add_argument(
+            "--rrt-iterations",
+            type=int,
+            default=d["rrt_iterations"],
+            help="RRT* samples per tree",
+        )
+        g.add_argument("--seed", type=int, default=d["seed"], help="RRT* seed")
 
     def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
         keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k != "clearance")]
