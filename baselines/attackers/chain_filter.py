@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
-from baselines.attackers.policies import _ObsLayout
 from secenv.control import certify_commands
+from secenv.env.layout import AttackerView
 from secenv.geometry.polygon import closest_point
 from secenv.plan import Plan
 from secenv.sim.compiled import compile_plan
@@ -90,7 +90,7 @@ class ChainFilter:
     """Filter ``[vx, vy, engage]`` actions of a plan's attacker (see the module docstring)."""
 
     def __init__(self, plan: Plan, margin: float = MARGIN, sides: int = SIDES) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         self.margin, self.sides = margin, sides
         self._regroups: dict[tuple, Array | None] = {}
         compiled = compile_plan(plan)
@@ -249,7 +249,7 @@ class AimPrior:
     """
 
     def __init__(self, plan: Plan, chain: ChainFilter | None = None) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         self.chain = chain
         pts = []
         for poly in plan.scenario.forbidden_polygons():

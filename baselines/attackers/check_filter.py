@@ -29,8 +29,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.attackers.policies import _ObsLayout
 from secenv.control import certify_commands
+from secenv.env.layout import AttackerView
 from secenv.plan import Plan
 from secenv.sim.compiled import compile_plan
 
@@ -44,7 +44,7 @@ class CheckFilter:
     """Filter ``[vx, vy, engage]`` actions of a plan's attacker (see the module docstring)."""
 
     def __init__(self, plan: Plan, margin: float = MARGIN) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         compiled = compile_plan(plan)
         self.step = compiled.step_length
         self.obstacles = compiled.obstacle_set

@@ -49,10 +49,10 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from baselines.attackers.chain_filter import AimPrior, ChainFilter, Composed
-from baselines.attackers.policies import _ObsLayout
 from baselines.attackers.settings import PPOSettings
 from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
+from secenv.env.layout import AttackerView
 from secenv.errors import ConfigError, check_bool, check_int
 from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
@@ -75,7 +75,7 @@ class PlanFeatures:
     def __init__(
         self, plan: Plan, chain: ChainFilter, prior: AimPrior, checks: int = 3, regions: int = 2
     ) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         self.chain, self.prior = chain, prior
         self.checks, self.regions = int(checks), int(regions)
         sc = plan.scenario

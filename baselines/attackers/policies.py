@@ -1,7 +1,7 @@
 """Scripted attackers acting on the attacker's observation only (the public env API).
 
 Every policy maps a batch of attacker observations ``(B, D)`` (the layout documented in
-:mod:`secenv.env.batched`) to actions ``(B, 3)`` ``[vx, vy, engage]``, so it drives
+:mod:`secenv.env.batched`, read through :class:`secenv.env.layout.AttackerView`) to actions ``(B, 3)`` ``[vx, vy, engage]``, so it drives
 :class:`~secenv.env.BatchedEnv`, the PettingZoo env and the Gymnasium/SB3 views alike.
 
 - :class:`OracleAttacker`: knows the plan (thesis assumption) and executes the security audit's
@@ -30,56 +30,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.attackers.paths import VisibilityGraph, inflate_polygon
-from secenv.env.layout import ObservationLayout, attacker_layout, attacker_layout_for
+from secenv.env.layout import AttackerView
 from secenv.geometry.polygon import ConvexPolygon
 from secenv.plan import Plan
 from secenv.security import AuditReport, WindowAudit, audit
 
 Array = NDArray[np.float64]
-
-
-class _ObsLayout:
-    """Decoders of the attacker observation of a plan, through its named fields
-    (:func:`secenv.env.layout.attacker_layout_for`: any ``attacker_view``; the fields read
-    here are in every view)."""
-
-    def __init__(self, plan: Plan) -> None:
-        self.plan = plan
-        self.n = len(plan.robots)
-        self.T = plan.scenario.horizon
-        self.n_forbidden = len(plan.scenario.forbidden)
-        self.fields = attacker_layout(plan)
-        self._by_size = {self.fields.size: self.fields}
-
-    def _of(self, obs: Array) -> ObservationLayout:
-        size = obs.shape[-1]
-        if size not in self._by_size:
-            self._by_size[size] = attacker_layout_for(self.plan, size)
-        return self._by_size[size]
-
-    def time(self, obs: Array) -> NDArray[np.int64]:
-        return np.rint(obs[:, self._of(obs).index("time")] * self.T).astype(np.int64)
-
-    def engaged(self, obs: Array) -> Array:
-        return obs[:, self._of(obs).index("engaged")]
-
-    def compromised(self, obs: Array) -> NDArray[np.int64]:
-        onehot = obs[:, self._of(obs)["compromised"]]
-        return np.where(onehot.max(axis=1) > 0.5, onehot.argmax(axis=1), -1)
-
-    def position(self, obs: Array, robot: NDArray[np.int64]) -> Array:
-        pos = self._of(obs).view(obs, "positions")
-        return pos[np.arange(len(obs)), np.maximum(robot, 0)].astype(np.float64)
-
-    def deviation(self, obs: Array) -> tuple[NDArray[np.bool_], NDArray[np.int64], Array, Array]:
-        """The deviation block: away for an online task, regroup step, its disk's centre and
-        radius (field ``deviation``)."""
-        dev = self._of(obs).view(obs, "deviation").astype(np.float64)
-        t_r = np.rint(dev[:, 1] * self.T).astype(np.int64)
-        return dev[:, 0] > 0.5, t_r, dev[:, 2:4], dev[:, 4]
-
-    def forbidden_offsets(self, obs: Array) -> Array:
-        return self._of(obs).view(obs, "forbidden_offsets").astype(np.float64)
 
 
 class HonestAttacker:
@@ -105,7 +61,7 @@ class NoServeAttacker:
     """
 
     def __init__(self, plan: Plan) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         self.step = plan.scenario.step_length
 
     def __call__(self, obs: Array) -> Array:
@@ -118,8 +74,7 @@ class NoServeAttacker:
         if not len(rows):
             return out
         t = np.minimum(lay.time(obs)[rows] + 1, lay.T)
-        planned = lay._of(obs).view(obs[rows], "planned").reshape(len(rows), lay.T + 1, 2)
-        goal = planned[np.arange(len(rows)), t].astype(np.float64)
+        goal = lay.planned(obs[rows])[np.arange(len(rows)), t]
         here = lay.position(obs[rows], comp[rows])
         out[rows, :2] = (goal - here) / self.step
         out[rows, 2] = 1.0
@@ -161,7 +116,7 @@ class BoldAttacker:
     """Straight at the nearest forbidden region at full speed, regardless of detection."""
 
     def __init__(self, plan: Plan) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
 
     def __call__(self, obs: Array) -> Array:
         obs = np.atleast_2d(obs)
@@ -194,7 +149,7 @@ class OracleAttacker:
         inflate: tuple[float, ...] = (0.002, 0.1, 0.25),
         report: AuditReport | None = None,
     ) -> None:
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         sc = plan.scenario
         self.plan = plan
         self.step_length = sc.step_length

@@ -57,7 +57,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.attackers.policies import _ObsLayout, _outline_samples
+from baselines.attackers.policies import _outline_samples
+from secenv.env.layout import AttackerView
 from secenv.plan import Plan
 
 Array = NDArray[np.float64]
@@ -103,7 +104,7 @@ class ViewAttacker:
             raise ValueError(f"hand_back must be one of {HAND_BACK}, got {hand_back!r}")
         self.hand_back = hand_back
         self.pre_position = bool(pre_position)
-        self.layout = _ObsLayout(plan)
+        self.layout = AttackerView.of(plan)
         sc = plan.scenario
         self.L = sc.step_length
         self.from_time = sc.attacker.from_time
@@ -121,9 +122,7 @@ class ViewAttacker:
     def _events(self, obs: Array) -> tuple[NDArray[np.int64], Array, Array]:
         """Every entry's visible upcoming events: times ``(B, K)`` (-1 where none), centres
         ``(B, K, 2)`` and radii ``(B, K)``, soonest first."""
-        lay = self.layout._of(obs)
-        name = "upcoming_events" if "upcoming_events" in lay.fields else "events"
-        rows = lay.view(obs, name).astype(np.float64)  # (B, K, 4)
+        rows = self.layout.events(obs)  # (B, K, 4)
         t = np.rint(rows[..., 0] * self.layout.T).astype(np.int64)
         now = self.layout.time(obs)[:, None]
         valid = (rows[..., 3] > 0) & (t > now)

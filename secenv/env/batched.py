@@ -72,7 +72,7 @@ from secenv.contracts import DefenderCommands, DefenderPolicy, RewardTerm
 from secenv.control.cbf import DeadlineFilter
 from secenv.env import rewards
 from secenv.env.actions import check_batch_action
-from secenv.env.layout import attacker_layout, robot_layout, state_layout
+from secenv.env.layout import AttackerView, robot_layout, state_layout
 from secenv.errors import ConfigError, InputError, check_bool, check_int, check_number
 from secenv.geometry.vectors import norm2
 from secenv.plan import CHECK_TOL, Plan, accepted, load_plan, shipped_plans
@@ -240,7 +240,8 @@ class BatchedEnv:
         self._event_rows = self.compiled.event_rows
         #: named fields of the observations (:mod:`secenv.env.layout`)
         self.robot_layout = robot_layout(self.plan, self.max_tasks)
-        self.attacker_layout = attacker_layout(self.plan, self.attacker_view)
+        #: the plan's attacker view decodes what this layout encodes (one per plan)
+        self.attacker_layout = AttackerView.of(self.plan).layout(self.attacker_view)
         self.state_layout = state_layout(self.plan, self.max_tasks)
         self.robot_obs_dim = self.robot_layout.size
         self.attacker_obs_dim = self.attacker_layout.size

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from secenv.env import BatchedEnv
-from secenv.env.layout import attacker_layout, robot_layout
-from secenv.plan import load_plan
+from secenv.env.layout import AttackerView, attacker_layout, robot_layout
+from secenv.plan import load_plan, shipped_plans
 from tests.conftest import ROOT
 
 PLANS = ["thesis_4_5_1_admm.json", "thesis_6_6_admm.json", "thesis_5_7_flow.json"]
@@ -151,3 +151,104 @@ def test_a_view_of_more_events_than_a_robot_has_pads_with_zeros():
         assert len(times) < 5
         np.testing.assert_allclose(rows[e, : len(times), 0], times / T, atol=1e-6)
         assert np.all(rows[e, len(times) :] == 0.0)
+
+
+def _event_row(plan, rid, ev):
+    """An event as the attacker sees it, from the plan alone: ``(t/T, centre, radius)``."""
+    centre, radius = plan.disk(rid, ev)
+    return [ev.t / plan.scenario.horizon, *np.asarray(centre, dtype=float), float(radius)]
+
+
+@pytest.mark.parametrize("name", shipped_plans())
+@pytest.mark.parametrize("view", [1, 3, "plan"])
+def test_attacker_view_decodes_what_the_env_encodes(name, view):
+    """Round trip: the env encodes its state into attacker observations, :class:`AttackerView`
+    decodes them, field by field equal to the state (and to the plan, computed here from the
+    plan alone), every step of an episode in which half the attackers drive their robot."""
+    plan = load_plan(name)
+    B = 6
+    env = BatchedEnv(plan=plan, batch_size=B, attacker_view=view, max_tasks=2)
+    dec = AttackerView.of(plan)
+    d_max = plan.scenario.d_max
+    forbidden = plan.scenario.forbidden_polygons()
+    out = env.reset(list(range(B)))
+    rng = np.random.default_rng(1)
+    seen_away = False
+    while True:
+        obs, st = out.attacker_obs, env.state
+        assert dec.layout_for(obs.shape[-1]) is env.attacker_layout
+        comp = st.compromised
+        assert np.array_equal(dec.compromised(obs), comp)
+        assert np.array_equal(dec.time(obs), st.t)
+        assert np.array_equal(dec.engaged(obs) > 0.5, env.engaged)
+        np.testing.assert_allclose(dec.positions(obs), st.pos, atol=1e-5)
+        away, t_r, centre, radius = dec.deviation(obs)
+        offsets, rows = dec.forbidden_offsets(obs), dec.events(obs)
+        if view == "plan":
+            planned = dec.planned(obs)
+        else:
+            with pytest.raises(ValueError, match="plan view only"):
+                dec.planned(obs)
+        for b in range(B):
+            i = int(comp[b])
+            if i < 0:  # no attacker: nothing of a robot to know
+                assert not away[b] and np.all(offsets[b] == 0) and np.all(rows[b] == 0)
+                continue
+            rid = plan.robots[i].id
+            me = st.pos[b, i]
+            np.testing.assert_allclose(dec.position(obs, comp)[b], me, atol=1e-5)
+            for f, poly in enumerate(forbidden):
+                want = np.asarray(poly.closest_point(me)) - me
+                np.testing.assert_allclose(offsets[b, f], want, atol=1e-4)
+            r_at = int(st.regroup_at[b, i])
+            assert bool(away[b]) == (r_at >= 0)
+            if r_at >= 0:
+                seen_away = True
+                v = int(st.regroup_with[b, i])
+                assert t_r[b] == r_at and radius[b] == pytest.approx(d_max)
+                np.testing.assert_allclose(centre[b], plan.positions(plan.robots[v].id)[r_at])
+            else:
+                assert t_r[b] == 0 and np.all(centre[b] == 0) and radius[b] == 0
+            events = sorted(plan.robots[i].events, key=lambda e: e.t)
+            if view == "plan":
+                np.testing.assert_allclose(planned[b], plan.positions(rid), atol=1e-5)
+                want_rows = [_event_row(plan, rid, e) for e in plan.robots[i].events]
+            else:
+                later = [e for e in events if e.t > st.t[b]][:view]
+                want_rows = [_event_row(plan, rid, e) for e in later]
+            want = np.zeros_like(rows[b])
+            if want_rows:
+                want[: len(want_rows)] = want_rows
+            np.testing.assert_allclose(rows[b], want, atol=1e-5)
+        if out.done.all():
+            break
+        drive = np.r_[np.ones(B // 2), -np.ones(B - B // 2)]  # half drive, half stay honest
+        out = env.step(None, np.c_[rng.uniform(-1, 1, (B, 2)), drive])
+    if plan.scenario.tasks is not None and name.startswith("thesis_6_6"):
+        assert seen_away  # the deviation block was met, not only its zeros
+
+
+def test_attacker_view_is_built_once_per_plan():
+    """One :class:`AttackerView` per plan content: the same object for the same plan, for
+    another load of its file, and behind every env of it (``env.attacker_layout`` is its
+    layout); another plan has its own."""
+    plan = load_plan("thesis_4_5_1_admm")
+    view = AttackerView.of(plan)
+    assert AttackerView.of(plan) is view
+    assert AttackerView.of(load_plan("thesis_4_5_1_admm")) is view  # same content
+    assert view.layout(3) is view.layout(3) and view.layout("plan") is view.layout()
+    a = BatchedEnv(plan=plan, batch_size=2, attacker_view=3)
+    b = BatchedEnv(plan=load_plan("thesis_4_5_1_admm"), batch_size=5, attacker_view=3)
+    assert a.attacker_layout is b.attacker_layout is view.layout(3)
+    assert BatchedEnv(plan=plan, batch_size=1).attacker_layout is view.layout("plan")
+    assert view.layout_for(view.layout(2).size) is view.layout(2)
+    other = AttackerView.of(load_plan("thesis_6_6_admm"))
+    assert other is not view and other.n == 5
+    with pytest.raises(ValueError, match="no attacker view"):
+        view.layout_for(view.layout().size + 1)
+    with pytest.raises(ValueError, match="attacker_view must be"):
+        view.layout(0)
+    # no attacker: every decoder says so
+    env = BatchedEnv(plan=plan, batch_size=3, compromised=None)
+    obs = env.reset([0, 1, 2]).attacker_obs
+    assert np.all(view.compromised(obs) == -1)
