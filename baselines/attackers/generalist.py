@@ -330,9 +330,10 @@ class GeneralistConfig(PPOSettings):
     timesteps: int = 1_000_000
     net_arch: list[int] = field(default_factory=lambda: [128, 128])
     checkpoint_every: int = 100_000
-    #: batched cores run side by side, and episodes in each (``slots x per_slot`` envs)
-    slots: int = 16
-    per_slot: int = 4
+    #: batched cores run side by side, and episodes in each (``slots x per_slot`` envs; 8 x 8
+    #: in the measured runs, ``docs/results/generalist.md``)
+    slots: int = 8
+    per_slot: int = 8
     #: checks of the robot's chain and forbidden regions in the features (:class:`PlanFeatures`)
     checks: int = 3
     regions: int = 2
@@ -759,18 +760,27 @@ def report(rows: Sequence[dict[str, Any]], meta: dict[str, Any], episodes: int) 
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The options of ``python -m baselines.attackers.generalist``; those of the config take
+    their defaults from :class:`GeneralistConfig` (:func:`config_from_args`)."""
+    d = GeneralistConfig()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", default="runs/generalist")
-    ap.add_argument("--family", default="vulnerable", choices=sorted(SEEDS))
+    ap.add_argument("--family", default=d.family, choices=sorted(SEEDS))
     ap.add_argument(
         "--no-certificate",
         action="store_true",
         help="train with the deviation certificate off (research switch; red team)",
     )
-    ap.add_argument("--timesteps", type=int, default=GeneralistConfig.timesteps)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--held-out", type=int, nargs=2, default=[40, 10], metavar=("VULN", "SEC"))
+    ap.add_argument("--timesteps", type=int, default=d.timesteps)
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument(
+        "--held-out",
+        type=int,
+        nargs=2,
+        default=[d.held_out_vulnerable, d.held_out_secured],
+        metavar=("VULN", "SEC"),
+    )
     ap.add_argument("--episodes", type=int, default=1000, help="episodes per held-out plan")
     ap.add_argument("--curve-episodes", type=int, default=200)
     ap.add_argument("--skip-training", action="store_true", help="evaluate an existing run")
@@ -780,19 +790,26 @@ def main(argv: list[str] | None = None) -> int:
         help="evaluate with team watch on (team-mates planned together check each other)",
     )
     ap.add_argument("--report", default="held_out", help="name of the report files")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    cache = Path("runs/generalist_plans")
-    cfg = GeneralistConfig(
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> GeneralistConfig:
+    """The run's settings: :class:`GeneralistConfig`'s defaults and the options given."""
+    return GeneralistConfig(
         timesteps=args.timesteps,
         seed=args.seed,
-        slots=8,
-        per_slot=8,
         family=args.family,
         deviation_certificate=not args.no_certificate,
         held_out_vulnerable=args.held_out[0],
         held_out_secured=args.held_out[1],
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    out = Path(args.out)
+    cache = Path("runs/generalist_plans")
+    cfg = config_from_args(args)
     if not args.skip_training:
         train_generalist(cfg, out, cache)
     plans = family_plans(cfg, "held_out", cache)

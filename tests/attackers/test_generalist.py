@@ -15,8 +15,10 @@ from baselines.attackers.generalist import (
     GeneralistConfig,
     MultiPlanVecEnv,
     _run_policy,
+    config_from_args,
     family_plans,
     load_generalist,
+    parser,
     plan_tools,
     train_generalist,
 )
@@ -135,3 +137,21 @@ def test_undetected_intrusions_of_the_deviation_attacker_are_while_away():
     assert und > 0 and set(where) == {"away"} and where["away"] == round(und * 60)
     und, _, where = _run_policy(tl, "deviation", 60, 0)
     assert und == 0 and where == {}
+
+
+def test_the_command_line_run_is_the_config_defaults():
+    """``python -m baselines.attackers.generalist`` trains :class:`GeneralistConfig`'s
+    defaults (the measured 8 x 8 cores and episodes), with the options given."""
+    cfg = config_from_args(parser().parse_args([]))
+    assert cfg == GeneralistConfig() and (cfg.slots, cfg.per_slot) == (8, 8)
+    given = ["--family", "tasks", "--no-certificate", "--timesteps", "4096", "--seed", "3"]
+    cfg = config_from_args(parser().parse_args([*given, "--held-out", "5", "6"]))
+    assert cfg == replace(
+        GeneralistConfig(),
+        family="tasks",
+        deviation_certificate=False,
+        timesteps=4096,
+        seed=3,
+        held_out_vulnerable=5,
+        held_out_secured=6,
+    )
