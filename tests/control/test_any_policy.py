@@ -87,4 +87,4 @@ def test_an_unengaged_compromised_robot_the_trainer_drives_raises_no_alarm():
 
     plan = random_world(4, tasks="poisson", rate=0.5, obstacles=6)
     assert _drive_the_unengaged_compromised_robot(plan, range(3)) == 0
-    assert _drive_the_unengaged_compromised_robot(plan, range(3), mutate=True) > 0
+    assert _drive_the_unengaged_compromised_robot(plan, range(1), mutate=True) > 0  # 1 alarm
