@@ -114,10 +114,13 @@ def test_killed_training_resumes_from_the_newest_good_checkpoint(tmp_path):
         f"cfg = TrainingConfig(**json.loads({json.dumps(json.dumps(cfg.__dict__))}))\n"
         f"train(cfg, {str(tmp_path)!r}, progress=False)\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT)
+    log = tmp_path / "stderr.txt"
+    with log.open("w") as err:
+        proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=err)
     ckpt = tmp_path / "checkpoints"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(ckpt.glob("ppo_*_steps.zip"))) < 3:
+        assert proc.poll() is None, log.read_text()[-3000:]  # it died early: say why
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
