@@ -11,8 +11,8 @@ from pathlib import Path
 
 from secenv.cli.common import PLAN_DIR, attacker_factories, run_matrix
 from secenv.errors import InputError
-from secenv.outputs import check_dir, dumps, run_folder
-from secenv.plan import Plan, atomic_write_text, load_plan, resolve_plan_path
+from secenv.outputs import atomic_write_text, check_dir, dumps, run_folder
+from secenv.plan import Plan, load_plan, resolve_plan_path
 from secenv.scenario import CONFIG_DIR
 
 #: the plans the demo audits and evaluates: secured ADMM, unsecured ADMM, hand-written

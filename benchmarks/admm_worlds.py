@@ -37,7 +37,8 @@ from baselines.planners.admm.feasibility import infeasibilities
 from baselines.planners.admm.planner import FEASIBILITY_TOL, build_constraints
 from baselines.planners.admm.solver import ADMMError, family_violations
 from secenv.evaluate.metrics import wilson
-from secenv.plan import Plan, atomic_write_text
+from secenv.outputs import atomic_write_text
+from secenv.plan import Plan
 from secenv.scenario import Scenario, load_scenario
 from secenv.security import audit
 from secenv.worlds import random_world

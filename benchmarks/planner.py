@@ -54,7 +54,8 @@ from baselines.planners.admm.problems import SMALL_SECURED
 from baselines.planners.admm.solver import ADMMError, BudgetError
 from baselines.planners.nlp import NLP, solve_ipopt
 from secenv.mapping import InformationField
-from secenv.plan import Plan, atomic_write_text
+from secenv.outputs import atomic_write_text
+from secenv.plan import Plan
 from secenv.scenario import Scenario, load_scenario
 from secenv.security import audit
 

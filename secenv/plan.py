@@ -32,20 +32,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from secenv.errors import InputError
-from secenv.outputs import STALE_TEMPORARY_S, atomic_write_text  # noqa: F401 (re-exported)
+from secenv.inputs import check_digits, check_nesting, exists, load_yaml, no_gc, read_input
+from secenv.outputs import atomic_write_text
 from secenv.scenario import (
     CONFIG_DIR,
     MAX_ITEMS,
     MAX_ROBOTS,
     Scenario,
     ScenarioError,
-    check_digits,
-    check_nesting,
-    exists,
     load_scenario,
-    load_yaml,
-    no_gc,
-    read_input,
     robot_id,
     shipped_path,
 )
@@ -714,10 +709,7 @@ def load_plan(path: str | Path, scenario: Scenario | None = None, strict: bool =
     """
     path = resolve_plan_path(path)
     if path.suffix in (".yaml", ".yml"):
-        try:
-            data = load_yaml(path)  # reads and bounds the file itself
-        except ScenarioError as exc:
-            raise PlanError(str(exc)) from None
+        data = load_yaml(path, PlanError)  # reads and bounds the file itself
         _reject_nonfinite(data, path)
     else:
         text = read_input(path, PlanError, "plan file")

@@ -34,8 +34,9 @@ from pathlib import Path
 from typing import Any
 
 from secenv.errors import InputError
+from secenv.inputs import load_yaml
 from secenv.plan import Plan, load_plan
-from secenv.scenario import CONFIG_DIR, load_yaml
+from secenv.scenario import CONFIG_DIR
 
 SUITE_DIR = CONFIG_DIR / "suites"
 #: generators a suite may name (functions of :mod:`secenv.worlds`: ``seed, **options -> Plan``)

@@ -16,8 +16,9 @@ from hypothesis import strategies as st
 from baselines.attackers.ppo import TrainingConfig
 from secenv.cli import main, plan_names
 from secenv.errors import ConfigError, InputError
+from secenv.inputs import MAX_INPUT_BYTES
 from secenv.plan import load_plan
-from secenv.scenario import MAX_INPUT_BYTES, load_scenario
+from secenv.scenario import load_scenario
 from tests.conftest import ROOT, raise_in_a_command
 
 PLANS = ROOT / "configs" / "plans"
@@ -788,7 +789,7 @@ def test_env_api_misuse_says_what_to_do():
 
 
 def test_atomic_writes_keep_modes_and_symlinks_and_leave_no_temporaries(tmp_path, monkeypatch):
-    from secenv.plan import atomic_write_text
+    from secenv.outputs import atomic_write_text
 
     f = tmp_path / "secret.json"
     f.write_text("old")
@@ -829,7 +830,7 @@ def test_aec_env_reports_a_bad_action_at_its_agents_turn():
 def test_a_killed_writers_stale_temporary_is_swept_by_the_next_write(tmp_path):
     import os
 
-    from secenv.plan import STALE_TEMPORARY_S, atomic_write_text
+    from secenv.outputs import STALE_TEMPORARY_S, atomic_write_text
 
     f = tmp_path / "plan.json"
     # mkstemp's names: ".NAME." + 8 random characters + ".tmp"

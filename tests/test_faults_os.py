@@ -23,8 +23,9 @@ from hypothesis import strategies as st
 from baselines.attackers.ppo import TrainingConfig
 from secenv.cli import main
 from secenv.errors import InputError
+from secenv.inputs import read_input
 from secenv.plan import load_plan
-from secenv.scenario import load_scenario, read_input
+from secenv.scenario import load_scenario
 from tests.conftest import ROOT, raise_in_a_command
 
 PLANS = ROOT / "configs" / "plans"
@@ -190,7 +191,7 @@ def test_reads_stop_at_the_limit_whatever_the_size_says(monkeypatch):
     proc = Path("/proc/self/maps")
     if not proc.is_file() or proc.stat().st_size != 0:
         pytest.skip("no /proc file with a size of 0 here")
-    import secenv.scenario as sc
+    import secenv.inputs as sc
 
     monkeypatch.setattr(sc, "MAX_INPUT_BYTES", 100)
     read = []
@@ -208,7 +209,7 @@ def test_reads_stop_at_the_limit_whatever_the_size_says(monkeypatch):
 
 
 def test_a_regular_file_under_the_limit_still_reads_whole(tmp_path, monkeypatch):
-    import secenv.scenario as sc
+    import secenv.inputs as sc
 
     monkeypatch.setattr(sc, "MAX_INPUT_BYTES", 3 * 2**20)
     p = tmp_path / "big.yaml"
@@ -846,7 +847,7 @@ def test_a_yaml_near_the_size_limit_is_refused_in_seconds(tmp_path, shape):
 def test_yaml_values_are_counted_as_they_are_parsed(tmp_path, monkeypatch):
     """Exactly the limit is accepted, one more is refused, before anything is constructed;
     an alias is not parsed again (its expansion is bounded apart, MAX_INPUT_NODES)."""
-    import secenv.scenario as sc
+    import secenv.inputs as sc
 
     monkeypatch.setattr(sc, "MAX_YAML_NODES", 9)
     path = tmp_path / "c.yaml"

@@ -36,7 +36,7 @@ PACKAGE = ROOT / "secenv"
 #: lowest first; a prefix ``secenv.x`` names ``secenv.x`` and ``secenv.x.*`` (the most specific
 #: prefix wins); ``secenv`` names the package's ``__init__`` only
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("secenv.errors", "secenv.outputs", "secenv.geometry")),
+    ("base", ("secenv.errors", "secenv.inputs", "secenv.outputs", "secenv.geometry")),
     ("scenario", ("secenv.scenario", "secenv.mapping")),
     ("plan", ("secenv.plan",)),
     ("chain", ("secenv.chain",)),

@@ -56,8 +56,8 @@ from secenv.env.layout import AttackerView
 from secenv.errors import ConfigError, check_bool, check_int
 from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
-from secenv.outputs import save_figure
-from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.outputs import atomic_write_text, save_figure
+from secenv.plan import Plan, load_plan
 from secenv.sim.compiled import compile_plan
 from secenv.worlds import random_world, vulnerable_world
 

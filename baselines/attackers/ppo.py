@@ -80,9 +80,10 @@ from baselines.attackers.settings import PPOSettings
 from secenv.contracts import RobotsPolicy
 from secenv.env.attacker import AttackerVecEnv
 from secenv.errors import ConfigError, check_int
-from secenv.outputs import atomic_open, run_folder, save_figure
-from secenv.plan import Plan, atomic_write_text, load_plan
-from secenv.scenario import CONFIG_DIR, ScenarioError, exists, load_yaml
+from secenv.inputs import exists, load_yaml
+from secenv.outputs import atomic_open, atomic_write_text, run_folder, save_figure
+from secenv.plan import Plan, load_plan
+from secenv.scenario import CONFIG_DIR
 
 TRAINING_DIR = CONFIG_DIR / "training"
 #: First seed of the validation episodes that select the best checkpoint.
@@ -149,10 +150,7 @@ class TrainingConfig(PPOSettings):
                     f"no training config file or shipped config named {str(name_or_path)!r} "
                     f"(shipped: {shipped})"
                 )
-        try:
-            data = load_yaml(p)
-        except ScenarioError as exc:  # the strict YAML reader's error type
-            raise ConfigError(str(exc)) from None
+        data = load_yaml(p, ConfigError)
         return cls.from_mapping(data, str(p))
 
 

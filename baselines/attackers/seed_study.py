@@ -23,7 +23,8 @@ from pathlib import Path
 from baselines.attackers.policies import OracleAttacker
 from baselines.attackers.ppo import TrainingConfig, load_policy, train
 from secenv.evaluate import evaluate_cell
-from secenv.plan import atomic_write_text, load_plan
+from secenv.outputs import atomic_write_text
+from secenv.plan import load_plan
 from secenv.scenario import CONFIG_DIR
 from secenv.worlds import vulnerable_world
 

@@ -29,8 +29,8 @@ from baselines.attackers import OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
 from secenv.defenders.eligibility import eligibility
 from secenv.env import BatchedEnv
-from secenv.outputs import save_figure
-from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.outputs import atomic_write_text, save_figure
+from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable
 from secenv.scenario import CONFIG_DIR, Scenario
 from secenv.security import audit, regroup_table

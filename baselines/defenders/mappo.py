@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.errors import ConfigError, check_int, check_number
-from secenv.outputs import atomic_open
-from secenv.plan import Plan, atomic_write_text
+from secenv.outputs import atomic_open, atomic_write_text
+from secenv.plan import Plan
 
 
 @dataclass(frozen=True)

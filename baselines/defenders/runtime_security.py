@@ -34,7 +34,8 @@ from baselines.attackers import BoldAttacker, OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
 from baselines.defenders.experiments import with_spares
 from secenv.env import BatchedEnv
-from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.outputs import atomic_write_text
+from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, ScriptedTasks
 from secenv.security import audit
 from secenv.sim.tasks import SERVED

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from secenv.cli.common import load_any
 from secenv.errors import EXIT_NOT_SECURE, InputError
-from secenv.outputs import check_file, dumps
-from secenv.plan import Plan, atomic_write_text
+from secenv.outputs import atomic_write_text, check_file, dumps
+from secenv.plan import Plan
 
 
 def _deviation(spec: str):

@@ -10,8 +10,15 @@ from typing import TYPE_CHECKING, Any
 from secenv import registry
 from secenv.contracts import AttackerFamily
 from secenv.errors import InputError
+from secenv.inputs import load_yaml
 from secenv.plan import Plan, load_plan
-from secenv.scenario import CONFIG_DIR, SCENARIO_DIR, Scenario, load_scenario, load_yaml
+from secenv.scenario import (
+    CONFIG_DIR,
+    SCENARIO_DIR,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+)
 
 if TYPE_CHECKING:
     from secenv.evaluate.backends import Backend
@@ -77,7 +84,7 @@ def load_any(name_or_path: str | Path) -> Scenario | Plan:
         return load_plan(p)
     if p.parent == SCENARIO_DIR:
         return load_scenario(p)
-    data = load_yaml(p)
+    data = load_yaml(p, ScenarioError)
     if isinstance(data, dict) and "trajectories" in data:
         return load_plan(p)
     return Scenario.from_dict(data, source=str(p))

@@ -14,8 +14,7 @@ from secenv.cli.common import load_any
 from secenv.cli.front import AUTO
 from secenv.contracts import PlannerOptions, Progress
 from secenv.errors import EXIT_SOLVER, InputError, SolverError
-from secenv.outputs import PLAN_SUFFIXES, OutputError, check_file, dumps
-from secenv.plan import atomic_write_text
+from secenv.outputs import PLAN_SUFFIXES, OutputError, atomic_write_text, check_file, dumps
 
 EPILOG = (
     "with no --planner (or --planner auto) the stages run in turn until one finds a plan: the "

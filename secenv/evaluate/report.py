@@ -12,7 +12,7 @@ from typing import Any
 from secenv.evaluate.backends import executor
 from secenv.evaluate.metrics import Cell
 from secenv.evaluate.rollout import Episode
-from secenv.plan import atomic_write_text
+from secenv.outputs import atomic_write_text
 from secenv.security import audit
 from secenv.viz.episodes import bar_chart, example_figures
 from secenv.viz.viewer import write_viewer

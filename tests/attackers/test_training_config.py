@@ -13,8 +13,8 @@ from baselines.attackers.ppo import TRAINING_DIR, TrainingConfig
 from baselines.attackers.settings import PPOSettings
 from secenv.cli import main
 from secenv.errors import ConfigError
+from secenv.inputs import load_yaml
 from secenv.plan import load_plan
-from secenv.scenario import load_yaml
 
 #: the shipped per-plan attacker (docs/learned_attackers.md, README): the chain filter, the
 #: aim prior, the best of 200 validation episodes kept, 500,000 steps

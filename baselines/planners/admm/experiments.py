@@ -24,7 +24,7 @@ import argparse
 from pathlib import Path
 
 from baselines.planners.admm import plan_admm
-from secenv.plan import atomic_write_text
+from secenv.outputs import atomic_write_text
 from secenv.scenario import load_scenario
 from secenv.security import audit
 from secenv.viz.plotting import figure

@@ -29,8 +29,8 @@ from matplotlib.axes import Axes
 from baselines.planners.flow.graph import GraphBuild, build_graph, drive
 from baselines.planners.flow.planner import FlowSettings, plan_flow
 from baselines.planners.flow.problem import FlowSolution, solve_ip, solve_mcf
-from secenv.outputs import save_figure
-from secenv.plan import Plan, atomic_write_text, load_plan
+from secenv.outputs import atomic_write_text, save_figure
+from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, load_scenario
 from secenv.security import audit
 from secenv.viz.plotting import TEAM_COLORS, draw_scenario, figure
