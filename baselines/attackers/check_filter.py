@@ -1,7 +1,8 @@
 """The attacker's own deadline filter: commands that still pass the robot's next check.
 
 A learning attacker that drives its robot at random is caught almost every time, so it learns
-to stay honest before it ever finds an attack (measured: PPO with raw commands never finds one).
+to stay honest before it ever finds an attack (measured: PPO with raw commands never finds one,
+``docs/results/attackers.md``).
 :class:`CheckFilter` restricts the attacker to deviations that still pass its *next*
 verification event: the same closed-form CBF filter the robots use
 (:func:`secenv.control.certify_commands`, barrier (D)), with the next check's disk as the target,
@@ -16,12 +17,9 @@ the plan the attacker knows: it is part of the *policy*, and a filtered attacker
 public env API like any other.
 
 It guarantees the next check only: a robot at the far edge of one disk may be unable to reach
-the following one in time. Two ways to make later checks safe too were tried and rejected:
-chain radii (each disk shrunk, concentrically, so the next stays reachable from all of it) kept
-the guarantee but also removed the attack of the shipped unsecured plan (PPO 0% undetected with
-it, 35.4% without), and constraining the next two checks at once is not sufficient (a random
-attacker was caught as often as with one). The policy learns the rest from the detection
-penalty.
+the following one in time. The policy learns the rest from the detection penalty, or
+:class:`~baselines.attackers.chain_filter.ChainFilter` keeps every later check passable (the
+ways tried to extend this filter instead: ``docs/results/attackers.md``).
 """
 
 from __future__ import annotations

@@ -22,38 +22,14 @@ Torch runs on ``torch_threads`` threads (default 1: faster for these small netwo
 machines). The policy returned by :func:`load_policy` maps attacker observations ``(B, D)`` to
 actions ``(B, 3)`` deterministically, like the scripted attackers.
 
-What makes it learn (measured on the shipped unsecured ``thesis_4_5_1`` plan, whose one
-vulnerable window needs a 10-step detour with 0.47 m of slack; oracle 32.0% undetected on the
-1,000 evaluation episodes of :mod:`baselines.attackers.seed_study`):
+The default (``configs/training/default.yaml``: the chain filter, the best of the validation
+checkpoints kept, and the aim prior with its aim point chosen by reachability) was the only
+setting tried that learned the attack with every seed on every vulnerable plan it was run on
+(under the old outcome rule); raw commands never did (0% after 1M steps). Under the strict
+outcome rule it reaches the oracle's rate with 4 of 5 seeds on ``thesis_4_5_1_admm_unsecured``
+and 2 of 5 on ``thesis_4_5_1_naive`` (400k steps). Both, and what was tried on the way:
+``docs/results/attackers.md``.
 
-- raw commands: never (0% after 200k and 1M steps; random driving is caught, so it learns to
-  stay honest), nor with residual commands around the plan or potential-based shaping;
-- ``check_filter: next`` (:class:`~baselines.attackers.check_filter.CheckFilter`, the next
-  check kept passable) with the constant shaping ``attacker_shaping`` towards the regions: the
-  oracle's rate for some seeds only (1 of 3 at 400k steps, and an ulp-level change of the env's
-  rounding flipped which), found and lost again during training;
-- ``check_filter: chain`` (:class:`~baselines.attackers.chain_filter.ChainFilter`, every later
-  check kept passable): never detected, but 0 of 2 seeds found the attack (the policy stayed
-  honest until after the window had opened); with ``ent_coef: 0.01`` 0 of 2;
-- chain filter + ``validation_episodes: 200`` (best checkpoint kept) + ``action_prior: aim``
-  with the engage flag free: 4 of 5 seeds at 400k steps and 4 of 5 at 800k (found between 250k
-  and 650k, lost again by some seeds; selection kept it);
-- chain filter + validation + ``action_prior: aim`` with a zero action meaning *the greedy
-  attack at the nearest forbidden point, engaged from the start*: 5 of 5 seeds on the
-  unsecured and on the naive plan at 400k steps, each found by 150k-200k steps and kept; but
-  0 of 5 on a generated plan whose nearest region was out of reach (29% against 70%);
-- the default, the same with the aim point chosen by reachability
-  (:class:`~baselines.attackers.chain_filter.AimPrior` with the chain filter's sets): 5 of 5
-  seeds on every vulnerable shipped plan and on 10 generated vulnerable plans
-  (:func:`secenv.worlds.vulnerable_world`), 0 undetected on the secured plan, 33-69 s per
-  400k-step run on 2 cores.
-
-The greedy prior through the chain filter, without learning, already reaches the oracle on 13
-of those 14 plans (not on ``vulnerable_world(6)``: 63.7% against the oracle's and PPO's 100%).
-Of the 65 default runs on vulnerable plans, 52 score their best on the validation episodes
-already at the first checkpoint (50k steps), and 3 end with a policy that has lost the attack
-again (the kept checkpoint has it): the prior does most of the work, learning adapts it where
-it is wrong (``vulnerable_world(6)``), and the kept checkpoint guards against forgetting.
 The filter and the prior are part of the policy (:func:`load_policy` applies them), so the
 policy acts on the public env API.
 """

@@ -16,8 +16,9 @@ view costs reference counting per robot and polygon (it about doubled the per-ro
 
 :func:`certify` is the Euclidean filter (a given target disk: the attackers' filters, and the
 ``"euclidean"`` research switch): the (D) disk around the target, the (O) lines, the
-closed-form projection and its stages and fallback. The former vectorized numpy version of it
-is the test reference in ``tests/reference/cbf.py`` (with the same QPs through cvxpy beside it).
+closed-form projection and its stages and fallback. Its vectorized numpy reference is
+``tests/reference/cbf.py`` (with the same QPs through cvxpy beside it; what the kernel
+replaced: ``docs/results/kernels.md``).
 
 One loop serves a single env's robots and a batch of 3,072 (numba removes numpy's per-call
 overhead on the few and its temporaries on the many).

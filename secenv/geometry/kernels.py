@@ -3,10 +3,9 @@
 One loop per query serves a single env's three robots and a batch of 3,072 alike: numba
 compiles it to machine code (cached on disk next to this file, so a process compiles only
 the first time), which removes both numpy's per-call overhead on a few points and its
-temporary arrays on many (measured in ``benchmarks/kernels.py``). Before this module the
-library kept a vectorized numpy copy and a plain-Python copy of each kernel, with switch-over
-thresholds tuned on one machine; the numpy versions now live in ``tests/reference/`` as the
-test references.
+temporary arrays on many (measured in ``benchmarks/kernels.py``). Its numpy references, the
+test oracles, are in ``tests/reference/`` (what the kernels replaced:
+``docs/results/kernels.md``).
 
 Table layout: ``edges`` ``(P, m, 8)``, per polygon its edges as rows ``(nx, ny, offset, sx,
 sy, ex, ey, |e|^2)`` (outward unit normal and offset of the half-space ``n . p <= offset``,

@@ -2,8 +2,8 @@
 
 :func:`failed_events` measures every event due at each entry's own step, whether the batch
 moves in lockstep (a vector env reset together, a single env) or its entries sit at different
-steps (entries reset at different times): one loop serves both. It replaced a lockstep numpy
-path and a general numpy path that had to agree (:mod:`secenv.sim.monitor`).
+steps (entries reset at different times): one loop serves both (what it replaced:
+``docs/results/kernels.md``).
 
 Events due are a table sorted by step (:class:`secenv.sim.monitor.EventTable`): the events of
 step ``t`` are rows ``start[t]:start[t + 1]``.
