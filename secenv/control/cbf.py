@@ -73,7 +73,7 @@ disk (the attackers' chain and check filters).
 
 Both filters are one compiled loop for every batch size (:mod:`secenv.control.kernels`). The
 output is never NaN and never the raw nominal command when a barrier binds. The test references
-are in ``tests/reference/cbf.py``: the former vectorized numpy filter (Euclidean) and the same
+are in ``tests/reference/cbf.py``: a vectorized numpy filter (Euclidean) and the same
 QPs, stage by stage, through cvxpy.
 """
 

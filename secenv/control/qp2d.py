@@ -7,7 +7,7 @@ where two constraint boundaries meet (at most two constraints are active at a ve
 (the projection onto a convex set is unique, so the closest feasible candidate is it): a
 closed-form active-set solve with no iterations. The loop is compiled
 (:func:`secenv.control.kernels.project`, which the CBF filter calls robot by robot); the
-former numpy version is the test reference in ``tests/reference/cbf.py``, and cvxpy another.
+numpy version is the test reference in ``tests/reference/cbf.py``, and cvxpy another.
 """
 
 from __future__ import annotations

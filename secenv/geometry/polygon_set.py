@@ -5,7 +5,7 @@ step, for the three robots of a single env or the 3,072 of a batch. :class:`Poly
 stacks the polygons' edges and half-spaces into one ``(P, m, 8)`` table and answers each
 question with one numba kernel (:mod:`secenv.geometry.kernels`) that serves every batch size.
 Queries take points ``(..., 2)`` and return ``(..., P)`` results. Answers equal the
-per-polygon functions of :mod:`secenv.geometry.polygon` (tested, with the former vectorized
+per-polygon functions of :mod:`secenv.geometry.polygon` (tested, with vectorized
 numpy kernels as a second reference in ``tests/reference/``).
 """
 
