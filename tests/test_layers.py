@@ -238,6 +238,48 @@ def test_the_security_core_reaches_nothing_above_it(lower, upper):
     assert not [m for m in seen if m == upper or m.startswith(upper + ".")]
 
 
+#: names read from their home module only: the input readers (:mod:`secenv.inputs`) and the
+#: atomic writers (:mod:`secenv.outputs`), not from the modules that use them for their own files
+HOMES = {
+    "secenv.inputs": ("secenv.scenario", "secenv.plan"),
+    "secenv.outputs": ("secenv.plan",),
+}
+
+
+def _defined(module: str) -> set[str]:
+    """The public names a module defines itself (functions, classes, assigned constants)."""
+    body = ast.parse((ROOT / (module.replace(".", "/") + ".py")).read_text()).body
+    out = set()
+    for node in body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            out.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            out |= {t.id for t in targets if isinstance(t, ast.Name)}
+    return {n for n in out if not n.startswith("_")}
+
+
+def test_input_and_output_helpers_are_imported_from_their_home():
+    """``from secenv.plan import atomic_write_text`` or ``from secenv.scenario import
+    load_yaml`` would work (those modules import them for their own use), but the helpers
+    live in :mod:`secenv.outputs` and :mod:`secenv.inputs`; no file of the repository takes
+    them from elsewhere."""
+    bad = []
+    for home, users in HOMES.items():
+        names = _defined(home)
+        assert names, home
+        for path in sorted(ROOT.glob("**/*.py")):
+            rel = path.relative_to(ROOT)
+            if rel.parts[0].startswith(".") or rel.parts[0] in ("build", "dist", "runs"):
+                continue
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and node.module in users:
+                    bad += [
+                        f"{rel}: {a.name} from {node.module}" for a in node.names if a.name in names
+                    ]
+    assert not bad, f"import these from secenv.inputs / secenv.outputs: {bad}"
+
+
 def tree() -> str:
     """One line per module: its layer and what it imports (``*``: in a function)."""
     lines = []
