@@ -1,8 +1,9 @@
 """Scripted attackers acting on the attacker's observation only (the public env API).
 
 Every policy maps a batch of attacker observations ``(B, D)`` (the layout documented in
-:mod:`secenv.env.batched`, read through :class:`secenv.env.layout.AttackerView`) to actions ``(B, 3)`` ``[vx, vy, engage]``, so it drives
-:class:`~secenv.env.BatchedEnv`, the PettingZoo env and the Gymnasium/SB3 views alike.
+:mod:`secenv.env.batched`, read through :class:`secenv.env.layout.AttackerView`) to actions
+``(B, 3)`` ``[vx, vy, engage]``, so it drives :class:`~secenv.env.BatchedEnv`, the PettingZoo
+env and the Gymnasium/SB3 views alike.
 
 - :class:`OracleAttacker`: knows the plan (thesis assumption) and executes the security audit's
   optimal attack on its robot's most vulnerable window: honest until the window opens, then the
