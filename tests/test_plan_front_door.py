@@ -24,7 +24,11 @@ def _lanes(tmp_path):
     return plan.save(tmp_path / "in.json")
 
 
-def test_the_stages_run_in_turn_and_the_plan_says_which_found_it(tmp_path, capsys):
+def test_the_stages_run_in_turn_and_the_plan_says_which_found_it(tmp_path, capsys, monkeypatch):
+    from secenv.cli import front
+
+    # synthesis gets 2 s here (it needs more on these lanes), so the flow planner runs next
+    monkeypatch.setattr(front, "SYNTHESIS", ("admm", {"schedule": "auto", "time_budget": 2.0}))
     out = tmp_path / "p.json"
     args = ["plan", str(_lanes(tmp_path)), "--rrt-iterations", "60", "-o", str(out)]
     assert main(args) == 0
@@ -38,12 +42,19 @@ def test_the_stages_run_in_turn_and_the_plan_says_which_found_it(tmp_path, capsy
         "window start@0 -> goal@30 is attackable in every plan" in lines[1]
     )
     assert lines[2] == (
-        "plan: stage 2 of 3, schedule synthesis: skipped, not available yet (issue 33 item 1: "
-        "the co-observations chosen with the trajectories)"
+        "plan: stage 2 of 3, schedule synthesis (co-observations added where windows are "
+        "vulnerable): admm ..."
     )
-    assert lines[3].startswith("plan: stage 3 of 3, flow planner")
-    assert lines[4].startswith("plan: stage 3 of 3 (flow planner (extra robots co-observe the ")
-    assert lines[4].endswith("(secured ADMM on the given schedule: proved infeasible)")
+    assert lines[3].startswith("plan: stage 2 found no plan in ") and (
+        "so the next stage runs: schedule synthesis found no secure plan (the time budget of "
+        "2 s" in lines[3]
+    )
+    assert lines[4].startswith("plan: stage 3 of 3, flow planner")
+    assert lines[5].startswith("plan: stage 3 of 3 (flow planner (extra robots co-observe the ")
+    assert lines[5].endswith(
+        "(secured ADMM on the given schedule: proved infeasible; schedule synthesis "
+        "(co-observations added where windows are vulnerable): no plan found)"
+    )
     assert "audit: 0 vulnerable windows of 44" in text
     plan = load_plan(out)
     assert audit(plan).secure and plan.metadata["planner"] == "flow"
@@ -51,7 +62,7 @@ def test_the_stages_run_in_turn_and_the_plan_says_which_found_it(tmp_path, capsy
     assert door["stage"] == 3 and door["planner"] == "flow"
     assert [s["outcome"] for s in door["stages"]] == [
         "proved infeasible",
-        "skipped",
+        "no plan found",
         "found the plan",
     ]
 
@@ -80,7 +91,8 @@ def test_exit_codes_bad_option_2_at_once_proved_2_none_found_3(tmp_path, write, 
     (line,) = cap.err.strip().splitlines()
     assert line.startswith(
         "error: no stage found a plan (secured ADMM on the given schedule: proved infeasible, "
-        "schedule synthesis: skipped, flow planner (extra robots co-observe the teams, Ch. 5): "
+        "schedule synthesis (co-observations added where windows are vulnerable): proved "
+        "infeasible, flow planner (extra robots co-observe the teams, Ch. 5): "
         "proved infeasible); admm: no plan exists"
     )
     assert "3.000 m from its start" in line
@@ -125,12 +137,15 @@ def test_the_yard_with_its_schedule_is_refused_by_the_secured_admm_within_second
 
 @pytest.mark.slow
 def test_the_yard_gets_a_secure_plan_from_the_front_door(tmp_path, capsys):
-    """The Must show of issue 33 item 3 (about 20 s of CPU: the flow planner's unsecured ADMM
-    plan, then its extra robots)."""
+    """The Must show of issue 33 item 3 (slow: about 12 s of CPU, most of it the unsecured
+    ADMM plan synthesis starts from; its secured solves take about 2 s)."""
     out = tmp_path / "p.json"
     assert main(["plan", str(YARD), "-o", str(out)]) == 0
     text = capsys.readouterr().out
     assert "plan: stage 1 proved in " in text and "cannot be secured" in text
-    assert "plan: stage 3 of 3 (flow planner" in text and "found the plan" in text
+    assert "plan: stage 2 of 3 (schedule synthesis" in text and "found the plan" in text
+    assert "plan: stage 3" not in text
     plan = load_plan(out)
-    assert audit(plan).secure and plan.metadata["front_door"]["stage"] == 3
+    assert audit(plan).secure and plan.metadata["front_door"]["stage"] == 2
+    assert not plan.flows and len(plan.robot_ids) == 2  # no extra robots
+    assert [1, 2, 8] in plan.metadata["synthesis"]["schedule"]  # the given one is kept

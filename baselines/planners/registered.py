@@ -33,7 +33,13 @@ ADMM_DEFAULTS: dict[str, Any] = {
     # "auto" (IPOPT where it was measured to win, else the ADMM), "admm" or "ipopt"
     # (baselines.planners.ipopt)
     "solver": "auto",
+    # "given" (the scenario's schedule and --coobs), "auto" (synthesized from them) or "fresh"
+    # (synthesized from --coobs alone, the scenario's schedule dropped;
+    # baselines.planners.synthesis)
+    "schedule": "given",
 }
+#: the values of the ``schedule`` setting (``--schedule``)
+SCHEDULES = ("given", "auto", "fresh")
 #: the values of the ``solver`` setting of the ADMM planners (``--solver``; the IPOPT backend
 #: and the rule of ``auto``: :mod:`baselines.planners.ipopt`)
 SOLVERS = ("auto", "admm", "ipopt")
@@ -187,6 +193,16 @@ class ADMMPlanner:
             "which ran and why. ipopt: the same problem by IPOPT (CasADi); admm: the ADMM "
             "(--strategy, --max-iter and --rho are the ADMM's)",
         )
+        g.add_argument(
+            "--schedule",
+            choices=SCHEDULES,
+            default=ADMM_DEFAULTS["schedule"],
+            help="given (default): the scenario's co-observations and --coobs; auto: "
+            "synthesize the co-observations with the trajectories, starting from those "
+            "(split vulnerable windows, re-plan secured, remove the ones not needed; the "
+            "plan audits secure or exit 3; --time-budget is the whole synthesis's, default "
+            "240 s); fresh: the same from --coobs alone, the scenario's schedule dropped",
+        )
 
     def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
         return {k: getattr(args, k) for k in ADMM_DEFAULTS}
@@ -211,9 +227,42 @@ class ADMMPlanner:
             init = s["init"]
             if not isinstance(init, Plan):
                 init = load_plan(init, scenario=scenario)
+        if s["schedule"] not in SCHEDULES:
+            raise InputError(f"--schedule must be one of {list(SCHEDULES)}, got {s['schedule']!r}")
+        if s["schedule"] != "given":
+            return self._synthesize(scenario, init, s, progress)
         schedule = _schedule(scenario, s["coobs"])
         margins = Margins() if s["clearance"] is None else Margins(region=s["clearance"])
         return self._solve(scenario, schedule, init, margins, s, progress)
+
+    def _synthesize(
+        self,
+        scenario: Scenario,
+        init: Plan | None,
+        s: Mapping[str, Any],
+        progress: ProgressFn | None,
+    ) -> Plan:
+        """``--schedule auto`` / ``fresh``: :func:`~baselines.planners.synthesis.
+        synthesize_schedule` from the given schedule (``fresh``: ``--coobs`` alone)."""
+        from baselines.planners.synthesis import (
+            DEFAULT_BUDGET,
+            SynthesisSettings,
+            scenario_without,
+            synthesize_schedule,
+        )
+
+        if not self.secured:
+            raise InputError(
+                f"--schedule {s['schedule']} synthesizes a schedule for a secure plan: use "
+                "--planner admm (or no --planner), not admm-unsecured"
+            )
+        base = scenario_without(scenario) if s["schedule"] == "fresh" else scenario
+        start = _schedule(base, s["coobs"])
+        budget = DEFAULT_BUDGET if s["time_budget"] is None else float(s["time_budget"])
+        admm = {k: s[k] for k in ("solver", "max_iter", "rho", "strategy", "clearance")}
+        return synthesize_schedule(
+            scenario, start, SynthesisSettings(time_budget=budget), admm, init, progress
+        )
 
     def _solve(
         self,
@@ -340,7 +389,16 @@ class ADMMPlanner:
     def summary_lines(self, plan: Plan) -> list[str]:
         m = plan.metadata
         solver = m.get("solver", "admm")
-        lines = [
+        lines = []
+        if "synthesis" in m:
+            y = m["synthesis"]
+            lines.append(
+                f"schedule synthesis: {y['coobservations']} co-observations ({len(y['start'])} "
+                f"given, {len(y['added'])} added, {len(y['removed'])} removed) in "
+                f"{len(y['rounds'])} rounds, {y['time_s']:.1f} s: "
+                + " ".join(f"--coobs {a},{b},{t}" for a, b, t in y["schedule"])
+            )
+        lines += [
             f"{m['planner']} ({solver}): objective {m['objective']:.4f}, diag(Y_T) min "
             f"{m['info_min']:.3f} max {m['info_max']:.3f}, {m['iterations']} iterations, "
             f"{m['solve_time_s']:.1f} s"
@@ -397,7 +455,7 @@ class FlowPlanner:
         g.add_argument("--seed", type=int, default=d["seed"], help="RRT* seed")
 
     def settings_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
-        keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k != "clearance")]
+        keys = [*FLOW_DEFAULTS, *(k for k in ADMM_DEFAULTS if k not in ("clearance", "schedule"))]
         return {k: getattr(args, k) for k in keys if hasattr(args, k)}
 
     def plan(
@@ -408,7 +466,7 @@ class FlowPlanner:
     ) -> Plan:
         from baselines.planners.flow import FlowSettings, RRTSettings, plan_flow
 
-        admm_keys = set(ADMM_DEFAULTS) - {"clearance"}  # for a scenario's unsecured plan
+        admm_keys = set(ADMM_DEFAULTS) - {"clearance", "schedule"}  # a scenario's unsecured plan
         s = _settings(
             settings, {**FLOW_DEFAULTS, **{k: ADMM_DEFAULTS[k] for k in admm_keys}}, "flow"
         )

@@ -3,8 +3,12 @@
 It tries, in order, until one finds a plan (:data:`STAGES`):
 
 1. **the secured ADMM** (``admm``) on the given schedule (the scenario's, plus ``--coobs``);
-2. **schedule synthesis** (issue 33 item 1): not available yet, so it is skipped and says so;
-   :data:`SYNTHESIS` is its hook (the planner and settings to run once it exists);
+2. **schedule synthesis** (issue 33 item 1; :data:`SYNTHESIS`: the ``admm`` planner with
+   ``--schedule auto``): co-observations added where the audit finds windows vulnerable, the
+   trajectories re-planned secured, and those not needed removed
+   (``baselines.planners.synthesis``), from the given schedule (``--schedule fresh``: from
+   ``--coobs`` alone). With ``--schedule auto`` or ``fresh`` stage 1 is skipped (synthesis is
+   asked for at once);
 3. **the flow planner** (``flow``): extra, cross-trajectory robots co-observe the teams of an
    unsecured plan (Ch. 5).
 
@@ -52,15 +56,21 @@ class Stage:
     why_skipped: str = ""
 
 
-#: the schedule-synthesis stage once it exists: ``(planner name, extra settings)``, e.g.
-#: ``("admm", {"schedule": "auto"})`` (issue 33 item 1); ``None``: the stage is skipped
-SYNTHESIS: tuple[str, dict[str, Any]] | None = None
+#: the schedule-synthesis stage: ``(planner name, extra settings)`` (issue 33 item 1);
+#: ``None``: the stage is skipped
+SYNTHESIS: tuple[str, dict[str, Any]] | None = ("admm", {"schedule": "auto"})
+#: the ``--schedule`` values that ask for synthesis (stage 1 is skipped then)
+SYNTHESIZED = ("auto", "fresh")
 
 
 def stages() -> list[Stage]:
     """The front door's stages, in order (module docstring)."""
     synthesis = (
-        Stage("schedule synthesis", SYNTHESIS[0], dict(SYNTHESIS[1]))
+        Stage(
+            "schedule synthesis (co-observations added where windows are vulnerable)",
+            SYNTHESIS[0],
+            dict(SYNTHESIS[1]),
+        )
         if SYNTHESIS is not None
         else Stage(
             "schedule synthesis",
@@ -121,13 +131,24 @@ def front_door(
         head = f"plan: stage {k} of {n}, {stage.name}"
         if k == 1:
             head += f" ({_schedule_note(target, args)})"
-        if stage.planner is None:
-            say(f"{head}: skipped, {stage.why_skipped}")
+        asked = getattr(args, "schedule", None)
+        why_skipped = stage.why_skipped
+        if (
+            stage.planner is not None
+            and asked in SYNTHESIZED
+            and stage.planner == (SYNTHESIS or ("",))[0]
+            and "schedule" not in stage.settings
+        ):
+            why_skipped = f"--schedule {asked} asks for schedule synthesis"
+        if stage.planner is None or why_skipped:
+            say(f"{head}: skipped, {why_skipped}")
             out.records.append({"stage": stage.name, "outcome": "skipped"})
             continue
         planner = registry.planners.get(stage.planner)
         settings = planner.settings_from_args(args) if isinstance(planner, PlannerOptions) else {}
         settings = {**settings, **stage.settings}
+        if stage.settings.get("schedule") in SYNTHESIZED and asked in SYNTHESIZED:
+            settings["schedule"] = asked  # --schedule fresh: from --coobs alone
         say(f"{head}: {stage.planner} ...")
         start = time.perf_counter()
         try:

@@ -18,18 +18,20 @@ from secenv.outputs import PLAN_SUFFIXES, OutputError, atomic_write_text, check_
 
 EPILOG = (
     "with no --planner (or --planner auto) the stages run in turn until one finds a plan: the "
-    "secured ADMM on the given schedule (the scenario's and --coobs), schedule synthesis (not "
-    "available yet: skipped, said so), then the flow planner (extra robots co-observe the "
-    "teams); each stage says what it did and why the next runs, the plan records which found "
-    "it (metadata front_door). exit status: 0 plan written (a feasible ADMM iterate at the "
-    "iteration limit or the time budget is written too, reported as not converged); 2 bad "
-    "input, including a problem proved to have no plan before iterating (the reasons are "
+    "secured ADMM on the given schedule (the scenario's and --coobs), schedule synthesis "
+    "(co-observations added where the audit finds windows vulnerable, as --schedule auto; with "
+    "--schedule auto or fresh the first stage is skipped), then the flow planner (extra robots "
+    "co-observe the teams); each stage says what it did and why the next runs, the plan records "
+    "which found it (metadata front_door). exit status: 0 plan written (a feasible ADMM iterate "
+    "at the iteration limit or the time budget is written too, reported as not converged); 2 bad"
+    " input, including a problem proved to have no plan before iterating (the reasons are "
     "printed: a goal out of reach, a waypoint or camera that cannot be visited in time, teams "
-    "that cannot meet for a co-observation, a window attackable in every plan, a "
-    "co-observation whose two teams have no places from which their windows can be secured), "
-    "and with no --planner: the last stage proved it; 3 no plan found (ADMM did not reach a "
-    "feasible point in --max-iter iterations or --time-budget seconds, or the flow planner "
-    "failed; the last iterate goes to OUTPUT.failed.json); 4 internal error; 130 interrupted"
+    "that cannot meet for a co-observation, a window attackable in every plan, a co-observation "
+    "whose two teams have no places from which their windows can be secured), and with no "
+    "--planner: the last stage proved it; 3 no plan found (ADMM did not reach a feasible point "
+    "in --max-iter iterations or --time-budget seconds, or schedule synthesis or the flow planner "
+    "failed; the last "
+    "iterate goes to OUTPUT.failed.json); 4 internal error; 130 interrupted"
 )
 SOLVER_EPILOG = (
     "solver of admm and admm-unsecured: --solver auto (default) runs IPOPT on secured problems "
@@ -75,8 +77,8 @@ def _summary(name: str) -> str:
 
 class PlanCommand:
     help = (
-        "plan a scenario: with no --planner the secured ADMM, then the flow planner's extra "
-        "robots; or one planner by name (ADMM, Ch. 3-4; flow, Ch. 5)"
+        "plan a scenario: with no --planner the secured ADMM, then schedule synthesis, then the "
+        "flow planner's extra robots; or one planner by name (ADMM, Ch. 3-4; flow, Ch. 5)"
     )
     epilog = f"{EPILOG}. {SOLVER_EPILOG}"
 
@@ -89,7 +91,7 @@ class PlanCommand:
             "--planner",
             default=AUTO,
             help=f"{AUTO} (default): the stages in turn, the secured ADMM, schedule synthesis "
-            "(not available yet), the flow planner, until one finds a plan; "
+            "(--schedule auto), the flow planner, until one finds a plan; "
             + "; ".join(f"{n}: {_summary(n)}" for n in names)
             + " (or a package.module:planner reference; secenv list planners)",
         )
