@@ -24,7 +24,9 @@ How a world is made:
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -529,3 +531,61 @@ def _step_margin(plan: Plan) -> float:
         plan, c1, accepted(r1), c2, accepted(r2), np.full(len(t), sc.step_length)
     )
     return float(np.min(m))
+
+
+#: the generators of :func:`family`, by kind
+FAMILIES = ("vulnerable", "secured")
+
+
+def family(
+    kind: str, first: int, count: int, cache: str | Path | None = None, **knobs: Any
+) -> list[Plan]:
+    """``count`` generated plans of one family, from seed ``first`` on: ``"vulnerable"``
+    (:func:`vulnerable_world`, a plan with per-step attacks) or ``"secured"``
+    (:func:`random_world`, online tasks included); a seed whose generator gives up is skipped,
+    so the plans are those of the first ``count`` seeds that give one. Disjoint seed ranges
+    make disjoint splits: ``family("vulnerable", 100, 180)`` to train on,
+    ``family("vulnerable", 1000, 50)`` held out. ``knobs`` go to the generator (sizes and the
+    keyword knobs of :func:`random_world`).
+
+    A plan takes 1 to 2 s to generate; ``cache``: a folder where each plan is saved once (as
+    ``<kind>_<seed>.json``, with a digest of the knobs when there are any) and read back
+    after."""
+    import hashlib
+    import json
+
+    from secenv.plan import load_plan
+
+    makers: dict[str, Callable[..., Plan]] = {
+        "vulnerable": vulnerable_world,
+        "secured": random_world,
+    }
+    make = makers.get(kind)
+    if make is None:
+        raise ValueError(f"kind must be one of {FAMILIES}, got {kind!r}")
+    for name, value, lo in (("first", first, 0), ("count", count, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    folder = None if cache is None else Path(cache)
+    tag = ""
+    if knobs:
+        text = json.dumps(knobs, sort_keys=True, default=str)
+        tag = "_" + hashlib.sha256(text.encode()).hexdigest()[:10]
+    out: list[Plan] = []
+    seed = int(first)
+    while len(out) < count:
+        f = None if folder is None else folder / f"{kind}_{seed}{tag}.json"
+        if f is not None and f.exists():
+            out.append(load_plan(f))
+        else:
+            try:
+                plan = make(seed, **knobs)
+            except RuntimeError:  # no such world for this seed
+                seed += 1
+                continue
+            if f is not None:
+                f.parent.mkdir(parents=True, exist_ok=True)
+                plan.save(f)
+            out.append(plan)
+        seed += 1
+    return out

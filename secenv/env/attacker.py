@@ -15,6 +15,11 @@ finished entry is the first of its next episode and ``infos[i]["terminal_observa
 the last one. The info of a finished episode also holds its outcome
 (:meth:`secenv.sim.core.SimCore.outcome`): ``undetected_intrusion``, ``detected`` (the attacker
 drove its robot and an alarm named it) and ``attempted`` (it drove its robot at least once).
+
+Both take ``observation="relative"`` (with ``attacker_view=k`` and ``regions=R``): the
+fixed-size relative view of :mod:`secenv.env.relative` instead of the env's attacker
+observation, the same shape on every plan (what :class:`secenv.env.family.AttackerFamilyVecEnv`
+trains on, so a policy trained on a family runs here on any one plan of it).
 """
 
 from __future__ import annotations
@@ -32,15 +37,37 @@ from secenv.contracts import RobotsPolicy, as_robots_policy
 from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
+from secenv.env.relative import DEFAULT_REGIONS, RELATIVE_BOUND, RelativeView, check_view
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.sim.seeding import check_seed
 
 
-def _spaces(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
-    obs = spaces.Box(-env.obs_bound, env.obs_bound, (env.attacker_obs_dim,), np.float32)
+def _spaces(env: BatchedEnv, relative: RelativeView | None = None) -> tuple[spaces.Box, spaces.Box]:
     act = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    if relative is not None:
+        bound = RELATIVE_BOUND
+        return spaces.Box(-bound, bound, (relative.layout.size,), np.float32), act
+    obs = spaces.Box(-env.obs_bound, env.obs_bound, (env.attacker_obs_dim,), np.float32)
     return obs, act
+
+
+def observation_option(options: dict[str, Any]) -> tuple[str, int]:
+    """Take ``observation`` (``"env"``, default: the env's attacker observation, or
+    ``"relative"``) and ``regions`` out of ``options``; ``regions`` only with
+    ``"relative"``."""
+    kind = options.pop("observation", "env")
+    if kind not in ("env", "relative"):
+        raise ValueError(f"observation must be 'env' or 'relative', got {kind!r}")
+    if "regions" in options and kind != "relative":
+        raise ValueError("regions: the number of regions of observation='relative' only")
+    return kind, options.pop("regions", DEFAULT_REGIONS)
+
+
+def _relative(env: BatchedEnv, kind: str, regions: int) -> RelativeView | None:
+    if kind != "relative":
+        return None
+    return RelativeView(env.plan, env.attacker_view, regions)
 
 
 def _check_attacker(**options: Any) -> None:
@@ -88,10 +115,15 @@ class AttackerEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         _check_attacker(**options)
+        kind, regions = observation_option(options)
+        if kind == "relative":  # checked before the env is built
+            check_view(options.get("attacker_view", "plan"), regions)
         self.render_mode = render_mode
         self._env = BatchedEnv(scenario, plan, batch_size=1, **options)
         self.robots = as_robots_policy(robots, self._env.plan)
-        self.observation_space, self.action_space = _spaces(self._env)
+        #: the relative view (``observation="relative"``), else ``None``
+        self.relative = _relative(self._env, kind, regions)
+        self.observation_space, self.action_space = _spaces(self._env, self.relative)
         self._robot_obs: NDArray[np.float32] | None = None
         self._last: StepOutput | None = None
         self._renderer: Any = None
@@ -103,8 +135,14 @@ class AttackerEnv(gym.Env):
 
     @property
     def attacker_layout(self) -> ObservationLayout:
-        """The observation's named fields (:mod:`secenv.env.layout`)."""
+        """The observation's named fields (:mod:`secenv.env.layout`; with
+        ``observation="relative"``, :func:`secenv.env.relative.relative_layout`)."""
+        if self.relative is not None:
+            return self.relative.layout
         return self._env.attacker_layout
+
+    def _obs(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
+        return raw if self.relative is None else self.relative(raw)
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -116,7 +154,8 @@ class AttackerEnv(gym.Env):
         out = self._env.reset([seed])
         self._robot_obs = out.robot_obs
         self._last = out
-        return out.attacker_obs[0], {"compromised": int(self._env.state.compromised[0])}
+        obs = self._obs(out.attacker_obs)[0]
+        return obs, {"compromised": int(self._env.state.compromised[0])}
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
         a = np.asarray(action, dtype=np.float64).reshape(1, 3)
@@ -130,7 +169,8 @@ class AttackerEnv(gym.Env):
             info["undetected_intrusion"] = bool(outcome.undetected[0])
             info["detected"] = bool(outcome.detected[0])
             info["attempted"] = bool(outcome.attempted[0])
-        return (out.attacker_obs[0], float(out.attacker_reward[0]), bool(out.done[0]), False, info)
+        obs = self._obs(out.attacker_obs)[0]
+        return (obs, float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
     # gymnasium types Env.render with a TypeVar (RenderFrame) of no class parameter, which no
     # concrete frame type matches
@@ -203,10 +243,15 @@ class AttackerVecEnv(InProcessVecEnv):
         **options: Any,
     ) -> None:
         _check_attacker(**options)
+        kind, regions = observation_option(options)
+        if kind == "relative":  # checked before the env is built
+            check_view(options.get("attacker_view", "plan"), regions)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
         self.robots = as_robots_policy(robots, self._env.plan)
         self._robot_obs: NDArray[np.float32] | None = None
-        obs, act = _spaces(self._env)
+        #: the relative view (``observation="relative"``), else ``None``
+        self.relative = _relative(self._env, kind, regions)
+        obs, act = _spaces(self._env, self.relative)
         super().__init__(num_envs, obs, act)
         self._seed_seq = np.random.SeedSequence(check_seed(seed))
         self._actions: NDArray[np.float64] | None = None
@@ -225,7 +270,10 @@ class AttackerVecEnv(InProcessVecEnv):
         self._robot_obs = out.robot_obs
         self._episode_return[:] = 0
         self._episode_len[:] = 0
-        return out.attacker_obs.copy()
+        return self._obs(out.attacker_obs)
+
+    def _obs(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
+        return raw.copy() if self.relative is None else self.relative(raw)
 
     def step_async(self, actions: NDArray[Any]) -> None:
         self._actions = check_batch_action(actions, (self.num_envs, 3), "attacker")
@@ -239,7 +287,7 @@ class AttackerVecEnv(InProcessVecEnv):
         out = self._env.step_checked(ra, self._actions)  # checked and clipped by step_async
         self._actions = None
         self._robot_obs = out.robot_obs
-        obs = out.attacker_obs.copy()
+        obs = self._obs(out.attacker_obs)
         rew = out.attacker_reward.astype(np.float32)
         dones = out.done.copy()
         self._episode_return += rew
@@ -260,7 +308,7 @@ class AttackerVecEnv(InProcessVecEnv):
                     },
                 }
             robot_fresh, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
-            obs[idx] = fresh[idx]
+            obs[idx] = self._obs(fresh[idx])
             self._robot_obs = robot_fresh
             self._episode_return[idx] = 0
             self._episode_len[idx] = 0
