@@ -21,6 +21,7 @@ then spends most of the step time on its task assignment). Prints a Markdown tab
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from typing import Any
 
@@ -57,16 +58,20 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     plans = family(args.kind, args.first, args.plans, cache=args.cache)
     B, n = args.num_envs, args.steps
-    opt = {"attacker_view": 1, "defender": args.defender}
+    opt: dict[str, Any] = {"attacker_view": 1, "defender": args.defender}
     print(
         f"| env ({args.plans} {args.kind} plans, num_envs = {B}, defender {args.defender}) "
         "| steps/s |\n|---|---|"
     )
-    for name, extra in (("env", {}), ("relative", {"observation": "relative"})):
-        total = sum(seconds(AttackerVecEnv(B, plan=p, **opt, **extra), n) for p in plans)
+    modes: list[tuple[str, dict[str, Any]]] = [
+        ("env", {}),
+        ("relative", {"observation": "relative"}),
+    ]
+    for name, extra in modes:
+        total = math.fsum(seconds(AttackerVecEnv(B, plan=p, **opt, **extra), n) for p in plans)
         rate = B * n * len(plans) / total
         print(f"| AttackerVecEnv, each plan alone, {name} observation | {rate:,.0f} |")
-    total = sum(
+    total = math.fsum(
         seconds(AttackerVecEnv(args.per_slot, plan=p, **opt, observation="relative"), n)
         for p in plans
     )

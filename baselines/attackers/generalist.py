@@ -57,9 +57,9 @@ from secenv.errors import ConfigError, check_bool, check_int
 from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
 from secenv.outputs import atomic_write_text, save_figure
-from secenv.plan import Plan, load_plan
+from secenv.plan import Plan
 from secenv.sim.compiled import compile_plan
-from secenv.worlds import random_world, vulnerable_world
+from secenv.worlds import family
 
 Array = NDArray[np.float64]
 #: Metres per feature unit (half the generated workspace).
@@ -182,6 +182,11 @@ class MultiPlanVecEnv(InProcessVecEnv):
     Observations are :class:`PlanFeatures`; actions pass the plan's action map. Each slot runs
     one plan in a :class:`~secenv.env.BatchedEnv`; its episodes end together (at the horizon),
     and the slot then takes a plan no other slot is running, drawn at random.
+
+    Not :class:`secenv.env.family.AttackerFamilyVecEnv`, the library's env over a family: that
+    one shows the attacker's view only (its relative form) and takes raw actions, while the
+    generalist's features read the whole plan (the chain filter's feasible sets, the aim
+    point) and its actions pass a per-plan action map.
     """
 
     def __init__(
@@ -296,28 +301,9 @@ class MultiPlanVecEnv(InProcessVecEnv):
 def plan_set(kind: str, first: int, count: int, cache: str | Path | None = None) -> list[Plan]:
     """``count`` generated plans of ``kind`` (``"vulnerable"``: :func:`vulnerable_world`,
     ``"secured"``: :func:`random_world`), from seed ``first`` on; a seed whose generator gives
-    up is skipped. ``cache``: a folder where each plan is saved once and read back later."""
-    make = {"vulnerable": vulnerable_world, "secured": random_world}.get(kind)
-    if make is None:
-        raise ValueError(f"kind must be 'vulnerable' or 'secured', got {kind!r}")
-    folder = None if cache is None else Path(cache)
-    out: list[Plan] = []
-    seed = first
-    while len(out) < count:
-        f = None if folder is None else folder / f"{kind}_{seed}.json"
-        if f is not None and f.exists():
-            out.append(load_plan(f))
-        else:
-            try:
-                plan = make(seed)
-            except RuntimeError:  # no such world for this seed
-                seed += 1
-                continue
-            if f is not None:
-                plan.save(f)
-            out.append(plan)
-        seed += 1
-    return out
+    up is skipped. ``cache``: a folder where each plan is saved once and read back later.
+    :func:`secenv.worlds.family` (the same plans and cache files)."""
+    return family(kind, first, count, cache)
 
 
 # --- training -------------------------------------------------------------------------------
