@@ -108,7 +108,7 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
 
     # --- plans and seeds ----------------------------------------------------------------------
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Restart every slot's stream from ``seed`` (applies from the next :meth:`reset`)."""
+        """Restart every slot's stream from ``seed`` (from the next draw: call :meth:`reset`)."""
         self._seed = check_seed(seed)
         children = np.random.SeedSequence(self._seed).spawn(self.slots)
         self._rngs = [np.random.default_rng(c) for c in children]
@@ -150,7 +150,8 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
 
     # --- the VecEnv ---------------------------------------------------------------------------
     def reset(self) -> NDArray[np.float32]:
-        self.seed(self._seed)
+        """New episodes in every slot, each slot's next plan drawn (the streams go on, as
+        :class:`~secenv.env.attacker.AttackerVecEnv`'s do; :meth:`seed` restarts them)."""
         obs = np.zeros((self.num_envs, self.attacker_layout.size), np.float32)
         for s in range(self.slots):
             obs[self._rows(s)] = self._start(s)

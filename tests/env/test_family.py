@@ -188,6 +188,14 @@ def test_the_drawn_plans_and_episodes_are_reproducible_from_the_seed(plans):
     a, b = run(5), run(5)
     assert a == b and len(a) > 8
     assert run(6) != a
+    v = AttackerFamilyVecEnv(plans, num_envs=4, per_slot=2, seed=5, defender="track")
+    v.reset()
+    first = v.episode_seed.copy()
+    v.reset()  # the streams go on: new episodes
+    assert not np.array_equal(v.episode_seed, first)
+    v.seed(5)
+    v.reset()  # restarted
+    np.testing.assert_array_equal(v.episode_seed, first)
     assert len({p for _, p, _ in a}) > 1  # slots draw different plans over time
 
 
@@ -233,6 +241,18 @@ def test_the_checkers_and_a_tiny_ppo_accept_the_family_env(plans):
     held_out = AttackerVecEnv(4, plan=plans[2], attacker_view=1, observation="relative")
     action, _ = model.predict(held_out.reset(), deterministic=True)
     assert action.shape == (4, 3)
+
+
+def test_the_gymnasium_id_takes_the_relative_view():
+    import gymnasium as gym
+
+    import secenv  # noqa: F401 - registers the ids
+
+    env = gym.make(
+        "secenv/attacker-v0", world="random_v0", seed=2, attacker_view=3, observation="relative"
+    )
+    assert env.observation_space.shape == (relative_layout(3).size,)
+    assert env.reset(seed=0)[0].shape == (relative_layout(3).size,)
 
 
 def test_bad_options_are_refused(plans):
