@@ -275,6 +275,19 @@ class AttackerVecEnv(InProcessVecEnv):
     def _obs(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
         return raw.copy() if self.relative is None else self.relative(raw)
 
+    @property
+    def attacker_layout(self) -> ObservationLayout:
+        """The observation's named fields (the relative view's with
+        ``observation="relative"``); ``get_attr("attacker_layout")`` gives it too."""
+        if self.relative is not None:
+            return self.relative.layout
+        return self._env.attacker_layout
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        if attr_name == "attacker_layout":  # this view's, not the core's
+            return [self.attacker_layout] * len(self._indices(indices))
+        return super().get_attr(attr_name, indices)
+
     def step_async(self, actions: NDArray[Any]) -> None:
         self._actions = check_batch_action(actions, (self.num_envs, 3), "attacker")
 

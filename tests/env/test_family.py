@@ -40,6 +40,10 @@ def test_the_relative_view_has_one_shape_on_every_plan_the_env_view_does_not(pla
         assert e.observation_space.contains(obs)
     v = AttackerFamilyVecEnv(plans, num_envs=6, per_slot=2, attacker_view=k)
     assert v.reset().shape == (6, relative_layout(k).size)
+    assert v.get_attr("attacker_layout")[0].size == relative_layout(k).size
+    single = AttackerVecEnv(2, plan=plans[0], attacker_view=k, observation="relative")
+    assert single.get_attr("attacker_layout")[0].size == relative_layout(k).size
+    assert single.reset().shape == (2, relative_layout(k).size)
 
 
 def test_the_relative_view_reads_the_next_checks_in_steps_of_travel(plans):
