@@ -6,8 +6,10 @@
 # left wall (x <= 1.8 m) for each robot, and once each robot's check accepts it anywhere within
 # d_max = 1 m of the other (an attacker may stand anywhere there), no pair within 1 m is left.
 #   secenv plan examples/yard.yaml --planner admm   exit 2 at once (0.2 s of checks), with that reason
-#   secenv plan examples/yard.yaml                  tries the stages in turn; the flow planner
-#                                                   (extra robots, Ch. 5) finds a secure plan
+#   secenv plan examples/yard.yaml                  tries the stages in turn; schedule synthesis
+#                                                   (stage 2) finds a secure plan with co-observations
+#                                                   at t = 4, 8, 12 and no extra robots
+#   secenv plan examples/yard.yaml --planner admm --schedule fresh   the same from no schedule
 name: yard
 description: "a user's yard: 10 x 8 m, two crossing teams, a forbidden shed, one co-observation"
 bounds: [[0.0, 0.0], [10.0, 8.0]]

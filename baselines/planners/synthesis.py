@@ -9,7 +9,7 @@ not need. One round:
 1. **pre-check** the schedule (:func:`~baselines.planners.admm.feasibility.infeasibilities`):
    when it proves that no secure plan meets it, no solve is tried this round;
 2. otherwise **re-plan secured** (reachability constraints, the ``--solver`` backend) from the
-   last trajectories, with a capped share of the time budget; a plan that audits secure ends
+   last trajectories, at most max(30 s, a quarter of the budget); a plan that audits secure ends
    the growth;
 3. **audit** the last trajectories with the schedule (the failed solve's last iterate, or the
    previous plan) and **split** every vulnerable window (one per team and window): a new
@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.contracts import Progress, ProgressFn
-from secenv.errors import InputError, SolverError
+from secenv.errors import InfeasibleProblem, InputError, SolverError
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.security import AuditReport, WindowAudit, audit
@@ -63,8 +63,9 @@ Array = NDArray[np.float64]
 DEFAULT_BUDGET = 240.0
 #: growth rounds at most (each adds at least one co-observation)
 MAX_ROUNDS = 12
-#: the longest one secured solve of a round may run (seconds): a schedule that admits no
-#: secure plan fails its solve slowly, and the next round splits further anyway
+#: the longest one solve of a round may run (seconds), unless a quarter of the budget is
+#: longer: a schedule that admits no secure plan fails its solve slowly, and the next round
+#: splits further anyway (the ADMM on ``thesis_4_5_1``'s hand schedule needs about 60 s)
 SOLVE_CAP = 30.0
 
 
@@ -79,7 +80,7 @@ class SynthesisSettings:
 
     time_budget: float = DEFAULT_BUDGET
     max_rounds: int = MAX_ROUNDS
-    solve_cap: float = SOLVE_CAP
+    solve_cap: float | None = None  # None: max(SOLVE_CAP, time_budget / 4)
     prune: bool = True
     polish: bool = True
 
@@ -200,6 +201,7 @@ def synthesize_schedule(
     if not cfg.time_budget > 0:
         raise InputError(f"--time-budget must be positive seconds, got {cfg.time_budget}")
     began = time.perf_counter()
+    cap = max(SOLVE_CAP, cfg.time_budget / 4) if cfg.solve_cap is None else cfg.solve_cap
     empty = scenario_without(scenario)
     opts = {**ADMM_DEFAULTS, **dict(admm or {})}
     for name in ("init", "coobs", "time_budget", "schedule"):
@@ -220,7 +222,7 @@ def synthesize_schedule(
         return cfg.time_budget - (time.perf_counter() - began)
 
     def solve(schedule: list[dict[str, Any]], base: Plan | None, secured: bool) -> Plan:
-        budget = max(min(left(), cfg.solve_cap), 1e-3)
+        budget = max(min(left(), cap), 1e-3)
         planner = SECURED if secured else UNSECURED
         s = {**opts, "coobs": [_key(c) for c in schedule], "time_budget": budget, "init": base}
         return planner.plan(empty, s, progress=None)
@@ -273,6 +275,13 @@ def synthesize_schedule(
             base = Plan.from_simple(empty, X, schedule)
             try:
                 plan = solve(schedule, base, True)
+            except InfeasibleProblem as exc:  # a backend's own proof (its margins): split on
+                rec["outcome"] = "solver: no secure plan"
+                rec["time_s"] = time.perf_counter() - t0
+                say(
+                    f"round {k}: {len(schedule)} co-observations, the solver proves no secure "
+                    f"plan meets them ({str(exc)[:80]}...), so more are added"
+                )
             except InputError:
                 raise
             except SolverError as exc:

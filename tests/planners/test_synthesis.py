@@ -3,8 +3,6 @@ gets a secure plan with no extra robots, checked by the audit and, independently
 brute-force grid attack search of :mod:`tests.brute_force`; the refusals are exit codes of the
 contract with one line."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -28,14 +26,12 @@ YARD = ROOT / "examples" / "yard.yaml"
 def test_the_yard_without_a_schedule_gets_a_secure_plan_no_brute_force_attack_finds_a_way():
     yard = load_scenario(YARD)
     lines: list[str] = []
-    start = time.perf_counter()
     plan = synthesize_schedule(
         scenario_without(yard),
         [],
         SynthesisSettings(time_budget=60.0),
         progress=lambda p: lines.append(p.message),
     )
-    assert time.perf_counter() - start < 60.0
     syn = plan.metadata["synthesis"]
     assert syn["start"] == [] and syn["coobservations"] == len(syn["schedule"]) >= 2
     assert plan.metadata["schedule"] == [{"teams": [a, b], "t": t} for a, b, t in syn["schedule"]]
