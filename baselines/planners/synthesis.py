@@ -319,6 +319,8 @@ def synthesize_schedule(
         new: list[dict[str, Any]] = []
         team_of = {r.id: r.team for r in trial.robots}
         for w in _targets(report, trial):
+            if left() <= 0:  # the candidates' pre-checks cost time too
+                break
             p, lo, hi = team_of[w.robot], max(w.t1, w.first.t), w.second.t
             if any(p in c["teams"] and lo < c["t"] < hi for c in new):
                 continue  # split already by a co-observation added for the other team
@@ -327,6 +329,9 @@ def synthesize_schedule(
                 new.append(c)
         rec["added"] = [_key(c) for c in new]
         rounds.append(rec)
+        if not new and left() <= 0:
+            stop = f"the time budget of {cfg.time_budget:g} s"
+            break
         if not new:
             stop = (
                 f"scenario {scenario.name!r} has one team, and a co-observation needs two"
