@@ -36,8 +36,9 @@ FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: files whose Python blocks another test executes (here they are parsed only)
 PYTHON_ELSEWHERE = {"docs/extending.md": "tests/test_extending.py"}
 LANGS = {"python", "sh", "yaml", "toml"}
-#: at most this many skipped blocks over all files
-MAX_SKIPS = 8
+#: at most this many skipped blocks over all files: 3 installs, 1 synopsis, 1 training run and
+#: 4 planner solves of 5-100 s (ADMM, flow, synthesis, the README's), each run by tests/planners
+MAX_SKIPS = 9
 
 FENCE = re.compile(r"^(\s*)```(\S*)\s*$")
 DIRECTIVE = re.compile(r"^\s*<!-- docs-test: (skip|file) (.+?) -->\s*$")
