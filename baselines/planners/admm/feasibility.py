@@ -39,8 +39,9 @@ error says what this planner cannot do; the messages give the margin-free number
   "feasible" and refuses only what no valid plan can meet (true ``v_max``, ``d_max`` and
   ``goal_radius``, the plan's own tolerances; about 0.2 s per co-observation).
 
-Each refusal of a schedule ends with what to try (:data:`REMEDY`): another schedule, or the
-flow planner's extra robots, which ``secenv plan SCENARIO`` with no ``--planner`` tries next.
+Each refusal of a schedule ends with what to try (:data:`REMEDY`): another schedule (by hand,
+or synthesized: ``--schedule auto``), or the flow planner's extra robots; ``secenv plan
+SCENARIO`` with no ``--planner`` tries both next.
 """
 
 from __future__ import annotations
@@ -236,9 +237,10 @@ def infeasibilities(
 
 #: what a refusal of a schedule proposes (the front door, ``secenv plan SCENARIO``, tries it)
 REMEDY = (
-    "to try: another schedule (--coobs A,B,T, a co-observation inside the windows), or extra "
-    "robots that co-observe the teams: --planner flow (Ch. 5; `secenv plan SCENARIO` with no "
-    "--planner tries it after the secured ADMM)"
+    "to try: another schedule (--coobs A,B,T, a co-observation inside the windows, or "
+    "--schedule auto to have co-observations chosen with the trajectories), or extra robots "
+    "that co-observe the teams: --planner flow (Ch. 5; `secenv plan SCENARIO` with no "
+    "--planner tries both after the secured ADMM)"
 )
 
 
