@@ -1,8 +1,9 @@
 """Compile every numba kernel once, ahead of the first real run (``secenv warmup``).
 
 The hot loops (:mod:`secenv.geometry.kernels`, :mod:`secenv.control.kernels`,
-:mod:`secenv.sim.kernels`) are compiled by numba on their first call and cached on disk, in
-``__pycache__`` next to their modules (or under ``NUMBA_CACHE_DIR`` where it is set; in numba's
+:mod:`secenv.sim.kernels`, the relative attacker view of :mod:`secenv.env.relative`) are
+compiled by numba on their first call and cached on disk, in ``__pycache__`` next to their
+modules (or under ``NUMBA_CACHE_DIR`` where it is set; in numba's
 user cache where the package folder is read-only). A fresh install has no cache, so the first
 ``secenv evaluate`` compiled in each of its worker processes at once: 51.6 s against 4.9 s
 warm in the report of issue 34. :func:`warm` runs the library's own calls of every kernel on
@@ -40,7 +41,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 #: the modules that hold the compiled kernels
-KERNEL_MODULES = ("secenv.geometry.kernels", "secenv.control.kernels", "secenv.sim.kernels")
+KERNEL_MODULES = (
+    *("secenv.geometry.kernels", "secenv.control.kernels", "secenv.sim.kernels"),
+    "secenv.env.relative",
+)
 #: the plan the evaluation kernels are warmed on (a shipped plan: runs from a wheel)
 PLAN = "thesis_4_5_1_admm"
 #: the kernels the library calls from Python (the others are compiled into them): numba's
@@ -51,6 +55,7 @@ ENTRY_KERNELS = (
     *("secenv.control.kernels.certify", "secenv.control.kernels.project_rows"),
     *("secenv.control.kernels.boxes_of", "secenv.control.kernels.certify_plan"),
     "secenv.sim.kernels.failed_events",
+    "secenv.env.relative._relative_rows",
 )
 
 
@@ -103,6 +108,8 @@ def warm() -> WarmupReport:
     start = time.perf_counter()
     from secenv.control.cbf import certify_commands
     from secenv.control.qp2d import project
+    from secenv.env.batched import BatchedEnv
+    from secenv.env.relative import RelativeView
     from secenv.evaluate.rollout import run_batch
     from secenv.geometry.polygon import ConvexPolygon
     from secenv.geometry.polygon_set import PolygonSet
@@ -115,6 +122,9 @@ def warm() -> WarmupReport:
     run_batch(plan, _Drive(), [0, 1])
     run_batch(plan, _Drive(), [2], defender="track")
     audit(plan)
+    # the relative attacker view (attacker_view=k on a plan family, observation="relative")
+    obs = BatchedEnv(plan=plan, batch_size=1, attacker_view=1).reset([0]).attacker_obs
+    RelativeView(plan, 1)(obs)
     # the public per-robot filter and QP, and the polygon queries the sim does not ask
     box = ConvexPolygon("warmup", np.array([[1.0, -1.0], [2.0, -1.0], [2.0, 1.0], [1.0, 1.0]]))
     pos = np.array([[0.5, 0.0], [5.0, 5.0]])
