@@ -43,6 +43,16 @@ from secenv.scenario import Scenario
 from secenv.sim.seeding import check_seed
 
 
+def outcome_info(outcome: Any, i: int) -> dict[str, bool]:
+    """The episode-end info of entry ``i``: the core's outcome rule
+    (:meth:`~secenv.sim.core.SimCore.outcome`), the same keys in every attacker env."""
+    return {
+        "undetected_intrusion": bool(outcome.undetected[i]),
+        "detected": bool(outcome.detected[i]),
+        "attempted": bool(outcome.attempted[i]),
+    }
+
+
 def _spaces(env: BatchedEnv, relative: RelativeView | None = None) -> tuple[spaces.Box, spaces.Box]:
     act = spaces.Box(-1.0, 1.0, (3,), np.float32)
     if relative is not None:
@@ -165,10 +175,7 @@ class AttackerEnv(gym.Env):
         intruded = out.intruded is not None and bool(out.intruded[0].any())  # set by a step
         info = {"alarms": len(out.alarms), "intruded": intruded}
         if out.done[0]:
-            outcome = self._env.core.outcome(self._env.state)
-            info["undetected_intrusion"] = bool(outcome.undetected[0])
-            info["detected"] = bool(outcome.detected[0])
-            info["attempted"] = bool(outcome.attempted[0])
+            info.update(outcome_info(self._env.core.outcome(self._env.state), 0))
         obs = self._obs(out.attacker_obs)[0]
         return (obs, float(out.attacker_reward[0]), bool(out.done[0]), False, info)
 
@@ -312,9 +319,7 @@ class AttackerVecEnv(InProcessVecEnv):
             for i in idx:
                 infos[i] = {
                     "terminal_observation": obs[i].copy(),
-                    "undetected_intrusion": bool(outcome.undetected[i]),
-                    "detected": bool(outcome.detected[i]),
-                    "attempted": bool(outcome.attempted[i]),
+                    **outcome_info(outcome, int(i)),
                     "episode": {
                         "r": float(self._episode_return[i]),
                         "l": int(self._episode_len[i]),

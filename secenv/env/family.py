@@ -40,7 +40,12 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from secenv.env.actions import check_batch_action
-from secenv.env.attacker import InProcessVecEnv, _check_attacker, observation_option
+from secenv.env.attacker import (
+    InProcessVecEnv,
+    _check_attacker,
+    observation_option,
+    outcome_info,
+)
 from secenv.env.batched import BatchedEnv
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import RELATIVE_BOUND, RelativeView, check_view, relative_layout
@@ -186,9 +191,7 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
                     g = s * self.per_slot + j
                     infos[g] = {
                         "terminal_observation": feats[j].copy(),
-                        "undetected_intrusion": bool(outcome.undetected[j]),
-                        "detected": bool(outcome.detected[j]),
-                        "attempted": bool(outcome.attempted[j]),
+                        **outcome_info(outcome, j),
                         "plan": int(self.plan_index[g]),
                         "episode_seed": int(self.episode_seed[g]),
                         "episode": {"r": float(self._ret[g]), "l": int(self._len[g])},
