@@ -36,11 +36,53 @@ print(len(secenv.env_ids()))
 """
 
 
+# issue 34: the padded env with SuperSuit's vector wrappers and Tianshou's PettingZooEnv, from
+# the wheel (the two libraries installed into its venv; neither is a secenv dependency)
+PADDED = """
+import numpy as np
+import secenv
+import supersuit as ss
+from tianshou.env import PettingZooEnv
+assert secenv.__file__.startswith({target!r}), secenv.__file__
+agents = secenv.parallel_env(homogeneous=True).possible_agents
+vec = ss.concat_vec_envs_v1(
+    ss.pettingzoo_env_to_vec_env_v1(secenv.parallel_env(homogeneous=True)), 2, num_cpus=0,
+    base_class="stable_baselines3",
+)
+obs = vec.reset()
+assert obs.shape == (2 * len(agents), *vec.observation_space.shape), obs.shape
+dones = 0
+for _ in range(25):  # past the 20-step horizon: SuperSuit resets the episodes itself
+    obs, _, done, _ = vec.step(np.stack([vec.action_space.sample() for _ in range(vec.num_envs)]))
+    dones += int(done.sum())
+assert dones == 2 * len(agents), dones
+vec.close()
+try:
+    PettingZooEnv(secenv.env())
+except AssertionError:
+    pass
+else:
+    raise SystemExit("Tianshou accepted the mixed spaces")
+env = PettingZooEnv(secenv.env(homogeneous=True))
+obs, _ = env.reset(seed=0)
+steps, rng = 0, np.random.default_rng(0)
+while True:
+    obs, rew, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+    steps += 1
+    assert obs["obs"].shape == env.observation_space.shape
+    if term or trunc:
+        break
+print(steps, env.env.unwrapped.plan.scenario.horizon * len(env.agents))
+"""
+
+
 @pytest.mark.first
 def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path):
     """Issue 18's wheel test: the built wheel, installed with its dependencies from the index
     into a new virtualenv (torch pinned to the CPU build first, as the Makefile does), runs
-    every registered id from a directory outside the checkout (about 60 s, most of it pip)."""
+    every registered id, the README's command-line block, `secenv record` and the padded env
+    under SuperSuit and Tianshou from a directory outside the checkout (about 2 min, most of
+    it pip)."""
     wheels, venv, src = tmp_path / "wheels", tmp_path / "venv", tmp_path / "src"
     # built from a copy, so that the build's egg-info and build/ never land in the checkout
     # (an egg-info there would shadow the installed entry points for tests run from it)
@@ -116,6 +158,20 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_outside_the_checkout(tmp_path
     ran = [json.loads(line[4:]) for line in block.stdout.splitlines() if line.startswith("ran [")]
     assert [(argv, want) for argv, want, _, _ in ran] == [tuple(c) for c in cmds], block.stdout
     assert all(code == want for _, want, code, _ in ran), (ran, block.stderr[-2000:])
+    # the padded env with SuperSuit and Tianshou (installed after the checks above: Tianshou
+    # pins pandas < 3, which must not shape the wheel's own install)
+    subprocess.run([*pip, "supersuit>=3.9,<4", "tianshou>=1.1"], check=True, timeout=900)
+    pad = subprocess.run(
+        [str(python), "-c", PADDED.format(target=str(venv))],
+        cwd=tmp_path,
+        env=clean,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert pad.returncode == 0, pad.stderr[-3000:]
+    steps, want = pad.stdout.split()
+    assert steps == want, pad.stdout
 
 
 def test_plans_resolve_by_name_and_by_configs_path_from_any_directory(tmp_path, monkeypatch):
