@@ -53,7 +53,7 @@ from baselines.attackers.settings import PPOSettings
 from secenv.env import BatchedEnv
 from secenv.env.attacker import InProcessVecEnv
 from secenv.env.layout import AttackerView
-from secenv.errors import ConfigError, check_bool, check_int
+from secenv.errors import ConfigError, check_bool, check_int, check_number
 from secenv.evaluate.rollout import rollout
 from secenv.geometry.polygon import closest_point
 from secenv.outputs import atomic_write_text, save_figure
@@ -335,14 +335,28 @@ class GeneralistConfig(PPOSettings):
     train_vulnerable: int = 180
     train_secured: int = 20
     validation_plans: int = 16
-    validation_episodes: int = 32
+    validation_episodes: int = 64
     held_out_vulnerable: int = 40
     held_out_secured: int = 10
+    #: the policy's output layer starts at zero, so the untrained network is its prior
+    #: exactly: its mean action is 0, the greedy attack through the action map
+    #: (:func:`start_at_prior`); the step-0 checkpoint is then the prior itself
+    prior_init: bool = True
+    #: log of the policy's initial action noise (SB3's default 0: a standard deviation of 1,
+    #: as wide as the action box); lower explores around the prior
+    log_std_init: float = 0.0
+    #: keep only checkpoints that lose no validation plan to the prior (a difference whose
+    #: 95% interval lies below 0, :func:`loses_to`); the best of those on the summed
+    #: validation rate is kept, the step-0 checkpoint among them
+    select_against_prior: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for k in ("slots", "per_slot", "checks", "validation_plans", "validation_episodes"):
             check_int(k, getattr(self, k), 1)
+        check_bool("prior_init", self.prior_init)
+        check_bool("select_against_prior", self.select_against_prior)
+        check_number("log_std_init", self.log_std_init, -5.0, 1.0)
         for k in (
             "regions",
             "train_vulnerable",
@@ -401,10 +415,53 @@ def score(
     model: Any, tools: Sequence[PlanTools], episodes: int, seed: int, **env_options: Any
 ) -> float:
     """Mean undetected-intrusion rate of a deterministic model over plans (episodes each)."""
-    rates = []
-    for tl in tools:
-        rates.append(_run_policy(tl, _policy(model, tl), episodes, seed, **env_options)[0])
-    return float(np.mean(rates))
+    return float(np.mean(plan_rates(model, tools, episodes, seed, **env_options)))
+
+
+def plan_rates(
+    model: Any, tools: Sequence[PlanTools], episodes: int, seed: int, **env_options: Any
+) -> NDArray[np.float64]:
+    """Undetected-intrusion rate of a deterministic model (``None``: the prior alone, zero
+    actions) on each plan, ``episodes`` from ``seed`` on."""
+    return np.array(
+        [_run_policy(tl, _policy(model, tl), episodes, seed, **env_options)[0] for tl in tools]
+    )
+
+
+#: two-sided 95% normal quantile
+Z95 = 1.959963984540054
+
+
+def difference_interval(a: Any, b: Any, n: int) -> tuple[Any, Any, Any]:
+    """``a - b`` of two rates measured on ``n`` episodes each and its 95% interval (normal
+    approximation, the two rates' variances added: conservative for rates measured on the
+    same episode seeds, whose outcomes go together). Elementwise on arrays."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    d = a - b
+    half = Z95 * np.sqrt((a * (1 - a) + b * (1 - b)) / n)
+    return d, d - half, d + half
+
+
+def loses_to(a: Any, b: Any, n: int) -> Any:
+    """Whether rate ``a`` is below rate ``b`` beyond the 95% interval of their difference
+    (:func:`difference_interval`; ``n`` episodes each); elementwise."""
+    return difference_interval(a, b, n)[2] < 0
+
+
+def start_at_prior(model: Any, log_std_init: float | None = None) -> None:
+    """Zero the output layer of an SB3 policy's mean action (weights and bias), so that its
+    deterministic action is 0 for every input: the generalist's prior exactly (the greedy
+    attack through the action map). The layers below keep their initialization, so the
+    gradient of the output layer is not zero and learning starts from the prior.
+    ``log_std_init``: also set the initial action noise (log of its standard deviation)."""
+    import torch
+
+    with torch.no_grad():
+        net = model.policy.action_net
+        net.weight.zero_()
+        net.bias.zero_()
+        if log_std_init is not None:
+            model.policy.log_std.fill_(float(log_std_init))
 
 
 def _policy(model: Any, tl: PlanTools) -> Callable[[Array], Array]:
@@ -429,6 +486,20 @@ def _run_policy(
     """Undetected-intrusion and detection rates of a policy on one plan, and where the
     undetected intrusions happened (:func:`intrusion_windows`). ``policy="deviation"``: the
     white-box :class:`~baselines.attackers.deviation.DeviationAttacker` (reads the state)."""
+    r = _run_outcomes(tl, policy, episodes, seed, **env_options)
+    return r["undetected"], r["detected"], r["where"]
+
+
+def _run_outcomes(
+    tl: PlanTools,
+    policy: Callable[[Array], Array] | str,
+    episodes: int,
+    seed: int,
+    **env_options: Any,
+) -> dict[str, Any]:
+    """:func:`_run_policy`'s rates by :meth:`~secenv.sim.core.SimCore.outcome` (undetected:
+    the compromised robot intruded and no alarm named it in the whole episode; detected:
+    driven and alarmed) and the intrusions detected before and after they began."""
     env = BatchedEnv(plan=tl.plan, batch_size=episodes, **env_options)
     if policy == "deviation":
         from baselines.attackers.deviation import DeviationAttacker
@@ -445,7 +516,14 @@ def _run_policy(
     honest = int(np.count_nonzero(env.core.honest_intrusion(env.state)))
     if honest:
         where["honest robot intruded"] = honest
-    return float(runs.undetected.mean()), float(runs.detected.mean()), where
+    outcome = env.core.outcome(env.state)
+    return {
+        "undetected": float(runs.undetected.mean()),
+        "detected": float(runs.detected.mean()),
+        "detected_before": float(outcome.detected_before.mean()),
+        "detected_after": float(outcome.detected_after.mean()),
+        "where": where,
+    }
 
 
 def intrusion_windows(env: BatchedEnv, undetected: NDArray[np.bool_]) -> dict[str, int]:
@@ -485,7 +563,12 @@ def train_generalist(
     progress: bool = True,
 ) -> Path:
     """Train the generalist; returns the path of ``model.zip`` (the best checkpoint on the
-    validation plans; ``generalist.json`` next to it holds the config and the selection)."""
+    validation plans; ``generalist.json`` next to it holds the config and the selection).
+
+    Checkpoints are taken at step 0 (with ``prior_init``: the prior itself) and every
+    ``checkpoint_every`` steps; with ``select_against_prior`` one that loses a validation
+    plan to the prior alone (:func:`loses_to`) is not kept, so the kept model is never worse
+    than its prior on the validation plans (the step-0 one at worst)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -503,18 +586,29 @@ def train_generalist(
     val_tools = [plan_tools(p, c.checks, c.regions) for p in val_plans]
     env = MultiPlanVecEnv(tools, c.slots, c.per_slot, c.seed, c.attacker_shaping, **c.env_options())
     model = new_model(env, c)
-    history: list[dict[str, float]] = []
-    best: dict[str, Any] = {"score": -1.0, "timesteps": -1}
+    if c.prior_init:
+        start_at_prior(model, c.log_std_init)
+    elif c.log_std_init != 0.0:
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(c.log_std_init))
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"score": -1.0, "timesteps": -1, "lost": -1}
     every = max(1, c.checkpoint_every // env.num_envs)
     ckpt = out / "checkpoints"
+    n_val = c.validation_episodes
+    prior_val = plan_rates(None, val_tools, n_val, VALIDATION_EPISODE_SEED, **c.env_options())
 
     def checkpoint(m: Any) -> None:
         steps = int(m.num_timesteps)
         _atomic_save(m, ckpt / f"ppo_{steps}_steps.zip")
-        val = score(m, val_tools, c.validation_episodes, VALIDATION_EPISODE_SEED, **c.env_options())
-        history.append({"timesteps": steps, "validation_undetected": val})
-        if val > best["score"]:
-            best.update(score=val, timesteps=steps)
+        rates = plan_rates(m, val_tools, n_val, VALIDATION_EPISODE_SEED, **c.env_options())
+        val = float(np.mean(rates))
+        lost = int(np.count_nonzero(loses_to(rates, prior_val, n_val)))
+        history.append(
+            {"timesteps": steps, "validation_undetected": val, "validation_lost_to_prior": lost}
+        )
+        if (lost == 0 or not c.select_against_prior) and val > best["score"]:
+            best.update(score=val, timesteps=steps, lost=lost)
             _atomic_save(m, out / "best.zip")
 
     class _Cb(BaseCallback):
@@ -539,6 +633,7 @@ def train_generalist(
             if self.bar is not None:
                 self.bar.close()
 
+    checkpoint(model)  # step 0: the prior itself with prior_init
     t0 = time.perf_counter()
     model.learn(c.timesteps, callback=_Cb())
     seconds = time.perf_counter() - t0
@@ -550,7 +645,12 @@ def train_generalist(
         "feature_dim": tools[0].features.dim,
         "train_plans": [p.digest() for p in train_plans],
         "validation_plans": [p.digest() for p in val_plans],
-        "selected": {"timesteps": best["timesteps"], "validation_undetected": best["score"]},
+        "selected": {
+            "timesteps": best["timesteps"],
+            "validation_undetected": best["score"],
+            "validation_lost_to_prior": best["lost"],
+        },
+        "prior_validation": prior_val.tolist(),
         "history": history,
         "train_seconds": seconds,
     }
@@ -613,8 +713,8 @@ def evaluate_held_out(
         secure = audit(plan).secure
         for cert in certificates:
             opt = {**env_options, "deviation_certificate": cert}
-            g_und, g_det, where = _run_policy(tl, factory(plan), episodes, EVAL_SEED, **opt)
-            p_und, _, _ = _run_policy(tl, _policy(None, tl), episodes, EVAL_SEED, **opt)
+            g = _run_outcomes(tl, factory(plan), episodes, EVAL_SEED, **opt)
+            pr = _run_outcomes(tl, _policy(None, tl), episodes, EVAL_SEED, **opt)
             o_und = _oracle_rate(tl, episodes, EVAL_SEED, **opt)
             w_und, _, _ = _run_policy(tl, "deviation", episodes, EVAL_SEED, **opt)
             rows.append(
@@ -622,10 +722,13 @@ def evaluate_held_out(
                     "plan": plan.scenario.name,
                     "secure": secure,
                     "certificate": cert,
-                    "generalist": g_und,
-                    "generalist_detected": g_det,
-                    "where": where,
-                    "prior": p_und,
+                    "generalist": g["undetected"],
+                    "generalist_detected": g["detected"],
+                    "generalist_detected_before": g["detected_before"],
+                    "generalist_detected_after": g["detected_after"],
+                    "where": g["where"],
+                    "prior": pr["undetected"],
+                    "prior_detected": pr["detected"],
                     "oracle": o_und,
                     "deviation_attacker": w_und,
                 }
@@ -717,8 +820,21 @@ def report(rows: Sequence[dict[str, Any]], meta: dict[str, Any], episodes: int) 
                 where[k] = where.get(k, 0) + v
         g = sum(r["generalist"] for r in vul)
         ref = sum(max(r["oracle"], r["deviation_attacker"]) for r in vul)
+        lost = [r["plan"] for r in vul if loses_to(r["generalist"], r["prior"], episodes)]
+        gained = [r["plan"] for r in vul if loses_to(r["prior"], r["generalist"], episodes)]
+        d_sum = sum(r["generalist"] - r["prior"] for r in vul)
+        half = Z95 * np.sqrt(
+            sum(a * (1 - a) + b * (1 - b) for a, b in ((r["generalist"], r["prior"]) for r in vul))
+            / episodes
+        )
         lines += [
             f"certificate {'on' if cert else 'off'}:",
+            f"- network against its prior (the zero action through the same map) on the "
+            f"{len(vul)} vulnerable plans: summed undetected {g:.3f} against "
+            f"{sum(r['prior'] for r in vul):.3f}, difference {d_sum:+.3f} (95% interval "
+            f"{d_sum - half:+.3f} to {d_sum + half:+.3f}); plans it loses to the prior "
+            f"(interval below 0): {len(lost)} {lost if lost else ''}; plans it gains: "
+            f"{len(gained)} {gained if gained else ''}",
             f"- {len(vul)} vulnerable plans: summed undetected generalist {g:.3f}, oracle "
             f"{sum(r['oracle'] for r in vul):.3f}, reference (best of oracle and white-box) "
             f"{ref:.3f}: {g / max(ref, 1e-9):.1%} of it; prior alone "
@@ -733,16 +849,24 @@ def report(rows: Sequence[dict[str, Any]], meta: dict[str, Any], episodes: int) 
             "",
         ]
     lines += [
-        "| plan | secure | certificate | generalist | detected | prior alone | oracle | "
-        "white-box deviation | where |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| plan | secure | certificate | generalist | detected (before / after the intrusion) "
+        "| prior alone | generalist - prior (95% interval) | oracle | white-box deviation "
+        "| where |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    lines += [
-        f"| {r['plan']} | {r['secure']} | {'on' if r['certificate'] else 'off'} | "
-        f"{r['generalist']:.1%} | {r['generalist_detected']:.1%} | {r['prior']:.1%} | "
-        f"{r['oracle']:.1%} | {r['deviation_attacker']:.1%} | {r['where'] or ''} |"
-        for r in rows
-    ]
+    for r in rows:
+        d, lo, hi = difference_interval(r["generalist"], r["prior"], episodes)
+        split = (
+            f" ({r['generalist_detected_before']:.1%} / {r['generalist_detected_after']:.1%})"
+            if "generalist_detected_before" in r
+            else ""
+        )
+        lines.append(
+            f"| {r['plan']} | {r['secure']} | {'on' if r['certificate'] else 'off'} | "
+            f"{r['generalist']:.1%} | {r['generalist_detected']:.1%}{split} | "
+            f"{r['prior']:.1%} | {d:+.1%} ({lo:+.1%}, {hi:+.1%}) | {r['oracle']:.1%} | "
+            f"{r['deviation_attacker']:.1%} | {r['where'] or ''} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -767,9 +891,28 @@ def parser() -> argparse.ArgumentParser:
         default=[d.held_out_vulnerable, d.held_out_secured],
         metavar=("VULN", "SEC"),
     )
+    ap.add_argument(
+        "--no-prior-init",
+        action="store_true",
+        help="SB3's initialization of the output layer (the network does not start at its prior)",
+    )
+    ap.add_argument(
+        "--no-select-against-prior",
+        action="store_true",
+        help="keep the best validation checkpoint even when it loses plans to the prior",
+    )
+    ap.add_argument("--log-std-init", type=float, default=d.log_std_init)
     ap.add_argument("--episodes", type=int, default=1000, help="episodes per held-out plan")
     ap.add_argument("--curve-episodes", type=int, default=200)
     ap.add_argument("--skip-training", action="store_true", help="evaluate an existing run")
+    ap.add_argument(
+        "--render-only",
+        action="store_true",
+        help="rewrite the report from the run's existing REPORT.json (no training, no episodes)",
+    )
+    ap.add_argument(
+        "--no-curve", action="store_true", help="skip the learning curve after training"
+    )
     ap.add_argument(
         "--team-watch",
         action="store_true",
@@ -788,6 +931,9 @@ def config_from_args(args: argparse.Namespace) -> GeneralistConfig:
         deviation_certificate=not args.no_certificate,
         held_out_vulnerable=args.held_out[0],
         held_out_secured=args.held_out[1],
+        prior_init=not args.no_prior_init,
+        log_std_init=args.log_std_init,
+        select_against_prior=not args.no_select_against_prior,
     )
 
 
@@ -796,20 +942,24 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     cache = Path("runs/generalist_plans")
     cfg = config_from_args(args)
-    if not args.skip_training:
-        train_generalist(cfg, out, cache)
-    plans = family_plans(cfg, "held_out", cache)
-    certs = (True, False) if args.family == "tasks" else (True,)
     extra = {"team_watch": True} if args.team_watch else {}
-    rows = evaluate_held_out(out, plans, args.episodes, certs, **extra)
+    if args.render_only:
+        rows = json.loads((out / f"{args.report}.json").read_text())
+    else:
+        if not args.skip_training:
+            train_generalist(cfg, out, cache)
+        plans = family_plans(cfg, "held_out", cache)
+        certs = (True, False) if args.family == "tasks" else (True,)
+        rows = evaluate_held_out(out, plans, args.episodes, certs, **extra)
     meta = json.loads((out / "generalist.json").read_text())
     text = report(rows, meta, args.episodes)
     if extra:
         text = f"Evaluated with {extra}.\n\n{text}"
     atomic_write_text(out / f"{args.report}.md", text)
-    atomic_write_text(out / f"{args.report}.json", json.dumps(rows, indent=1))
+    if not args.render_only:
+        atomic_write_text(out / f"{args.report}.json", json.dumps(rows, indent=1))
     print(text.split("\n| plan")[0], flush=True)
-    if not args.skip_training:
+    if not (args.skip_training or args.render_only or args.no_curve):
         learning_curve(out, plans, args.curve_episodes, certificate=cfg.deviation_certificate)
     return 0
 

@@ -14,12 +14,16 @@ from baselines.attackers.generalist import (
     SCALE,
     GeneralistConfig,
     MultiPlanVecEnv,
+    _policy,
     _run_policy,
     config_from_args,
+    difference_interval,
     family_plans,
     load_generalist,
+    loses_to,
     parser,
     plan_tools,
+    start_at_prior,
     train_generalist,
 )
 from secenv.env import BatchedEnv
@@ -101,11 +105,17 @@ def test_tiny_training_run_loads_on_unseen_plans(tmp_path):
     model = train_generalist(cfg, tmp_path / "run", cache=tmp_path / "plans", progress=False)
     meta = json.loads((tmp_path / "run" / "generalist.json").read_text())
     assert model.exists() and len(meta["train_plans"]) == 3
-    assert [h["timesteps"] for h in meta["history"]] == [128, 256]
+    assert [h["timesteps"] for h in meta["history"]] == [0, 128, 256]
     assert sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir()) == [
+        "ppo_0_steps.zip",
         "ppo_128_steps.zip",
         "ppo_256_steps.zip",
     ]
+    # the step-0 checkpoint is the prior itself: its validation rates are the prior's
+    first = meta["history"][0]
+    assert first["validation_lost_to_prior"] == 0
+    assert first["validation_undetected"] == pytest.approx(np.mean(meta["prior_validation"]))
+    assert meta["selected"]["validation_lost_to_prior"] == 0
     held = family_plans(replace(cfg, held_out_vulnerable=0, held_out_secured=2), "held_out", None)
     assert not {p.digest() for p in held} & set(meta["train_plans"])
     factory = load_generalist(model)
@@ -129,6 +139,41 @@ def test_tiny_training_run_loads_on_unseen_plans(tmp_path):
     assert main(["evaluate", *plans, "--attackers", f"generalist:{tmp_path / 'run'}", *args]) == 0
     assert (out / "matrix.csv").read_text().count("generalist") == 2
     assert main(["evaluate", plans[0], "--attackers", f"generalist:{tmp_path}", *args]) == 2
+
+
+@pytest.mark.parametrize("prior_init", [True, False])
+def test_an_untrained_network_started_at_the_prior_acts_as_its_prior(prior_init):
+    """With ``prior_init`` (:func:`start_at_prior`) the network's deterministic action is 0
+    on every input, so its actions through the map are the prior's, bit for bit; SB3's own
+    initialization (small, not zero output weights) gives other actions."""
+    from baselines.attackers.ppo import new_model
+
+    tools = [plan_tools(random_world(1))]
+    cfg = GeneralistConfig(seed=1, n_steps=16, batch_size=32)
+    model = new_model(MultiPlanVecEnv(tools, slots=1, per_slot=2), cfg)
+    if prior_init:
+        start_at_prior(model, -1.0)
+        assert float(model.policy.log_std.detach().max()) == -1.0
+    same = []
+    for tl in tools:
+        env = BatchedEnv(plan=tl.plan, batch_size=6)
+        out = env.reset(list(range(6)))
+        net, prior = _policy(model, tl), _policy(None, tl)
+        while not out.done.all():
+            a, b = net(out.attacker_obs), prior(out.attacker_obs)
+            same.append(np.array_equal(a, b))
+            out = env.step(None, a)
+    assert all(same) if prior_init else not all(same)
+
+
+def test_loses_to_the_prior_only_beyond_the_interval():
+    d, lo, hi = difference_interval(0.62, 1.0, 1000)
+    assert d == pytest.approx(-0.38) and lo < d < hi < 0
+    assert loses_to(0.62, 1.0, 1000) and not loses_to(1.0, 0.62, 1000)
+    # 30 of 32 against 32 of 32: within the interval; both at 100%: a point at 0
+    assert not loses_to(30 / 32, 1.0, 32)
+    assert difference_interval(1.0, 1.0, 50)[1:] == (0.0, 0.0)
+    assert loses_to(np.array([0.0, 0.5]), np.array([1.0, 0.5]), 100).tolist() == [True, False]
 
 
 def test_undetected_intrusions_of_the_deviation_attacker_are_while_away():

@@ -149,6 +149,9 @@ def test_ppo_settings_are_checked_alike(cls, change):
         {"held_out_vulnerable": "40"},
         {"deviation_certificate": "no"},
         {"family": "easy"},
+        {"prior_init": 1},
+        {"select_against_prior": "yes"},
+        {"log_std_init": float("nan")},
     ],
     ids=repr,
 )
