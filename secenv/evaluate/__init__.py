@@ -23,7 +23,10 @@ Metrics per cell, as rates with Wilson 95% intervals where they are proportions:
 - ``time_to_detection``: mean steps from the first attempt to the first alarm on the
   compromised robot (detected ones);
 - ``false_alarm``: episodes with an alarm naming a robot the attacker did not drive (an honest
-  one, or the compromised one before the attacker engaged it; must be 0);
+  one, or the compromised one in an episode the attacker never drove it; must be 0);
+  ``undetected``, ``detected``, ``detected_before`` / ``detected_after`` and ``false_alarm``
+  are the core's (:class:`secenv.sim.core.Outcome`), carried per episode in
+  :class:`~secenv.evaluate.rollout.Runs`;
 - mission quality: ``info_softmin`` and ``info_min`` of the map information ``diag(Y_T)``
   gathered along the robots' actual paths (:mod:`secenv.mapping`), and ``tasks_served`` (mean
   online tasks served per episode, with a normal 95% interval ``tasks_served_ci``);

@@ -101,17 +101,11 @@ def pick_example(runs: Runs) -> Episode:
 
 
 def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: int) -> Cell:
-    """A cell's metrics from its per-episode outcomes."""
+    """A cell's metrics from its per-episode outcomes (what undetected, detected, before,
+    after and false alarm mean is the core's: :class:`secenv.sim.core.Outcome`)."""
     n = len(runs.undetected)
-    caught = runs.caught_at >= 0
-    detected = runs.detected
-    # an alarm on a robot the attacker did not drive: an honest one, or its own before it engaged
-    false_alarm = runs.honest_alarm | (~runs.attempted & caught)
-    intruded = runs.intruded_at >= 0
-    before = detected & intruded & (runs.caught_at <= runs.intruded_at)
-    after = detected & intruded & ~before
+    detected, false_alarm, undetected = runs.detected, runs.false_alarm, runs.undetected
     ttd = (runs.caught_at - runs.first_attempt)[detected]
-    undetected = runs.undetected
     return Cell(
         plan=name,
         attacker=attacker,
@@ -121,8 +115,8 @@ def cell_metrics(plan: Plan, name: str, attacker: str, runs: Runs, vulnerable: i
         attempt=float(runs.attempted.mean()),
         detected=float(detected.mean()),
         detected_ci=wilson(int(detected.sum()), n),
-        detected_before=float(before.mean()),
-        detected_after=float(after.mean()),
+        detected_before=float(runs.detected_before.mean()),
+        detected_after=float(runs.detected_after.mean()),
         time_to_detection=float(ttd.mean()) if ttd.size else float("nan"),
         false_alarm=float(false_alarm.mean()),
         false_alarm_ci=wilson(int(false_alarm.sum()), n),

@@ -67,17 +67,20 @@ class Episode:
 class Runs:
     """Per-episode outcomes of a run of consecutive seeds, and its example candidates."""
 
+    #: these five as the core says (:meth:`secenv.sim.core.SimCore.outcome`, whose
+    #: :class:`~secenv.sim.core.Outcome` defines them): the metrics read them, never re-derive
     undetected: NDArray[np.bool_]
     attempted: NDArray[np.bool_]
-    #: the attacker drove its robot and an alarm named it (:class:`secenv.sim.core.Outcome`)
     detected: NDArray[np.bool_]
+    detected_before: NDArray[np.bool_]
+    detected_after: NDArray[np.bool_]
+    #: an alarm named a robot the attacker did not drive (``Outcome.false_alarm``)
+    false_alarm: NDArray[np.bool_]
     #: the step of the first alarm on any robot, and on the compromised robot (-1: none)
     first_alarm: NDArray[np.int64]
     caught_at: NDArray[np.int64]
     #: the compromised robot's first intruding segment ``k -> k+1`` (-1: none)
     intruded_at: NDArray[np.int64]
-    #: an alarm named a robot the attacker does not own
-    honest_alarm: NDArray[np.bool_]
     first_attempt: NDArray[np.int64]
     info_softmin: NDArray[np.float64]
     info_min: NDArray[np.float64]
@@ -144,11 +147,7 @@ def rollout(
         if out.done.all():
             break
     outcome = env.core.outcome(st)
-    undetected, attempted, detected = (
-        outcome.undetected,
-        outcome.attempted.copy(),
-        outcome.detected,
-    )
+    undetected, attempted, detected = outcome.undetected, outcome.attempted.copy(), outcome.detected
     traj = np.stack(positions, axis=1)  # (B, T+1, N, 2)
     soft, mins = np.full(b, np.nan), np.full(b, np.nan)
     if mission:
@@ -177,10 +176,12 @@ def rollout(
         undetected=undetected,
         attempted=attempted,
         detected=detected,
+        detected_before=outcome.detected_before,
+        detected_after=outcome.detected_after,
+        false_alarm=outcome.false_alarm,
         first_alarm=st.first_alarm.copy(),
         caught_at=outcome.first_alarm,
         intruded_at=outcome.first_intrusion,
-        honest_alarm=env.core.honest_alarm(st),
         first_attempt=first_attempt,
         info_softmin=soft,
         info_min=mins,

@@ -75,7 +75,13 @@ class Outcome(NamedTuple):
     robot (-1: none); ``first_intrusion``: the step ``k`` of its first intruding segment
     ``k -> k+1`` (-1: none); ``attempted``: the attacker drove its robot (``engaged``);
     ``detected``: it did, and an alarm named the robot (an alarm on a robot the attacker never
-    drove is a false alarm, not a detection).
+    drove is a false alarm, not a detection); ``false_alarm``: an alarm named a robot the
+    attacker did not drive (an honest one, or the compromised one while the attacker never
+    drove it: with a secured plan and certified changes, never).
+
+    ``detected_before`` and ``detected_after`` split the detected episodes that intruded (a
+    detection needs an attempt: an intrusion alarmed while the attacker never drove its robot
+    is neither, it is a false alarm on a planning failure).
     """
 
     intruded: NDArray[np.bool_]
@@ -87,6 +93,7 @@ class Outcome(NamedTuple):
     first_intrusion: NDArray[np.int64]
     attempted: NDArray[np.bool_]
     detected: NDArray[np.bool_]
+    false_alarm: NDArray[np.bool_]
 
 
 @dataclass
@@ -401,18 +408,20 @@ class SimCore:
         alarm = np.where(has, state.robot_first_alarm[b, comp], -1)
         intruded = first >= 0
         alarmed = alarm >= 0
+        detected = attempted & alarmed
         # the segment of step k ends at k+1: an alarm at k or earlier came before it began
-        before = intruded & alarmed & (alarm <= first)
+        before = detected & intruded & (alarm <= first)
         return Outcome(
             intruded=intruded,
             alarmed=alarmed,
             undetected=intruded & ~alarmed,
             detected_before=before,
-            detected_after=intruded & alarmed & ~before,
+            detected_after=detected & intruded & ~before,
             first_alarm=alarm,
             first_intrusion=first,
             attempted=attempted,
-            detected=attempted & alarmed,
+            detected=detected,
+            false_alarm=SimCore.honest_alarm(state) | (~attempted & alarmed),
         )
 
     @classmethod

@@ -348,10 +348,14 @@ def test_an_alarm_before_the_intrusion_detects_the_attack():
     first = int(state.first_intrusion[0, 0])
     assert first >= t1 and [(a.t, a.kind, a.robot) for a in alarms] == [(t1, "camera", "robot_1_1")]
     assert state.last_alarm[0] < first + 1  # what the old rule scored as undetected
-    out = core.outcome(state)
+    # the core-only loop leaves state.engaged False: say the attacker drove the robot
+    out = core.outcome(state, np.array([True]))
     assert out.intruded[0] and out.alarmed[0] and out.detected_before[0]
     assert not out.undetected[0] and not out.detected_after[0]
     assert out.first_alarm[0] == t1 and out.first_intrusion[0] == first
+    never = core.outcome(state)  # never driven: no detection, before or after
+    assert never.intruded[0] and never.alarmed[0]
+    assert not (never.detected[0] or never.detected_before[0] or never.detected_after[0])
     assert not core.undetected_intrusion(state)[0]
     assert core.detected(state, np.array([True]))[0]
 
@@ -373,5 +377,6 @@ def test_alarms_on_honest_robots_are_not_detections():
     assert core.honest_alarm(state)[0] and (state.robot_first_alarm[0, 1:] >= 0).all()
     out = core.outcome(state)
     assert out.alarmed[0] and not out.intruded[0] and not out.undetected[0]
+    assert out.false_alarm[0] and core.outcome(state, np.array([True])).false_alarm[0]  # honest
     assert not core.detected(state, np.array([False]))[0]  # never engaged: not a detection
     assert core.detected(state, np.array([True]))[0]

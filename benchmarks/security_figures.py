@@ -1,0 +1,247 @@
+"""The security figures, this tree next to an older one (issue 36, "behaviour kept"): each
+figure measured in both trees in the same run, row by row, marked ``equal`` or ``DIFFERENT``.
+
+Sections (``--only`` picks some; all by default):
+
+- ``audit``: the sha256 of the canonical JSON of ``audit(plan).to_dict()`` for every shipped
+  plan (``configs/plans``), with its vulnerable windows;
+- ``deviation``: the white-box deviation attacker (:mod:`baselines.attackers.deviation`, the
+  static windows left to the oracle, and its bold variant) on the shipped plans with online
+  tasks and on ``random_world(4)``, the deviation certificate on and off;
+- ``outcomes``: per-episode outcomes (undetected / detected / attempted, and a digest of the
+  per-episode arrays) of the oracle and bold attackers on the six vulnerable shipped plans and
+  four secure ones;
+- ``cells``: every metric of :func:`secenv.evaluate.evaluate` cells (oracle, bold, honest,
+  no-serve) on three plans, field by field;
+- ``any-policy``: the any-policy sweep (:mod:`benchmarks.any_policy`: every policy, the
+  white-box ``behind`` included, both modes) on the secure shipped plans, and the
+  straight-line barrier mutation on ``thesis_6_6_admm``;
+- ``chapter6``: the two Chapter 6 studies (:mod:`baselines.defenders.runtime_security`'s
+  tables and :mod:`baselines.defenders.experiments`' Sec. 6.6 episode and security table), row
+  by row, at a small size.
+
+Each tree runs this file's collectors in its own subprocess (``PYTHONPATH`` = the tree), so
+``--before DIR`` (``git worktree add DIR COMMIT``, or ``git archive COMMIT | tar -x -C DIR``)
+compares the code before a change with the code after it on the same seeds. Where an API
+differs between the trees the collectors adapt (said where they do).
+
+    .venv/bin/python benchmarks/security_figures.py --before DIR [--only audit cells]
+        [--episodes 64] [--sweep 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTIONS = ("audit", "deviation", "outcomes", "cells", "any-policy", "chapter6")
+VULNERABLE = (
+    "thesis_3_4_forbidden_admm_unsecured",
+    "thesis_4_5_1_admm_unsecured",
+    "thesis_4_5_1_naive",
+    "thesis_4_5_admm_unsecured",
+    "thesis_5_7_unsecured",
+    "thesis_6_6_admm_unsecured",
+)
+SECURE = ("thesis_3_4_free_admm", "thesis_4_5_1_admm", "thesis_5_7_flow", "thesis_6_6_admm")
+CELL_PLANS = ("thesis_4_5_1_admm_unsecured", "thesis_6_6_admm", "thesis_6_6_admm_unsecured")
+
+
+def digest(obj: Any) -> str:
+    """sha256 (first 16 hex digits) of the canonical JSON of ``obj``."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_plain)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")
+
+
+def _plans_dir() -> Path:
+    import secenv
+
+    return Path(secenv.__file__).resolve().parent / "configs" / "plans"
+
+
+def _shipped() -> dict[str, Any]:
+    from secenv.plan import load_plan
+
+    return {p.stem: load_plan(p) for p in sorted(_plans_dir().glob("*")) if p.is_file()}
+
+
+# --- collectors: run inside each tree ------------------------------------------------------
+
+
+def collect_audit(args: argparse.Namespace) -> dict[str, str]:
+    from secenv.security import audit
+
+    out = {}
+    for name, plan in _shipped().items():
+        rep = audit(plan)
+        out[name] = f"{len(rep.vulnerable)} vulnerable, sha {digest(rep.to_dict())}"
+    return out
+
+
+def _outcome(runs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """undetected, detected, attempted per episode (trees before issue 36 item 3 carry no
+    ``Runs.detected``: it was ``attempted & caught_at >= 0`` there)."""
+    detected = getattr(runs, "detected", None)
+    if detected is None:
+        detected = runs.attempted & (runs.caught_at >= 0)
+    return runs.undetected, detected, runs.attempted
+
+
+def _counts(runs: Any) -> str:
+    """The outcome counts of a run, the per-episode digest, and how many episodes the
+    compromised robot intruded and was alarmed while the attacker never drove it (where
+    ``Outcome.detected_before`` without the attempt would count a detection)."""
+    und, det, att = _outcome(runs)
+    per = digest([und.astype(int), det.astype(int), att.astype(int)])
+    silent = (runs.intruded_at >= 0) & (runs.caught_at >= 0) & ~runs.attempted
+    return (
+        f"undetected {int(und.sum())}, detected {int(det.sum())}, attempted {int(att.sum())}, "
+        f"alarmed intrusions never driven {int(silent.sum())}, per-episode sha {per}"
+    )
+
+
+def collect_outcomes(args: argparse.Namespace) -> dict[str, str]:
+    from baselines.attackers import BoldAttacker, OracleAttacker
+    from secenv.evaluate.rollout import run_batch
+
+    plans = _shipped()
+    out = {}
+    seeds = range(args.episodes)
+    for name in (*VULNERABLE, *SECURE):
+        for label, cls in (("oracle", OracleAttacker), ("bold", BoldAttacker)):
+            runs = run_batch(plans[name], cls(plans[name]), seeds)
+            out[f"{name} / {label}"] = _counts(runs)
+    return out
+
+
+def collect_cells(args: argparse.Namespace) -> dict[str, str]:
+    from baselines.attackers import BoldAttacker, HonestAttacker, NoServeAttacker, OracleAttacker
+    from secenv.evaluate import evaluate
+
+    shipped = _shipped()
+    plans = {n: shipped[n] for n in CELL_PLANS}
+    attackers = {
+        "oracle": OracleAttacker,
+        "bold": BoldAttacker,
+        "honest": HonestAttacker,
+        "no-serve": NoServeAttacker,
+    }
+    cells = evaluate(plans, attackers, episodes=args.episodes, backend="serial")
+    out = {}
+    for c in cells:
+        for field, value in c.metrics().items():
+            if field not in ("plan", "attacker"):
+                out[f"{c.plan} / {c.attacker} / {field}"] = json.dumps(value, default=_plain)
+    return out
+
+
+COLLECTORS = {"audit": collect_audit, "outcomes": collect_outcomes, "cells": collect_cells}
+
+
+# --- the comparison ------------------------------------------------------------------------
+
+
+def run_tree(tree: Path, section: str, args: argparse.Namespace) -> tuple[dict[str, str], float]:
+    """This file's collector ``section`` in a subprocess importing ``tree``'s secenv."""
+    argv = [sys.executable, str(Path(__file__).resolve()), "--collect", section]
+    argv += ["--episodes", str(args.episodes), "--sweep", str(args.sweep)]
+    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run(argv, cwd=tmp, env=env, capture_output=True, text=True)
+    took = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise SystemExit(f"{section} in {tree} failed:\n{proc.stderr[-3000:]}")
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    rows = json.loads(lines[-1])
+    rows["(secenv imported from)"] = proc.stderr.split("secenv from ")[-1].split("\n")[0]
+    return rows, took
+
+
+def compare(section: str, trees: list[tuple[str, Path]], args: argparse.Namespace) -> int:
+    """Print ``section``'s rows side by side; the number of rows that differ."""
+    got = []
+    for label, tree in trees:
+        rows, took = run_tree(tree, section, args)
+        got.append(rows)
+        print(f"[{section}] {label} ({tree}): {len(rows)} rows in {took:.0f} s", flush=True)
+    head = got[0]
+    other = got[1] if len(got) > 1 else None
+    different = 0
+    for key in dict.fromkeys([*head, *(other or {})]):
+        mine = head.get(key, "(absent)")
+        if other is None:
+            print(f"  {key}: {mine}")
+            continue
+        theirs = other.get(key, "(absent)")
+        same = mine == theirs or key == "(secenv imported from)"
+        different += not same
+        if key == "(secenv imported from)":
+            print(f"  {key}: this tree {mine} | before {theirs}")
+        elif same:
+            print(f"  equal      {key}: {mine}")
+        else:
+            print(f"  DIFFERENT  {key}: this tree {mine} | before {theirs}")
+    if other is not None:
+        print(f"[{section}] {len(head)} rows, {different} DIFFERENT", flush=True)
+    return different
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--before", type=Path, help="an older source tree to compare with")
+    ap.add_argument("--only", nargs="+", choices=SECTIONS, help="these sections only")
+    ap.add_argument("--episodes", type=int, default=64, help="episodes per attacked row")
+    ap.add_argument("--sweep", type=int, default=20, help="episodes per any-policy cell")
+    ap.add_argument("--collect", choices=SECTIONS, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.collect:
+        import secenv
+
+        print(f"secenv from {secenv.__file__}", file=sys.stderr)
+        print(json.dumps(COLLECTORS[args.collect](args)))
+        return 0
+    commit = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    print(f"load average {os.getloadavg()[0]:.1f}; this tree {ROOT} at {commit}")
+    trees = [("this tree", ROOT)]
+    if args.before:
+        before = args.before.resolve()
+        head = subprocess.run(
+            ["git", "-C", str(before), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        print(f"before: {before} at {head or '(not a git tree)'}")
+        trees.append(("before", before))
+    total = 0
+    for section in args.only or SECTIONS:
+        if section in COLLECTORS:
+            total += compare(section, trees, args)
+    if args.before:
+        print(f"{total} DIFFERENT rows in all")
+    return 1 if total else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
