@@ -20,6 +20,10 @@ Both take ``observation="relative"`` (with ``attacker_view=k`` and ``regions=R``
 fixed-size relative view of :mod:`secenv.env.relative` instead of the env's attacker
 observation, the same shape on every plan (what :class:`secenv.env.family.AttackerFamilyVecEnv`
 trains on, so a policy trained on a family runs here on any one plan of it).
+
+Both take ``attacker_action="strike"``: a one-entry action, the decision when to strike (the
+env then drives the robot at the nearest forbidden point until it enters, and hands it back),
+instead of ``[vx, vy, engage]`` (:mod:`secenv.env.strike`).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import DEFAULT_REGIONS, RELATIVE_BOUND, RelativeView, check_view
+from secenv.env.strike import StrikeAction, attacker_action_option
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.sim.seeding import check_seed
@@ -53,8 +58,10 @@ def outcome_info(outcome: Any, i: int) -> dict[str, bool]:
     }
 
 
-def _spaces(env: BatchedEnv, relative: RelativeView | None = None) -> tuple[spaces.Box, spaces.Box]:
-    act = spaces.Box(-1.0, 1.0, (3,), np.float32)
+def _spaces(
+    env: BatchedEnv, relative: RelativeView | None = None, action_dim: int = 3
+) -> tuple[spaces.Box, spaces.Box]:
+    act = spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
     if relative is not None:
         bound = RELATIVE_BOUND
         return spaces.Box(-bound, bound, (relative.layout.size,), np.float32), act
@@ -126,6 +133,7 @@ class AttackerEnv(gym.Env):
             )
         _check_attacker(**options)
         kind, regions = observation_option(options)
+        action_kind = attacker_action_option(options)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self.render_mode = render_mode
@@ -133,7 +141,10 @@ class AttackerEnv(gym.Env):
         self.robots = as_robots_policy(robots, self._env.plan)
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
-        self.observation_space, self.action_space = _spaces(self._env, self.relative)
+        #: the strike (``attacker_action="strike"``), else ``None``
+        self.strike = StrikeAction(self._env) if action_kind == "strike" else None
+        dim = 3 if self.strike is None else 1
+        self.observation_space, self.action_space = _spaces(self._env, self.relative, dim)
         self._robot_obs: NDArray[np.float32] | None = None
         self._last: StepOutput | None = None
         self._renderer: Any = None
@@ -162,13 +173,21 @@ class AttackerEnv(gym.Env):
         if seed is None:
             seed = int(self.np_random.integers(2**31))
         out = self._env.reset([seed])
+        if self.strike is not None:
+            self.strike.reset()
         self._robot_obs = out.robot_obs
         self._last = out
         obs = self._obs(out.attacker_obs)[0]
         return obs, {"compromised": int(self._env.state.compromised[0])}
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict]:
-        a = np.asarray(action, dtype=np.float64).reshape(1, 3)
+        if self.strike is not None:
+            if self._robot_obs is None:
+                raise RuntimeError("call reset() before step()")
+            a = np.asarray(action, dtype=np.float64).reshape(1, 1)
+            a = self.strike(check_batch_action(a, (1, 1), "attacker"))
+        else:
+            a = np.asarray(action, dtype=np.float64).reshape(1, 3)
         out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
         self._robot_obs = out.robot_obs
         self._last = out
@@ -251,6 +270,7 @@ class AttackerVecEnv(InProcessVecEnv):
     ) -> None:
         _check_attacker(**options)
         kind, regions = observation_option(options)
+        action_kind = attacker_action_option(options)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
@@ -258,7 +278,10 @@ class AttackerVecEnv(InProcessVecEnv):
         self._robot_obs: NDArray[np.float32] | None = None
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
-        obs, act = _spaces(self._env, self.relative)
+        #: the strike (``attacker_action="strike"``), else ``None``
+        self.strike = StrikeAction(self._env) if action_kind == "strike" else None
+        self._action_dim = 3 if self.strike is None else 1
+        obs, act = _spaces(self._env, self.relative, self._action_dim)
         super().__init__(num_envs, obs, act)
         self._seed_seq = np.random.SeedSequence(check_seed(seed))
         self._actions: NDArray[np.float64] | None = None
@@ -274,6 +297,8 @@ class AttackerVecEnv(InProcessVecEnv):
 
     def reset(self) -> NDArray[np.float32]:
         out = self._env.reset(self._next_seeds(self.num_envs))
+        if self.strike is not None:
+            self.strike.reset()
         self._robot_obs = out.robot_obs
         self._episode_return[:] = 0
         self._episode_len[:] = 0
@@ -296,7 +321,8 @@ class AttackerVecEnv(InProcessVecEnv):
         return super().get_attr(attr_name, indices)
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        self._actions = check_batch_action(actions, (self.num_envs, 3), "attacker")
+        a = check_batch_action(actions, (self.num_envs, self._action_dim), "attacker")
+        self._actions = a if self.strike is None else self.strike(a)
 
     def step_wait(
         self,
@@ -326,6 +352,8 @@ class AttackerVecEnv(InProcessVecEnv):
                     },
                 }
             robot_fresh, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
+            if self.strike is not None:
+                self.strike.reset(dones)
             obs[idx] = self._obs(fresh[idx])
             self._robot_obs = robot_fresh
             self._episode_return[idx] = 0

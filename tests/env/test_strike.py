@@ -1,0 +1,104 @@
+"""The attacker's strike action (``attacker_action="strike"``, :mod:`secenv.env.strike`)."""
+
+import numpy as np
+import pytest
+
+from secenv.env.attacker import AttackerEnv, AttackerVecEnv
+from secenv.env.batched import BatchedEnv
+from secenv.env.strike import HANDED_BACK, STRIKING, WAITING, StrikeAction
+from secenv.errors import ConfigError
+from secenv.geometry.vectors import norm2
+
+PLAN = "thesis_4_5_1_admm_unsecured"  # robot_3_1's only undetected strike starts at step 8
+
+
+def _strike_at(step: int, seeds: list[int]) -> tuple[BatchedEnv, StrikeAction, list]:
+    env = BatchedEnv(plan=PLAN, batch_size=len(seeds), compromised="robot_3_1")
+    strike = StrikeAction(env)
+    out = env.reset(seeds)
+    strike.reset()
+    trace = []
+    while not out.done.all():
+        a = np.full((len(seeds), 1), 1.0 if int(env.state.t[0]) >= step else -1.0)
+        cmd = strike(a)
+        trace.append((int(env.state.t[0]), strike.phase.copy(), cmd.copy(), env.state.pos.copy()))
+        out = env.step(None, cmd)
+    return env, strike, trace
+
+
+def test_the_default_action_is_unchanged_and_the_strike_has_one_entry():
+    assert AttackerVecEnv(2, plan=PLAN).action_space.shape == (3,)
+    assert AttackerEnv(plan=PLAN).action_space.shape == (3,)
+    assert AttackerVecEnv(2, plan=PLAN, attacker_action="strike").action_space.shape == (1,)
+    assert AttackerEnv(plan=PLAN, attacker_action="strike").action_space.shape == (1,)
+    with pytest.raises(ConfigError, match="attacker_action"):
+        AttackerVecEnv(2, plan=PLAN, attacker_action="waypoint")
+
+
+def test_the_strike_drives_at_the_nearest_forbidden_point_then_hands_the_robot_back():
+    env, strike, trace = _strike_at(8, [0, 1])
+    L = env.compiled.step_length
+    k = env.robot_ids.index("robot_3_1")
+    phases = [int(p[0]) for _, p, _, _ in trace]
+    assert phases[:8] == [WAITING] * 8 and phases[8] == STRIKING
+    assert HANDED_BACK in phases and phases[-1] == HANDED_BACK  # one strike, never again
+    first_back = phases.index(HANDED_BACK)
+    assert all(p == STRIKING for p in phases[8:first_back])
+    for t, phase, cmd, pos in trace:
+        if phase[0] != STRIKING:
+            assert np.array_equal(cmd[0], [0.0, 0.0, -1.0])  # honest: the plan's robot
+            continue
+        fo = env.core.forbidden_set.closest_offsets(pos[:1, k])[0]
+        f = fo[norm2(fo).argmin()]
+        want = f * 1.001 / L
+        want /= max(1.0, float(np.linalg.norm(want)))
+        assert cmd[0, 2] == 1.0 and np.allclose(cmd[0, :2], want), t
+    # it entered a region on the step before the hand-back, and only then
+    assert env.state.first_intrusion[0, k] == first_back - 1
+    assert strike.started_at[0] == 8
+
+
+def test_the_strikes_timing_decides_detection():
+    seeds = list(range(20))
+    env, _, _ = _strike_at(8, seeds)
+    assert env.core.outcome(env.state).undetected.all()
+    env, _, _ = _strike_at(3, seeds)
+    out = env.core.outcome(env.state)
+    assert out.detected.all() and not out.undetected.any()
+
+
+def test_no_positive_action_is_the_honest_robot():
+    env = BatchedEnv(plan=PLAN, batch_size=4)
+    ref = BatchedEnv(plan=PLAN, batch_size=4)
+    strike = StrikeAction(env)
+    env.reset([0, 1, 2, 3])
+    ref.reset([0, 1, 2, 3])
+    for _ in range(env.T):
+        env.step(None, strike(-np.ones((4, 1))))
+        ref.step(None, None)
+    assert np.array_equal(env.state.pos, ref.state.pos)
+    assert not env.core.outcome(env.state).attempted.any()
+
+
+def test_vector_and_single_envs_strike_alike_and_reset_the_strike():
+    v = AttackerVecEnv(2, plan=PLAN, seed=3, attacker_action="strike")
+    v.reset()
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(3).spawn(2)]
+    single = AttackerEnv(plan=PLAN, attacker_action="strike")
+    single.reset(seed=seeds[1])
+    for t in range(20):
+        a = np.array([[-1.0], [1.0 if t >= 5 else -1.0]])
+        _, rv, done, infos = v.step(a)
+        _, rs, *_ = single.step(a[1])
+        assert rv[1] == pytest.approx(rs)
+        if t == 5:
+            assert v.strike.phase[1] != WAITING and v.strike.phase[0] == WAITING
+    assert done.all() and infos[1]["attempted"] and not infos[0]["attempted"]
+    assert (v.strike.phase == WAITING).all()  # the autoreset started new episodes
+
+
+def test_a_plan_without_forbidden_regions_has_no_strike():
+    env = BatchedEnv(plan="thesis_4_5_1_admm_unsecured")
+    env.core.forbidden = []  # what a plan without regions gives
+    with pytest.raises(ConfigError, match="forbidden regions"):
+        StrikeAction(env)
