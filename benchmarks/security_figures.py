@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTIONS = ("audit", "deviation", "outcomes", "cells", "any-policy", "chapter6")
+SECTIONS = ("audit", "deviation", "outcomes", "cells", "any-policy", "chapter6", "generalist")
 VULNERABLE = (
     "thesis_3_4_forbidden_admm_unsecured",
     "thesis_4_5_1_admm_unsecured",
@@ -154,7 +154,174 @@ def collect_cells(args: argparse.Namespace) -> dict[str, str]:
     return out
 
 
-COLLECTORS = {"audit": collect_audit, "outcomes": collect_outcomes, "cells": collect_cells}
+def _tree() -> Path:
+    import secenv
+
+    return Path(secenv.__file__).resolve().parents[1]
+
+
+def _episodes(env: Any, policy: Any, seeds: range) -> None:
+    """Run ``env`` to the horizon on ``seeds`` with the attacker ``policy`` (``obs ->
+    actions``): the evaluation's rollout where the tree has one that takes an env
+    (:func:`secenv.evaluate.rollout.rollout`), else the loop such trees ran."""
+    try:
+        from secenv.evaluate.rollout import rollout
+    except ImportError:  # trees before issue 36 item 3
+        out = env.reset(list(seeds))
+        while not out.done.all():
+            out = env.step(None, policy(out.attacker_obs))
+        return
+    rollout(env, policy, seeds, mission=False)
+
+
+def collect_deviation(args: argparse.Namespace) -> dict[str, str]:
+    """The white-box deviation attacker (static windows left to the oracle, as
+    :mod:`baselines.defenders.runtime_security` combines them; ``bold``: it attacks every
+    deviation) with the deviation certificate on and off."""
+    from baselines.attackers import OracleAttacker
+    from baselines.attackers.deviation import DeviationAttacker
+    from secenv.env import BatchedEnv
+    from secenv.worlds import random_world
+
+    shipped = _shipped()
+    plans = {n: p for n, p in shipped.items() if p.scenario.tasks is not None}
+    plans["random_world(4)"] = random_world(4)
+    out = {}
+    seeds = range(args.episodes)
+    for name, plan in plans.items():
+        oracle = OracleAttacker(plan)
+        for cert in (True, False):
+            for bold in (False, True):
+                env = BatchedEnv(plan=plan, batch_size=len(seeds), deviation_certificate=cert)
+                dev = DeviationAttacker(env, bold=bold)
+
+                def act(obs: np.ndarray, dev: Any = dev, oracle: Any = oracle) -> np.ndarray:
+                    a = dev()
+                    static = np.asarray(oracle(obs), dtype=np.float64)
+                    a[a[:, 2] <= 0] = static[a[:, 2] <= 0]
+                    return a
+
+                _episodes(env, act, seeds)
+                st, core = env.state, env.core
+                und = core.undetected_intrusion(st)
+                det = core.detected(st, env.engaged)
+                intr = (st.first_intrusion >= 0).any(axis=1)
+                devs = sum(len(d) for d in st.deviations)
+                per = digest([und.astype(int), det.astype(int), intr.astype(int)])
+                on = "on" if cert else "off"
+                out[f"{name} / certificate {on} / {'bold' if bold else 'deviation'}"] = (
+                    f"undetected {int(und.sum())}, detected {int(det.sum())}, attempted "
+                    f"{int(env.engaged.sum())}, intrusions {int(intr.sum())}, deviations {devs}, "
+                    f"per-episode sha {per}"
+                )
+    return out
+
+
+def collect_any_policy(args: argparse.Namespace) -> dict[str, str]:
+    """The tree's own :mod:`benchmarks.any_policy` cells, seeds as its ``sweep`` draws them."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "any_policy", _tree() / "benchmarks/any_policy.py"
+    )
+    assert spec is not None and spec.loader is not None
+    ap = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ap)
+    shipped = _shipped()
+    cells = [(n, shipped[n], "rejoin") for n in SECURE]
+    cells.append(("thesis_6_6_admm", shipped["thesis_6_6_admm"], "euclidean"))
+    out = {}
+    for k, (name, plan, barrier) in enumerate(cells):
+        for mode in ap.MODES:
+            for j, policy in enumerate(ap.POLICIES):
+                r = ap.run_cell(plan, name, mode, policy, args.sweep, barrier, 1000 * k + 10 * j)
+                out[f"{name} / {barrier} / {mode} / {policy}"] = (
+                    f"episodes {r.episodes}, with alarms {r.alarm_episodes}, alarms {r.alarms}, "
+                    f"intrusions {r.intrusions}, fallback steps {r.fallback_steps}"
+                )
+    return out
+
+
+def collect_chapter6(args: argparse.Namespace) -> dict[str, str]:
+    """The rows of the two Chapter 6 studies at a small size: 4 honest episodes per
+    false-alarm row, ``min(episodes, 32)`` attacked episodes per row, 2 generated worlds."""
+    from baselines.defenders import experiments, runtime_security
+
+    n = min(args.episodes, 32)
+    tables = {
+        "runtime_security honest": lambda _: runtime_security.honest_table(4),
+        "runtime_security attack": lambda _: runtime_security.attack_table(n, 2),
+        "experiments sec_6_6": experiments.sec_6_6,
+        "experiments security": lambda out: experiments.security(out, n),
+    }
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, table in tables.items():
+            lines = [ln for ln in table(Path(tmp)) if ln.startswith(("|", "Plan", "**"))]
+            for k, line in enumerate(lines):
+                rows[f"{name} {k:03d}"] = line
+    return rows
+
+
+def collect_generalist(args: argparse.Namespace) -> dict[str, str]:
+    """The red-team table (:func:`baselines.attackers.generalist.evaluate_held_out`, certificate
+    on and off) of the checkpoint ``--generalist RUN`` on the first ``--held-out`` plans of the
+    tasks family's held-out split (seeds 5000 on; the run's ``plans`` cache, so both trees
+    read the same plan files), ``--episodes`` episodes per plan."""
+    from baselines.attackers import generalist as g
+
+    run = Path(args.generalist).resolve()
+    plans = g.plan_set("secured", g.SEEDS["tasks"]["held_out"][1][1], args.held_out, run / "plans")
+    rows = g.evaluate_held_out(run, plans, args.episodes, (False, True))
+    out = {}
+    keys = ("generalist", "generalist_detected", "prior", "oracle", "deviation_attacker", "where")
+    for plan, r in zip([p for p in plans for _ in (0, 1)], rows, strict=True):
+        cert = "on" if r["certificate"] else "off"
+        values = ", ".join(f"{k} {json.dumps(r.get(k, '(absent)'), sort_keys=True)}" for k in keys)
+        out[f"{r['plan']} ({plan.digest()[:8]}) / certificate {cert}"] = values
+    for cert in (False, True):
+        mine = [r for r in rows if r["certificate"] == cert]
+        total = {k: round(sum(r[k] for r in mine) * args.episodes) for k in keys[:-1]}
+        out[f"total / certificate {'on' if cert else 'off'}"] = json.dumps(total, sort_keys=True)
+    return out
+
+
+def train_generalist(run: Path, timesteps: int) -> None:
+    """A short red-team generalist on this tree (tasks family, certificate off, as in
+    ``docs/results/generalist.md`` but 20 training plans, 4 validation plans of 32 episodes,
+    a checkpoint every ``timesteps / 2`` steps, one torch thread)."""
+    from baselines.attackers.generalist import GeneralistConfig
+    from baselines.attackers.generalist import train_generalist as train
+
+    cfg = GeneralistConfig(
+        timesteps=timesteps,
+        family="tasks",
+        deviation_certificate=False,
+        train_vulnerable=0,
+        train_secured=20,
+        validation_plans=4,
+        validation_episodes=32,
+        checkpoint_every=max(1, timesteps // 2),
+        torch_threads=1,
+    )
+    start = time.perf_counter()
+    train(cfg, run, run / "plans", progress=False)
+    meta = json.loads((run / "generalist.json").read_text())
+    print(
+        f"trained {timesteps} steps in {time.perf_counter() - start:.0f} s "
+        f"(learning {meta['train_seconds']:.0f} s); kept {meta['selected']}"
+    )
+
+
+COLLECTORS = {
+    "audit": collect_audit,
+    "deviation": collect_deviation,
+    "outcomes": collect_outcomes,
+    "cells": collect_cells,
+    "any-policy": collect_any_policy,
+    "chapter6": collect_chapter6,
+    "generalist": collect_generalist,
+}
 
 
 # --- the comparison ------------------------------------------------------------------------
@@ -164,6 +331,9 @@ def run_tree(tree: Path, section: str, args: argparse.Namespace) -> tuple[dict[s
     """This file's collector ``section`` in a subprocess importing ``tree``'s secenv."""
     argv = [sys.executable, str(Path(__file__).resolve()), "--collect", section]
     argv += ["--episodes", str(args.episodes), "--sweep", str(args.sweep)]
+    if args.generalist:
+        argv += ["--generalist", str(Path(args.generalist).resolve())]
+        argv += ["--held-out", str(args.held_out)]
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
@@ -212,8 +382,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", choices=SECTIONS, help="these sections only")
     ap.add_argument("--episodes", type=int, default=64, help="episodes per attacked row")
     ap.add_argument("--sweep", type=int, default=20, help="episodes per any-policy cell")
+    ap.add_argument("--generalist", type=Path, help="a generalist run folder (its model.zip)")
+    ap.add_argument("--held-out", type=int, default=10, help="held-out plans of the red team")
+    ap.add_argument(
+        "--train-generalist",
+        type=int,
+        metavar="STEPS",
+        help="train a short red-team generalist into --generalist on this tree, then stop",
+    )
     ap.add_argument("--collect", choices=SECTIONS, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.train_generalist:
+        if not args.generalist:
+            ap.error("--train-generalist needs --generalist RUN")
+        train_generalist(args.generalist, args.train_generalist)
+        return 0
     if args.collect:
         import secenv
 
@@ -236,6 +419,9 @@ def main(argv: list[str] | None = None) -> int:
         trees.append(("before", before))
     total = 0
     for section in args.only or SECTIONS:
+        if section == "generalist" and not args.generalist:
+            print("[generalist] skipped: no --generalist RUN")
+            continue
         if section in COLLECTORS:
             total += compare(section, trees, args)
     if args.before:

@@ -173,3 +173,24 @@ def test_report_draws_an_example_episode_per_cell(tmp_path):
     header = (tmp_path / "matrix.csv").read_text().splitlines()[0]
     assert "example" not in header and header.startswith("plan,attacker,episodes")
     assert not list(tmp_path.rglob("*.tmp*"))
+
+
+def test_rollout_hands_every_step_output_to_on_step():
+    """``rollout(on_step=...)`` (what the Chapter 6 studies count alarms by kind with) sees
+    each step once, the last one done, and the same alarms the episodes keep."""
+    from secenv.env import BatchedEnv
+    from secenv.evaluate.rollout import rollout
+
+    env = BatchedEnv(plan=UNSECURED, batch_size=3)
+    seen = []
+    runs = rollout(env, BoldAttacker(UNSECURED), range(3), mission=False, on_step=seen.append)
+    assert len(seen) == UNSECURED.scenario.horizon
+    assert seen[-1].done.all() and not any(out.done.any() for out in seen[:-1])
+    for ep in runs.examples:
+        mine = [
+            (a.t, env.robot_ids.index(a.robot))
+            for o in seen
+            for a in o.alarms
+            if a.batch == ep.seed
+        ]
+        assert list(ep.alarms) == mine and mine  # the bold attacker is caught

@@ -25,10 +25,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from baselines.attackers import OracleAttacker
+from baselines.attackers import HonestAttacker, OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
 from secenv.defenders.eligibility import eligibility
-from secenv.env import BatchedEnv
+from secenv.env import BatchedEnv, StepOutput
+from secenv.evaluate.rollout import rollout
 from secenv.outputs import atomic_write_text, save_figure
 from secenv.plan import Plan, load_plan
 from secenv.runtime import DeviationTable
@@ -58,17 +59,13 @@ def with_spares(plan: Plan, team: int, robots: int, tasks: dict) -> Plan:
     return Plan.from_simple(sc, plan.trajectories, co, metadata=meta).validate()
 
 
-def run_episode(plan: Plan, seed: int = 0) -> tuple[BatchedEnv, np.ndarray, list]:
-    """One honest episode with the default defender: env, positions ``(T+1, N, 2)``, alarms."""
+def run_episode(plan: Plan, seed: int = 0) -> tuple[BatchedEnv, np.ndarray, tuple]:
+    """One honest episode with the default defender, through the evaluation's rollout
+    (:func:`secenv.evaluate.rollout.rollout`): env, positions ``(T+1, N, 2)``, alarms
+    ``(step, robot index)``."""
     env = BatchedEnv(plan=plan, batch_size=1)
-    out = env.reset([seed])
-    pos = [env.state.pos[0].copy()]
-    alarms = []
-    while not out.done.all():
-        out = env.step(None, None)
-        pos.append(env.state.pos[0].copy())
-        alarms += out.alarms
-    return env, np.stack(pos), alarms
+    episode = rollout(env, HonestAttacker(plan), [seed], mission=False).examples[0]
+    return env, episode.positions, episode.alarms
 
 
 def snapshot(ax, plan: Plan, env: BatchedEnv, pos: np.ndarray, t: int) -> None:
@@ -199,19 +196,22 @@ def security(out: Path, episodes: int) -> list[str]:
     cases += [(rid, True) for rid in plan.robot_ids if plan.robot(rid).team == 1]
     for rid, bold in cases:
         env = BatchedEnv(plan=plan, batch_size=episodes, compromised=rid)
-        res = env.reset(list(range(episodes)))
         dev = DeviationAttacker(env, bold=bold)
         alarmed = np.zeros(episodes, dtype=bool)
-        tried = np.zeros(episodes, dtype=bool)
-        while not res.done.all():
-            act = dev()
-            static = np.asarray(oracle(res.attacker_obs), dtype=np.float64)
-            use_static = act[:, 2] <= 0
-            act[use_static] = static[use_static]
-            tried |= act[:, 2] > 0
-            res = env.step(None, act)
-            for a in res.alarms:
-                alarmed[a.batch] = True
+        tried = np.zeros(episodes, dtype=bool)  # asked to drive (also where the env ignores it)
+
+        def act(obs: np.ndarray, dev: DeviationAttacker = dev, tried: np.ndarray = tried):
+            a = dev()
+            static = np.asarray(oracle(obs), dtype=np.float64)
+            use_static = a[:, 2] <= 0
+            a[use_static] = static[use_static]
+            tried |= a[:, 2] > 0
+            return a
+
+        def count(out: StepOutput, alarmed: np.ndarray = alarmed) -> None:
+            alarmed[[a.batch for a in out.alarms]] = True
+
+        rollout(env, act, range(episodes), mission=False, on_step=count)
         decisions = env.defender.decisions
         mine = sum(d.robot == rid for d in decisions)
         served = (env.state.tasks.status == SERVED).sum() / episodes

@@ -30,10 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.attackers import BoldAttacker, OracleAttacker
+from baselines.attackers import BoldAttacker, HonestAttacker, OracleAttacker
 from baselines.attackers.deviation import DeviationAttacker
 from baselines.defenders.experiments import with_spares
-from secenv.env import BatchedEnv
+from secenv.env import BatchedEnv, StepOutput
+from secenv.evaluate.rollout import rollout
 from secenv.outputs import atomic_write_text
 from secenv.plan import Plan, load_plan
 from secenv.scenario import CONFIG_DIR, ScriptedTasks
@@ -88,15 +89,20 @@ def task_variants(plan: Plan) -> dict[str, dict]:
 
 
 def _episodes(env: BatchedEnv, n: int, attacker=None) -> tuple[BatchedEnv, Counter, np.ndarray]:
-    out = env.reset(list(range(n)))
+    """Episodes of seeds ``0 .. n-1`` through the evaluation's rollout
+    (:func:`secenv.evaluate.rollout.rollout`; ``attacker`` an ``obs -> actions`` policy, none:
+    the honest attacker): the env after them, the alarms by kind, and which episodes raised
+    one."""
     kinds: Counter = Counter()
     alarmed = np.zeros(n, dtype=bool)
-    while not out.done.all():
-        act = None if attacker is None else attacker(out)
-        out = env.step(None, act)
+
+    def count(out: StepOutput) -> None:
         for a in out.alarms:
             kinds[a.kind] += 1
             alarmed[a.batch] = True
+
+    policy = HonestAttacker(env.plan) if attacker is None else attacker
+    rollout(env, policy, range(n), mission=False, on_step=count)
     return env, kinds, alarmed
 
 
@@ -132,15 +138,15 @@ def _attackers(plan: Plan) -> dict:
     oracle = OracleAttacker(plan)
 
     def oracle_only(env):
-        return lambda out: oracle(out.attacker_obs)
+        return oracle
 
     def deviation(bold: bool):
         def make(env):
             dev = DeviationAttacker(env, bold=bold)
 
-            def act(out):
+            def act(obs):
                 a = dev()
-                static = np.asarray(oracle(out.attacker_obs), dtype=np.float64)
+                static = np.asarray(oracle(obs), dtype=np.float64)
                 idle = a[:, 2] <= 0
                 a[idle] = static[idle]
                 return a
@@ -150,8 +156,7 @@ def _attackers(plan: Plan) -> dict:
         return make
 
     def bold(env):
-        b = BoldAttacker(plan)
-        return lambda out: b(out.attacker_obs)
+        return BoldAttacker(plan)
 
     return {
         "oracle": oracle_only,

@@ -3,7 +3,7 @@ the per-episode outcomes the metrics are computed from."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.contracts import RobotsPolicy, as_attacker_policy, as_robots_policy
-from secenv.env.batched import BatchedEnv
+from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.mapping import InformationField, softmin
 from secenv.plan import Plan
 from secenv.runtime import Deviation
@@ -115,13 +115,15 @@ def rollout(
     robots: RobotsPolicy | None = None,
     *,
     mission: bool = True,
+    on_step: Callable[[StepOutput], None] | None = None,
 ) -> Runs:
     """The episode loop every evaluation, validation and benchmark of attackers runs: reset
     ``env`` (``len(seeds)`` entries) to ``seeds``, step the attacker ``policy`` (and
     ``robots``, as in :func:`run_batch`) to the horizon, and read the outcome the core defines
     (:meth:`secenv.sim.core.SimCore.outcome`). The env's state stays for the caller to read.
     ``mission=False`` skips the information-field metrics (``info_softmin`` and ``info_min``
-    are NaN): rates only."""
+    are NaN): rates only. ``on_step`` is called with every step's output (a study that counts
+    what :class:`Runs` does not hold, alarms by kind for instance)."""
     plan = env.plan
     policy = as_attacker_policy(policy)
     robots = as_robots_policy(robots, plan)
@@ -144,6 +146,8 @@ def rollout(
         positions.append(st.pos.copy())
         alarms += [(a.batch, a.t, env.robot_ids.index(a.robot)) for a in out.alarms]
         served += out.served.sum(axis=1) if out.served is not None else 0.0
+        if on_step is not None:
+            on_step(out)
         if out.done.all():
             break
     outcome = env.core.outcome(st)
