@@ -194,6 +194,20 @@ class DeviationRequest:
 
 
 @dataclass
+class EscortRequest(DeviationRequest):
+    """A defender asks that team-mates ``robot`` and ``verifier`` of batch entry ``entry``
+    leave their routes together now as an escort pair (each the other's verifier at every
+    step), on the tracks ``track_robot`` and ``track_verifier`` (positions at the steps
+    ``now..regroup``). The environment applies it with
+    :meth:`secenv.sim.core.SimCore.escort` (certified again there, :func:`secenv.runtime.
+    escort_problems`) and sets :attr:`granted`; refused, both robots get their tracking
+    commands back."""
+
+    track_robot: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    track_verifier: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+
+
+@dataclass
 class DefenderCommands:
     """A defender's step: the robots' commands ``(B, N, 2)`` in ``[-1, 1]`` and its deviation
     requests (a robot sent away gets its command towards the task here)."""

@@ -172,11 +172,20 @@ def _assign_backup(plan: Any) -> Any:
     return AssignmentDefender(plan, backup=True)
 
 
+def _assign_escort(plan: Any) -> Any:
+    """The baseline with escort pairs: a team of two sends both robots to a task, each the
+    other's verifier at every step (secenv.defenders.policy, secenv.runtime.Escort)."""
+    from secenv.defenders.policy import AssignmentDefender
+
+    return AssignmentDefender(plan, escort=True)
+
+
 defenders.register("track", _track)
 defenders.register("assign", _assign)
 defenders.register("assign-unconfirmed", _assign_unconfirmed)
 defenders.register("assign-backup", _assign_backup)
 defenders.register("assign-latest", _assign_latest)
+defenders.register("assign-escort", _assign_escort)
 
 for _name, _term in (
     ("tasks-served", "TasksServed"),

@@ -66,7 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.chain import Attack, Chain, Status, best_attack, region_margins, window_status
-from secenv.plan import Plan, accepted
+from secenv.plan import CHECK_TOL, Plan, accepted
 
 Array = NDArray[np.float64]
 
@@ -630,3 +630,145 @@ class DeviationTable:
                 if limit is not None and len(out) >= limit:
                     break
         return out
+
+
+# --- escort pairs ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Escort:
+    """Robots ``a`` and ``b``, team-mates, leave their routes together at step ``depart`` and are
+    back at ``regroup``, driving the tracks ``track_a`` and ``track_b`` (their positions at the
+    steps ``depart..regroup``, ``(regroup - depart + 1, 2)`` each).
+
+    The security model (:func:`escort_problems` certifies it). Each checks the other at the
+    departure, at **every** step of the excursion and at the regroup: within ``d_max``. With at
+    most one compromised robot, one of the two, say ``i``, is honest: it drives its track (the
+    defender's command, exactly: the track is drivable and clear of obstacles) and its checks
+    of the other, ``j``, are true. So at every step ``t`` of ``depart..regroup`` the compromised
+    ``j`` is within ``d_max`` of ``track_i(t)``, and between two steps it moves at most one step
+    length: the segment it sweeps lies in the reachable region of the one-step window
+    ``B(track_i(t), d) -> B(track_i(t+1), d)``. A forbidden region that no such window, nor the
+    window from ``j``'s last passed check to the departure nor the regroup to ``j``'s next
+    planned event, can reach is never entered without an alarm. Whichever of the two is
+    compromised, so both directions are certified. An honest robot's own track lies within
+    ``d_max`` of its partner's (checked), so it sits in the same windows and is clear too.
+    """
+
+    a: str
+    b: str
+    depart: int
+    regroup: int
+    track_a: Array
+    track_b: Array
+
+    def deviations(self) -> tuple[Deviation, Deviation]:
+        """The two robots' deviations as the realized chains record them: each checked out and
+        back by the other (their departure and regroup disks are those of a deviation; the
+        per-step checks between only shrink the reachable region, so a later certificate that
+        reads them as plain deviations is conservative)."""
+        return (
+            Deviation(self.a, self.depart, self.regroup, self.b),
+            Deviation(self.b, self.depart, self.regroup, self.a),
+        )
+
+
+def escort_owes(rules: DeviationRules, i: int, partner: int, t_d: int, t_r: int) -> list[str]:
+    """Checks robot ``i`` owes a robot other than ``partner`` strictly between ``t_d`` and
+    ``t_r`` (its partner's own events there are suspended: the partner is away too)."""
+    ids = rules.robot_ids
+    return [
+        f"{ids[i]} must verify {r} at t={k} while away"
+        for k, r in rules.owed_to[i]
+        if t_d < k < t_r and r != ids[partner]
+    ]
+
+
+def escort_problems(
+    table: DeviationTable,
+    a: int,
+    b: int,
+    t_d: int,
+    t_r: int,
+    track_a: Array,
+    track_b: Array,
+    history: Sequence[Deviation] = (),
+) -> list[str]:
+    """Why the escort of robots ``a`` and ``b`` from ``t_d`` to ``t_r`` on these tracks is not
+    certified (empty: certified; :class:`Escort` states the model).
+
+    Rules whatever the geometry: two different robots of one team, ``0 <= t_d < t_r <= T``,
+    neither owing a check to a third robot while away, tracks of ``t_r - t_d + 1`` positions
+    at most one step length apart, within ``d_max`` of each other at every step (an honest
+    pair passes every check), each ending at its robot's planned position (its planned events
+    at ``t_r`` and after pass). Geometry, for each robot ``j`` that is attackable with partner
+    ``i``: ``j`` is clean (every planned window safe by stage 1; otherwise refused, not sent
+    to the chain program), and by stage 1 with the accepted radius ``d_max + CHECK_TOL``:
+    ``j``'s last passed check (planned, or the regroup of its latest deviation in
+    ``history``) -> ``B(track_i(t_d), d)``; every ``B(track_i(t), d) -> B(track_i(t+1), d)``
+    with one step's budget; ``B(track_i(t_r), d)`` -> ``j``'s next planned event.
+    """
+    rules, T, L = table.rules, table.horizon, table.step
+    ids = rules.robot_ids
+    out: list[str] = []
+    if a == b or rules.team[a] != rules.team[b]:
+        out.append("an escort pair is two different robots of one team")
+    if not 0 <= t_d < t_r <= T:
+        return [*out, f"regroup step {t_r} must lie in ({t_d}, {T}] (0 <= depart < regroup)"]
+    n = t_r - t_d + 1
+    tracks = {a: np.asarray(track_a, dtype=np.float64), b: np.asarray(track_b, dtype=np.float64)}
+    for i, tr in tracks.items():
+        if tr.shape != (n, 2):
+            return [*out, f"the track of {ids[i]} must hold {n} positions, got {tr.shape}"]
+        if np.any(np.linalg.norm(np.diff(tr, axis=0), axis=1) > L * (1 + 1e-9)):
+            out.append(f"the track of {ids[i]} is faster than one step length per step")
+        if np.linalg.norm(tr[-1] - table.positions[i, t_r]) > CHECK_TOL:
+            out.append(f"the track of {ids[i]} does not end at its planned position at {t_r}")
+    if out:
+        return out
+    out += escort_owes(rules, a, b, t_d, t_r) + escort_owes(rules, b, a, t_d, t_r)
+    gap = np.linalg.norm(tracks[a] - tracks[b], axis=1)
+    if np.any(gap > table.d_max):
+        k = int(np.argmax(gap))
+        out.append(f"the tracks are {gap[k]:.3f} m apart at t={t_d + k} (> d_max)")
+    if out or not table.polys or not table.certificate:
+        return out
+    d = table.r_check
+    for j, i in ((a, b), (b, a)):
+        if not table.attackable[j]:
+            continue
+        if not table.clean[j]:
+            out.append(f"{ids[j]} has planned windows stage 1 cannot prove (not clean)")
+            continue
+        pi = tracks[i]
+        lt, lc, lr = (x[t_d] for x in table._last[j])
+        last = max((h for h in history if h.robot == ids[j]), key=lambda h: h.regroup, default=None)
+        if last is not None and last.regroup > lt:
+            lt, lr = last.regroup, d
+            lc = table.positions[ids.index(last.verifier), last.regroup]
+        c1, r1, c2, budget = [pi[:-1]], [np.full(n - 1, d)], [pi[1:]], [np.full(n - 1, L)]
+        if lt >= 0:  # (a): the last passed check -> the departure
+            c1.append(np.asarray(lc)[None])
+            r1.append(np.array([lr]))
+            c2.append(pi[:1])
+            budget.append(np.array([L * (t_d - lt)]))
+        r2 = [np.full(len(x), d) for x in c2]
+        nxt = next((e for e in table.plan.robot(ids[j]).events if e.t >= t_r), None)
+        if nxt is not None:  # (c): the regroup -> the next planned event
+            c, rad = table.plan.disk(ids[j], nxt)
+            c1.append(pi[-1:])
+            r1.append(np.array([d]))
+            c2.append(np.asarray(c, dtype=np.float64)[None])
+            r2.append(np.array([accepted(rad)], dtype=np.float64))
+            budget.append(np.array([L * (nxt.t - t_r)]))
+        m = table._margins(
+            np.concatenate(c1),
+            np.concatenate(r1),
+            np.concatenate(c2),
+            np.concatenate(r2),
+            np.concatenate(budget),
+        )
+        if np.any(m <= 0.0):
+            out.append(
+                f"{ids[j]} escorted by {ids[i]}: a window reaches a forbidden region "
+                f"(stage-1 margin {float(m.min()):.3f} m)"
+            )
+    return out

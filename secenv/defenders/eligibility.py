@@ -424,3 +424,85 @@ def eligibility(
         return max(ok, key=lambda e: e.t_regroup)
     with_step = [e for e in out if e.t_regroup >= 0]
     return with_step[0] if with_step else out[0]
+
+
+def pair_visit(
+    starts: ArrayLike,
+    task: ArrayLike,
+    radius: float,
+    backs: ArrayLike,
+    t_depart: int,
+    t_regroup: int,
+    step_length: float,
+    obstacles: Sequence[Any] = (),
+    bounds: ArrayLike | None = None,
+    latest: int | None = None,
+) -> tuple[Route, Route] | None:
+    """The earliest step-driven visit of the task disk by an escort pair, or ``None``: two
+    routes (:class:`Route`) from ``starts[k]`` at ``t_depart`` through one point ``x`` of the
+    disk, both there at one step ``t_a``, back to ``backs[k]`` at ``t_regroup``.
+
+    As :func:`visit_route` with five disks per arrival step (the task disk, each start's and
+    each back point's reach), whose nonempty intersection holds one of their centres or of
+    their pairwise boundary points. Two constant-speed legs that end (or start) at the same
+    point at the same step are closest there: their gap shrinks linearly from
+    ``|starts[0] - starts[1]|`` to 0 and grows linearly to ``|backs[0] - backs[1]|``, so a
+    pair within ``d_max`` at both ends is within it at every step of the visit."""
+    s = np.asarray(starts, dtype=np.float64).reshape(2, 2)
+    c = np.asarray(task, dtype=np.float64)
+    b = np.asarray(backs, dtype=np.float64).reshape(2, 2)
+    n = int(t_regroup) - int(t_depart)
+    if n < 1:
+        return None
+    k = np.arange(1, n + 1, dtype=np.float64)
+    if latest is not None:
+        k = k[: max(0, int(latest) - int(t_depart))]
+    if not len(k):
+        return None
+    eps = ROUTE_SLACK
+    centres = np.broadcast_to(np.stack([c, s[0], s[1], b[0], b[1]]), (len(k), 5, 2))
+    go = np.maximum(step_length * k - eps, 0.0)
+    back = np.maximum(step_length * (n - k) - eps, 0.0)
+    radii = np.stack([np.full(len(k), max(float(radius) - eps, 0.0)), go, go, back, back], axis=1)
+    cand = [centres]
+    for i in range(5):
+        for j in range(i + 1, 5):
+            cand.append(_circle_points(centres[:, i], radii[:, i], centres[:, j], radii[:, j]))
+    pts = np.concatenate(cand, axis=1)  # (n, 25, 2)
+    dist = np.linalg.norm(pts[:, :, None, :] - centres[:, None, :, :], axis=-1)
+    fits = np.all(dist <= radii[:, None, :] + 1e-12, axis=-1) & np.isfinite(pts[..., 0])
+    if bounds is not None:
+        lo, hi = np.asarray(bounds, dtype=np.float64)
+        fits &= np.all((pts >= lo) & (pts <= hi), axis=-1)
+    for row, col in zip(*np.nonzero(fits), strict=True):
+        x = pts[row, col]
+        if obstacles and not all(_triangle_clear(s[q], x, b[q], obstacles) for q in (0, 1)):
+            continue
+        t_a = int(t_depart) + int(row) + 1
+        return tuple(  # type: ignore[return-value]
+            Route(
+                (float(s[q, 0]), float(s[q, 1])),
+                (float(x[0]), float(x[1])),
+                (float(b[q, 0]), float(b[q, 1])),
+                int(t_depart),
+                t_a,
+                int(t_regroup),
+            )
+            for q in (0, 1)
+        )
+    return None
+
+
+def route_track(route: Route) -> Array:
+    """The positions ``(t_regroup - t_depart + 1, 2)`` of a :class:`Route` at its steps, as
+    :meth:`Route.command` drives it (constant speed on each leg)."""
+    s, x, b = (np.asarray(p, dtype=np.float64) for p in (route.start, route.point, route.back))
+    t = np.arange(route.t_depart, route.t_regroup + 1, dtype=np.float64)
+    go = (t - route.t_depart) / max(route.t_arrive - route.t_depart, 1)
+    ret = (t - route.t_arrive) / max(route.t_regroup - route.t_arrive, 1)
+    out = np.where(
+        (t <= route.t_arrive)[:, None],
+        s + np.clip(go, 0, 1)[:, None] * (x - s),
+        x + np.clip(ret, 0, 1)[:, None] * (b - x),
+    )
+    return out

@@ -74,11 +74,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import DefenderCommands, DeviationRequest
+from secenv.contracts import DefenderCommands, DeviationRequest, EscortRequest
 from secenv.defenders.assignment import assign, square_problem
-from secenv.defenders.eligibility import Eligibility, Route, robot_eligibility, visit_route
+from secenv.defenders.eligibility import (
+    Eligibility,
+    Route,
+    pair_visit,
+    robot_eligibility,
+    route_track,
+    visit_route,
+)
 from secenv.plan import Plan
-from secenv.runtime import Deviation, DeviationTable
+from secenv.runtime import Deviation, DeviationTable, escort_owes, escort_problems
 from secenv.sim.core import SimCore, SimState
 from secenv.sim.tasks import TaskState
 
@@ -120,6 +127,8 @@ class AssignmentDefender:
     backup: bool = False
     #: regroup at the earliest certified step the visit allows, not the latest (module docstring)
     earliest: bool = True
+    #: a team of two sends both robots to a task as an escort pair (module docstring)
+    escort: bool = False
     #: the assignments requested since the last :meth:`reset` (the newest 100,000)
     requested: deque[Decision] = field(default_factory=lambda: deque(maxlen=100_000))
 
@@ -203,6 +212,12 @@ class AssignmentDefender:
         free = mem[state.regroup_at[b, mem] < 0]  # on their routes now
         if len(free) < 2:
             return
+        if (
+            self.escort
+            and len(mem) == 2
+            and self._escort_step(core, state, b, t, p, taken, u, requests)
+        ):
+            return
         _, checking = core.busy(state, b)
         rules = core.compiled.deviation
         history = {
@@ -272,6 +287,88 @@ class AssignmentDefender:
                     core, state, b, t, p, j, m, staying, history, res.iterations, sent, u, requests
                 ):
                     break
+
+    def _escort_step(
+        self,
+        core: SimCore,
+        state: SimState,
+        b: int,
+        t: int,
+        p: int,
+        taken: set[tuple[int, int]],
+        u: Array,
+        requests: list[DeviationRequest],
+    ) -> bool:
+        """Send the two robots of team ``p`` (both on their routes) to an open task as an escort
+        pair (:meth:`secenv.sim.core.SimCore.escort`): the task nearest to the pair that has a
+        certified escort, at the earliest regroup step from which the pair can visit it.
+        ``False`` when none has one (the single-robot assignment then runs)."""
+        tasks, table = state.tasks, core.deviation_table
+        rules = core.compiled.deviation
+        ra, rb = (int(x) for x in self.members[p])
+        if not (rules.together[ra, rb, t] and t < core.horizon):
+            return False
+        ids = self.ids
+        history = [d for d in state.deviations[b] if d.robot in (ids[ra], ids[rb])]
+        comp = int(state.compromised[b]) if state.engaged[b] else -1
+        here = np.stack([core.reference[r, t] if r == comp else state.pos[b, r] for r in (ra, rb)])
+        if float(np.linalg.norm(here[0] - here[1])) > core.scenario.d_max:
+            return False
+        mid = here.mean(axis=0)
+        open_ = [int(m) for m in np.flatnonzero(tasks.status[b] == 1) if (b, int(m)) not in taken]
+        open_.sort(key=lambda m: float(np.linalg.norm(tasks.position[b, m] - mid)))
+        L = core.step_length
+        steps = np.arange(core.horizon + 1)
+        backs = core.reference[[ra, rb]]  # (2, T+1, 2)
+        for m in open_:
+            expire = int(tasks.expire[b, m])
+            c, rad = tasks.position[b, m], float(tasks.radius[b, m])
+            reach = np.linalg.norm(here - c, axis=1) - rad  # (2,)
+            if np.any(reach > L * (expire - t)):
+                continue  # one of the two cannot be in the disk before it expires
+            # a lower bound of each visit's length, as _visit_may_fit: only these get the test
+            bound = np.maximum(
+                np.linalg.norm(backs - here[:, None], axis=-1),
+                np.linalg.norm(here - c, axis=1)[:, None]
+                + np.linalg.norm(backs - c, axis=-1)
+                - 2.0 * max(rad, 0.0),
+            ).max(axis=0)
+            fits = (bound <= L * (steps - t)) & (steps > t)
+            for t_r in np.flatnonzero(fits).tolist():
+                if escort_owes(rules, ra, rb, t, t_r) or escort_owes(rules, rb, ra, t, t_r):
+                    break  # owed to a third robot: every later regroup owes it too
+                if not rules.together[ra, rb, t_r]:
+                    continue
+                routes = pair_visit(
+                    here,
+                    tasks.position[b, m],
+                    float(tasks.radius[b, m]),
+                    core.reference[[ra, rb], t_r],
+                    t,
+                    t_r,
+                    L,
+                    self._obstacles,
+                    core.bounds,
+                    expire,
+                )
+                if routes is None:
+                    continue
+                tracks = [route_track(r) for r in routes]
+                if escort_problems(table, ra, rb, t, t_r, tracks[0], tracks[1], history):
+                    continue
+                req = EscortRequest(b, ra, t_r, rb, track_robot=tracks[0], track_verifier=tracks[1])
+                requests.append(req)
+                for r, route in zip((ra, rb), routes, strict=True):
+                    self.serving[(b, r)] = m
+                    self.routes[(b, r)] = route
+                    self.released.discard((b, r))
+                    u[b, r] = route.command(t, state.pos[b, r], L)
+                taken.add((b, m))
+                self.requested.append(
+                    Decision(b, t, p, ids[ra], m, t_r, ids[rb], 0, req, routes[0])
+                )
+                return True
+        return False
 
     def _send(
         self,

@@ -68,7 +68,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from secenv.contracts import DefenderCommands, DefenderPolicy, RewardTerm
+from secenv.contracts import DefenderCommands, DefenderPolicy, EscortRequest, RewardTerm
 from secenv.control.cbf import DeadlineFilter
 from secenv.env import rewards
 from secenv.env.actions import check_batch_action
@@ -403,10 +403,16 @@ class BatchedEnv:
         for r in out.deviations:
             if self._refused(st, r, acted):
                 r.granted = False
+            elif isinstance(r, EscortRequest):
+                r.granted = self.core.escort(
+                    st, r.entry, r.robot, r.verifier, r.track_robot, r.track_verifier
+                )
             else:
                 r.granted = self.core.deviate(st, r.entry, r.robot, r.regroup, r.verifier)
             if not r.granted:
                 u[r.entry, r.robot] = tracking[r.entry, r.robot]
+                if isinstance(r, EscortRequest):
+                    u[r.entry, r.verifier] = tracking[r.entry, r.verifier]
         return u
 
     def _refused(self, st: SimState, r: Any, acted: NDArray[np.bool_] | None) -> bool:
@@ -730,6 +736,7 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
         "depart_at",
         "regroup_at",
         "regroup_with",
+        "escort_with",
     ):
         getattr(state, name)[idx] = getattr(fresh, name)
     fresh_rows = idx.tolist()

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from secenv.plan import Plan, accepted
-from secenv.runtime import Deviation, DeviationTable
+from secenv.runtime import Deviation, DeviationTable, Escort, escort_problems
 from secenv.scenario import PoissonTasks
 from secenv.sim.compiled import compile_plan
 from secenv.sim.dynamics import move
@@ -54,6 +54,9 @@ class SimState:
     depart_at: NDArray[np.int64]  # (B, N)
     regroup_at: NDArray[np.int64]  # (B, N)
     regroup_with: NDArray[np.int64]  # (B, N)
+    #: the partner of a robot away on an escort pair (:meth:`SimCore.escort`), else -1: the
+    #: two check each other at every step of the excursion
+    escort_with: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     #: per entry, every deviation granted in the episode (the realized chains' changes)
     deviations: list[list[Deviation]] = field(default_factory=list)
     #: failed departure checks of this step, reported with the step's alarms
@@ -194,8 +197,8 @@ class SimCore:
             if comp.shape != (b,) or np.any((comp < -1) | (comp >= self.n_robots)):
                 raise ValueError(f"compromised must be {b} robot indices in [-1, {self.n_robots})")
         # the per-robot and per-entry "none" arrays, each block allocated at once
-        first_intrusion, depart_at, regroup_at, regroup_with, robot_first_alarm = np.full(
-            (5, b, self.n_robots), -1, dtype=np.int64
+        first_intrusion, depart_at, regroup_at, regroup_with, robot_first_alarm, escort_with = (
+            np.full((6, b, self.n_robots), -1, dtype=np.int64)
         )
         first_alarm, last_alarm = np.full((2, b), -1, dtype=np.int64)
         state = SimState(
@@ -213,6 +216,7 @@ class SimCore:
             depart_at=depart_at,
             regroup_at=regroup_at,
             regroup_with=regroup_with,
+            escort_with=escort_with,
             deviations=[[] for _ in range(b)],
         )
         self._monitor(state)  # the start events at t = 0
@@ -302,6 +306,52 @@ class SimCore:
         state.deviations[entry].append(Deviation(ids[robot], t, regroup, ids[verifier]))
         return True
 
+    def escort(
+        self, state: SimState, entry: int, a: int, b: int, track_a: NDArray, track_b: NDArray
+    ) -> bool:
+        """Let team-mates ``a`` and ``b`` of batch entry ``entry`` leave their routes together
+        now, on the tracks ``track_a`` and ``track_b`` (positions at the steps ``now..regroup``),
+        each checking the other at the departure, at every step of the excursion and at the
+        regroup (an *escort pair*, :class:`secenv.runtime.Escort`). ``ValueError`` for a
+        request the episode's rules refuse (either robot away or checking an away team-mate's
+        regroup) or :func:`secenv.runtime.escort_problems` cannot certify. The departure check
+        runs as in :meth:`deviate`: apart by more than ``d_max``, each honest one raises a
+        ``departure`` alarm on the other and both stay on their plans (``False``)."""
+        t = int(state.t[entry])
+        ids = self.robot_ids
+        regroup = t + len(track_a) - 1
+        away, checking = self.busy(state, entry)
+        if away[a] or away[b] or checking[a] or checking[b]:
+            raise ValueError(f"{ids[a]} and {ids[b]} must both be on their routes to escort")
+        history = [d for d in state.deviations[entry] if d.robot in (ids[a], ids[b])]
+        problems = escort_problems(
+            self.deviation_table, a, b, t, regroup, track_a, track_b, history
+        )
+        if problems:
+            raise ValueError(f"escort of {ids[a]} and {ids[b]} is not certified: {problems[0]}")
+        gap = float(np.linalg.norm(state.pos[entry, a] - state.pos[entry, b]))
+        if gap > accepted(self.scenario.d_max):
+            for r, v in ((a, b), (b, a)):
+                if v == state.compromised[entry]:
+                    continue  # a compromised verifier lies
+                state.pending.append(
+                    Alarm(entry, t, ids[r], -1, "departure", ids[v], gap, self.scenario.d_max)
+                )
+                if state.first_alarm[entry] < 0:
+                    state.first_alarm[entry] = t
+                if state.robot_first_alarm[entry, r] < 0:
+                    state.robot_first_alarm[entry, r] = t
+                state.last_alarm[entry] = max(int(state.last_alarm[entry]), t)
+            return False
+        for r, v in ((a, b), (b, a)):
+            state.depart_at[entry, r] = t
+            state.regroup_at[entry, r] = regroup
+            state.regroup_with[entry, r] = v
+            state.escort_with[entry, r] = v
+        e = Escort(ids[a], ids[b], t, regroup, np.asarray(track_a), np.asarray(track_b))
+        state.deviations[entry].extend(e.deviations())
+        return True
+
     def busy(self, state: SimState, entry: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         """``(away, checking)`` ``(N,)`` in batch entry ``entry``: the robots deviating now, and
         those that check the regroup of a robot that is away. Neither may leave; a robot away
@@ -353,6 +403,7 @@ class SimCore:
                 times = self.events.time[r, np.maximum(e, 0)]
                 window = (times > state.depart_at[b, r]) & (times < state.regroup_at[b, r])
                 fails = fails.select(~(away[b, r] & (e >= 0) & window))
+            regroup_alarms += self._escort_checks(state, away, live)
             due = away & (state.regroup_at == state.t[:, None])
             if live is not None:
                 due &= live[:, None]
@@ -375,6 +426,8 @@ class SimCore:
                     )
                 state.depart_at[bi, ri] = state.regroup_at[bi, ri] = -1
                 state.regroup_with[bi, ri] = -1
+                if state.escort_with.shape == away.shape:
+                    state.escort_with[bi, ri] = -1
         if live is not None and len(fails):
             fails = fails.select(live[fails.batch])
         if not len(fails) and not regroup_alarms:
@@ -392,6 +445,40 @@ class SimCore:
         state.first_alarm = np.where(raised & (state.first_alarm < 0), state.t, state.first_alarm)
         state.last_alarm = np.where(raised, state.t, state.last_alarm)
         return fails, departures + regroup_alarms
+
+    def _escort_checks(
+        self, state: SimState, away: NDArray[np.bool_], live: NDArray[np.bool_] | None
+    ) -> list[Alarm]:
+        """The per-step checks of escort pairs (:meth:`escort`): at every step strictly between
+        the departure and the regroup, each robot of a pair within ``d_max`` of the other, as
+        its partner reports (a compromised partner lies: it never reports a failure)."""
+        ew = state.escort_with
+        if ew.shape != away.shape:
+            return []
+        due = away & (ew >= 0) & (state.regroup_at > state.t[:, None])
+        due &= state.depart_at < state.t[:, None]
+        if live is not None:
+            due &= live[:, None]
+        out: list[Alarm] = []
+        for bi, ri in zip(*np.nonzero(due), strict=True):
+            vi = int(ew[bi, ri])
+            if vi == state.compromised[bi]:
+                continue
+            gap = float(np.linalg.norm(state.pos[bi, ri] - state.pos[bi, vi]))
+            if gap > accepted(self.scenario.d_max):
+                out.append(
+                    Alarm(
+                        int(bi),
+                        int(state.t[bi]),
+                        self.robot_ids[ri],
+                        -1,
+                        "escort",
+                        self.robot_ids[vi],
+                        gap,
+                        self.scenario.d_max,
+                    )
+                )
+        return out
 
     # --- outcome ------------------------------------------------------------------------------
     @staticmethod
