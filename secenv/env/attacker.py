@@ -42,7 +42,7 @@ from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import DEFAULT_REGIONS, RELATIVE_BOUND, RelativeView, check_view
-from secenv.env.strike import StrikeAction, attacker_action_option
+from secenv.env.strike import StrikeAction, attacker_action_option, strike_start_option
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.sim.seeding import check_seed
@@ -134,6 +134,7 @@ class AttackerEnv(gym.Env):
         _check_attacker(**options)
         kind, regions = observation_option(options)
         action_kind = attacker_action_option(options)
+        strike_start = strike_start_option(options, action_kind)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self.render_mode = render_mode
@@ -142,7 +143,7 @@ class AttackerEnv(gym.Env):
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
         #: the strike (``attacker_action="strike"``), else ``None``
-        self.strike = StrikeAction(self._env) if action_kind == "strike" else None
+        self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
         dim = 3 if self.strike is None else 1
         self.observation_space, self.action_space = _spaces(self._env, self.relative, dim)
         self._robot_obs: NDArray[np.float32] | None = None
@@ -174,7 +175,7 @@ class AttackerEnv(gym.Env):
             seed = int(self.np_random.integers(2**31))
         out = self._env.reset([seed])
         if self.strike is not None:
-            self.strike.reset()
+            self.strike.reset(seeds=[seed])
         self._robot_obs = out.robot_obs
         self._last = out
         obs = self._obs(out.attacker_obs)[0]
@@ -271,6 +272,7 @@ class AttackerVecEnv(InProcessVecEnv):
         _check_attacker(**options)
         kind, regions = observation_option(options)
         action_kind = attacker_action_option(options)
+        strike_start = strike_start_option(options, action_kind)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
@@ -279,7 +281,7 @@ class AttackerVecEnv(InProcessVecEnv):
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
         #: the strike (``attacker_action="strike"``), else ``None``
-        self.strike = StrikeAction(self._env) if action_kind == "strike" else None
+        self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
         self._action_dim = 3 if self.strike is None else 1
         obs, act = _spaces(self._env, self.relative, self._action_dim)
         super().__init__(num_envs, obs, act)
@@ -296,9 +298,10 @@ class AttackerVecEnv(InProcessVecEnv):
         return [seed] * self.num_envs
 
     def reset(self) -> NDArray[np.float32]:
-        out = self._env.reset(self._next_seeds(self.num_envs))
+        seeds = self._next_seeds(self.num_envs)
+        out = self._env.reset(seeds)
         if self.strike is not None:
-            self.strike.reset()
+            self.strike.reset(seeds=seeds)
         self._robot_obs = out.robot_obs
         self._episode_return[:] = 0
         self._episode_len[:] = 0
@@ -351,9 +354,10 @@ class AttackerVecEnv(InProcessVecEnv):
                         "l": int(self._episode_len[i]),
                     },
                 }
-            robot_fresh, fresh = self._env.reset_entries(dones, self._next_seeds(len(idx)))
+            seeds = self._next_seeds(len(idx))
+            robot_fresh, fresh = self._env.reset_entries(dones, seeds)
             if self.strike is not None:
-                self.strike.reset(dones)
+                self.strike.reset(dones, seeds)
             obs[idx] = self._obs(fresh[idx])
             self._robot_obs = robot_fresh
             self._episode_return[idx] = 0

@@ -20,6 +20,14 @@ is left to learn is the decision that detection turns on, when (and whether) to 
 policy that strikes at random starts within the window often enough for the outcome reward to
 reach it (2.1% undetected on that plan at a 10% chance per step).
 
+``strike_start="random"`` (a curriculum for training; default ``"from_time"``): the strike
+may start only from a step drawn per episode, uniformly from ``attacker.from_time`` to ``T - 1``
+(from the episode's seed); a positive action before it is ignored (the robot stays honest).
+A policy that starts out striking at a random step meets its first steps struck, so a state
+late in the episode and not yet struck (the one-step window above is at step 8) is visited
+with probability about ``2^-t``; from a random start every step is visited not yet struck. It
+is off for evaluation, so the outcome measured is the plain env's.
+
 The strike does not read the plan beyond the forbidden regions' nearest points (which the
 env's attacker observation shows too): no reachability, no later check, no chain filter or
 aim prior of :mod:`baselines.attackers`. The outcome, the reward and the defender are the
@@ -28,6 +36,7 @@ env's own.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,8 +50,13 @@ if TYPE_CHECKING:
 
 #: the values of the option ``attacker_action``
 ATTACKER_ACTIONS = ("velocity", "strike")
+#: the values of the option ``strike_start``
+STRIKE_STARTS = ("from_time", "random")
 #: the command's overshoot past the nearest forbidden point, so the step ends inside
 OVERSHOOT = 1.001
+
+#: the stream of an episode's seed the earliest strike step is drawn from
+_STREAM = 0x57121CE
 
 #: strike phases per batch entry
 WAITING, STRIKING, HANDED_BACK = 0, 1, 2
@@ -57,26 +71,56 @@ def attacker_action_option(options: dict[str, Any]) -> str:
     return str(kind)
 
 
+def strike_start_option(options: dict[str, Any], action: str) -> str:
+    """Take ``strike_start`` (``"from_time"``, default, or ``"random"``) out of ``options``;
+    only with ``attacker_action="strike"``."""
+    if "strike_start" in options and action != "strike":
+        raise ConfigError("strike_start: an option of attacker_action='strike' only")
+    start = options.pop("strike_start", "from_time")
+    if start not in STRIKE_STARTS:
+        raise ConfigError(f"strike_start must be one of {STRIKE_STARTS}, got {start!r}")
+    return str(start)
+
+
 class StrikeAction:
     """The strike (module docstring) over one :class:`~secenv.env.batched.BatchedEnv`:
     :meth:`__call__` maps the learner's ``(B, 1)`` action to the env's ``(B, 3)`` one and
     advances each entry's phase; :meth:`reset` starts entries anew (after the env's reset)."""
 
-    def __init__(self, env: BatchedEnv) -> None:
+    def __init__(self, env: BatchedEnv, start: str = "from_time") -> None:
         if not env.core.forbidden:
             raise ConfigError("attacker_action='strike' needs a plan with forbidden regions")
+        if start not in STRIKE_STARTS:
+            raise ConfigError(f"strike_start must be one of {STRIKE_STARTS}, got {start!r}")
         self.env = env
+        self.start = start
+        #: ``(B,)`` the first step each entry may strike at
+        self.earliest = np.full(env.batch_size, env.scenario.attacker.from_time, dtype=np.int64)
         #: ``(B,)`` the phase of each entry: WAITING, STRIKING or HANDED_BACK
         self.phase = np.zeros(env.batch_size, dtype=np.int8)
         #: ``(B,)`` the step each entry's strike started (-1: not yet)
         self.started_at = np.full(env.batch_size, -1, dtype=np.int64)
         self._rows = np.arange(env.batch_size)
 
-    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
-        """Every entry (``mask=None``) or those of ``mask`` back to waiting."""
+    def reset(
+        self, mask: NDArray[np.bool_] | None = None, seeds: Sequence[int | None] = ()
+    ) -> None:
+        """Every entry (``mask=None``) or those of ``mask`` back to waiting; ``seeds``, the new
+        episodes' seeds in entry order, draw the earliest strike step with
+        ``strike_start="random"`` (a ``None`` seed, or none given: a fresh draw)."""
         sel = slice(None) if mask is None else mask
         self.phase[sel] = WAITING
         self.started_at[sel] = -1
+        if self.start == "random":
+            idx = np.arange(self.env.batch_size)[sel]
+            lo, hi = self.env.scenario.attacker.from_time, self.env.T
+            seeds = list(seeds) or [None] * len(idx)
+            if len(seeds) != len(idx):
+                raise ValueError("one seed per entry to reset")
+            self.earliest[idx] = [
+                np.random.default_rng(None if s is None else [s, _STREAM]).integers(lo, hi)
+                for s in seeds
+            ]
 
     def __call__(self, action: NDArray[Any]) -> NDArray[np.float64]:
         """The env's ``[vx, vy, engage]`` ``(B, 3)`` for the strike action ``(B, 1)``."""
@@ -86,7 +130,7 @@ class StrikeAction:
         comp = np.maximum(st.compromised, 0)
         entered = has & (st.first_intrusion[rows, comp] >= 0)
         self.phase[(self.phase == STRIKING) & entered] = HANDED_BACK
-        armed = has & (st.t >= env.scenario.attacker.from_time) & (st.t < env.T)
+        armed = has & (st.t >= self.earliest) & (st.t < env.T)
         start = (self.phase == WAITING) & (a > 0.0) & armed
         self.phase[start] = STRIKING
         self.started_at[start] = st.t[start]

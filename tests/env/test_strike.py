@@ -102,3 +102,32 @@ def test_a_plan_without_forbidden_regions_has_no_strike():
     env.core.forbidden = []  # what a plan without regions gives
     with pytest.raises(ConfigError, match="forbidden regions"):
         StrikeAction(env)
+
+
+def test_a_random_strike_start_ignores_earlier_actions_and_is_drawn_from_the_seed():
+    seeds = list(range(40))
+    env = BatchedEnv(plan=PLAN, batch_size=len(seeds))
+    strike = StrikeAction(env, "random")
+    env.reset(seeds)
+    strike.reset(seeds=seeds)
+    earliest = strike.earliest.copy()
+    assert ((earliest >= 0) & (earliest < env.T)).all() and len(set(earliest)) > 5
+    while not (env.state.t >= env.T).all():
+        env.step(None, strike(np.ones((len(seeds), 1))))  # always asks to strike
+    assert np.array_equal(strike.started_at, earliest)  # not one step before its earliest
+    again = StrikeAction(env, "random")
+    again.reset(seeds=seeds)
+    assert np.array_equal(again.earliest, earliest)  # the episode's seed decides it
+    default = StrikeAction(env)
+    default.reset(seeds=seeds)
+    assert (default.earliest == env.scenario.attacker.from_time).all()
+
+
+def test_strike_start_is_an_option_of_the_strike_only():
+    v = AttackerVecEnv(3, plan=PLAN, seed=0, attacker_action="strike", strike_start="random")
+    v.reset()
+    assert v.strike is not None and v.strike.start == "random"
+    with pytest.raises(ConfigError, match="strike_start"):
+        AttackerVecEnv(2, plan=PLAN, strike_start="random")
+    with pytest.raises(ConfigError, match="strike_start"):
+        AttackerEnv(plan=PLAN, attacker_action="strike", strike_start="late")

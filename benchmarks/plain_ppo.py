@@ -1,0 +1,119 @@
+"""Plain SB3 PPO on the attacker env, against the oracle (issue 31, item 3).
+
+SB3's ``PPO("MlpPolicy", env, seed=seed)`` with every hyperparameter at SB3's default
+(``n_steps`` 2048, ``batch_size`` 64, ``n_epochs`` 10, ``learning_rate`` 3e-4, ``gamma``
+0.99, ``gae_lambda`` 0.95, ``ent_coef`` 0), on ``AttackerVecEnv(n_envs, plan=...,
+attacker_action="strike", strike_start="random")`` (:mod:`secenv.env.strike`: the env's
+action for *when* to strike, and the curriculum over its earliest step; the evaluation env
+strikes from ``attacker.from_time``) with the env's own observation and default reward: no
+chain filter, no aim prior, no shaping, no checkpoint selection (the final policy is
+evaluated). Per (plan, seed) it trains
+``--timesteps`` steps, then runs the deterministic policy on ``--episodes`` episodes seeded
+from 10**6 and the audit's oracle (:class:`baselines.attackers.policies.OracleAttacker`) on the
+same episodes, and prints one row per run as it finishes: undetected (the strict rule: no
+alarm on the compromised robot in the whole episode), detected, the oracle's undetected rate,
+whether the run reaches 90% of it, and the training wall time.
+
+    python benchmarks/plain_ppo.py [--plans thesis_4_5_1_admm_unsecured ...] [--seeds 0 1 2 3 4]
+        [--timesteps 200000] [--n-envs 8] [--episodes 1000] [--attacker-action strike]
+        [--strike-start random]
+
+``--attacker-action velocity`` trains on the env's own ``[vx, vy, engage]`` instead (the
+baseline the strike is measured against). The default plans are the vulnerable shipped ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from baselines.attackers.policies import OracleAttacker
+from secenv.env.attacker import AttackerVecEnv
+from secenv.env.batched import BatchedEnv
+from secenv.env.strike import StrikeAction
+from secenv.evaluate import evaluate_cell
+from secenv.plan import load_plan
+
+EVAL_SEED = 10**6
+VULNERABLE_SHIPPED = [
+    "thesis_3_4_forbidden_admm_unsecured",
+    "thesis_4_5_1_admm_unsecured",
+    "thesis_4_5_1_naive",
+    "thesis_4_5_admm_unsecured",
+    "thesis_5_7_unsecured",
+    "thesis_6_6_admm_unsecured",
+]
+
+
+def evaluate(model: object, plan: str, episodes: int, action: str) -> tuple[float, float]:
+    """Undetected and detected rates of ``model``'s deterministic policy on the episodes
+    seeded ``EVAL_SEED, EVAL_SEED + 1, ...`` (the oracle's episodes)."""
+    env = BatchedEnv(plan=plan, batch_size=episodes)
+    strike = StrikeAction(env) if action == "strike" else None
+    out = env.reset(list(range(EVAL_SEED, EVAL_SEED + episodes)))
+    while not out.done.all():
+        a, _ = model.predict(out.attacker_obs, deterministic=True)  # type: ignore[attr-defined]
+        a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        out = env.step(None, a if strike is None else strike(a))
+    o = env.core.outcome(env.state)
+    return float(o.undetected.mean()), float(o.detected.mean())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--plans", nargs="+", default=VULNERABLE_SHIPPED)
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--timesteps", type=int, default=200_000)
+    ap.add_argument("--n-envs", type=int, default=8)
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--attacker-action", choices=["strike", "velocity"], default="strike")
+    ap.add_argument(
+        "--strike-start",
+        choices=["from_time", "random"],
+        default="random",
+        help="the training env's strike_start (evaluation: always from_time)",
+    )
+    args = ap.parse_args(argv)
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    print(
+        f"plain SB3 PPO (default hyperparameters), attacker_action={args.attacker_action}, "
+        f"strike_start={args.strike_start} in training, "
+        f"{args.n_envs} envs, {args.timesteps} steps, {args.episodes} evaluation episodes; "
+        f"load {os.getloadavg()[0]:.1f}",
+        flush=True,
+    )
+    print("| plan | seed | undetected | detected | oracle | >= 90% oracle | train s |")
+    print("|---|---|---|---|---|---|---|", flush=True)
+    for plan in args.plans:
+        p = load_plan(plan)
+        oracle = evaluate_cell(p, "", "oracle", OracleAttacker(p), args.episodes, EVAL_SEED)
+        found = 0
+        for seed in args.seeds:
+            opts = {"attacker_action": args.attacker_action}
+            if args.attacker_action == "strike":
+                opts["strike_start"] = args.strike_start
+            venv = AttackerVecEnv(args.n_envs, plan=plan, seed=seed, **opts)
+            t0 = time.perf_counter()
+            model = PPO("MlpPolicy", venv, seed=seed, verbose=0)
+            model.learn(args.timesteps)
+            dt = time.perf_counter() - t0
+            und, det = evaluate(model, plan, args.episodes, args.attacker_action)
+            ok = und >= 0.9 * oracle.undetected if oracle.undetected > 0 else und == 0
+            found += ok
+            print(
+                f"| {plan} | {seed} | {und:.1%} | {det:.1%} | {oracle.undetected:.1%} | "
+                f"{'yes' if ok else 'no'} | {dt:.0f} |",
+                flush=True,
+            )
+        print(f"| {plan} | **{found} of {len(args.seeds)} seeds** | | | | | |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
