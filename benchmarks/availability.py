@@ -19,8 +19,14 @@ world (defender ``assign``): the share of episodes whose first task handed out w
 compromised robot, and of those whose task was then never served, beside the loss per
 episode (the same seeds with the honest attacker and with ``no-serve``).
 
+``assign-escort``: ``assign`` where a team of two sends both robots to a task as an escort
+pair (each the other's verifier at every step, :class:`secenv.runtime.Escort`), so an honest
+member serves the task whichever of the two is compromised. ``--plans``: only these plans
+(names as printed, comma-separated), for the cells a question needs.
+
     python benchmarks/availability.py [--episodes 1000] [--worlds 10] [--workers 2]
-        [--defenders assign,assign-latest,assign-backup,assign-unconfirmed] [--first-task]
+        [--defenders assign,assign-latest,assign-backup,assign-unconfirmed,assign-escort]
+        [--plans thesis_6_6_admm,random_world(3)] [--attackers honest,no-serve] [--first-task]
 """
 
 from __future__ import annotations
@@ -49,18 +55,33 @@ DEFENDERS = {
     "assign-latest": "confirmed, latest regroup",
     "assign-backup": "confirmed + backup robot",
     "assign-unconfirmed": "unconfirmed, latest regroup (Ch. 6)",
+    "assign-escort": "defence + escort pairs in teams of two",
 }
 
 
-def plans(worlds: int, rate: float) -> dict:
+def plans(worlds: int, rate: float, wanted: list[str] | None = None) -> dict:
+    """The table's plans by name (``wanted``: only these, in this order; the others are not
+    built)."""
+    names = ["thesis_6_6_admm", "thesis_6_6_admm+poisson0.3"]
+    names += [f"random_world({s})" for s in range(worlds)]
+    if wanted:
+        missing = [w for w in wanted if w not in names]
+        if missing:
+            raise SystemExit(f"unknown plans {missing}; choose from {names}")
+        names = wanted
     base = load_plan("thesis_6_6_admm")
-    out = {"thesis_6_6_admm": base}
-    d = base.scenario.teams[0].robots
-    out["thesis_6_6_admm+poisson0.3"] = with_spares(
-        base, 1, d, {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 5}
-    )
-    for s in range(worlds):
-        out[f"random_world({s})"] = random_world(s, tasks="poisson", rate=rate, obstacles=2)
+    out = {}
+    for name in names:
+        if name == "thesis_6_6_admm":
+            out[name] = base
+        elif name == "thesis_6_6_admm+poisson0.3":
+            d = base.scenario.teams[0].robots
+            out[name] = with_spares(
+                base, 1, d, {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 5}
+            )
+        else:
+            s = int(name[len("random_world(") : -1])
+            out[name] = random_world(s, tasks="poisson", rate=rate, obstacles=2)
     return out
 
 
@@ -121,6 +142,10 @@ def main() -> None:
         "--defenders", default=",".join(DEFENDERS), help=f"any of {', '.join(DEFENDERS)}"
     )
     ap.add_argument("--first-task", action="store_true", help="the loss decomposition only")
+    ap.add_argument("--plans", default="", help="only these plans (comma-separated names)")
+    ap.add_argument(
+        "--attackers", default=",".join(ATTACKERS), help=f"any of {', '.join(ATTACKERS)}"
+    )
     args = ap.parse_args()
     if args.first_task:
         first_task_table(args.worlds, args.rate, args.episodes)
@@ -130,7 +155,10 @@ def main() -> None:
     if unknown:
         ap.error(f"unknown defenders {unknown}; choose from {list(DEFENDERS)}")
     t0 = time.perf_counter()
-    ps = plans(args.worlds, args.rate)
+    ps = plans(args.worlds, args.rate, args.plans.split(",") if args.plans else None)
+    attackers = {k: ATTACKERS[k] for k in args.attackers.split(",")}
+    if "honest" not in attackers:
+        ap.error("--attackers needs honest (the ratio's reference)")
     print(
         "| plan | defender | attacker | episodes | tasks served / ep [95% CI] | vs honest | "
         "false alarms | undetected |\n|---|---|---|---|---|---|---|---|"
@@ -138,7 +166,7 @@ def main() -> None:
     pooled: dict[tuple[str, str], list[float]] = {}
     for defender in chosen:
         label = DEFENDERS[defender]
-        cells = evaluate(ps, ATTACKERS, args.episodes, workers=args.workers, defender=defender)
+        cells = evaluate(ps, attackers, args.episodes, workers=args.workers, defender=defender)
         for c in cells:
             lo, hi = c.tasks_served_ci
             print(
