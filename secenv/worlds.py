@@ -48,10 +48,20 @@ def _interp(keys: list[tuple[int, Array]], T: int) -> Array:
     return np.stack([np.interp(t, kt, pts[:, 0]), np.interp(t, kt, pts[:, 1])], axis=1)
 
 
-def _step_from(rng: np.random.Generator, p: Array, reach: float, size: float = SIZE) -> Array:
-    """A random point at most ``reach`` from ``p``, inside the workspace margin."""
+def _step_from(
+    rng: np.random.Generator, p: Array, reach: float, size: float = SIZE, exact: bool = False
+) -> Array:
+    """A random point at most ``reach`` from ``p``, inside the workspace margin (clipped to
+    it). ``exact``: at ``reach``, in a direction drawn until the point lies inside the margin
+    (up to 32 draws; then clipped)."""
+    if exact:
+        for _ in range(32):
+            ang = rng.uniform(0, 2 * np.pi)
+            q = p + reach * np.array([np.cos(ang), np.sin(ang)])
+            if np.all((q >= 0.5) & (q <= size - 0.5)):
+                return q
     ang = rng.uniform(0, 2 * np.pi)
-    r = reach * np.sqrt(rng.uniform(0, 1))
+    r = reach if exact else reach * np.sqrt(rng.uniform(0, 1))
     return np.clip(p + r * np.array([np.cos(ang), np.sin(ang)]), 0.5, size - 0.5)
 
 
@@ -76,6 +86,8 @@ def random_world(
     obstacles: int | None = None,
     cameras: bool = True,
     meet: float = 0.7,
+    speed: float | tuple[float, float] = 0.85,
+    camera_gap: tuple[int, int] = (3, 9),
 ) -> Plan:
     """A random secured plan with online tasks (see the module docstring).
 
@@ -101,9 +113,19 @@ def random_world(
       only when clear of every planned segment, camera, start and goal;
     * ``cameras``: ``False`` for no cameras (default: cameras on about 60% of the trajectories);
     * ``meet``: the probability that a team is routed to meet an earlier one, which gives a
-      scheduled co-observation (0 to 1; default 0.7).
+      scheduled co-observation (0 to 1; default 0.7);
+    * ``speed``: the teams' cruising speed as a fraction of ``v_max`` (0.1 to 1), or a range
+      ``(lo, hi)`` from which each team's own speed is drawn (from a stream of its own). By
+      default each leg of a team has its own random speed of at most ``0.85 v_max``; with a
+      speed asked for, every leg runs at it (legs clipped at the workspace's margin run
+      slower), so a fast team has little to spare to catch up with its plan after a
+      deviation;
+    * ``camera_gap``: the steps between two cameras of one trajectory, drawn from ``lo..hi``
+      (1 to 50; default ``(3, 9)``); ``(1, 2)`` gives dense camera corridors.
     """
     _check_knobs(size, horizon, forbidden, obstacles, cameras, meet)
+    speed = _check_speed(speed)
+    camera_gap = _check_gap(camera_gap)
     if not (isinstance(clearance, int | float) and 0.0 <= clearance < SIZE):
         raise ValueError(f"clearance must be metres in [0, {SIZE:g}), got {clearance!r}")
     if tasks not in ("scripted", "poisson"):
@@ -120,7 +142,9 @@ def random_world(
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     sizes = (teams, robots_per_team)
-    knobs = _Knobs(float(size), horizon, forbidden, obstacles, bool(cameras), float(meet))
+    knobs = _Knobs(
+        float(size), horizon, forbidden, obstacles, bool(cameras), float(meet), speed, camera_gap
+    )
     for _ in range(50):  # a draw that does not validate is redrawn (rare)
         try:
             return _draw(
@@ -141,6 +165,43 @@ class _Knobs:
     obstacles: int | None = None
     cameras: bool = True
     meet: float = 0.7
+    speed: float | tuple[float, float] = 0.85
+    camera_gap: tuple[int, int] = (3, 9)
+
+
+def _check_gap(gap: Any) -> tuple[int, int]:
+    """The ``camera_gap`` knob as an ordered pair of integers in ``[1, 50]``, or a
+    ``ValueError``."""
+    if (
+        isinstance(gap, tuple | list)
+        and len(gap) == 2
+        and all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in gap)
+        and 1 <= gap[0] <= gap[1] <= 50
+    ):
+        return (int(gap[0]), int(gap[1]))
+    raise ValueError(
+        f"camera_gap must be a range (lo, hi) of steps, 1 <= lo <= hi <= 50, got {gap!r}"
+    )
+
+
+def _check_speed(speed: Any) -> float | tuple[float, float]:
+    """The ``speed`` knob as a float or an ordered pair in ``[0.1, 1]``, or a ``ValueError``."""
+
+    def frac(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and 0.1 <= v <= 1.0
+
+    if frac(speed):
+        return float(speed)
+    if (
+        isinstance(speed, tuple | list)
+        and len(speed) == 2
+        and all(frac(v) for v in speed)
+        and speed[0] <= speed[1]
+    ):
+        return (float(speed[0]), float(speed[1]))
+    raise ValueError(
+        f"speed must be a fraction of v_max in [0.1, 1] or a range (lo, hi), got {speed!r}"
+    )
 
 
 def _check_knobs(
@@ -189,27 +250,34 @@ def _draw(
             robots[int(rng.integers(n_teams))] = 2  # a spare robot to send to tasks
     else:
         robots = [sizes[1]] * n_teams
-    speed = 0.85 * L
+    exact = knobs.speed != _Knobs().speed  # a speed asked for: every leg at that speed
+    if isinstance(knobs.speed, tuple):  # each team's own speed, from a stream of its own
+        lo, hi = knobs.speed
+        speeds = np.random.default_rng([seed, 1]).uniform(lo, hi, n_teams) * L
+    else:
+        speeds = np.full(n_teams, knobs.speed * L)
     trajs: list[Array] = []
     schedule: list[dict[str, Any]] = []
     half = T // 2
     for p in range(n_teams):
+        speed = float(speeds[p])
         if p > 0 and rng.uniform() < knobs.meet:  # meet an earlier team at t_m
             a = int(rng.integers(p))
             t_m = int(rng.integers(2, T - 1))
             meet = trajs[a][t_m] + (0.85 * d_max) * rng.uniform(-1, 1, 2) / np.sqrt(2)
             keys = [
-                (0, _step_from(rng, meet, speed * t_m, W)),
+                (0, _step_from(rng, meet, speed * t_m, W, exact)),
                 (t_m, meet),
-                (T, _step_from(rng, meet, speed * (T - t_m), W)),
+                (T, _step_from(rng, meet, speed * (T - t_m), W, exact)),
             ]
             q = _interp(keys, T)
             if np.linalg.norm(q[t_m] - trajs[a][t_m]) <= 0.9 * d_max:
                 schedule.append({"teams": [a + 1, p + 1], "t": t_m})
         else:
             start = rng.uniform(1.0, W - 1.0, 2)
-            mid = _step_from(rng, start, speed * half, W)
-            keys = [(0, start), (half, mid), (T, _step_from(rng, mid, speed * (T - half), W))]
+            mid = _step_from(rng, start, speed * half, W, exact)
+            end = _step_from(rng, mid, speed * (T - half), W, exact)
+            keys = [(0, start), (half, mid), (T, end)]
             q = _interp(keys, T)
         if np.any(np.linalg.norm(np.diff(q, axis=0), axis=1) > speed + 1e-9):
             raise ScenarioError("too fast")  # clipping at the border can lengthen a leg
@@ -234,7 +302,7 @@ def _draw(
                 }
             )
             k += 1
-            t += int(rng.integers(3, 10))
+            t += int(rng.integers(knobs.camera_gap[0], knobs.camera_gap[1] + 1))
     base: dict[str, Any] = {
         "name": f"generated_{seed}",
         "description": f"secenv.worlds.random_world({seed})",
@@ -448,7 +516,13 @@ def departure_probe_world(seed: int) -> Plan:
     raise RuntimeError(f"no secure probe world for seed {seed}")  # pragma: no cover
 
 
-def vulnerable_world(seed: int, tries: int = 200, securable: bool = False, **knobs: Any) -> Plan:
+def vulnerable_world(
+    seed: int,
+    tries: int = 200,
+    securable: bool = False,
+    watch: tuple[int, int] | None = None,
+    **knobs: Any,
+) -> Plan:
     """A generated world (:func:`random_world`, no online tasks) with one more forbidden box,
     placed so that the audit finds at least one ``vulnerable`` window (a per-step attack) while
     no planned path touches it: a target for learned attackers. ``knobs`` go to
@@ -458,25 +532,79 @@ def vulnerable_world(seed: int, tries: int = 200, securable: bool = False, **kno
     co-observation disk of radius ``d_max`` at both ends, as checkpoints have) at least
     :data:`STEP_CLEARANCE` clear, so that more checks, such as the cross-trajectory robots of the
     flow planner (Ch. 5), can secure the plan; the box is drawn ``d_max + v_max dt`` farther
-    out. (Without it the box may lie within one step's reach, which no checks can fix.)"""
+    out. (Without it the box may lie within one step's reach, which no checks can fix.)
+
+    ``watch=(gap, run)``: cameras watch the approaches to the target, as a guard would: on
+    every trajectory that passes within :data:`WATCH_REACH` of the box, ``run`` cameras at
+    consecutive steps from ``gap`` steps after its closest approach (range drawn from
+    :data:`WATCH_RANGE`, at the planned position), added before the audit looks for the
+    vulnerable window; a box after which no window stays vulnerable is redrawn. An attacker
+    that sees its next ``k`` checks sees a watch camera only once it is among them."""
     if not isinstance(securable, bool):
         raise ValueError(f"securable must be True or False, got {securable!r}")
+    if watch is not None:
+        ok = (
+            isinstance(watch, tuple | list)
+            and len(watch) == 2
+            and all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in watch)
+        )
+        if not (ok and 0 <= watch[0] <= 20 and 1 <= watch[1] <= 20):
+            raise ValueError(f"watch must be (gap, run), 0 <= gap <= 20, 1 <= run <= 20: {watch!r}")
+        watch = (int(watch[0]), int(watch[1]))
     # a securable box does not fit every base world: up to 4 more are drawn, from the seeds
     # seed + k 10^7 (recorded as ``base_seed``); the plain family uses its seed's world only
     for base in [seed, *(seed + k * 10**7 for k in range(1, 5) if securable)]:
-        cand = _with_target(random_world(base, **knobs), seed, tries, securable)
+        cand = _with_target(random_world(base, **knobs), seed, tries, securable, watch)
         if cand is not None:
             cand.metadata["generator"] = {
                 "function": "secenv.worlds.vulnerable_world",
                 "seed": seed,
                 **({"knobs": knobs} if knobs else {}),
+                **({"watch": list(watch)} if watch is not None else {}),
                 **({"securable": True, "base_seed": base} if securable else {}),
             }
             return cand
     raise RuntimeError(f"no vulnerable world for seed {seed} in {tries} tries")
 
 
-def _with_target(plan: Plan, seed: int, tries: int, securable: bool) -> Plan | None:
+#: metres from the target within which a trajectory's approach is watched (``watch``)
+WATCH_REACH = 2.5
+#: the range of a watch camera (metres), drawn uniformly
+WATCH_RANGE = (0.25, 0.45)
+
+
+def _watch_cameras(
+    spec: dict[str, Any], traj: Array, box: list[list[float]], watch: tuple[int, int], rng: Any
+) -> list[dict[str, Any]]:
+    """The watch cameras of :func:`vulnerable_world` for the target ``box``."""
+    from secenv.geometry.polygon import signed_distance
+
+    gap, run = watch
+    T = traj.shape[1] - 1
+    out = []
+    for p in range(traj.shape[0]):
+        d = signed_distance(np.asarray(box, dtype=np.float64), traj[p])
+        t0 = int(np.argmin(d))
+        if d[t0] > WATCH_REACH:
+            continue
+        for j, t in enumerate(range(t0 + gap, min(t0 + gap + run, T))):
+            if t < 1:
+                continue
+            out.append(
+                {
+                    "name": f"watch_{p + 1}_{j}",
+                    "position": traj[p, t].tolist(),
+                    "range": float(rng.uniform(*WATCH_RANGE)),
+                    "times": [t],
+                    "teams": [p + 1],
+                }
+            )
+    return out
+
+
+def _with_target(
+    plan: Plan, seed: int, tries: int, securable: bool, watch: tuple[int, int] | None = None
+) -> Plan | None:
     """The plan with the ``target`` box of :func:`vulnerable_world`, or None."""
     W = float(plan.scenario.bounds[1][0])
     out = plan.scenario.d_max + plan.scenario.step_length if securable else 0.0
@@ -496,6 +624,8 @@ def _with_target(plan: Plan, seed: int, tries: int, securable: bool) -> Plan | N
         if np.min(vert) < 0.0 or np.max(vert) > W:
             continue
         trial = {**spec, "forbidden": [*spec["forbidden"], {"name": "target", "vertices": vert}]}
+        if watch is not None:
+            trial["cameras"] = [*spec["cameras"], *_watch_cameras(spec, traj, vert, watch, rng)]
         try:
             cand = _plan(trial, traj)
         except (ScenarioError, PlanError):
@@ -534,19 +664,44 @@ def _step_margin(plan: Plan) -> float:
 
 
 #: the generators of :func:`family`, by kind
-FAMILIES = ("vulnerable", "secured")
+FAMILIES = ("vulnerable", "secured", "watched", "watched_secured")
+#: the knobs of the ``watched`` family (:func:`family`): teams cruising at 0.9 to 1 ``v_max``,
+#: and 4 watch cameras from the step after each close approach to the target
+WATCHED: dict[str, Any] = {"watch": (1, 4), "speed": (0.9, 1.0)}
+
+
+def watched_world(seed: int, **knobs: Any) -> Plan:
+    """The ``watched`` family: :func:`vulnerable_world` with :data:`WATCHED` (``knobs``
+    override them), a family where what the attacker's view hides decides an attack: a raid
+    through the next check must also pass the watch cameras after it, which a view of the
+    next ``k`` checks shows only once they are among them."""
+    return vulnerable_world(seed, **{**WATCHED, **knobs})
+
+
+def watched_secured_world(seed: int, **knobs: Any) -> Plan:
+    """The secured twin of :func:`watched_world`: the same base world (:func:`random_world`
+    with the family's ``speed``, online tasks included), without the target box, so it audits
+    secure."""
+    speed = {"speed": WATCHED["speed"]}
+    return random_world(seed, **{**speed, **knobs})
+
+
+def secured_twin(kind: str) -> str:
+    """The secured family of :func:`family` beside ``kind`` (the 0-undetected control)."""
+    return {"vulnerable": "secured", "watched": "watched_secured"}.get(kind, kind)
 
 
 def family(
     kind: str, first: int, count: int, cache: str | Path | None = None, **knobs: Any
 ) -> list[Plan]:
     """``count`` generated plans of one family, from seed ``first`` on: ``"vulnerable"``
-    (:func:`vulnerable_world`, a plan with per-step attacks) or ``"secured"``
-    (:func:`random_world`, online tasks included); a seed whose generator gives up is skipped,
-    so the plans are those of the first ``count`` seeds that give one. Disjoint seed ranges
-    make disjoint splits: ``family("vulnerable", 100, 180)`` to train on,
-    ``family("vulnerable", 1000, 50)`` held out. ``knobs`` go to the generator (sizes and the
-    keyword knobs of :func:`random_world`).
+    (:func:`vulnerable_world`, a plan with per-step attacks), ``"secured"``
+    (:func:`random_world`, online tasks included), ``"watched"`` (:func:`watched_world`, the
+    partial-information family) or ``"watched_secured"`` (its secured twin); a seed whose
+    generator gives up is skipped, so the plans are those of the first ``count`` seeds that
+    give one. Disjoint seed ranges make disjoint splits: ``family("vulnerable", 100, 180)``
+    to train on, ``family("vulnerable", 1000, 50)`` held out. ``knobs`` go to the generator
+    (sizes and the keyword knobs of :func:`random_world`).
 
     A plan takes 1 to 2 s to generate; ``cache``: a folder where each plan is saved once (as
     ``<kind>_<seed>.json``, with a digest of the knobs when there are any) and read back
@@ -559,6 +714,8 @@ def family(
     makers: dict[str, Callable[..., Plan]] = {
         "vulnerable": vulnerable_world,
         "secured": random_world,
+        "watched": watched_world,
+        "watched_secured": watched_secured_world,
     }
     make = makers.get(kind)
     if make is None:

@@ -128,3 +128,56 @@ def test_world_knobs_refuse_bad_values_and_ask_for_more_boxes():
     vul = vulnerable_world(2, size=14.0, horizon=16)
     assert vul.scenario.horizon == 16 and vul.scenario.bounds[1][0] == 14.0
     assert any(w.status == "vulnerable" for w in audit(vul).windows)
+
+
+def test_speed_and_camera_gap_knobs():
+    """``speed``: every leg at the speed asked for (legs clipped at the margin slower), each
+    team's own within a range; ``camera_gap``: cameras of one trajectory that many steps
+    apart; the default family is what it was (no knobs in its metadata); bad values refused."""
+    plan = random_world(3, speed=0.95, teams=2, camera_gap=(1, 1))
+    L = plan.scenario.step_length
+    steps = np.linalg.norm(np.diff(plan.trajectories, axis=1), axis=2)
+    assert steps.max() <= 0.95 * L + 1e-9 and np.median(steps) > 0.9 * L
+    assert plan.metadata["generator"]["knobs"] == {"speed": 0.95, "camera_gap": (1, 1)}
+    by_team: dict[int, list[int]] = {}
+    for c in plan.scenario.cameras:
+        by_team.setdefault(c.teams[0], []).extend(c.times)
+    assert by_team and all(np.all(np.diff(sorted(t)) == 1) for t in by_team.values())
+    ranged = random_world(4, speed=(0.9, 1.0), teams=3)
+    per_team = np.linalg.norm(np.diff(ranged.trajectories, axis=1), axis=2).max(axis=1)
+    assert np.all(per_team <= 1.0 * L + 1e-9) and np.median(per_team) >= 0.9 * L - 1e-9
+    assert "knobs" not in random_world(3).metadata["generator"]
+    for bad, match in (
+        ({"speed": 1.5}, "speed"),
+        ({"speed": (0.9, 0.5)}, "speed"),
+        ({"camera_gap": (0, 2)}, "camera_gap"),
+        ({"camera_gap": 3}, "camera_gap"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            random_world(0, **bad)
+    with pytest.raises(ValueError, match="watch"):
+        vulnerable_world(0, watch=(1, 0))
+
+
+def test_watched_family_and_its_secured_twin():
+    """The ``watched`` family: a vulnerable world with watch cameras at the planned positions
+    just after each close approach to the target (so the audit still finds an attack), fast
+    teams; its secured twin audits secure; ``family`` makes both and names the twin."""
+    from secenv.geometry.polygon import signed_distance
+    from secenv.worlds import WATCH_RANGE, family, secured_twin, watched_world
+
+    plan = watched_world(5000)
+    sc = plan.scenario
+    watch = [c for c in sc.cameras if c.name.startswith("watch_")]
+    assert watch and all(WATCH_RANGE[0] <= c.range <= WATCH_RANGE[1] for c in watch)
+    target = next(f for f in sc.forbidden if f.name == "target")
+    for c in watch:
+        team, t = c.teams[0] - 1, c.times[0]
+        d = signed_distance(np.asarray(target.vertices), plan.trajectories[team])
+        assert 1 <= t - int(np.argmin(d)) <= 4  # gap 1, a run of 4
+        assert np.allclose(c.position, plan.trajectories[team, t])
+    assert any(w.status == "vulnerable" for w in audit(plan).windows)
+    assert plan.metadata["generator"]["watch"] == [1, 4]
+    assert secured_twin("watched") == "watched_secured" and secured_twin("vulnerable") == "secured"
+    (twin,) = family("watched_secured", 5000, 1)
+    assert audit(twin).secure and not any(f.name == "target" for f in twin.scenario.forbidden)
