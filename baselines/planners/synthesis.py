@@ -4,7 +4,11 @@ choose the co-observations together with the trajectories so that the plan audit
 :func:`synthesize_schedule` grows a schedule from the given one (the scenario's, or none) by
 splitting the windows the audit finds vulnerable, re-planning with the secured ADMM planner
 after each round, and then removes the co-observations it added that the final trajectories do
-not need. One round:
+not need. The start is an unsecured plan with the given schedule, from straight lines, or, where
+a straight line crosses an obstacle or a forbidden region, from :func:`detour_lines` (shortest
+paths round the regions' corners: a straight line through a region's middle is a symmetric
+start the ADMM does not leave; ``thesis_6_6`` with no schedule failed its unsecured solve in 90
+s from straight lines and converges in 5 s from the detour). One round:
 
 1. **pre-check** the schedule (:func:`~baselines.planners.admm.feasibility.infeasibilities`):
    when it proves that no secure plan meets it, no solve is tried this round;
@@ -67,6 +71,8 @@ MAX_ROUNDS = 12
 #: longer: a schedule that admits no secure plan fails its solve slowly, and the next round
 #: splits further anyway (the ADMM on ``thesis_4_5_1``'s hand schedule needs about 60 s)
 SOLVE_CAP = 30.0
+#: how far :func:`detour_lines` keeps its corners from a region (metres)
+DETOUR_MARGIN = 0.3
 
 
 class SynthesisError(SolverError):
@@ -235,15 +241,19 @@ def synthesize_schedule(
         say(f"starting from the given plan, {len(schedule)} co-observations")
     else:
         t0 = time.perf_counter()
+        round_ = detour_lines(empty)
+        first = None if round_ is None else Plan.from_simple(empty, round_, schedule)
         try:  # may prove the start unmeetable (InfeasibleProblem): exit 2
-            current = solve(schedule, None, False)
+            current = solve(schedule, first, False)
         except InputError:
             raise
         except SolverError as exc:  # its last iterate (else straight lines) is the start
             from baselines.planners.admm.planner import straight_lines
 
             got = _last_iterate(exc)
-            X = straight_lines(scenario) if got is None or not np.all(np.isfinite(got)) else got
+            if got is None or not np.all(np.isfinite(got)):
+                got = straight_lines(scenario) if round_ is None else round_
+            X = got
             say(
                 f"the unsecured plan with the {len(schedule)} given co-observations failed in "
                 f"{time.perf_counter() - t0:.1f} s; its last iterate is the start"
@@ -402,6 +412,78 @@ def synthesize_schedule(
         f"{time.perf_counter() - began:.1f} s"
     )
     return plan
+
+
+def detour_lines(scenario: Scenario, margin: float = DETOUR_MARGIN) -> Array | None:
+    """Start-to-goal paths around the obstacles and forbidden regions, at uniform speed, or
+    ``None`` when every straight line is already clear (then the straight lines of Sec. 3.4
+    are the start).
+
+    A straight line through a region's middle (``thesis_6_6``'s team 2 through Zone 1) is a
+    symmetric start the unsecured ADMM does not leave in its budget; the shortest path of the
+    visibility graph over the regions' corners, each pushed ``margin`` outwards, is not. A
+    heuristic start only: the solves that follow enforce every constraint."""
+    from baselines.planners.admm.planner import straight_lines
+
+    X = straight_lines(scenario)
+    polys = scenario.obstacle_polygons() + scenario.forbidden_polygons()
+    if not polys:
+        return None
+
+    def clear(p: Array, q: Array, tol: float) -> bool:
+        return not any(bool(poly.segment_hits(p, q, tol)[0]) for poly in polys)
+
+    ends = [
+        (np.asarray(t.start, dtype=np.float64), np.asarray(t.goal, dtype=np.float64))
+        for t in scenario.teams
+    ]
+    if all(clear(s, g, 0.0) for s, g in ends):
+        return None
+    (x0, y0), (x1, y1) = scenario.bounds
+    corners = []
+    for poly in polys:
+        v = poly.vertices
+        for k in range(len(v)):
+            a, b = v[k - 1] - v[k], v[(k + 1) % len(v)] - v[k]
+            out = -(a / np.linalg.norm(a) + b / np.linalg.norm(b))
+            size = float(np.linalg.norm(out))
+            if size < 1e-9:
+                continue
+            p = v[k] + out / size * margin * np.sqrt(2.0)
+            if x0 <= p[0] <= x1 and y0 <= p[1] <= y1:
+                corners.append(p)
+    T = scenario.horizon
+    for i, (s0, g0) in enumerate(ends):
+        if clear(s0, g0, 0.0):
+            continue
+        nodes = [s0, g0, *corners]
+        n = len(nodes)
+        dist = np.full(n, np.inf)
+        prev = np.full(n, -1)
+        dist[0] = 0.0
+        done = np.zeros(n, dtype=bool)
+        for _ in range(n):  # Dijkstra on the visibility graph (a few dozen nodes)
+            u = int(np.argmin(np.where(done, np.inf, dist)))
+            if not np.isfinite(dist[u]) or u == 1:
+                break
+            done[u] = True
+            for w in range(n):
+                if done[w] or not clear(nodes[u], nodes[w], 0.9 * margin):
+                    continue
+                d = dist[u] + float(np.linalg.norm(nodes[w] - nodes[u]))
+                if d < dist[w]:
+                    dist[w], prev[w] = d, u
+        if not np.isfinite(dist[1]):
+            continue  # no way round: keep the straight line
+        path = [1]
+        while path[-1] != 0:
+            path.append(int(prev[path[-1]]))
+        pts = np.array([nodes[k] for k in reversed(path)])
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        s = np.linspace(0.0, arc[-1], T + 1)
+        X[i] = np.stack([np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])], axis=1)
+    return X
 
 
 def scenario_without(scenario: Scenario) -> Scenario:

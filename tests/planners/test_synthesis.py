@@ -94,3 +94,34 @@ def test_schedule_refusals_are_exit_codes_of_the_contract_with_one_line(tmp_path
     (line, kept) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("error: schedule synthesis found no secure plan (the time budget")
     assert "p.failed.json" in kept
+
+
+SIX = ROOT / "configs" / "scenarios" / "thesis_6_6.yaml"
+
+
+def test_the_start_goes_round_the_regions_a_straight_line_crosses():
+    """thesis_6_6's team 2 runs straight through Zone 1's middle (the unsecured ADMM did not
+    leave that symmetric start in 90 s); :func:`detour_lines` goes round every region."""
+    from baselines.planners.admm.planner import straight_lines
+    from baselines.planners.synthesis import detour_lines
+
+    sc = scenario_without(load_scenario(SIX))
+    polys = sc.obstacle_polygons() + sc.forbidden_polygons()
+
+    def crossings(X: np.ndarray) -> int:
+        return sum(
+            bool(poly.segment_hits(X[i, :-1], X[i, 1:])[0].any())
+            for i in range(len(X))
+            for poly in polys
+        )
+
+    assert crossings(straight_lines(sc)) >= 2  # team 2 through zone1, team 3 along zone2
+    X = detour_lines(sc)
+    assert X is not None and X.shape == straight_lines(sc).shape
+    assert crossings(X) == 0
+    for i, team in enumerate(sc.teams):
+        assert np.allclose(X[i, 0], team.start) and np.allclose(X[i, -1], team.goal)
+        steps = np.linalg.norm(np.diff(X[i], axis=0), axis=1)
+        assert steps.max() - steps.min() < 0.05  # uniform speed (a corner cuts its chord)
+    # the yard's straight lines miss the shed: no detour, the Sec. 3.4 start
+    assert detour_lines(load_scenario(YARD)) is None
