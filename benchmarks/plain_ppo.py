@@ -16,7 +16,7 @@ whether the run reaches 90% of it, and the training wall time.
 
     python benchmarks/plain_ppo.py [--plans thesis_4_5_1_admm_unsecured ...] [--seeds 0 1 2 3 4]
         [--timesteps 200000] [--n-envs 8] [--episodes 1000] [--attacker-action strike]
-        [--strike-start random]
+        [--strike-start random] [--every K]
 
 ``--attacker-action velocity`` trains on the env's own ``[vx, vy, engage]`` instead (the
 baseline the strike is measured against). The default plans are the vulnerable shipped ones.
@@ -69,10 +69,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timesteps", type=int, default=200_000)
     ap.add_argument("--n-envs", type=int, default=8)
     ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument(
+        "--every", type=int, default=0, help="also print the evaluation every K steps (a curve)"
+    )
     ap.add_argument("--attacker-action", choices=["strike", "velocity"], default="strike")
     ap.add_argument(
         "--strike-start",
-        choices=["from_time", "random"],
+        choices=["from_time", "random", "random_step"],
         default="random",
         help="the training env's strike_start (evaluation: always from_time)",
     )
@@ -101,8 +104,20 @@ def main(argv: list[str] | None = None) -> int:
             venv = AttackerVecEnv(args.n_envs, plan=plan, seed=seed, **opts)
             t0 = time.perf_counter()
             model = PPO("MlpPolicy", venv, seed=seed, verbose=0)
-            model.learn(args.timesteps)
-            dt = time.perf_counter() - t0
+            if args.every:
+                done, curve, spent = 0, [], 0.0
+                while done < args.timesteps:
+                    k = min(args.every, args.timesteps - done)
+                    model.learn(k, reset_num_timesteps=done == 0)
+                    done += k
+                    t1 = time.perf_counter()
+                    u, _ = evaluate(model, plan, args.episodes, args.attacker_action)
+                    spent += time.perf_counter() - t1
+                    curve.append(f"{done // 1000}k {u:.1%}")
+                print(f"  curve {plan} seed {seed}: " + ", ".join(curve), flush=True)
+            else:
+                model.learn(args.timesteps)
+            dt = time.perf_counter() - t0 - (spent if args.every else 0.0)
             und, det = evaluate(model, plan, args.episodes, args.attacker_action)
             ok = und >= 0.9 * oracle.undetected if oracle.undetected > 0 else und == 0
             found += ok

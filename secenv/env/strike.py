@@ -27,6 +27,9 @@ A policy that starts out striking at a random step meets its first steps struck,
 late in the episode and not yet struck (the one-step window above is at step 8) is visited
 with probability about ``2^-t``; from a random start every step is visited not yet struck. It
 is off for evaluation, so the outcome measured is the plain env's.
+``strike_start="random_step"``: the strike may start at that drawn step only, so each
+episode asks one question, strike now or stay honest, and its outcome answers it (a contextual
+bandit over the steps: no later random strike blurs the value of waiting).
 
 The strike does not read the plan beyond the forbidden regions' nearest points (which the
 env's attacker observation shows too): no reachability, no later check, no chain filter or
@@ -51,7 +54,7 @@ if TYPE_CHECKING:
 #: the values of the option ``attacker_action``
 ATTACKER_ACTIONS = ("velocity", "strike")
 #: the values of the option ``strike_start``
-STRIKE_STARTS = ("from_time", "random")
+STRIKE_STARTS = ("from_time", "random", "random_step")
 #: the command's overshoot past the nearest forbidden point, so the step ends inside
 OVERSHOOT = 1.001
 
@@ -72,7 +75,8 @@ def attacker_action_option(options: dict[str, Any]) -> str:
 
 
 def strike_start_option(options: dict[str, Any], action: str) -> str:
-    """Take ``strike_start`` (``"from_time"``, default, or ``"random"``) out of ``options``;
+    """Take ``strike_start`` (``"from_time"``, default, ``"random"`` or ``"random_step"``) out
+    of ``options``;
     only with ``attacker_action="strike"``."""
     if "strike_start" in options and action != "strike":
         raise ConfigError("strike_start: an option of attacker_action='strike' only")
@@ -96,6 +100,8 @@ class StrikeAction:
         self.start = start
         #: ``(B,)`` the first step each entry may strike at
         self.earliest = np.full(env.batch_size, env.scenario.attacker.from_time, dtype=np.int64)
+        #: ``(B,)`` the last step each entry may strike at
+        self.latest = np.full(env.batch_size, env.T - 1, dtype=np.int64)
         #: ``(B,)`` the phase of each entry: WAITING, STRIKING or HANDED_BACK
         self.phase = np.zeros(env.batch_size, dtype=np.int8)
         #: ``(B,)`` the step each entry's strike started (-1: not yet)
@@ -107,11 +113,12 @@ class StrikeAction:
     ) -> None:
         """Every entry (``mask=None``) or those of ``mask`` back to waiting; ``seeds``, the new
         episodes' seeds in entry order, draw the earliest strike step with
-        ``strike_start="random"`` (a ``None`` seed, or none given: a fresh draw)."""
+        ``strike_start="random"`` or ``"random_step"`` (a ``None`` seed, or none given: a
+        fresh draw)."""
         sel = slice(None) if mask is None else mask
         self.phase[sel] = WAITING
         self.started_at[sel] = -1
-        if self.start == "random":
+        if self.start != "from_time":
             idx = np.arange(self.env.batch_size)[sel]
             lo, hi = self.env.scenario.attacker.from_time, self.env.T
             seeds = list(seeds) or [None] * len(idx)
@@ -121,6 +128,8 @@ class StrikeAction:
                 np.random.default_rng(None if s is None else [s, _STREAM]).integers(lo, hi)
                 for s in seeds
             ]
+            if self.start == "random_step":
+                self.latest[idx] = self.earliest[idx]
 
     def __call__(self, action: NDArray[Any]) -> NDArray[np.float64]:
         """The env's ``[vx, vy, engage]`` ``(B, 3)`` for the strike action ``(B, 1)``."""
@@ -130,7 +139,7 @@ class StrikeAction:
         comp = np.maximum(st.compromised, 0)
         entered = has & (st.first_intrusion[rows, comp] >= 0)
         self.phase[(self.phase == STRIKING) & entered] = HANDED_BACK
-        armed = has & (st.t >= self.earliest) & (st.t < env.T)
+        armed = has & (st.t >= self.earliest) & (st.t <= self.latest)
         start = (self.phase == WAITING) & (a > 0.0) & armed
         self.phase[start] = STRIKING
         self.started_at[start] = st.t[start]

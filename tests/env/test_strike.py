@@ -131,3 +131,20 @@ def test_strike_start_is_an_option_of_the_strike_only():
         AttackerVecEnv(2, plan=PLAN, strike_start="random")
     with pytest.raises(ConfigError, match="strike_start"):
         AttackerEnv(plan=PLAN, attacker_action="strike", strike_start="late")
+
+
+def test_a_random_strike_step_is_the_only_step_it_may_start():
+    seeds = list(range(40))
+    env = BatchedEnv(plan=PLAN, batch_size=len(seeds))
+    strike = StrikeAction(env, "random_step")
+    env.reset(seeds)
+    strike.reset(seeds=seeds)
+    at = strike.earliest.copy()
+    assert np.array_equal(strike.latest, at)
+    ref = StrikeAction(env, "random")
+    ref.reset(seeds=seeds)
+    assert np.array_equal(ref.earliest, at)  # the same draw
+    while not (env.state.t >= env.T).all():
+        late = env.state.t > at  # asks to strike only after its step: never starts
+        env.step(None, strike(np.where(late, 1.0, -1.0)[:, None]))
+    assert (strike.started_at == -1).all() and (strike.phase == WAITING).all()
