@@ -18,7 +18,11 @@ Sections (``--only`` picks some; all by default):
   straight-line barrier mutation on ``thesis_6_6_admm``;
 - ``chapter6``: the two Chapter 6 studies (:mod:`baselines.defenders.runtime_security`'s
   tables and :mod:`baselines.defenders.experiments`' Sec. 6.6 episode and security table), row
-  by row, at a small size.
+  by row, at a small size;
+- ``generalist`` (with ``--generalist RUN``): the red-team table of a generalist checkpoint
+  (:func:`baselines.attackers.generalist.evaluate_held_out`, certificate on and off) on
+  ``--held-out`` held-out plans of the tasks family. ``--train-generalist STEPS`` trains a short
+  one into ``RUN`` first (this tree only; both trees then evaluate the same checkpoint).
 
 Each tree runs this file's collectors in its own subprocess (``PYTHONPATH`` = the tree), so
 ``--before DIR`` (``git worktree add DIR COMMIT``, or ``git archive COMMIT | tar -x -C DIR``)
@@ -26,7 +30,8 @@ compares the code before a change with the code after it on the same seeds. Wher
 differs between the trees the collectors adapt (said where they do).
 
     .venv/bin/python benchmarks/security_figures.py --before DIR [--only audit cells]
-        [--episodes 64] [--sweep 20]
+        [--episodes 64] [--sweep 20] [--generalist RUN [--held-out 10]]
+    .venv/bin/python benchmarks/security_figures.py --generalist RUN --train-generalist 100000
 """
 
 from __future__ import annotations
