@@ -342,9 +342,13 @@ class GeneralistConfig(PPOSettings):
     #: exactly: its mean action is 0, the greedy attack through the action map
     #: (:func:`start_at_prior`); the step-0 checkpoint is then the prior itself
     prior_init: bool = True
-    #: log of the policy's initial action noise (SB3's default 0: a standard deviation of 1,
-    #: as wide as the action box); lower explores around the prior
-    log_std_init: float = 0.0
+    #: log of the policy's initial action noise. SB3's default 0 (a standard deviation of 1,
+    #: as wide as the action box) makes the sampled policy another attacker than its mean: on
+    #: the 16 validation plans the prior wins 75.7% of the episodes with zero actions, 30.0%
+    #: with N(0, 1) offsets, 65.0% with N(0, 0.37) (``docs/results/generalist.md``), so PPO's
+    #: updates improve a policy far worse than the one evaluated. -1 (0.37) explores around
+    #: the prior
+    log_std_init: float = -1.0
     #: keep only checkpoints that lose no validation plan to the prior (a difference whose
     #: 95% interval lies below 0, :func:`loses_to`); the best of those on the summed
     #: validation rate is kept, the step-0 checkpoint among them
