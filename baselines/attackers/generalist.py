@@ -701,15 +701,18 @@ def evaluate_held_out(
     plans: Sequence[Plan],
     episodes: int,
     certificates: Sequence[bool] = (True,),
+    model: str = "model.zip",
     **env_options: Any,
 ) -> list[dict[str, Any]]:
     """Per held-out plan and certificate setting: undetected and detected rates of the
     generalist, the prior alone (zero actions), the audit's oracle (per-step attacks of the
     static plan) and the white-box deviation attacker, with where the generalist's
-    undetected intrusions happened. ``env_options``: more env options (``team_watch``)."""
+    undetected intrusions happened. ``model``: the model file in the run folder (a
+    checkpoint: ``checkpoints/ppo_N_steps.zip``). ``env_options``: more env options
+    (``team_watch``)."""
     from secenv.security import audit
 
-    factory = load_generalist(Path(run) / "model.zip")
+    factory = load_generalist(Path(run) / model)
     cfg = json.loads((Path(run) / "generalist.json").read_text())["config"]
     rows = []
     for plan in plans:
@@ -923,6 +926,11 @@ def parser() -> argparse.ArgumentParser:
         help="evaluate with team watch on (team-mates planned together check each other)",
     )
     ap.add_argument("--report", default="held_out", help="name of the report files")
+    ap.add_argument(
+        "--model",
+        default="model.zip",
+        help="the model evaluated, in the run folder (checkpoints/ppo_N_steps.zip: a checkpoint)",
+    )
     return ap
 
 
@@ -954,9 +962,11 @@ def main(argv: list[str] | None = None) -> int:
             train_generalist(cfg, out, cache)
         plans = family_plans(cfg, "held_out", cache)
         certs = (True, False) if args.family == "tasks" else (True,)
-        rows = evaluate_held_out(out, plans, args.episodes, certs, **extra)
+        rows = evaluate_held_out(out, plans, args.episodes, certs, args.model, **extra)
     meta = json.loads((out / "generalist.json").read_text())
     text = report(rows, meta, args.episodes)
+    if args.model != "model.zip":
+        text = f"Evaluated model: {args.model} (not the kept one).\n\n{text}"
     if extra:
         text = f"Evaluated with {extra}.\n\n{text}"
     atomic_write_text(out / f"{args.report}.md", text)
