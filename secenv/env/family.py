@@ -49,16 +49,22 @@ from secenv.env.attacker import (
 from secenv.env.batched import BatchedEnv
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import RELATIVE_BOUND, RelativeView, check_view, relative_layout
+from secenv.env.strike import StrikeAction, attacker_action_option, strike_start_option
 from secenv.errors import ConfigError, check_int
 from secenv.plan import Plan
 from secenv.sim.seeding import check_seed
 
+#: one slot's core: the batched env, the plan's relative view, the strike (or None)
+_Core = tuple[BatchedEnv, RelativeView, StrikeAction | None]
+
 
 class AttackerFamilyVecEnv(InProcessVecEnv):
     """SB3 vector env of attacker episodes over ``plans``, a plan drawn per slot-episode
-    (module docstring). ``attacker_view=k`` and ``regions`` shape the relative view; the
-    other options are :class:`~secenv.env.BatchedEnv`'s (``compromised``, ``defender``,
-    ``attacker_shaping``, ...), the same for every plan."""
+    (module docstring). ``attacker_view=k`` and ``regions`` shape the relative view;
+    ``attacker_action="strike"`` (and ``strike_start``) gives the one-entry strike action of
+    :mod:`secenv.env.strike`, one per core; the other options are
+    :class:`~secenv.env.BatchedEnv`'s (``compromised``, ``defender``, ``attacker_shaping``,
+    ...), the same for every plan."""
 
     def __init__(
         self,
@@ -81,6 +87,9 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
                 "slots of per_slot episodes"
             )
         _check_attacker(**options)
+        options = dict(options)
+        self.action_kind = attacker_action_option(options)
+        self.strike_start = strike_start_option(options, self.action_kind)
         if "robots" in options:
             raise ConfigError("robots: the family env runs the defender (robot counts differ)")
         options = {"observation": "relative", **options}
@@ -97,10 +106,12 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
             -RELATIVE_BOUND, RELATIVE_BOUND, (self.attacker_layout.size,), np.float32
         )
         self.render_mode = None
-        super().__init__(int(num_envs), obs_space, spaces.Box(-1.0, 1.0, (3,), np.float32))
-        self._idle: dict[int, list[tuple[BatchedEnv, RelativeView]]] = {}
+        self._dim = 1 if self.action_kind == "strike" else 3
+        act_space = spaces.Box(-1.0, 1.0, (self._dim,), np.float32)
+        super().__init__(int(num_envs), obs_space, act_space)
+        self._idle: dict[int, list[_Core]] = {}
         self._views: dict[int, RelativeView] = {}
-        self._slot_env: list[tuple[BatchedEnv, RelativeView] | None] = [None] * self.slots
+        self._slot_env: list[_Core | None] = [None] * self.slots
         #: ``(num_envs,)`` the index in :attr:`plans` of the plan each entry runs (-1 before
         #: :meth:`reset`)
         self.plan_index = np.full(self.num_envs, -1, dtype=np.int64)
@@ -125,7 +136,7 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
         p = int(rng.integers(len(self.plans)))
         return p, [int(e) for e in rng.integers(0, 2**31, self.per_slot)]
 
-    def _core(self, p: int) -> tuple[BatchedEnv, RelativeView]:
+    def _core(self, p: int) -> _Core:
         idle = self._idle.setdefault(p, [])
         if idle:
             return idle.pop()
@@ -133,7 +144,8 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
         view = self._views.get(p)
         if view is None:
             view = self._views[p] = RelativeView(env.plan, self.k, self.regions)
-        return env, view
+        strike = StrikeAction(env, self.strike_start) if self.action_kind == "strike" else None
+        return env, view, strike
 
     def _rows(self, s: int) -> slice:
         return slice(s * self.per_slot, (s + 1) * self.per_slot)
@@ -144,14 +156,17 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
         if old is not None:
             self._idle[int(self.plan_index[s * self.per_slot])].append(old)
         p, seeds = self._draw(s)
-        env, view = self._core(p)
-        self._slot_env[s] = (env, view)
+        env, view, strike = core = self._core(p)
+        self._slot_env[s] = core
         rows = self._rows(s)
         self.plan_index[rows] = p
         self.episode_seed[rows] = seeds
         self._ret[rows] = 0.0
         self._len[rows] = 0
-        return view(env.reset(seeds).attacker_obs)
+        out = env.reset(seeds)
+        if strike is not None:
+            strike.reset(seeds=seeds)
+        return view(out.attacker_obs)
 
     # --- the VecEnv ---------------------------------------------------------------------------
     def reset(self) -> NDArray[np.float32]:
@@ -163,7 +178,7 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
         return obs
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        self._actions = check_batch_action(actions, (self.num_envs, 3), "attacker")
+        self._actions = check_batch_action(actions, (self.num_envs, self._dim), "attacker")
 
     def step_wait(
         self,
@@ -178,9 +193,10 @@ class AttackerFamilyVecEnv(InProcessVecEnv):
             core = self._slot_env[s]
             if core is None:
                 raise RuntimeError("call reset() before step()")
-            env, view = core
+            env, view, strike = core
             rows = self._rows(s)
-            out = env.step_checked(None, self._actions[rows])
+            act = self._actions[rows]
+            out = env.step_checked(None, act if strike is None else strike(act))
             rew[rows] = out.attacker_reward
             self._ret[rows] += out.attacker_reward
             self._len[rows] += 1

@@ -234,6 +234,44 @@ def test_an_episode_of_the_family_env_is_the_single_plan_env_s_episode(plans):
             assert info[key] == ends[g][key]
 
 
+@pytest.mark.parametrize("start", ["from_time", "random"])
+def test_the_strike_action_of_the_family_env_is_the_single_plan_env_s(plans, start):
+    """``attacker_action="strike"``: a one-entry action space, and every episode is the
+    single-plan env's with the same strike actions (the earliest strike step drawn from the
+    same episode seed); some episodes strike and enter a region."""
+    k, B = 1, 4
+    opts = {"attacker_action": "strike", "strike_start": start}
+    v = AttackerFamilyVecEnv(plans, num_envs=B, per_slot=2, seed=5, attacker_view=k, **opts)
+    assert v.action_space.shape == (1,)
+    obs = v.reset()
+    plan0, seed0 = v.plan_index.copy(), v.episode_seed.copy()
+    rng = np.random.default_rng(2)
+    trace: list[list] = [[] for _ in range(B)]
+    ends: list[dict | None] = [None] * B
+    while any(e is None for e in ends):
+        act = rng.uniform(-1, 1, (B, 1)).astype(np.float32)
+        nxt, rew, done, infos = v.step(act)
+        for g in range(B):
+            if ends[g] is None:
+                trace[g].append((obs[g], act[g], rew[g]))
+                if done[g]:
+                    ends[g] = infos[g]
+        obs = nxt
+    struck = 0
+    for g in range(B):
+        single = AttackerEnv(plan=plans[plan0[g]], attacker_view=k, observation="relative", **opts)
+        o, _ = single.reset(seed=int(seed0[g]))
+        for t, (o_f, a, r_f) in enumerate(trace[g]):
+            np.testing.assert_array_equal(o, o_f, err_msg=f"entry {g} step {t}")
+            o, r, done, _, info = single.step(a)
+            assert r == pytest.approx(r_f)
+        assert done
+        struck += int(single.strike.started_at[0] >= 0)
+        for key in ("undetected_intrusion", "detected", "attempted"):
+            assert info[key] == ends[g][key]
+    assert struck > 0
+
+
 def test_the_checkers_and_a_tiny_ppo_accept_the_family_env(plans):
     check_env(AttackerEnv(plan=plans[1], attacker_view=1, observation="relative"))
     sb3_check_env(AttackerEnv(plan=plans[2], attacker_view=3, observation="relative"))
