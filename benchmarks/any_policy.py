@@ -18,6 +18,10 @@ on the default defender). Policies:
 
     .venv/bin/python benchmarks/any_policy.py --quick
     .venv/bin/python benchmarks/any_policy.py [--worlds 50] [--episodes 200] [--barrier ...]
+        [--defender assign-escort] [--plans thesis_6_6_admm,...] [--first-world 0]
+
+``--defender``: the robots not driven (``one``) use this registered defender, e.g.
+``assign-escort`` (escort pairs in teams of two).
 """
 
 from __future__ import annotations
@@ -112,12 +116,19 @@ def _behind(x: np.ndarray, g: np.ndarray, c, rng: np.random.Generator) -> np.nda
 
 
 def run_cell(
-    plan: Plan, label: str, mode: str, policy: str, episodes: int, barrier: str, seed: int
+    plan: Plan,
+    label: str,
+    mode: str,
+    policy: str,
+    episodes: int,
+    barrier: str,
+    seed: int,
+    defender: str = "assign",
 ) -> Row:
     """``episodes`` episodes at once (one :class:`BatchedEnv`, the env :func:`secenv.robots_env`
     wraps, with no attacker driving): every robot driven (``all``) or one per episode, drawn
-    (``one``), the rest on the default defender."""
-    env = BatchedEnv(plan=plan, batch_size=episodes)
+    (``one``), the rest on the defender (default: the default one)."""
+    env = BatchedEnv(plan=plan, batch_size=episodes, defender=defender)
     if barrier != "rejoin":
         env.cbf_filter = DeadlineFilter(plan, barrier=barrier)
     rng = np.random.default_rng(seed)
@@ -187,12 +198,15 @@ def sweep(
     policies=POLICIES,
     modes=MODES,
     progress: Callable[[Row], None] | None = None,
+    defender: str = "assign",
 ) -> list[Row]:
     rows = []
     for k, (label, plan) in enumerate(plans):
         for mode in modes:
             for j, policy in enumerate(policies):
-                row = run_cell(plan, label, mode, policy, episodes, barrier, 1000 * k + 10 * j)
+                row = run_cell(
+                    plan, label, mode, policy, episodes, barrier, 1000 * k + 10 * j, defender
+                )
                 rows.append(row)
                 if progress:
                     progress(row)
@@ -218,19 +232,26 @@ def main() -> None:
     ap.add_argument("--barrier", choices=("rejoin", "euclidean"), default="rejoin")
     ap.add_argument("--no-shipped", action="store_true", help="generated worlds only")
     ap.add_argument("--no-worlds", action="store_true", help="shipped plans only")
+    ap.add_argument("--defender", default="assign", help="the robots not driven (a registry name)")
+    ap.add_argument("--plans", default="", help="only these shipped plans (comma-separated stems)")
+    ap.add_argument("--first-world", type=int, default=0, help="the first generated seed tried")
     args = ap.parse_args()
     worlds, episodes = (3, 10) if args.quick else (args.worlds, args.episodes)
     t0 = time.perf_counter()
     total = Row("TOTAL, secure plans", "", "")
     other = Row("TOTAL, plans the audit calls not secure", "", "")
     if not args.no_shipped:
-        rows = sweep(shipped_plans(), episodes, args.barrier)
+        chosen = shipped_plans()
+        if args.plans:
+            keep = args.plans.split(",")
+            chosen = [(k, p) for k, p in chosen if k.split(" ")[0] in keep]
+        rows = sweep(chosen, episodes, args.barrier, defender=args.defender)
         print_table(rows, f"shipped plans, barrier {args.barrier}, {episodes} episodes per cell")
         for r in rows:
             (other if r.plan.endswith("(not secure)") else total).add(r)
     if not args.no_worlds and worlds:
-        plans = generated_worlds(worlds)
-        rows = sweep(plans, episodes, args.barrier)
+        plans = generated_worlds(worlds, first_seed=args.first_world)
+        rows = sweep(plans, episodes, args.barrier, defender=args.defender)
         agg = {}
         for r in rows:
             key = (r.mode, r.policy)
