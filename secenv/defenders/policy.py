@@ -58,6 +58,17 @@ when the ``no-serve`` attacker refuses that task a team-mate takes it and two ro
 again for the tasks of t = 15 (service under ``no-serve`` 100% of honest against 86.5%;
 ``benchmarks/availability.py``, ``docs/results/guarantees.md``).
 
+Escort pairs (``escort=True``, defender ``"assign-escort"``): in a team of two, with both robots
+on their routes and planned together now, the team sends **both** to the open task nearest to
+them, at the earliest regroup step from which the pair can visit it (:func:`~secenv.defenders.
+eligibility.pair_visit`: one point of the task disk, both there at one step), each the other's
+verifier at every step (:class:`secenv.runtime.Escort`, certified by
+:func:`secenv.runtime.escort_problems`; the environment applies it with
+:meth:`secenv.sim.core.SimCore.escort`). The task is served unless both lie, and there is one
+attacker: a robot that takes the task and does not serve it cannot deny it, and one that leaves
+its partner is named by the partner's next check. Where no escort is certified the single-robot
+assignment runs as without the option.
+
 Backup robot (``backup=True``, defender ``"assign-backup"``): every task sent to a robot also
 gets a second spare robot that stays on its route now and verifies nobody, where one is
 eligible; the task is served unless both lie, and there is one attacker. Measured
