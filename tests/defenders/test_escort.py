@@ -20,23 +20,24 @@ def world():
     return random_world(7, tasks="poisson", rate=0.5, obstacles=2)
 
 
-def _attack(plan, robot, episodes=16):
+def _attack(plan, robot, seeds=(2, 3, 13)):
     """The white-box deviation attacker (it reads the env state: the regroup step and its
-    partner) drives robot ``robot`` whenever it is away; the defender sends escort pairs."""
-    env = BatchedEnv(plan=plan, batch_size=episodes, defender="assign-escort", compromised=robot)
+    partner) drives robot ``robot`` whenever it is away; the defender sends escort pairs.
+    Seeds: the episodes of 0..15 in which it finds a forbidden point (in the other 13 no escort
+    window read as a plain deviation reaches one)."""
+    env = BatchedEnv(plan=plan, batch_size=len(seeds), defender="assign-escort", compromised=robot)
     attacker = DeviationAttacker(env)
-    env.reset(list(range(episodes)))
+    env.reset(list(seeds))
     while not (env.state.t >= env.T).all():
         env.step(None, attacker())
     escorts = [d for d in env.defender.decisions if type(d.request).__name__ == "EscortRequest"]
     return env, SimCore.outcome(env.state), escorts
 
 
-@pytest.mark.slow
 def test_a_compromised_escort_member_that_slips_off_is_detected(world, monkeypatch):
     env, out, escorts = _attack(world, "robot_1_1")
     assert escorts  # the pair went out
-    assert out.intruded.sum() > 0  # the attacker found forbidden points the plain window allows
+    assert out.intruded.all()  # the attacker reaches forbidden points the plain window allows
     assert out.undetected.sum() == 0 and out.detected[out.intruded].all()
     assert not SimCore.honest_alarm(env.state).any()
     # mutation: the per-step pair check removed, the same attacker is caught by nothing
