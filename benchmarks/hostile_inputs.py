@@ -274,6 +274,20 @@ def cases() -> list[Case]:
             timeout=60,
         ),
         Case(
+            "dmax-1e300",
+            "d_max 1e300 (plan)",
+            lambda t, d: cli("plan", str(d / "s.yaml"), "-o", str(d / "p.json")),
+            setup=edited_scenario("d_max: 0.5", "d_max: 1e300"),
+            timeout=120,
+        ),
+        Case(
+            "camera-range-1e300",
+            "a camera range of 1e300 (plan)",
+            lambda t, d: cli("plan", str(d / "s.yaml"), "-o", str(d / "p.json")),
+            setup=edited_scenario("range: 0.5", "range: 1e300"),
+            timeout=120,
+        ),
+        Case(
             "vmax-1e300",
             "v_max with 300 digits (show)",
             lambda t, d: cli("show", str(d / "s.yaml"), "-o", str(d / "f.png")),
@@ -319,6 +333,23 @@ def cases() -> list[Case]:
             "evaluate --episodes 10**20",
             lambda t, d: cli(
                 "evaluate", str(plan_file(t)), "--episodes", "1" + "0" * 20, "--out", str(d / "ev")
+            ),
+            after=leftovers("ev"),
+        ),
+        Case(
+            "episodes-1e10",
+            "evaluate --episodes 10**10 --backend serial",
+            lambda t, d: cli(
+                "evaluate",
+                str(plan_file(t)),
+                "--attackers",
+                "honest",
+                "--episodes",
+                "10000000000",
+                "--backend",
+                "serial",
+                "--out",
+                str(d / "ev"),
             ),
             after=leftovers("ev"),
         ),
