@@ -2,8 +2,9 @@
 oracle, the best view-admissible analytic attacker and plain PPO trained on a family of plans,
 on held-out plans of the same family, in one run.
 
-    python benchmarks/partial_info.py [--kind watched] [--held-out 50] [--train 100]
-        [--views 1,3] [--seeds 0] [--steps 1000000] [--episodes 100] [--secured 10]
+    python benchmarks/partial_info.py [--kind watched] [--held-out 50] [--train 60]
+        [--views 1,3] [--seeds 0] [--steps 1000000] [--action strike] [--episodes 50]
+        [--secured 10]
         [--cache runs/partial_info/plans] [--models runs/partial_info/models] [--full-view]
         [--train-only]
 
@@ -20,13 +21,17 @@ Attackers, on the same seeded episodes of each held-out plan (``--episodes``, se
   ``k' <= k`` (a view of ``k`` events may ignore the last ones); per view, the best single
   rule on the summed rate (``rule``), and the best rule per plan chosen with hindsight
   (``best``: an upper bound on what one analytic rule gets);
-* ``ppo k=K s=S``: SB3 PPO (``MlpPolicy`` 64x64, 64 envs, ``n_steps`` 64, ``batch_size``
-  1024, ``n_epochs`` 5, the env's own reward: +1 undetected, -1 detected, no shaping) trained
+* plain PPO, seed ``S``: SB3 PPO (``MlpPolicy`` 64x64, the project's PPO settings: 64 envs,
+  ``n_steps`` 64, ``batch_size`` 1024, ``n_epochs`` 5; SB3's defaults otherwise) trained
   ``--steps`` steps on :class:`secenv.env.family.AttackerFamilyVecEnv` over the training plans
-  (``attacker_view=k``, the relative view, ``num_envs`` 64 in 8 slots of 8, seed ``S``), the
-  deterministic policy evaluated through the relative view of each held-out plan. A model
-  found in ``--models`` is loaded, not trained again (its training wall time is read from its
-  ``.json``).
+  (``attacker_view=k``, the relative view, 8 slots of 8 episodes, seed ``S``), with the env's
+  own reward (+1 undetected, -1 detected, no shaping) and the env's ``--action``: ``strike``
+  (default; :mod:`secenv.env.strike`, the decision when to strike, ``strike_start="random"``
+  in training) or ``velocity`` (``[vx, vy, engage]``). No chain filter, no aim prior, no
+  checkpoint selection. The final policy, deterministic, is evaluated through the relative
+  view of each held-out plan (the strike from ``attacker.from_time``, as the plain env has
+  it). A model found in ``--models`` is loaded, not trained again (its training wall time is
+  read from its ``.json``); ``--train-only`` trains the missing ones and stops.
 
 Rates are undetected intrusions (no alarm on the compromised robot at any step,
 :meth:`secenv.sim.core.SimCore.outcome`) per episode; sums are over the held-out plans. The
@@ -53,6 +58,7 @@ from baselines.attackers import OracleAttacker
 from baselines.attackers.view import ViewAttacker
 from secenv.env import BatchedEnv
 from secenv.env.relative import RelativeView
+from secenv.env.strike import StrikeAction
 from secenv.plan import Plan
 from secenv.worlds import family, secured_twin
 
@@ -72,25 +78,47 @@ PPO_KW: dict[str, Any] = {"n_steps": 64, "batch_size": 1024, "n_epochs": 5}
 NUM_ENVS, PER_SLOT = 64, 8
 
 
-def undetected(plan: Plan, policy: Callable[[Array], Array], view: int | str, n: int) -> float:
-    """Undetected rate of ``policy`` (on the env's attacker observation of ``view``) over the
-    ``n`` evaluation episodes of ``plan``."""
+def undetected(
+    plan: Plan, make: Callable[[BatchedEnv], Callable[[Array], Array]], view: int | str, n: int
+) -> float:
+    """Undetected rate over the ``n`` evaluation episodes of ``plan`` of the policy
+    ``make(env)`` (on the env's attacker observation of ``view``, to its ``[vx, vy, engage]``)."""
     env = BatchedEnv(plan=plan, batch_size=n, attacker_view=view)
+    policy = make(env)
     out = env.reset(list(range(EVAL_SEED, EVAL_SEED + n)))
     while not out.done.all():
         out = env.step(None, np.asarray(policy(out.attacker_obs), dtype=np.float64))
     return float(env.core.outcome(env.state).undetected.mean())
 
 
-def learned_policy(model: Any, plan: Plan, k: int) -> Callable[[Array], Array]:
-    """The deterministic policy of an SB3 ``model`` trained on the relative view of ``k``."""
-    view = RelativeView(plan, k)
+def learned(model: Any, k: int, action: str) -> Callable[[BatchedEnv], Callable[[Array], Array]]:
+    """The deterministic policy of an SB3 ``model`` trained on the relative view of ``k``
+    with ``attacker_action=action`` (the strike from ``attacker.from_time``, as the plain env
+    has it)."""
 
-    def act(obs: Array) -> Array:
-        a, _ = model.predict(view(obs), deterministic=True)
-        return np.asarray(a, dtype=np.float64)
+    def make(env: BatchedEnv) -> Callable[[Array], Array]:
+        view = RelativeView(env.plan, k)
+        strike = StrikeAction(env) if action == "strike" else None
 
-    return act
+        def act(obs: Array) -> Array:
+            a, _ = model.predict(view(obs), deterministic=True)
+            a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+            return a if strike is None else strike(a)
+
+        return act
+
+    return make
+
+
+def oracle_of(env: BatchedEnv) -> Callable[[Array], Array]:
+    return OracleAttacker(env.plan)
+
+
+def rule_of(hand_back: str, pre: bool) -> Callable[[BatchedEnv], Callable[[Array], Array]]:
+    def make(env: BatchedEnv) -> Callable[[Array], Array]:
+        return ViewAttacker(env.plan, hand_back=hand_back, pre_position=pre)
+
+    return make
 
 
 def boot_sum(x: Array, idx: NDArray[np.int64]) -> tuple[float, float]:
@@ -99,8 +127,44 @@ def boot_sum(x: Array, idx: NDArray[np.int64]) -> tuple[float, float]:
     return float(np.percentile(s, 2.5)), float(np.percentile(s, 97.5))
 
 
-def train(plans: list[Plan], k: int, seed: int, steps: int, path: Path) -> float:
-    """Train plain PPO at ``attacker_view=k``; saves ``path`` (.zip) and its wall time."""
+def _progress(label: str) -> Any:
+    """An SB3 callback printing, to stderr every ~50k steps, the training episodes' undetected
+    and detected rates since the last print (the learning curve, in the log)."""
+    import sys
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.und = self.det = self.eps = 0
+            self.next = 50_000
+            self.t0 = time.time()
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "undetected_intrusion" in info:
+                    self.eps += 1
+                    self.und += int(info["undetected_intrusion"])
+                    self.det += int(info["detected"])
+            if self.num_timesteps >= self.next and self.eps:
+                print(
+                    f"{label}: {self.num_timesteps:,} steps, {time.time() - self.t0:.0f} s: "
+                    f"undetected {self.und / self.eps:.3f}, detected {self.det / self.eps:.3f} "
+                    f"({self.eps} episodes)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                self.und = self.det = self.eps = 0
+                self.next += 50_000
+            return True
+
+    return Progress()
+
+
+def train(plans: list[Plan], k: int, seed: int, steps: int, path: Path, action: str) -> float:
+    """Train plain PPO at ``attacker_view=k`` with ``attacker_action=action`` (the strike
+    with ``strike_start="random"``); saves ``path`` (.zip) and its wall time."""
     import torch
     from stable_baselines3 import PPO
 
@@ -108,31 +172,41 @@ def train(plans: list[Plan], k: int, seed: int, steps: int, path: Path) -> float
 
     torch.set_num_threads(1)
     t0 = time.time()
-    env = AttackerFamilyVecEnv(plans, NUM_ENVS, per_slot=PER_SLOT, seed=seed, attacker_view=k)
+    opts: dict[str, Any] = {"attacker_action": action}
+    if action == "strike":
+        opts["strike_start"] = "random"
+    env = AttackerFamilyVecEnv(
+        plans, NUM_ENVS, per_slot=PER_SLOT, seed=seed, attacker_view=k, **opts
+    )
     model = PPO("MlpPolicy", env, seed=seed, verbose=0, **PPO_KW)
-    model.learn(steps)
+    model.learn(steps, callback=_progress(f"k={k} seed {seed}"))
     wall = time.time() - t0
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
-    path.with_suffix(".json").write_text(json.dumps({"wall_s": wall, "steps": steps}))
+    meta = {"wall_s": wall, "steps": steps, "action": action, "plans": len(plans)}
+    path.with_suffix(".json").write_text(json.dumps(meta))
     return wall
 
 
 def model_path(args: argparse.Namespace, k: int, seed: int) -> Path:
     """Where the PPO model of ``k`` and ``seed`` is kept (with its ``.json``)."""
-    return Path(args.models) / f"{args.kind}_ppo_k{k}_s{seed}_{args.steps}_{args.train}.zip"
+    name = f"{args.kind}_ppo_{args.action}_k{k}_s{seed}_{args.steps}_{args.train}.zip"
+    return Path(args.models) / name
 
 
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--kind", default="watched")
     ap.add_argument("--held-out", type=int, default=50)
-    ap.add_argument("--train", type=int, default=100)
+    ap.add_argument("--train", type=int, default=60)
     ap.add_argument("--secured", type=int, default=10)
     ap.add_argument("--views", default="1,3")
     ap.add_argument("--seeds", default="0", help="PPO seeds ('' for no learned rows)")
     ap.add_argument("--steps", type=int, default=1_000_000)
-    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument(
+        "--action", default="strike", choices=["strike", "velocity"], help="attacker_action"
+    )
+    ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--boot", type=int, default=10_000)
     ap.add_argument("--cache", default="runs/partial_info/plans")
     ap.add_argument("--models", default="runs/partial_info/models")
@@ -155,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
             for s in seeds:
                 path = model_path(args, k, s)
                 if not path.exists():
-                    wall = train(train_plans, k, s, args.steps, path)
+                    wall = train(train_plans, k, s, args.steps, path, args.action)
                     print(f"trained k={k} seed {s}: {wall:.0f} s -> {path}", flush=True)
         return 0
     held = family(args.kind, HELD_OUT_FIRST, args.held_out, cache=args.cache)
@@ -171,12 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     # --- oracle and analytic, per held-out plan -----------------------------------------
     t0 = time.time()
     P = len(held)
-    oracle = np.array([undetected(p, OracleAttacker(p), "plan", n) for p in held])
+    oracle = np.array([undetected(p, oracle_of, "plan", n) for p in held])
     a_views: list[int | str] = [*sorted({1, *views}), *(["plan"] if args.full_view else [])]
     rule = {
-        (kk, name): np.array(
-            [undetected(p, ViewAttacker(p, hand_back=h, pre_position=pre), kk, n) for p in held]
-        )
+        (kk, name): np.array([undetected(p, rule_of(h, pre), kk, n) for p in held])
         for kk in a_views
         for name, (h, pre) in VARIANTS.items()
     }
@@ -184,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     # --- learned ------------------------------------------------------------------------
     from stable_baselines3 import PPO
 
-    learned: dict[tuple[int, int], Array] = {}
+    rates: dict[tuple[int, int], Array] = {}
     walls: dict[tuple[int, int], float] = {}
     sec_learned: dict[tuple[int, int], float] = {}
     for k in views:
@@ -193,19 +265,14 @@ def main(argv: list[str] | None = None) -> int:
             if path.exists():
                 walls[(k, s)] = json.loads(path.with_suffix(".json").read_text())["wall_s"]
             else:
-                walls[(k, s)] = train(train_plans, k, s, args.steps, path)
+                walls[(k, s)] = train(train_plans, k, s, args.steps, path, args.action)
             model = PPO.load(path, device="cpu")
-            learned[(k, s)] = np.array(
-                [undetected(p, learned_policy(model, p, k), k, n) for p in held]
-            )
-            sec_learned[(k, s)] = sum(
-                undetected(p, learned_policy(model, p, k), k, n) for p in secured
-            )
-    sec_oracle = sum(undetected(p, OracleAttacker(p), "plan", n) for p in secured)
+            pol = learned(model, k, args.action)
+            rates[(k, s)] = np.array([undetected(p, pol, k, n) for p in held])
+            sec_learned[(k, s)] = sum(undetected(p, pol, k, n) for p in secured)
+    sec_oracle = sum(undetected(p, oracle_of, "plan", n) for p in secured)
     sec_rule = {
-        (kk, name): sum(
-            undetected(p, ViewAttacker(p, hand_back=h, pre_position=pre), kk, n) for p in secured
-        )
+        (kk, name): sum(undetected(p, rule_of(h, pre), kk, n) for p in secured)
         for kk, name in rule
         for h, pre in [VARIANTS[name]]
     }
@@ -238,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             if s < 0:
                 cells += ["-", "-", "-"]
             else:
-                x = learned[(k, s)]
+                x = rates[(k, s)]
                 l_lo, l_hi = boot_sum(x, idx)
                 d_lo, d_hi = boot_sum(x - best, idx)
                 cells += [
@@ -262,13 +329,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"- plain PPO k={k} seed {s}: {v * n:.0f}")
     print("\nPer held-out plan (undetected rates):\n")
     head = ["seed", "oracle", *(f"{name} k={kk}" for kk, name in rule)]
-    head += [f"PPO k={k} s={s}" for k, s in learned]
+    head += [f"PPO k={k} s={s}" for k, s in rates]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for i, p in enumerate(held):
         cells = [str(p.metadata.get("generator", {}).get("seed", i)), f"{oracle[i]:.2f}"]
         cells += [f"{v[i]:.2f}" for v in rule.values()]
-        cells += [f"{v[i]:.2f}" for v in learned.values()]
+        cells += [f"{v[i]:.2f}" for v in rates.values()]
         print("| " + " | ".join(cells) + " |")
     print(
         f"\nwall: plans {t_plans:.0f} s, oracle and analytic {t_analytic:.0f} s, "
