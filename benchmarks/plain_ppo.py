@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--attacker-action", choices=["strike", "velocity"], default="strike")
     ap.add_argument(
         "--strike-start",
-        choices=["from_time", "random", "random_step"],
+        choices=["from_time", "random", "random_step", "one_decision"],
         default="random",
         help="the training env's strike_start (evaluation: always from_time)",
     )
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
                     u, _ = evaluate(model, plan, args.episodes, args.attacker_action)
                     spent += time.perf_counter() - t1
                     curve.append(f"{done // 1000}k {u:.1%}")
-                print(f"  curve {plan} seed {seed}: " + ", ".join(curve), flush=True)
+                    print(f"  curve {plan} seed {seed}: " + ", ".join(curve), flush=True)
             else:
                 model.learn(args.timesteps)
             dt = time.perf_counter() - t0 - (spent if args.every else 0.0)

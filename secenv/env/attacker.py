@@ -43,6 +43,7 @@ from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import DEFAULT_REGIONS, RELATIVE_BOUND, RelativeView, check_view
 from secenv.env.strike import StrikeAction, attacker_action_option, strike_start_option
+from secenv.errors import ConfigError
 from secenv.plan import Plan
 from secenv.scenario import Scenario
 from secenv.sim.seeding import check_seed
@@ -143,6 +144,8 @@ class AttackerEnv(gym.Env):
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
         #: the strike (``attacker_action="strike"``), else ``None``
+        if strike_start == "one_decision":
+            raise ConfigError("strike_start='one_decision': an option of AttackerVecEnv only")
         self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
         dim = 3 if self.strike is None else 1
         self.observation_space, self.action_space = _spaces(self._env, self.relative, dim)
@@ -283,6 +286,9 @@ class AttackerVecEnv(InProcessVecEnv):
         #: the strike (``attacker_action="strike"``), else ``None``
         self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
         self._action_dim = 3 if self.strike is None else 1
+        #: each step one decision of every episode (``strike_start="one_decision"``)
+        self.one_decision = self.strike is not None and strike_start == "one_decision"
+        self._raw_actions: NDArray[np.float64] | None = None
         obs, act = _spaces(self._env, self.relative, self._action_dim)
         super().__init__(num_envs, obs, act)
         self._seed_seq = np.random.SeedSequence(check_seed(seed))
@@ -305,7 +311,52 @@ class AttackerVecEnv(InProcessVecEnv):
         self._robot_obs = out.robot_obs
         self._episode_return[:] = 0
         self._episode_len[:] = 0
+        if self.one_decision:
+            return self._obs(self._run_until_decision(out))
         return self._obs(out.attacker_obs)
+
+    def _run_until_decision(self, out: StepOutput) -> NDArray[np.float32]:
+        """``strike_start="one_decision"``: the honest plans of the round's episodes run to
+        its one decision step; the attacker's observation there."""
+        assert self.strike is not None
+        at = int(self.strike.earliest[0])
+        honest = -np.ones((self.num_envs, 1))
+        while int(self._env.state.t[0]) < at:
+            ra = _robot_actions(self._env, self.robots, self._robot_obs)
+            out = self._env.step_checked(ra, self.strike(honest))
+            self._robot_obs = out.robot_obs
+            self._episode_return += out.attacker_reward
+        return out.attacker_obs
+
+    def _decide(
+        self, actions: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
+        """One round of ``strike_start="one_decision"``: the decision, the rest of the
+        episodes, their outcomes, and the next round's observations."""
+        assert self.strike is not None
+        cmd = self.strike(actions)
+        ret = np.zeros(self.num_envs)
+        while True:
+            ra = _robot_actions(self._env, self.robots, self._robot_obs)
+            out = self._env.step_checked(ra, cmd)
+            self._robot_obs = out.robot_obs
+            ret += out.attacker_reward
+            if out.done.all():
+                break
+            cmd = self.strike(-np.ones((self.num_envs, 1)))  # read only while it waits
+        final = self._obs(out.attacker_obs)
+        outcome = self._env.core.outcome(self._env.state)
+        ret += self._episode_return
+        infos = [
+            {
+                "terminal_observation": final[i].copy(),
+                **outcome_info(outcome, i),
+                "episode": {"r": float(ret[i]), "l": 1},
+            }
+            for i in range(self.num_envs)
+        ]
+        obs = self.reset()
+        return obs, ret.astype(np.float32), np.ones(self.num_envs, dtype=bool), infos
 
     def _obs(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
         return raw.copy() if self.relative is None else self.relative(raw)
@@ -325,11 +376,19 @@ class AttackerVecEnv(InProcessVecEnv):
 
     def step_async(self, actions: NDArray[Any]) -> None:
         a = check_batch_action(actions, (self.num_envs, self._action_dim), "attacker")
+        if self.one_decision:
+            self._raw_actions = a
+            return
         self._actions = a if self.strike is None else self.strike(a)
 
     def step_wait(
         self,
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
+        if self.one_decision:
+            if self._raw_actions is None:
+                raise RuntimeError("step_async() first")
+            a, self._raw_actions = self._raw_actions, None
+            return self._decide(a)
         if self._actions is None:
             raise RuntimeError("step_async() first")
         ra = _robot_actions(self._env, self.robots, self._robot_obs)

@@ -30,6 +30,14 @@ is off for evaluation, so the outcome measured is the plain env's.
 ``strike_start="random_step"``: the strike may start at that drawn step only, so each
 episode asks one question, strike now or stay honest, and its outcome answers it (a contextual
 bandit over the steps: no later random strike blurs the value of waiting).
+``strike_start="one_decision"`` (:class:`~secenv.env.attacker.AttackerVecEnv` only): the same
+bandit without the steps that decide nothing: each step of the vector env is one decision of
+``num_envs`` episodes. They start together, one step ``s`` is drawn for all of them (from the
+first one's seed), the env runs their honest plans to ``s`` and shows the attacker its
+observation at ``s``; the action is the strike decision there, and the env runs the episodes to
+the end (the strike and the hand-back, or the honest robot) and returns each one's summed reward
+(the outcome) with ``done`` set. The observation at ``s`` is the one the attacker sees at ``s``
+in the plain env when it has not struck before, so the policy it trains runs there as it is.
 
 The strike does not read the plan beyond the forbidden regions' nearest points (which the
 env's attacker observation shows too): no reachability, no later check, no chain filter or
@@ -54,7 +62,7 @@ if TYPE_CHECKING:
 #: the values of the option ``attacker_action``
 ATTACKER_ACTIONS = ("velocity", "strike")
 #: the values of the option ``strike_start``
-STRIKE_STARTS = ("from_time", "random", "random_step")
+STRIKE_STARTS = ("from_time", "random", "random_step", "one_decision")
 #: the command's overshoot past the nearest forbidden point, so the step ends inside
 OVERSHOOT = 1.001
 
@@ -128,7 +136,9 @@ class StrikeAction:
                 np.random.default_rng(None if s is None else [s, _STREAM]).integers(lo, hi)
                 for s in seeds
             ]
-            if self.start == "random_step":
+            if self.start == "one_decision":  # one step for the whole batch
+                self.earliest[idx] = self.earliest[idx[0]] if len(idx) else lo
+            if self.start in ("random_step", "one_decision"):
                 self.latest[idx] = self.earliest[idx]
 
     def __call__(self, action: NDArray[Any]) -> NDArray[np.float64]:

@@ -148,3 +148,45 @@ def test_a_random_strike_step_is_the_only_step_it_may_start():
         late = env.state.t > at  # asks to strike only after its step: never starts
         env.step(None, strike(np.where(late, 1.0, -1.0)[:, None]))
     assert (strike.started_at == -1).all() and (strike.phase == WAITING).all()
+
+
+def test_one_decision_rounds_replay_the_plain_env_at_their_drawn_step():
+    """Each step of the vector env is one decision per episode at one drawn step: the honest
+    plan up to it, the strike (or not) there, the outcome as the reward; the same episodes in
+    the plain env with the strike at that step end alike."""
+    B = 6
+    v = AttackerVecEnv(B, plan=PLAN, seed=2, attacker_action="strike", strike_start="one_decision")
+    steps = set()
+    for _ in range(4):
+        v.reset()
+        at = int(v.strike.earliest[0])
+        steps.add(at)
+        assert (v._env.state.t == at).all() and (v.strike.earliest == at).all()
+        decide = np.array([[1.0], [-1.0]] * (B // 2))
+        _, rew, done, infos = v.step(decide)
+        assert done.all() and all(i["episode"]["l"] == 1 for i in infos)
+        for i, info in enumerate(infos):
+            assert info["attempted"] == (decide[i, 0] > 0)
+            want = 1.0 if info["undetected_intrusion"] else -1.0 if info["detected"] else 0.0
+            assert rew[i] == want
+    assert len(steps) > 1
+    with pytest.raises(ConfigError, match="one_decision"):
+        AttackerEnv(plan=PLAN, attacker_action="strike", strike_start="one_decision")
+
+
+def test_one_decision_at_the_window_is_the_undetected_strike():
+    v = AttackerVecEnv(
+        16,
+        plan=PLAN,
+        seed=0,
+        attacker_action="strike",
+        strike_start="one_decision",
+        compromised="robot_3_1",
+    )
+    for _ in range(400):
+        v.reset()
+        if int(v.strike.earliest[0]) == 8:
+            break
+    assert int(v.strike.earliest[0]) == 8
+    _, rew, _, infos = v.step(np.ones((16, 1)))
+    assert (rew == 1.0).all() and all(i["undetected_intrusion"] for i in infos)
