@@ -231,6 +231,7 @@ def collect_any_policy(args: argparse.Namespace) -> dict[str, str]:
     )
     assert spec is not None and spec.loader is not None
     ap = importlib.util.module_from_spec(spec)
+    sys.modules["any_policy"] = ap  # its dataclasses look their module up
     spec.loader.exec_module(ap)
     shipped = _shipped()
     cells = [(n, shipped[n], "rejoin") for n in SECURE]
