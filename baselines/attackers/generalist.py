@@ -702,14 +702,16 @@ def evaluate_held_out(
     episodes: int,
     certificates: Sequence[bool] = (True,),
     model: str = "model.zip",
+    references: bool = True,
     **env_options: Any,
 ) -> list[dict[str, Any]]:
     """Per held-out plan and certificate setting: undetected and detected rates of the
     generalist, the prior alone (zero actions), the audit's oracle (per-step attacks of the
     static plan) and the white-box deviation attacker, with where the generalist's
     undetected intrusions happened. ``model``: the model file in the run folder (a
-    checkpoint: ``checkpoints/ppo_N_steps.zip``). ``env_options``: more env options
-    (``team_watch``)."""
+    checkpoint: ``checkpoints/ppo_N_steps.zip``). ``references=False``: the oracle and the
+    white-box attacker are not run (NaN; they do not depend on the run). ``env_options``:
+    more env options (``team_watch``)."""
     from secenv.security import audit
 
     factory = load_generalist(Path(run) / model)
@@ -722,8 +724,10 @@ def evaluate_held_out(
             opt = {**env_options, "deviation_certificate": cert}
             g = _run_outcomes(tl, factory(plan), episodes, EVAL_SEED, **opt)
             pr = _run_outcomes(tl, _policy(None, tl), episodes, EVAL_SEED, **opt)
-            o_und = _oracle_rate(tl, episodes, EVAL_SEED, **opt)
-            w_und, _, _ = _run_policy(tl, "deviation", episodes, EVAL_SEED, **opt)
+            o_und = w_und = float("nan")
+            if references:
+                o_und = _oracle_rate(tl, episodes, EVAL_SEED, **opt)
+                w_und, _, _ = _run_policy(tl, "deviation", episodes, EVAL_SEED, **opt)
             rows.append(
                 {
                     "plan": plan.scenario.name,
@@ -921,6 +925,11 @@ def parser() -> argparse.ArgumentParser:
         "--no-curve", action="store_true", help="skip the learning curve after training"
     )
     ap.add_argument(
+        "--no-references",
+        action="store_true",
+        help="do not run the oracle and the white-box attacker (the same for every run)",
+    )
+    ap.add_argument(
         "--team-watch",
         action="store_true",
         help="evaluate with team watch on (team-mates planned together check each other)",
@@ -962,7 +971,9 @@ def main(argv: list[str] | None = None) -> int:
             train_generalist(cfg, out, cache)
         plans = family_plans(cfg, "held_out", cache)
         certs = (True, False) if args.family == "tasks" else (True,)
-        rows = evaluate_held_out(out, plans, args.episodes, certs, args.model, **extra)
+        rows = evaluate_held_out(
+            out, plans, args.episodes, certs, args.model, not args.no_references, **extra
+        )
     meta = json.loads((out / "generalist.json").read_text())
     text = report(rows, meta, args.episodes)
     if args.model != "model.zip":
