@@ -80,15 +80,17 @@ NUM_ENVS, PER_SLOT = 64, 8
 
 def undetected(
     plan: Plan, make: Callable[[BatchedEnv], Callable[[Array], Array]], view: int | str, n: int
-) -> float:
-    """Undetected rate over the ``n`` evaluation episodes of ``plan`` of the policy
-    ``make(env)`` (on the env's attacker observation of ``view``, to its ``[vx, vy, engage]``)."""
+) -> tuple[float, float]:
+    """Undetected and detected rates over the ``n`` evaluation episodes of ``plan`` of the
+    policy ``make(env)`` (on the env's attacker observation of ``view``, to its
+    ``[vx, vy, engage]``); detected: the attacker drove its robot and an alarm named it."""
     env = BatchedEnv(plan=plan, batch_size=n, attacker_view=view)
     policy = make(env)
     out = env.reset(list(range(EVAL_SEED, EVAL_SEED + n)))
     while not out.done.all():
         out = env.step(None, np.asarray(policy(out.attacker_obs), dtype=np.float64))
-    return float(env.core.outcome(env.state).undetected.mean())
+    o = env.core.outcome(env.state)
+    return float(o.undetected.mean()), float((env.engaged & o.alarmed).mean())
 
 
 def learned(model: Any, k: int, action: str) -> Callable[[BatchedEnv], Callable[[Array], Array]]:
@@ -212,6 +214,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--models", default="runs/partial_info/models")
     ap.add_argument("--full-view", action="store_true", help="the rules with the whole plan too")
     ap.add_argument("--train-only", action="store_true", help="train the missing models, stop")
+    ap.add_argument("--no-train", action="store_true", help="leave out the models not trained yet")
     return ap
 
 
@@ -245,10 +248,10 @@ def main(argv: list[str] | None = None) -> int:
     # --- oracle and analytic, per held-out plan -----------------------------------------
     t0 = time.time()
     P = len(held)
-    oracle = np.array([undetected(p, oracle_of, "plan", n) for p in held])
+    oracle, oracle_det = np.array([undetected(p, oracle_of, "plan", n) for p in held]).T
     a_views: list[int | str] = [*sorted({1, *views}), *(["plan"] if args.full_view else [])]
     rule = {
-        (kk, name): np.array([undetected(p, rule_of(h, pre), kk, n) for p in held])
+        (kk, name): np.array([undetected(p, rule_of(h, pre), kk, n) for p in held]).T
         for kk in a_views
         for name, (h, pre) in VARIANTS.items()
     }
@@ -262,23 +265,27 @@ def main(argv: list[str] | None = None) -> int:
     for k in views:
         for s in seeds:
             path = model_path(args, k, s)
+            if args.no_train and not path.exists():
+                print(f"(no model for k={k} seed {s}: left out)\n")
+                continue
             if path.exists():
                 walls[(k, s)] = json.loads(path.with_suffix(".json").read_text())["wall_s"]
             else:
                 walls[(k, s)] = train(train_plans, k, s, args.steps, path, args.action)
             model = PPO.load(path, device="cpu")
             pol = learned(model, k, args.action)
-            rates[(k, s)] = np.array([undetected(p, pol, k, n) for p in held])
-            sec_learned[(k, s)] = sum(undetected(p, pol, k, n) for p in secured)
-    sec_oracle = sum(undetected(p, oracle_of, "plan", n) for p in secured)
+            rates[(k, s)] = np.array([undetected(p, pol, k, n) for p in held]).T
+            sec_learned[(k, s)] = sum(undetected(p, pol, k, n)[0] for p in secured)
+    sec_oracle = sum(undetected(p, oracle_of, "plan", n)[0] for p in secured)
     sec_rule = {
-        (kk, name): sum(undetected(p, rule_of(h, pre), kk, n) for p in secured)
+        (kk, name): sum(undetected(p, rule_of(h, pre), kk, n)[0] for p in secured)
         for kk, name in rule
         for h, pre in [VARIANTS[name]]
     }
     # --- the table ----------------------------------------------------------------------
     idx = np.random.default_rng(0).integers(0, P, (args.boot, P))
     lo, hi = boot_sum(oracle, idx)
+    print(f"(the oracle's detected rate, summed: {oracle_det.sum():.2f})\n")
     print(
         f"Sums over the {P} held-out plans of the undetected rate, 95% bootstrap interval over "
         f"plans ({args.boot} resamples); the oracle {oracle.sum():.2f} [{lo:.2f}, {hi:.2f}] "
@@ -290,9 +297,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("|---|---|---|---|---|---|---|")
     for k in views:
-        cands = {key: v for key, v in rule.items() if key[0] != "plan" and int(key[0]) <= k}
+        cands = {key: v[0] for key, v in rule.items() if key[0] != "plan" and int(key[0]) <= k}
         best_key = max(cands, key=lambda key: float(cands[key].sum()))
-        best = cands[best_key]
+        best, best_det = cands[best_key], rule[best_key][1]
         hind = np.max(np.stack(list(cands.values())), axis=0)
         b_lo, b_hi = boot_sum(best, idx)
         h_lo, h_hi = boot_sum(hind, idx)
@@ -300,22 +307,23 @@ def main(argv: list[str] | None = None) -> int:
             cells = [str(k), f"{oracle.sum():.2f}", "", ""]
             if j == 0:
                 cells[2] = f"{best.sum():.2f} [{b_lo:.2f}, {b_hi:.2f}] (`{best_key[1]}`, "
-                cells[2] += f"k' = {best_key[0]})"
+                cells[2] += f"k' = {best_key[0]}; detected {best_det.sum():.2f})"
                 cells[3] = f"{hind.sum():.2f} [{h_lo:.2f}, {h_hi:.2f}]"
-            if s < 0:
-                cells += ["-", "-", "-"]
+            if s < 0 or (k, s) not in rates:
+                cells += [f"seed {s}: not trained" if s >= 0 else "-", "-", "-"]
             else:
-                x = rates[(k, s)]
+                x, x_det = rates[(k, s)]
                 l_lo, l_hi = boot_sum(x, idx)
                 d_lo, d_hi = boot_sum(x - best, idx)
                 cells += [
-                    f"seed {s}: {x.sum():.2f} [{l_lo:.2f}, {l_hi:.2f}]",
+                    f"seed {s}: {x.sum():.2f} [{l_lo:.2f}, {l_hi:.2f}] (detected "
+                    f"{x_det.sum():.2f})",
                     f"{x.sum() - best.sum():+.2f} [{d_lo:+.2f}, {d_hi:+.2f}]",
                     f"{walls[(k, s)]:.0f} s ({args.steps:,} steps)",
                 ]
             print("| " + " | ".join(cells) + " |")
     if args.full_view:
-        full = {key: v for key, v in rule.items() if key[0] == "plan"}
+        full = {key: v[0] for key, v in rule.items() if key[0] == "plan"}
         fk = max(full, key=lambda key: float(full[key].sum()))
         f_lo, f_hi = boot_sum(full[fk], idx)
         print(
@@ -334,8 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|" + "---|" * len(head))
     for i, p in enumerate(held):
         cells = [str(p.metadata.get("generator", {}).get("seed", i)), f"{oracle[i]:.2f}"]
-        cells += [f"{v[i]:.2f}" for v in rule.values()]
-        cells += [f"{v[i]:.2f}" for v in rates.values()]
+        cells += [f"{v[0, i]:.2f}" for v in rule.values()]
+        cells += [f"{v[0, i]:.2f}" for v in rates.values()]
         print("| " + " | ".join(cells) + " |")
     print(
         f"\nwall: plans {t_plans:.0f} s, oracle and analytic {t_analytic:.0f} s, "
