@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import secenv
+from secenv.contracts import EscortRequest
 from secenv.control.cbf import DeadlineFilter
 from secenv.env import BatchedEnv
 from secenv.plan import Plan, load_plan
@@ -56,9 +57,18 @@ class Row:
     alarms: int = 0
     intrusions: int = 0
     fallback_steps: int = 0
+    #: escort pairs granted (defender ``assign-escort``: teams of two send both robots)
+    escorts: int = 0
 
     def add(self, other: Row) -> None:
-        for f in ("episodes", "alarm_episodes", "alarms", "intrusions", "fallback_steps"):
+        for f in (
+            "episodes",
+            "alarm_episodes",
+            "alarms",
+            "intrusions",
+            "fallback_steps",
+            "escorts",
+        ):
             setattr(self, f, getattr(self, f) + getattr(other, f))
 
 
@@ -150,6 +160,8 @@ def run_cell(
     row.alarms = int(alarms.sum())
     row.alarm_episodes = int((alarms > 0).sum())
     row.intrusions = int(intruded.sum())
+    decisions = getattr(env.defender, "decisions", [])
+    row.escorts = sum(1 for d in decisions if isinstance(d.request, EscortRequest))
     return row
 
 
@@ -216,11 +228,11 @@ def sweep(
 def print_table(rows: list[Row], title: str) -> None:
     print(f"\n{title}")
     head = f"{'plan':<42} {'mode':<4} {'policy':<9} {'episodes':>8} {'alarm eps':>9} "
-    print(head + f"{'alarms':>7} {'intrusions':>10} {'fallback':>9}")
+    print(head + f"{'alarms':>7} {'intrusions':>10} {'fallback':>9} {'escorts':>8}")
     for r in rows:
         print(
             f"{r.plan:<42} {r.mode:<4} {r.policy:<9} {r.episodes:>8} {r.alarm_episodes:>9} "
-            f"{r.alarms:>7} {r.intrusions:>10} {r.fallback_steps:>9}"
+            f"{r.alarms:>7} {r.intrusions:>10} {r.fallback_steps:>9} {r.escorts:>8}"
         )
 
 
