@@ -91,11 +91,16 @@ def chain_check(plan: Plan) -> str:
     return "ok"
 
 
+#: the unsecured start's initialization (``--start``: SynthesisSettings.start)
+INIT = {"start": "detour"}
+
+
 def synthesize(sc: Scenario, budget: float, start: list[dict[str, Any]] | None = None) -> dict:
     """One synthesis from ``start`` (default none), both checks, the numbers of the table."""
     t0 = time.perf_counter()
     try:
-        plan = synthesize_schedule(sc, start or [], SynthesisSettings(time_budget=budget))
+        settings = SynthesisSettings(time_budget=budget, start=INIT["start"])
+        plan = synthesize_schedule(sc, start or [], settings)
     except SolverError as exc:
         rounds = (getattr(exc, "partial", None) or {}).get("rounds", [])
         reached = len((getattr(exc, "partial", None) or {}).get("schedule", []))
@@ -269,6 +274,19 @@ def compare_part(budget: float, fresh: dict[str, dict] | None = None) -> list[st
             )
         print(lines[-1], flush=True)
 
+    if "thesis_6_6" in NAMED:
+        compare_6_6(syn, add)
+    if "thesis_4_5_1" in NAMED:
+        sc451 = load_scenario(NAMED["thesis_4_5_1"])
+        plan, took, why = secured(sc451, [], None, 1.0)
+        hand = " ".join(f"({a},{b},{c.t})" for c in sc451.schedule for a, b in [sorted(c.teams)])
+        add("thesis_4_5_1", f"the thesis's hand schedule {hand}, secured ADMM", 3, plan, took, why)
+        syn("thesis_4_5_1", "synthesis from none (`--schedule fresh`)", scenario_without(sc451), [])
+    return lines
+
+
+def compare_6_6(syn: Any, add: Any) -> None:
+    """The thesis_6_6 rows of the comparison."""
     sc66 = load_scenario(NAMED["thesis_6_6"])
     given66 = [{"teams": list(c.teams), "t": c.t} for c in sc66.schedule]
     init = load_plan(ROOT / "configs" / "plans" / "thesis_6_6_admm_unsecured.json")
@@ -285,12 +303,6 @@ def compare_part(budget: float, fresh: dict[str, dict] | None = None) -> list[st
         )
     syn("thesis_6_6", "synthesis from its 3 (`--schedule auto`)", scenario_without(sc66), given66)
     syn("thesis_6_6", "synthesis from none (`--schedule fresh`)", scenario_without(sc66), [])
-    sc451 = load_scenario(NAMED["thesis_4_5_1"])
-    plan, took, why = secured(sc451, [], None, 1.0)
-    hand = " ".join(f"({a},{b},{c.t})" for c in sc451.schedule for a, b in [sorted(c.teams)])
-    add("thesis_4_5_1", f"the thesis's hand schedule {hand}, secured ADMM", 3, plan, took, why)
-    syn("thesis_4_5_1", "synthesis from none (`--schedule fresh`)", scenario_without(sc451), [])
-    return lines
 
 
 def header(argv: list[str]) -> list[str]:
@@ -320,7 +332,22 @@ def main(argv: list[str] | None = None) -> None:
         "compare: the comparison alone (default: all)",
     )
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "synthesis")
+    ap.add_argument(
+        "--start",
+        choices=("detour", "straight"),
+        default="detour",
+        help="the unsecured start's initialization (SynthesisSettings.start)",
+    )
+    ap.add_argument(
+        "--names", default=None, help="comma-separated named worlds to run (default: all four)"
+    )
     args = ap.parse_args(argv)
+    INIT["start"] = args.start
+    if args.names:
+        keep = args.names.split(",")
+        for name in list(NAMED):
+            if name not in keep:
+                del NAMED[name]
     a, b = (int(x) for x in args.seeds.split(":"))
     lines = header(sys.argv[1:] if argv is None else argv)
     began = time.perf_counter()

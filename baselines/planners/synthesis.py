@@ -89,6 +89,9 @@ class SynthesisSettings:
     solve_cap: float | None = None  # None: max(SOLVE_CAP, time_budget / 4)
     prune: bool = True
     polish: bool = True
+    #: the unsecured start's initialization: "detour" (:func:`detour_lines` where a straight
+    #: line crosses a region) or "straight" (the straight lines of Sec. 3.4 always)
+    start: str = "detour"
 
 
 Solve = Callable[[list[dict[str, Any]], Plan | None, bool, float], Plan]
@@ -241,7 +244,9 @@ def synthesize_schedule(
         say(f"starting from the given plan, {len(schedule)} co-observations")
     else:
         t0 = time.perf_counter()
-        round_ = detour_lines(empty)
+        if cfg.start not in ("detour", "straight"):
+            raise InputError(f"synthesis start must be 'detour' or 'straight', got {cfg.start!r}")
+        round_ = detour_lines(empty) if cfg.start == "detour" else None
         first = None if round_ is None else Plan.from_simple(empty, round_, schedule)
         try:  # may prove the start unmeetable (InfeasibleProblem): exit 2
             current = solve(schedule, first, False)
