@@ -14,7 +14,8 @@ this order:
    processes too, so it also works with the process and Ray backends of evaluation).
 
 The library itself registers only what it owns: the defenders ``track``, ``assign``,
-``assign-backup``, and the research switches ``assign-unconfirmed`` and ``assign-latest``.
+``assign-backup``, ``assign-escort`` (escort pairs in teams of two), and the research switches
+``assign-unconfirmed`` and ``assign-latest``.
 It imports nothing from ``baselines``.
 """
 
