@@ -100,9 +100,11 @@ def learned(model: Any, k: int, action: str) -> Callable[[BatchedEnv], Callable[
 
     def make(env: BatchedEnv) -> Callable[[Array], Array]:
         view = RelativeView(env.plan, k)
-        strike = StrikeAction(env) if action == "strike" else None
+        strike = StrikeAction(env) if action == "strike" and env.core.forbidden else None
 
         def act(obs: Array) -> Array:
+            if action == "strike" and strike is None:  # no region: nothing to strike at
+                return np.tile([0.0, 0.0, -1.0], (len(obs), 1))
             a, _ = model.predict(view(obs), deterministic=True)
             a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
             return a if strike is None else strike(a)
