@@ -19,19 +19,22 @@ means nothing on another plan. The generalist is one policy network for every pl
   cores of ``per_slot`` episodes each; when a slot's episodes end (all at the horizon), it
   moves to a plan drawn from those no other slot is running. Plans come from
   :func:`plan_set`: vulnerable worlds (:func:`secenv.worlds.vulnerable_world`) and secured
-  ones (:func:`secenv.worlds.random_world`, online tasks included). The checkpoint kept is the
-  best on validation plans apart from training and evaluation.
+  ones (:func:`secenv.worlds.random_world`, online tasks included). The network starts at its
+  prior (its output layer zeroed, :func:`start_at_prior`), and the checkpoint kept is the best
+  on validation plans apart from training and evaluation among those that lose none of them
+  to the prior (the step-0 checkpoint, the prior itself, among them).
 
 ``python -m baselines.attackers.generalist --out runs/generalist`` trains, evaluates on held-out
 plans against the oracle and the prior alone (zero actions), and draws the learning curve.
 
-Measured (``docs/results/generalist.md``, 3 seeds, 1M steps): 95.5% / 93.0% / 95.5% of the
-oracle's summed undetected rate on 40 held-out vulnerable plans (the prior alone: 93.5%), 0 of
-10,000 episodes on the 10 held-out secured ones. Red team (``family="tasks"``, certificate off
-in training): 3,613 undetected of 10,000 held-out episodes with the certificate off, all while
-the robot was away for a task (window (b)), and 0 with it on. Most of the work is the prior's;
-learning fixes one plan the prior misses and sometimes loses others, and the validation choice
-of checkpoint guards against that.
+Measured (``docs/results/generalist.md``, strict outcome rule, seed 1, 300,000 steps): on 40
+held-out vulnerable plans the prior alone sums 31.476 undetected (93.5% of the oracle). Trained
+with SB3's initialization, the last checkpoint gains one plan and loses another to its prior
+(its output steers the robot away from the region the prior reaches); started at the prior
+(``prior_init``, ``log_std_init``), the last checkpoint gains the same plan and loses none
+(+0.669, 95% interval +0.529 to +0.809), but on the validation plans no checkpoint beat the
+prior, so ``select_against_prior`` kept the prior itself. Features and action map read the
+whole plan: the generalist supports ``attacker_view="plan"`` only.
 """
 
 from __future__ import annotations
