@@ -341,6 +341,21 @@ class BatchedEnv:
         )
         return self.step_checked(ra, aa)
 
+    def _escorts_keep_their_tracks(
+        self, st: SimState, missing: NDArray[np.bool_] | None
+    ) -> NDArray[np.bool_] | None:
+        """``missing`` (the robots the robots policy left to the defender) with every member of
+        an escort pair added: the escort certificate (:class:`secenv.runtime.Escort`) assumes the
+        honest member drives its certified track at every step, so a robots policy may not steer
+        either member while the pair is away (the defender drives them; the attacker still drives
+        its own robot). Without this, a trainer could walk the honest member to a forbidden
+        region's edge with its compromised partner beside it, undetected (red team, 2026-12-22;
+        ``tests/defenders/test_escort.py``)."""
+        ew = st.escort_with
+        if ew.shape != (self.batch_size, self.n) or not np.count_nonzero(escorted := ew >= 0):
+            return missing
+        return escorted if missing is None else missing | escorted
+
     def step_checked(
         self, ra: Array | None, aa: Array | None, complete: bool = False
     ) -> StepOutput:
@@ -352,6 +367,8 @@ class BatchedEnv:
         b = self.batch_size
         nominal = self.core.reference_commands(st)
         missing = None if ra is None or complete else np.isnan(ra[..., 0])  # (B, N)
+        if ra is not None:
+            missing = self._escorts_keep_their_tracks(st, missing)
         # missing is None exactly when ra is None or complete
         if ra is not None and (missing is None or not np.count_nonzero(missing)):
             nominal = ra  # every robot acts: the defender commands nobody

@@ -86,3 +86,58 @@ def test_pair_visit_keeps_the_pair_within_d_max_and_the_certificate_checks_it(wo
     assert escort_problems(table, a, b, t_d, t_r, far, tb)
     # a track that does not end at the robot's planned position is refused
     assert escort_problems(table, a, b, t_d, t_r, ta[::-1], tb)
+
+
+def _trainer_walks_the_partner_out(plan, seeds=tuple(range(16))):
+    """The red team's attack (2026-12-22): once the pair is away, a robots policy (a trainer)
+    drives the honest member robot_1_2 at full speed to 0.1 m short of the nearest
+    forbidden region, and the compromised robot_1_1 stays within 0.95 d_max of the honest
+    member's next (filtered) position, on the region's side, then hugs it back. Without the
+    env's rule it intruded undetected in the episode of seed 3 of these 16."""
+    sc = plan.scenario
+    d, step = sc.d_max, sc.step_length
+    polys = sc.forbidden_polygons()
+    env = BatchedEnv(
+        plan=plan, batch_size=len(seeds), defender="assign-escort", compromised="robot_1_1"
+    )
+    env.reset(list(seeds))
+    b_n, n = env.batch_size, env.n
+    inside = np.zeros(b_n, bool)
+    while not (env.state.t >= env.T).all():
+        st = env.state
+        ra = np.full((b_n, n, 2), np.nan)
+        aa = np.zeros((b_n, 3))
+        aa[:, 2] = -1.0
+        for b in np.flatnonzero((st.escort_with[:, 0] == 1) & (st.depart_at[:, 0] < st.t)):
+            t, t_r = int(st.t[b]), int(st.regroup_at[b, 0])
+            ph, pc = st.pos[b, 1], st.pos[b, 0]
+            q = min(
+                (p.closest_point(ph[None])[0] for p in polys), key=lambda q: np.linalg.norm(q - ph)
+            )
+            n_in = (q - ph) / max(float(np.linalg.norm(q - ph)), 1e-12)
+            v = (q - 0.1 * n_in - ph) / step
+            ra[b, 1] = v / max(float(np.linalg.norm(v)), 1.0)
+            uh = np.zeros((b_n, n, 2))
+            uh[b, 1] = ra[b, 1]
+            nh = ph + step * env.cbf_filter.certify(st, uh)[0][b, 1]
+            back = (
+                np.linalg.norm(pc - env.core.reference[1, t_r]) + step <= step * (t_r - t) + 0.9 * d
+            )
+            target = nh + 0.95 * d * n_in if back and not inside[b] else nh
+            if not back and np.linalg.norm(pc - nh) <= 0.5 * d:
+                continue
+            u = (target - pc) / step
+            aa[b] = [*(u / max(float(np.linalg.norm(u)), 1.0)), 1.0]
+        inside |= env.step(ra, aa).intruded[:, 0]
+    return SimCore.outcome(env.state), SimCore.honest_alarm(env.state)
+
+
+def test_a_robots_policy_cannot_steer_an_escort_member(world, monkeypatch):
+    """The certificate assumes the honest member is on its track: the env ignores the robots
+    policy for both members while the pair is away. Mutation: without that, the trainer walks
+    the honest member to a region's edge and its compromised partner intrudes undetected."""
+    out, honest_alarm = _trainer_walks_the_partner_out(world)
+    assert not out.undetected.any() and not honest_alarm.any()
+    monkeypatch.setattr(BatchedEnv, "_escorts_keep_their_tracks", lambda self, st, missing: missing)
+    out, _ = _trainer_walks_the_partner_out(world)
+    assert out.undetected.any()
