@@ -36,6 +36,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # the repository root: tests/
+from tests.test_faults_os import _fill as fill  # noqa: E402
+
 RSS_LIMIT = 2 * 2**30
 LONG = "n" * 300
 
@@ -154,19 +157,6 @@ def tiny_png(path: Path) -> None:
     Image.new("RGB", (4, 4), "white").save(path)
 
 
-def fill(folder: Path) -> None:
-    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT)
-    try:
-        for size in (2**20, 65536, 4096, 512, 1):
-            try:
-                while True:
-                    os.write(fd, b"\0" * size)
-            except OSError:
-                pass
-    finally:
-        os.close(fd)
-
-
 def full_disk_setup(previous: str | None) -> Callable[[Path, Path], None]:
     def setup(tree: Path, tmp: Path) -> None:
         d = tmp / "disk"
@@ -176,7 +166,7 @@ def full_disk_setup(previous: str | None) -> Callable[[Path, Path], None]:
             (d / previous).write_text(plan_file(tree).read_text())
         if previous:
             (tmp / "previous").write_bytes((d / previous).read_bytes())
-        fill(d)
+        fill(d)  # the fault tests' filler: to the last byte, checked
 
     return setup
 
