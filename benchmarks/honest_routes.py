@@ -1,6 +1,6 @@
 """False alarms of honest runs without the CBF filter (issue 30, Build 3).
 
-The default robots (defender ``assign``) with ``cbf=False`` and no attacker
+The default robots (defender ``assign``, or ``--defender NAME``) with ``cbf=False`` and no attacker
 (``compromised=None``): every alarm is a false alarm. Generated worlds with obstacles and
 Poisson tasks (:func:`secenv.worlds.random_world` with ``tasks="poisson"``, ``rate``,
 ``obstacles``), and every shipped plan (their own tasks, where they have any). Per group:
@@ -10,7 +10,7 @@ robots on the same trajectories and schedule, Poisson tasks (rate 0.3, radius 0.
 :func:`baselines.defenders.experiments.with_spares`), where that derivation applies.
 
     python benchmarks/honest_routes.py [--worlds 40] [--episodes 25] [--shipped-episodes 100]
-        [--no-spares]
+        [--no-spares] [--defender assign-escort]
 """
 
 from __future__ import annotations
@@ -29,9 +29,12 @@ from secenv.worlds import random_world
 SPARE_TASKS = {"kind": "poisson", "rate": 0.3, "radius": 0.3, "lifetime": 6}
 
 
-def honest(plan: Plan, episodes: int, seed: int = 0) -> tuple[int, int, float]:
-    """(episodes with an alarm, deviations granted, tasks served per episode)."""
-    env = BatchedEnv(plan=plan, batch_size=episodes, cbf=False, compromised=None)
+def honest(
+    plan: Plan, episodes: int, seed: int = 0, defender: str = "assign"
+) -> tuple[int, int, float]:
+    """(episodes with an alarm, deviations granted, tasks served per episode); an escort pair
+    counts as two deviations (its two members' records)."""
+    env = BatchedEnv(plan=plan, batch_size=episodes, cbf=False, compromised=None, defender=defender)
     env.reset(list(range(seed, seed + episodes)))
     served = 0.0
     while True:
@@ -58,6 +61,7 @@ def main() -> None:
     ap.add_argument("--shipped-episodes", type=int, default=100, help="per shipped plan")
     ap.add_argument("--rate", type=float, default=0.5)
     ap.add_argument("--obstacles", type=int, default=4)
+    ap.add_argument("--defender", default="assign", help="a registry name, e.g. assign-escort")
     ap.add_argument(
         "--no-spares",
         action="store_true",
@@ -66,6 +70,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     t0 = time.perf_counter()
+    print(f"defender {args.defender}, cbf=False, no attacker\n")
     print("| plans | episodes | episodes with an alarm [95% CI] | deviations | tasks served / ep |")
     print("|---|---|---|---|---|")
     tot = np.zeros(4)
@@ -73,7 +78,7 @@ def main() -> None:
     for s in range(args.worlds):
         plan = random_world(s, tasks="poisson", rate=args.rate, obstacles=args.obstacles)
         with_obstacles += bool(plan.scenario.obstacles)
-        a, d, sv = honest(plan, args.episodes)
+        a, d, sv = honest(plan, args.episodes, defender=args.defender)
         tot += (args.episodes, a, d, sv * args.episodes)
     n = int(tot[0])
     print(
@@ -88,7 +93,7 @@ def main() -> None:
     )
     for name in shipped_plans():
         plan = load_plan(name)
-        a, d, sv = honest(plan, args.shipped_episodes)
+        a, d, sv = honest(plan, args.shipped_episodes, defender=args.defender)
         print(row(name, args.shipped_episodes, a, d, sv))
         if args.no_spares:
             continue
@@ -97,7 +102,7 @@ def main() -> None:
         except Exception as exc:
             print(f"| {name}+spares | not derived: {type(exc).__name__} | | | |")
             continue
-        a, d, sv = honest(spare, args.shipped_episodes)
+        a, d, sv = honest(spare, args.shipped_episodes, defender=args.defender)
         print(row(f"{name}+spares", args.shipped_episodes, a, d, sv))
     print(f"\n{time.perf_counter() - t0:.0f} s")
 
