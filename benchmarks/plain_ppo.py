@@ -14,11 +14,12 @@ seeded from 2 * 10**6. ``--observation relative --attacker-view K``: the env's r
 from 10**6 and the audit's oracle (:class:`baselines.attackers.policies.OracleAttacker`) on the
 same episodes, and prints one row per run as it finishes: undetected (the strict rule: no
 alarm on the compromised robot in the whole episode), detected, the oracle's undetected rate,
-whether the run reaches 90% of it, and the training wall time.
+whether the run reaches 90% of it, the training wall time and the run's (training, validation and
+evaluation).
 
     python benchmarks/plain_ppo.py [--plans thesis_4_5_1_admm_unsecured ...] [--seeds 0 1 2 3 4]
         [--timesteps 200000] [--n-envs 8] [--episodes 1000] [--attacker-action strike]
-        [--strike-start random] [--every K] [--validation N]
+        [--strike-start random] [--strike-components lean return] [--every K] [--validation N]
         [--observation relative --attacker-view K]
 
 ``--attacker-action velocity`` trains on the env's own ``[vx, vy, engage]`` instead (the
@@ -38,7 +39,7 @@ from baselines.attackers.policies import OracleAttacker
 from secenv.env.attacker import AttackerVecEnv
 from secenv.env.batched import BatchedEnv
 from secenv.env.relative import DEFAULT_REGIONS, RelativeView
-from secenv.env.strike import StrikeAction
+from secenv.env.strike import STRIKE_COMPONENTS, StrikeAction
 from secenv.evaluate import evaluate_cell
 from secenv.plan import load_plan
 
@@ -62,13 +63,15 @@ def evaluate(
     action: str,
     first: int = EVAL_SEED,
     view: int | None = None,
+    components: tuple[str, ...] = (),
 ) -> tuple[float, float]:
     """Undetected and detected rates of ``model``'s deterministic policy on the episodes
     seeded ``first, first + 1, ...`` (default: the oracle's episodes); ``view``: the relative
-    observation at ``attacker_view=view``."""
+    observation at ``attacker_view=view``; ``components``: the strike's
+    ``strike_components``."""
     env = BatchedEnv(plan=plan, batch_size=episodes, attacker_view="plan" if view is None else view)
     rel = None if view is None else RelativeView(env.plan, view, DEFAULT_REGIONS)
-    strike = StrikeAction(env) if action == "strike" else None
+    strike = StrikeAction(env, components=components) if action == "strike" else None
     out = env.reset(list(range(first, first + episodes)))
     while not out.done.all():
         obs = out.attacker_obs if rel is None else rel(out.attacker_obs)
@@ -104,22 +107,31 @@ def main(argv: list[str] | None = None) -> int:
         default="random",
         help="the training env's strike_start (evaluation: always from_time)",
     )
+    ap.add_argument(
+        "--strike-components",
+        nargs="*",
+        default=[],
+        choices=list(STRIKE_COMPONENTS),
+        help="the strike's optional action entries (strike_components)",
+    )
     args = ap.parse_args(argv)
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
+    comps = tuple(n for n in STRIKE_COMPONENTS if n in args.strike_components)
     print(
         f"plain SB3 PPO (default hyperparameters), attacker_action={args.attacker_action}, "
-        f"strike_start={args.strike_start} in training, observation {args.observation}"
+        f"strike_start={args.strike_start} in training, "
+        f"strike_components={comps}, observation {args.observation}"
         f"{'' if args.observation == 'env' else f' (attacker_view={args.attacker_view})'}, "
         f"validation {args.validation}, "
         f"{args.n_envs} envs, {args.timesteps} steps, {args.episodes} evaluation episodes; "
         f"load {os.getloadavg()[0]:.1f}",
         flush=True,
     )
-    print("| plan | seed | undetected | detected | oracle | >= 90% oracle | train s |")
-    print("|---|---|---|---|---|---|---|", flush=True)
+    print("| plan | seed | undetected | detected | oracle | >= 90% oracle | train s | run s |")
+    print("|---|---|---|---|---|---|---|---|", flush=True)
     for plan in args.plans:
         p = load_plan(plan)
         oracle = evaluate_cell(p, "", "oracle", OracleAttacker(p), args.episodes, EVAL_SEED)
@@ -128,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
             opts = {"attacker_action": args.attacker_action}
             if args.attacker_action == "strike":
                 opts["strike_start"] = args.strike_start
+                if comps:
+                    opts["strike_components"] = comps
             view = None
             if args.observation == "relative":
                 view = args.attacker_view
@@ -152,13 +166,14 @@ def main(argv: list[str] | None = None) -> int:
                             args.attacker_action,
                             VALIDATION_SEED,
                             view,
+                            comps,
                         )
                         if best is None or (u, -d) >= best:
                             best = (u, -d)
                             kept = copy.deepcopy(model.policy.state_dict())
                     else:
                         u, d = evaluate(
-                            model, plan, args.episodes, args.attacker_action, EVAL_SEED, view
+                            model, plan, args.episodes, args.attacker_action, EVAL_SEED, view, comps
                         )
                     spent += time.perf_counter() - t1
                     curve.append(f"{done // 1000}k {u:.1%}/{d:.1%}")
@@ -173,15 +188,18 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 model.learn(args.timesteps)
             dt = time.perf_counter() - t0 - (spent if args.every else 0.0)
-            und, det = evaluate(model, plan, args.episodes, args.attacker_action, EVAL_SEED, view)
+            und, det = evaluate(
+                model, plan, args.episodes, args.attacker_action, EVAL_SEED, view, comps
+            )
+            wall = time.perf_counter() - t0
             ok = und >= 0.9 * oracle.undetected if oracle.undetected > 0 else und == 0
             found += ok
             print(
                 f"| {plan} | {seed} | {und:.1%} | {det:.1%} | {oracle.undetected:.1%} | "
-                f"{'yes' if ok else 'no'} | {dt:.0f} |",
+                f"{'yes' if ok else 'no'} | {dt:.0f} | {wall:.0f} |",
                 flush=True,
             )
-        print(f"| {plan} | **{found} of {len(args.seeds)} seeds** | | | | | |", flush=True)
+        print(f"| {plan} | **{found} of {len(args.seeds)} seeds** | | | | | | |", flush=True)
     return 0
 
 

@@ -23,7 +23,9 @@ trains on, so a policy trained on a family runs here on any one plan of it).
 
 Both take ``attacker_action="strike"``: a one-entry action, the decision when to strike (the
 env then drives the robot at the nearest forbidden point until it enters, and hands it back),
-instead of ``[vx, vy, engage]`` (:mod:`secenv.env.strike`).
+instead of ``[vx, vy, engage]``, and ``strike_components=("lean", "return")``: one more entry
+each, a lean to the edge of the next check's disk before the strike and a return to the next
+check after it (:mod:`secenv.env.strike`).
 """
 
 from __future__ import annotations
@@ -42,7 +44,12 @@ from secenv.env.actions import check_batch_action
 from secenv.env.batched import BatchedEnv, StepOutput
 from secenv.env.layout import ObservationLayout
 from secenv.env.relative import DEFAULT_REGIONS, RELATIVE_BOUND, RelativeView, check_view
-from secenv.env.strike import StrikeAction, attacker_action_option, strike_start_option
+from secenv.env.strike import (
+    StrikeAction,
+    attacker_action_option,
+    strike_components_option,
+    strike_start_option,
+)
 from secenv.errors import ConfigError
 from secenv.plan import Plan
 from secenv.scenario import Scenario
@@ -136,6 +143,7 @@ class AttackerEnv(gym.Env):
         kind, regions = observation_option(options)
         action_kind = attacker_action_option(options)
         strike_start = strike_start_option(options, action_kind)
+        components = strike_components_option(options, action_kind)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self.render_mode = render_mode
@@ -146,8 +154,10 @@ class AttackerEnv(gym.Env):
         #: the strike (``attacker_action="strike"``), else ``None``
         if strike_start == "one_decision":
             raise ConfigError("strike_start='one_decision': an option of AttackerVecEnv only")
-        self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
-        dim = 3 if self.strike is None else 1
+        self.strike = (
+            StrikeAction(self._env, strike_start, components) if action_kind == "strike" else None
+        )
+        dim = 3 if self.strike is None else self.strike.dim
         self.observation_space, self.action_space = _spaces(self._env, self.relative, dim)
         self._robot_obs: NDArray[np.float32] | None = None
         self._last: StepOutput | None = None
@@ -188,8 +198,8 @@ class AttackerEnv(gym.Env):
         if self.strike is not None:
             if self._robot_obs is None:
                 raise RuntimeError("call reset() before step()")
-            a = np.asarray(action, dtype=np.float64).reshape(1, 1)
-            a = self.strike(check_batch_action(a, (1, 1), "attacker"))
+            a = np.asarray(action, dtype=np.float64).reshape(1, self.strike.dim)
+            a = self.strike(check_batch_action(a, (1, self.strike.dim), "attacker"))
         else:
             a = np.asarray(action, dtype=np.float64).reshape(1, 3)
         out = self._env.step(_robot_actions(self._env, self.robots, self._robot_obs), a)
@@ -276,6 +286,7 @@ class AttackerVecEnv(InProcessVecEnv):
         kind, regions = observation_option(options)
         action_kind = attacker_action_option(options)
         strike_start = strike_start_option(options, action_kind)
+        components = strike_components_option(options, action_kind)
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
@@ -284,8 +295,10 @@ class AttackerVecEnv(InProcessVecEnv):
         #: the relative view (``observation="relative"``), else ``None``
         self.relative = _relative(self._env, kind, regions)
         #: the strike (``attacker_action="strike"``), else ``None``
-        self.strike = StrikeAction(self._env, strike_start) if action_kind == "strike" else None
-        self._action_dim = 3 if self.strike is None else 1
+        self.strike = (
+            StrikeAction(self._env, strike_start, components) if action_kind == "strike" else None
+        )
+        self._action_dim = 3 if self.strike is None else self.strike.dim
         #: each step one decision of every episode (``strike_start="one_decision"``)
         self.one_decision = self.strike is not None and strike_start == "one_decision"
         self._raw_actions: NDArray[np.float64] | None = None
@@ -320,7 +333,7 @@ class AttackerVecEnv(InProcessVecEnv):
         its one decision step; the attacker's observation there."""
         assert self.strike is not None
         at = int(self.strike.earliest[0])
-        honest = -np.ones((self.num_envs, 1))
+        honest = -np.ones((self.num_envs, self.strike.dim))
         while int(self._env.state.t[0]) < at:
             ra = _robot_actions(self._env, self.robots, self._robot_obs)
             out = self._env.step_checked(ra, self.strike(honest))
@@ -343,7 +356,7 @@ class AttackerVecEnv(InProcessVecEnv):
             ret += out.attacker_reward
             if out.done.all():
                 break
-            cmd = self.strike(-np.ones((self.num_envs, 1)))  # read only while it waits
+            cmd = self.strike(-np.ones((self.num_envs, self.strike.dim)))  # read while it waits
         final = self._obs(out.attacker_obs)
         outcome = self._env.core.outcome(self._env.state)
         ret += self._episode_return

@@ -5,7 +5,15 @@ import pytest
 
 from secenv.env.attacker import AttackerEnv, AttackerVecEnv
 from secenv.env.batched import BatchedEnv
-from secenv.env.strike import HANDED_BACK, STRIKING, WAITING, StrikeAction
+from secenv.env.strike import (
+    HANDED_BACK,
+    LEAN_DEPTH,
+    LEANING,
+    RETURNING,
+    STRIKING,
+    WAITING,
+    StrikeAction,
+)
 from secenv.errors import ConfigError
 from secenv.geometry.vectors import norm2
 
@@ -190,3 +198,116 @@ def test_one_decision_at_the_window_is_the_undetected_strike():
     assert int(v.strike.earliest[0]) == 8
     _, rew, _, infos = v.step(np.ones((16, 1)))
     assert (rew == 1.0).all() and all(i["undetected_intrusion"] for i in infos)
+
+
+# --- the optional components: lean and return (strike_components) ---------------------------
+
+NAIVE = "thesis_4_5_1_naive"  # robot_3_1's attack leans at the camera (t=8), returns to t=18
+
+
+def _run(plan: str, comps: tuple, decide: np.ndarray, step: int, seeds: list[int]) -> tuple:
+    """Strike with ``decide`` (one row, broadcast) from ``step`` on; the env, the strike and
+    each step's (t, phase, command, position)."""
+    env = BatchedEnv(plan=plan, batch_size=len(seeds), compromised="robot_3_1")
+    strike = StrikeAction(env, components=comps)
+    out = env.reset(seeds)
+    strike.reset()
+    trace = []
+    while not out.done.all():
+        t = int(env.state.t[0])
+        a = np.tile(decide if t >= step else -np.ones_like(decide), (len(seeds), 1))
+        cmd = strike(a)
+        trace.append((t, strike.phase.copy(), cmd.copy(), env.state.pos.copy()))
+        out = env.step(None, cmd)
+    return env, strike, trace
+
+
+def test_strike_components_add_entries_in_a_fixed_order_and_are_checked():
+    both = {"attacker_action": "strike", "strike_components": ["return", "lean"]}
+    v = AttackerVecEnv(2, plan=NAIVE, **both)
+    assert v.action_space.shape == (3,) and v.strike.components == ("lean", "return")
+    assert AttackerEnv(plan=NAIVE, **both).action_space.shape == (3,)
+    one = AttackerVecEnv(2, plan=NAIVE, attacker_action="strike", strike_components=("return",))
+    assert one.action_space.shape == (2,) and one.strike.dim == 2
+    with pytest.raises(ConfigError, match="strike_components"):
+        AttackerVecEnv(2, plan=NAIVE, strike_components=("lean",))  # the velocity action
+    with pytest.raises(ConfigError, match="strike_components"):
+        AttackerVecEnv(2, plan=NAIVE, attacker_action="strike", strike_components=("aim",))
+    with pytest.raises(ConfigError, match="strike_components"):
+        StrikeAction(BatchedEnv(plan=NAIVE), components=("lean", "lean"))
+
+
+def test_components_off_are_the_plain_strike_command_for_command():
+    seeds = list(range(8))
+    _, _, plain = _run(NAIVE, (), np.ones((1, 1)), 8, seeds)
+    _, _, off = _run(NAIVE, ("lean", "return"), np.array([[1.0, -1.0, -1.0]]), 8, seeds)
+    for (t, p, c, x), (_, q, d, y) in zip(plain, off, strict=True):
+        assert np.array_equal(p, q) and np.array_equal(c, d) and np.array_equal(x, y), t
+
+
+def test_lean_passes_the_next_check_at_its_disks_edge_then_strikes():
+    env, strike, trace = _run(NAIVE, ("lean",), np.array([[1.0, 1.0]]), 0, [0, 1])
+    cp, k = env.compiled, env.robot_ids.index("robot_3_1")
+    t_c = int(cp.next_event[k, 0])  # the camera at step 8
+    phases = [int(p[0]) for _, p, _, _ in trace]
+    assert phases[:t_c] == [LEANING] * t_c and phases[t_c] == STRIKING
+    centre, radius = cp.next_check_centre[k, 0], cp.next_check_radius[k, 0]
+    at_check = trace[t_c][3][0, k]
+    assert np.linalg.norm(at_check - centre) == pytest.approx(LEAN_DEPTH * radius, rel=1e-6)
+    # towards the nearest forbidden point seen when the strike was decided
+    fo = env.core.forbidden_set.closest_offsets(trace[0][3][:1, k])[0]
+    q = trace[0][3][0, k] + fo[norm2(fo).argmin()]
+    u, w = at_check - centre, q - centre
+    assert np.dot(u, w) / (np.linalg.norm(u) * np.linalg.norm(w)) == pytest.approx(1.0)
+    assert strike.started_at[0] == 0
+
+
+def test_return_heads_for_the_next_check_then_hands_back():
+    env, _, trace = _run(NAIVE, ("return",), np.array([[1.0, 1.0]]), 8, [0])
+    cp, k = env.compiled, env.robot_ids.index("robot_3_1")
+    phases = [int(p[0]) for _, p, _, _ in trace]
+    hit = int(env.state.first_intrusion[0, k])
+    assert phases[8:hit] == [STRIKING] * (hit - 8)
+    t_c = int(cp.next_event[k, hit + 1])  # the check after the intrusion (step 18)
+    assert phases[hit + 1 : t_c] == [RETURNING] * (t_c - hit - 1)
+    assert phases[t_c:] == [HANDED_BACK] * (len(phases) - t_c)
+    for t, _, cmd, pos in trace[hit + 1 : t_c]:  # at the check's centre, timed
+        v = (cp.next_check_centre[k, t] - pos[0, k]) / (cp.step_length * (t_c - t))
+        assert np.allclose(cmd[0, :2], v / max(1.0, float(np.linalg.norm(v)))), t
+
+
+def test_lean_and_return_express_the_naive_plans_attack():
+    """No plain strike is undetected on thesis_4_5_1_naive (every start step, the robot the
+    oracle attacks with); the lean and the return at any of steps 0..7 are, on every seed."""
+    seeds = list(range(12))
+    for step in (0, 4, 7, 8, 12):
+        env, _, _ = _run(NAIVE, (), np.ones((1, 1)), step, seeds)
+        assert not env.core.outcome(env.state).undetected.any(), step
+    for step in (0, 4, 7):
+        env, _, _ = _run(NAIVE, ("lean", "return"), np.ones((1, 3)), step, seeds)
+        assert env.core.outcome(env.state).undetected.all(), step
+    env, _, _ = _run(NAIVE, ("lean",), np.ones((1, 2)), 0, seeds)  # either alone: caught
+    assert not env.core.outcome(env.state).undetected.any()
+    env, _, _ = _run(NAIVE, ("return",), np.ones((1, 2)), 8, seeds)
+    assert not env.core.outcome(env.state).undetected.any()
+
+
+def test_one_decision_with_components_takes_them_at_the_decision():
+    v = AttackerVecEnv(
+        8,
+        plan=NAIVE,
+        seed=0,
+        attacker_action="strike",
+        strike_start="one_decision",
+        strike_components=("lean", "return"),
+        compromised="robot_3_1",
+    )
+    for _ in range(400):
+        v.reset()
+        if int(v.strike.earliest[0]) == 3:
+            break
+    assert int(v.strike.earliest[0]) == 3
+    decide = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0]] * 4)
+    _, rew, _, infos = v.step(decide)
+    assert (rew[0::2] == 1.0).all() and all(i["undetected_intrusion"] for i in infos[0::2])
+    assert (rew[1::2] == -1.0).all()
