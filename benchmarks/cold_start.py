@@ -1,19 +1,26 @@
 """Cold start: the first ``secenv evaluate`` on a fresh numba cache against a warm one, in one run.
 
-Each case gets an empty ``NUMBA_CACHE_DIR`` (what a fresh install has) and times, wall clock,
-``secenv evaluate configs/plans/thesis_4_5_1_admm.json --episodes 200`` twice (first run,
-second run): without a warm-up, and after ``secenv warmup`` (what ``make venv`` runs; timed
-too). ``--before DIR`` adds the same two runs of another source tree first (an unpacked older
-commit: ``git archive COMMIT | tar -x -C DIR``), run from ``DIR`` with ``PYTHONPATH=DIR``, so
-that the code before a change and after it are timed in the same run on the same machine.
+Each case gets an empty ``NUMBA_CACHE_DIR`` (what a fresh install has) and times ``secenv
+evaluate configs/plans/thesis_4_5_1_admm.json --episodes 200`` twice (first run, second run):
+without a warm-up, and after ``secenv warmup`` (what ``make venv`` runs; timed too). Each
+time is the wall clock and the CPU time (user + sys) of the whole process tree, pool workers
+and the forkserver included (this process is their subreaper, so it reaps them and the kernel
+adds their CPU time to its children's): on a machine other jobs load, the CPU time moves
+much less than the wall clock. ``--before DIR`` adds the same cases for another source tree
+first (an unpacked older commit: ``git archive COMMIT | tar -x -C DIR``), run from ``DIR``
+with ``PYTHONPATH=DIR``, so that the code before a change and after it are timed in the same
+run on the same machine; ``--warm-only`` runs only the cases after ``secenv warmup``;
+``--repeat N`` runs the cases N times, interleaved, for the spread.
 
-    .venv/bin/python benchmarks/cold_start.py [--before DIR] [--episodes 200]
+    .venv/bin/python benchmarks/cold_start.py [--before DIR] [--episodes 200] [--warm-only]
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -22,25 +29,54 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = "configs/plans/thesis_4_5_1_admm.json"
+PR_SET_CHILD_SUBREAPER = 36
 
 
-def timed(argv: list[str], cwd: Path, env: dict[str, str]) -> float:
-    start = time.perf_counter()
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _reap_orphans(limit_s: float = 10.0) -> None:
+    """Wait for the descendants left behind (the forkserver ends once its parent has gone)."""
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            time.sleep(0.05)
+
+
+def timed(argv: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float]:
+    """Wall clock and CPU seconds (user + sys, the whole process tree) of one command."""
+    cpu, start = _children_cpu(), time.perf_counter()
     proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True)
     took = time.perf_counter() - start
+    _reap_orphans()
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
-    return took
+    return took, _children_cpu() - cpu
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", type=Path, default=None, help="an older source tree to time")
     ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--warm-only", action="store_true", help="only the cases after warm-up")
+    ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args(argv)
+    if sys.platform == "linux":  # orphaned descendants come to this process: their CPU counts
+        ctypes.CDLL(None).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
     secenv = [sys.executable, "-m", "secenv.cli"]
-    load = os.getloadavg()[0]
-    print(f"load {load:.2f}, {os.cpu_count()} cores; {PLAN}, {args.episodes} episodes")
+    print(
+        f"load {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores; {PLAN}, "
+        f"{args.episodes} episodes; each time: wall clock / CPU (user + sys, process tree)"
+    )
+    trees = [("before", args.before.resolve())] if args.before is not None else []
+    trees.append(("after" if args.before is not None else "this tree", ROOT))
+    warmups = [True] if args.warm_only else [False, True]
     with tempfile.TemporaryDirectory() as tmp:
 
         def case(name: str, tree: Path, warmup: bool) -> None:
@@ -49,17 +85,20 @@ def main(argv: list[str] | None = None) -> int:
                 env["PYTHONPATH"] = str(tree)
             parts = []
             if warmup:
-                parts.append(f"secenv warmup {timed([*secenv, 'warmup'], tree, env):.1f} s")
+                wall, cpu = timed([*secenv, "warmup"], tree, env)
+                parts.append(f"secenv warmup {wall:.1f} / {cpu:.1f} s")
             for run in ("first run", "second run"):
                 out = tempfile.mkdtemp(dir=tmp)
                 cmd = [*secenv, "evaluate", PLAN, "--episodes", str(args.episodes), "--out", out]
-                parts.append(f"{run} {timed(cmd, tree, env):.1f} s")
-            print(f"{name:<28} {' | '.join(parts)}", flush=True)
+                wall, cpu = timed(cmd, tree, env)
+                parts.append(f"{run} {wall:.1f} / {cpu:.1f} s")
+            label = f"{name}, {'secenv warmup' if warmup else 'fresh cache, no warm-up'}"
+            print(f"{label:<36} {' | '.join(parts)}  (load {os.getloadavg()[0]:.2f})", flush=True)
 
-        if args.before is not None:
-            case("before (--before tree)", args.before.resolve(), warmup=False)
-        case("fresh cache, no warm-up", ROOT, warmup=False)
-        case("fresh cache, secenv warmup", ROOT, warmup=True)
+        for _ in range(args.repeat):
+            for warmup in warmups:
+                for name, tree in trees:
+                    case(name, tree, warmup)
     return 0
 
 

@@ -179,9 +179,11 @@ def run_matrix(
 
     from tqdm import tqdm
 
-    from secenv.evaluate import default_workers, evaluate, markdown, write_report
+    from secenv.evaluate import evaluate, markdown, matrix_workers, write_report
+    from secenv.evaluate.backends import HONEST
 
-    n = default_workers(backend) if workers is None else workers
+    cells_of = len(plans) * (len(factories) + (HONEST not in factories))  # honest: added
+    n = matrix_workers(backend, workers, cells_of * episodes)
     where = "in this process" if backend == "serial" or n == 1 else f"{backend}, {n} workers"
     bar = tqdm(total=len(plans) * len(factories), desc=f"evaluate ({where})", unit="cell")
 
@@ -196,7 +198,7 @@ def run_matrix(
         seed=seed,
         progress=progress,
         backend=backend,
-        workers=workers,
+        workers=n,
         defender=defender,
     )
     bar.close()

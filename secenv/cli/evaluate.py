@@ -72,7 +72,9 @@ class Evaluate:
             "--workers",
             type=int,
             default=None,
-            help="worker processes / Ray CPUs (default: all CPUs; 1: no pool)",
+            help="worker processes / Ray CPUs (default: all CPUs; with the process backend, "
+            "this process for a matrix of fewer than 20,000 episodes in all, where a pool costs "
+            "more to start than it saves; 1: no pool)",
         )
 
     def run(self, args: argparse.Namespace) -> int:

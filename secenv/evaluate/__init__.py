@@ -43,26 +43,30 @@ first detected attack, else the first attempt, else the first episode), which
 
 Backends (:func:`evaluate`): ``"serial"`` runs every cell in this process, one batch per cell;
 ``"process"`` (default) splits cells into chunks of contiguous seeds run in a local process
-pool (``forkserver`` start method where available, else ``spawn``; torch on one thread in the
-workers); ``"ray"`` runs the same chunks as Ray tasks (``pip install -e '.[ray]'``). Without a
-running Ray, a local one is started with ``workers`` CPUs and shut down afterwards; to use a
-cluster, call ``ray.init(address=...)`` before :func:`evaluate`. Chunks return per-episode
-outcomes, merged in seed order, so the metrics do not depend on the backend, the number of
-workers or the chunking (for policies whose actions in an episode depend on that episode
-only, as all of :mod:`baselines.attackers` do). For the pools, factories must be picklable
-(a class or a module-level function, not a lambda); scripts need the usual
-``if __name__ == "__main__":`` guard.
+pool (a matrix of fewer than :data:`POOL_MIN_EPISODES` episodes in all runs in this process
+unless ``workers`` is given: a pool costs more to start than it saves there; ``forkserver``
+start method where available, else ``spawn``; torch on one thread in the workers); ``"ray"``
+runs the same chunks as Ray tasks (``pip install -e '.[ray]'``). Without a running Ray, a local
+one is started with ``workers`` CPUs and shut down afterwards; to use a cluster, call
+``ray.init(address=...)`` before :func:`evaluate`. Chunks return per-episode outcomes, merged
+in seed order, so the metrics do not depend on the backend, the number of workers or the
+chunking (for policies whose actions in an episode depend on that episode only, as all of
+:mod:`baselines.attackers` do). For the pools, factories must be picklable (a class or a
+module-level function, not a lambda); scripts need the usual ``if __name__ == "__main__":``
+guard.
 """
 
 from secenv.evaluate.backends import (
     BACKENDS,
     MIN_CHUNK,
+    POOL_MIN_EPISODES,
     Backend,
     Policy,
     PolicyFactory,
     default_workers,
     evaluate,
     evaluate_cell,
+    matrix_workers,
 )
 from secenv.evaluate.metrics import Cell, wilson
 from secenv.evaluate.report import describe, markdown, write_report
@@ -72,6 +76,7 @@ from secenv.viz.episodes import example_figures
 __all__ = [
     "BACKENDS",
     "MIN_CHUNK",
+    "POOL_MIN_EPISODES",
     "Backend",
     "Cell",
     "Episode",
@@ -83,6 +88,7 @@ __all__ = [
     "evaluate_cell",
     "example_figures",
     "markdown",
+    "matrix_workers",
     "wilson",
     "write_report",
 ]

@@ -44,6 +44,14 @@ MIN_CHUNK = 50
 MAX_EPISODES = 10**8
 #: Largest episode seed (numpy and the policies take seeds as 64-bit integers).
 MAX_SEED = 2**63 - 1
+#: Fewest episodes in a whole matrix (cells x episodes) for which ``workers=None`` starts the
+#: process pool; a smaller matrix runs in this process. The episodes are batched, so a cell of
+#: 1,000 scripted episodes is a fraction of a second, less than a pool costs to start
+#: (forkserver, secenv imported and numba's cache loaded in every worker): ``secenv evaluate
+#: configs/plans/thesis_4_5_1_admm.json`` (5 cells) took 9.2-9.7 s of CPU with the pool of 2
+#: workers against 6.3-6.6 s in this process at 200 episodes, 10.2-10.8 s against 6.9-7.5 s at
+#: 1,000, and less wall time too (2-core machine at load 9-10; docs/results/cold_start.md).
+POOL_MIN_EPISODES = 20_000
 #: Memory one batch of episodes may take (bytes, estimated from the positions it keeps): a
 #: cell that would need more runs in chunks of contiguous seeds, in this process too.
 BATCH_BYTES = 512 * 2**20
@@ -276,6 +284,17 @@ def default_workers(backend: Backend) -> int:
     return os.cpu_count() or 1
 
 
+def matrix_workers(backend: Backend, workers: int | None, n_episodes: int) -> int:
+    """Workers for a matrix of ``n_episodes`` episodes in all (cells x episodes): ``workers``
+    where given; else 1 (this process) for the process backend below
+    :data:`POOL_MIN_EPISODES`, and :func:`default_workers` otherwise."""
+    if workers is not None:
+        return int(workers)
+    if backend == "process" and n_episodes < POOL_MIN_EPISODES:
+        return 1
+    return default_workers(backend)
+
+
 def evaluate(
     plans: Mapping[str, Plan],
     attackers: Mapping[str, PolicyFactory],
@@ -294,8 +313,10 @@ def evaluate(
     ``attackers`` the honest run is measured too (:class:`NeverEngage`, its cells not
     returned, but passed to ``progress``).
 
-    ``backend`` and ``workers`` (default: :func:`default_workers`) as in the module
-    docstring; ``workers=1`` with the process backend runs in this process, like ``serial``.
+    ``backend`` and ``workers`` (default: :func:`matrix_workers`: in this process for a
+    matrix of fewer than :data:`POOL_MIN_EPISODES` episodes, else :func:`default_workers`) as
+    in the module docstring; ``workers=1`` with the process backend runs in this process, like
+    ``serial``.
     ``chunk_size``: at most this many episodes per chunk for the pools, split evenly
     (default: just enough chunks to give
     every worker one, none under :data:`MIN_CHUNK` episodes; a cell is one batch otherwise,
@@ -309,13 +330,13 @@ def evaluate(
     check_budget(episodes, seed)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    workers = default_workers(backend) if workers is None else int(workers)
-    if workers < 1:
-        raise ValueError("workers must be >= 1")
     added = HONEST not in attackers  # the honest run is measured for the service ratios
     if added:
         attackers = {**attackers, HONEST: NeverEngage}
     keys = [(p, a) for p in plans for a in attackers]
+    workers = matrix_workers(backend, workers, len(keys) * episodes)
+    if workers < 1:
+        raise ValueError("workers must be >= 1")
     vulnerable: dict[str, int] = {}
 
     def availability(cells: list[Cell]) -> list[Cell]:

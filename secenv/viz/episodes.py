@@ -202,12 +202,24 @@ def example_figures(
             mark.set_visible(t >= k)
         clock.set_text(f"t = {t}")
 
-    # frames drawn here and written by Pillow with one palette (from the last frame, which
-    # shows everything): several times faster and smaller than quantizing every frame apart
+    # blitting: the figure with the background picture is drawn once; a frame restores it and
+    # draws only the moving artists over it, in z-order (a full draw of every frame took
+    # most of the GIF's time, in compositing the background picture and laying out text)
+    moving = sorted([*trails, *dots, *(m for _, m in marks), clock], key=lambda a: a.zorder)
+    for artist in moving:
+        artist.set_animated(True)  # left out of the full draw
+    canvas = cast("FigureCanvasAgg", fig.canvas)
+    canvas.draw()
+    still = canvas.copy_from_bbox(fig.bbox)
+    # frames written by Pillow with one palette (from the last frame, which shows
+    # everything): several times faster and smaller than quantizing every frame apart
     images = []
     for t in frames:
         draw(int(t))
-        fig.canvas.draw()
+        canvas.restore_region(still)
+        for artist in moving:
+            if artist.get_visible():
+                ax.draw_artist(artist)
         images.append(Image.fromarray(_pixels(fig)[..., :3].copy()))
     palette = images[-1].quantize(colors=128, method=Image.Quantize.FASTOCTREE)
     gifs = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
