@@ -13,8 +13,8 @@ drive the robots of the batched env, of :func:`secenv.evaluate.rollout.run_batch
 attacker's views (``AttackerVecEnv(robots=...)``, to train an attacker against them). The CBF
 filter and the checks apply to their commands as to any robot's.
 
-TorchRL is imported only here (the ``dev`` extra); BenchMARL 1.5 needs ``torchrl<0.12``, which
-does not resolve with the ``torchrl`` 0.14 of this project.
+TorchRL is imported only here (the ``dev`` extra, ``torchrl`` 0.11: the release BenchMARL 1.5.2
+needs); the same robots as a BenchMARL task: :mod:`baselines.defenders.benchmarl_task`.
 """
 
 from __future__ import annotations
@@ -145,8 +145,12 @@ class MappoRobots:
         """A content digest of the actor's weights (hex, 12 characters)."""
         import hashlib
 
+        import torch
+
         h = hashlib.sha256()
         for key, value in sorted(self.actor.state_dict().items()):
+            if not isinstance(value, torch.Tensor):  # tensordict's batch size and device entries
+                continue
             h.update(key.encode())
             h.update(value.detach().numpy().tobytes())
         return h.hexdigest()[:12]
@@ -239,7 +243,6 @@ def train_mappo(
         actor,
         frames_per_batch=cfg.frames,
         total_frames=cfg.frames * cfg.iterations,
-        auto_register_policy_transforms=False,  # the policy is memoryless
     )
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(cfg.frames),
