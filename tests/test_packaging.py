@@ -29,9 +29,12 @@ for env_id in secenv.env_ids():
     env = secenv.make(env_id)
     env.reset(seed=1)
     env.step({{a: env.action_space(a).sample() for a in env.agents}})
-attacker = gym.make("secenv/attacker-v0")
-attacker.reset(seed=0)
-attacker.step(attacker.action_space.sample())
+ours = sorted(k for k in gym.registry if k.startswith("secenv"))  # what import secenv registered
+assert ours == sorted(secenv.env_ids("gymnasium")) and ours, ours
+for env_id in ours:  # every registered Gymnasium id, through gymnasium.make
+    attacker = gym.make(env_id)
+    attacker.reset(seed=0)
+    attacker.step(attacker.action_space.sample())
 print(len(secenv.env_ids()))
 """
 
