@@ -226,3 +226,32 @@ def _core_env(env: EnvBase) -> SecEnvRobotsTorch:
             raise TypeError(f"not a SecEnvRobotsTorch: {type(env).__name__}")
         env = inner
     return env
+
+
+class BenchmarlRobots:
+    """The robots of a BenchMARL experiment on :class:`SecEnvTask` as a
+    :class:`secenv.contracts.RobotsPolicy`: observations ``(B, N, Dr)`` to the policy's
+    deterministic actions ``(B, N, 2)`` (the mode of its tanh-normal), so
+    :func:`secenv.evaluate.rollout.run_batch` and the attacker's views run them; the filter
+    and the checks apply to their commands as to any robot's. ``plan_digest``: the plan of the
+    experiment's task."""
+
+    def __init__(self, experiment: Experiment, name: str = "BenchMARL MAPPO") -> None:
+        env = _core_env(experiment.test_env)
+        self.policy, self.name = experiment.policy, name
+        self.plan_digest = env.core.plan.digest()
+        self.shape = (env.core.n, env.core.robot_obs_dim)
+
+    def __call__(self, obs: Any) -> Any:
+        import numpy as np
+        import torch
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 3 or obs.shape[1:] != self.shape:
+            raise ValueError(f"{self.name}: observations (batch, *{self.shape}), got {obs.shape}")
+        td = TensorDict({"robots": {"observation": torch.from_numpy(obs)}}, batch_size=[len(obs)])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            act = self.policy(td)["robots", "action"]
+        return act.numpy().astype(np.float64)

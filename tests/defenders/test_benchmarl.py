@@ -12,12 +12,14 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from baselines.defenders.benchmarl_task import (
+    BenchmarlRobots,
     SecEnvTask,
     batch_metrics,
     mappo_experiment,
     robots_task,
 )
 from secenv import registry
+from secenv.env.batched import resolve
 from secenv.env.torchrl import SecEnvRobotsTorch
 from secenv.evaluate.rollout import run_batch
 
@@ -104,6 +106,14 @@ def test_tiny_mappo_experiment_trains_with_the_guarantee_kept(tmp_path):
         assert row["secenv/alarms_per_episode"] >= 1  # bold attacks and is caught
         assert row["secenv/undetected"] == 0
         assert row["secenv/false_alarm"] == 0
+    robots = BenchmarlRobots(exp)  # the trained robots drive the evaluation's rollout
+    plan = exp.test_env.base_env.core.plan
+    runs = run_batch(plan, registry.attackers.get("bold")(plan), [5, 6, 7], robots=robots)
+    assert runs.attempted.all() and runs.detected.all()
+    assert not runs.undetected.any() and not runs.false_alarm.any()
+    with pytest.raises(ValueError, match="trained on plan"):
+        other = resolve(None, "thesis_4_5_1_admm")
+        run_batch(other, registry.attackers.get("honest")(other), [1], robots=robots)
 
 
 def test_batch_metrics_count_ended_episodes():
