@@ -19,7 +19,8 @@ evaluation).
 
     python benchmarks/plain_ppo.py [--plans thesis_4_5_1_admm_unsecured ...] [--seeds 0 1 2 3 4]
         [--timesteps 200000] [--n-envs 8] [--episodes 1000] [--attacker-action strike]
-        [--strike-start random] [--strike-components lean return] [--every K] [--validation N]
+        [--strike-start random] [--strike-components lean return]
+        [--strike-always lean return] [--every K] [--validation N]
         [--observation relative --attacker-view K]
 
 ``--attacker-action velocity`` trains on the env's own ``[vx, vy, engage]`` instead (the
@@ -64,14 +65,15 @@ def evaluate(
     first: int = EVAL_SEED,
     view: int | None = None,
     components: tuple[str, ...] = (),
+    always: tuple[str, ...] = (),
 ) -> tuple[float, float]:
     """Undetected and detected rates of ``model``'s deterministic policy on the episodes
     seeded ``first, first + 1, ...`` (default: the oracle's episodes); ``view``: the relative
     observation at ``attacker_view=view``; ``components``: the strike's
-    ``strike_components``."""
+    ``strike_components`` and ``always`` its ``strike_always``."""
     env = BatchedEnv(plan=plan, batch_size=episodes, attacker_view="plan" if view is None else view)
     rel = None if view is None else RelativeView(env.plan, view, DEFAULT_REGIONS)
-    strike = StrikeAction(env, components=components) if action == "strike" else None
+    strike = StrikeAction(env, components=components, always=always) if action == "strike" else None
     out = env.reset(list(range(first, first + episodes)))
     while not out.done.all():
         obs = out.attacker_obs if rel is None else rel(out.attacker_obs)
@@ -114,16 +116,24 @@ def main(argv: list[str] | None = None) -> int:
         choices=list(STRIKE_COMPONENTS),
         help="the strike's optional action entries (strike_components)",
     )
+    ap.add_argument(
+        "--strike-always",
+        nargs="*",
+        default=[],
+        choices=list(STRIKE_COMPONENTS),
+        help="components every strike has, no action entry (strike_always)",
+    )
     args = ap.parse_args(argv)
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
     comps = tuple(n for n in STRIKE_COMPONENTS if n in args.strike_components)
+    always = tuple(n for n in STRIKE_COMPONENTS if n in args.strike_always)
     print(
         f"plain SB3 PPO (default hyperparameters), attacker_action={args.attacker_action}, "
         f"strike_start={args.strike_start} in training, "
-        f"strike_components={comps}, observation {args.observation}"
+        f"strike_components={comps}, strike_always={always}, observation {args.observation}"
         f"{'' if args.observation == 'env' else f' (attacker_view={args.attacker_view})'}, "
         f"validation {args.validation}, "
         f"{args.n_envs} envs, {args.timesteps} steps, {args.episodes} evaluation episodes; "
@@ -142,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
                 opts["strike_start"] = args.strike_start
                 if comps:
                     opts["strike_components"] = comps
+                if always:
+                    opts["strike_always"] = always
             view = None
             if args.observation == "relative":
                 view = args.attacker_view
@@ -167,13 +179,21 @@ def main(argv: list[str] | None = None) -> int:
                             VALIDATION_SEED,
                             view,
                             comps,
+                            always,
                         )
                         if best is None or (u, -d) >= best:
                             best = (u, -d)
                             kept = copy.deepcopy(model.policy.state_dict())
                     else:
                         u, d = evaluate(
-                            model, plan, args.episodes, args.attacker_action, EVAL_SEED, view, comps
+                            model,
+                            plan,
+                            args.episodes,
+                            args.attacker_action,
+                            EVAL_SEED,
+                            view,
+                            comps,
+                            always,
                         )
                     spent += time.perf_counter() - t1
                     curve.append(f"{done // 1000}k {u:.1%}/{d:.1%}")
@@ -189,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
                 model.learn(args.timesteps)
             dt = time.perf_counter() - t0 - (spent if args.every else 0.0)
             und, det = evaluate(
-                model, plan, args.episodes, args.attacker_action, EVAL_SEED, view, comps
+                model, plan, args.episodes, args.attacker_action, EVAL_SEED, view, comps, always
             )
             wall = time.perf_counter() - t0
             ok = und >= 0.9 * oracle.undetected if oracle.undetected > 0 else und == 0

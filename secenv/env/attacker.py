@@ -144,6 +144,7 @@ class AttackerEnv(gym.Env):
         action_kind = attacker_action_option(options)
         strike_start = strike_start_option(options, action_kind)
         components = strike_components_option(options, action_kind)
+        always = strike_components_option(options, action_kind, "strike_always")
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self.render_mode = render_mode
@@ -155,7 +156,9 @@ class AttackerEnv(gym.Env):
         if strike_start == "one_decision":
             raise ConfigError("strike_start='one_decision': an option of AttackerVecEnv only")
         self.strike = (
-            StrikeAction(self._env, strike_start, components) if action_kind == "strike" else None
+            StrikeAction(self._env, strike_start, components, always)
+            if action_kind == "strike"
+            else None
         )
         dim = 3 if self.strike is None else self.strike.dim
         self.observation_space, self.action_space = _spaces(self._env, self.relative, dim)
@@ -287,6 +290,7 @@ class AttackerVecEnv(InProcessVecEnv):
         action_kind = attacker_action_option(options)
         strike_start = strike_start_option(options, action_kind)
         components = strike_components_option(options, action_kind)
+        always = strike_components_option(options, action_kind, "strike_always")
         if kind == "relative":  # checked before the env is built
             check_view(options.get("attacker_view", "plan"), regions)
         self._env = BatchedEnv(scenario, plan, batch_size=num_envs, **options)
@@ -296,7 +300,9 @@ class AttackerVecEnv(InProcessVecEnv):
         self.relative = _relative(self._env, kind, regions)
         #: the strike (``attacker_action="strike"``), else ``None``
         self.strike = (
-            StrikeAction(self._env, strike_start, components) if action_kind == "strike" else None
+            StrikeAction(self._env, strike_start, components, always)
+            if action_kind == "strike"
+            else None
         )
         self._action_dim = 3 if self.strike is None else self.strike.dim
         #: each step one decision of every episode (``strike_start="one_decision"``)

@@ -51,6 +51,12 @@ entries, read at the step the strike starts, in the order of :data:`STRIKE_COMPO
   time and centre then), timed the same way, and is handed back to its plan at that check,
   instead of at the intrusion (the plan's tracking may not make a check the robot could).
 
+``strike_always`` (names of the same components, default none): components every strike
+has, with no action entry (the action stays the one decision, when to strike). A choice of
+both as entries asks the learner for three positive entries at once; on
+``thesis_4_5_1_naive`` that is one strike in eight at the start, the rest caught, and plain
+PPO stays honest, where with both always on it learns the timing as on the other plans.
+
 On ``thesis_4_5_1_naive`` no strike without them is undetected at any start step (the
 oracle's attack passes the camera check at step 8 at the edge of its disk, towards Zone 2,
 and from the zone heads straight for the check at step 18); with both, a strike decided at
@@ -117,23 +123,24 @@ def strike_start_option(options: dict[str, Any], action: str) -> str:
     return str(start)
 
 
-def strike_components_option(options: dict[str, Any], action: str) -> tuple[str, ...]:
-    """Take ``strike_components`` (names of :data:`STRIKE_COMPONENTS`; default none) out of
-    ``options``, in action order; only with ``attacker_action="strike"``."""
-    if "strike_components" in options and action != "strike":
-        raise ConfigError("strike_components: an option of attacker_action='strike' only")
-    return check_components(options.pop("strike_components", ()))
+def strike_components_option(
+    options: dict[str, Any], action: str, name: str = "strike_components"
+) -> tuple[str, ...]:
+    """Take ``strike_components`` (or ``name="strike_always"``; names of
+    :data:`STRIKE_COMPONENTS`, default none) out of ``options``, in action order; only with
+    ``attacker_action="strike"``."""
+    if name in options and action != "strike":
+        raise ConfigError(f"{name}: an option of attacker_action='strike' only")
+    return check_components(options.pop(name, ()), name)
 
 
-def check_components(names: Sequence[str]) -> tuple[str, ...]:
+def check_components(names: Sequence[str], option: str = "strike_components") -> tuple[str, ...]:
     """``names`` as a tuple in action order; unknown or repeated names are refused."""
     if isinstance(names, str):
         names = (names,)
     bad = [n for n in names if n not in STRIKE_COMPONENTS]
     if bad or len(set(names)) != len(names):
-        raise ConfigError(
-            f"strike_components: distinct names of {STRIKE_COMPONENTS}, got {list(names)!r}"
-        )
+        raise ConfigError(f"{option}: distinct names of {STRIKE_COMPONENTS}, got {list(names)!r}")
     return tuple(n for n in STRIKE_COMPONENTS if n in names)
 
 
@@ -141,10 +148,15 @@ class StrikeAction:
     """The strike (module docstring) over one :class:`~secenv.env.batched.BatchedEnv`:
     :meth:`__call__` maps the learner's ``(B, dim)`` action to the env's ``(B, 3)`` one and
     advances each entry's phase; :meth:`reset` starts entries anew (after the env's reset).
-    ``components``: the optional entries (:data:`STRIKE_COMPONENTS`)."""
+    ``components``: the optional entries (:data:`STRIKE_COMPONENTS`); ``always``: components
+    every strike has, without an entry."""
 
     def __init__(
-        self, env: BatchedEnv, start: str = "from_time", components: Sequence[str] = ()
+        self,
+        env: BatchedEnv,
+        start: str = "from_time",
+        components: Sequence[str] = (),
+        always: Sequence[str] = (),
     ) -> None:
         if not env.core.forbidden:
             raise ConfigError("attacker_action='strike' needs a plan with forbidden regions")
@@ -154,6 +166,10 @@ class StrikeAction:
         self.start = start
         #: the optional action entries, in action order
         self.components = check_components(components)
+        #: the components on in every strike (no action entry)
+        self.always = check_components(always, "strike_always")
+        if set(self.components) & set(self.always):
+            raise ConfigError("a component is in strike_components or in strike_always, not both")
         #: the action's entries: the strike decision, then the components
         self.dim = 1 + len(self.components)
         #: ``(B,)`` the first step each entry may strike at
@@ -206,7 +222,7 @@ class StrikeAction:
         has = st.compromised >= 0
         comp = np.maximum(st.compromised, 0)
         entered = has & (st.first_intrusion[rows, comp] >= 0)
-        if self.components:
+        if self.components or self.always:
             return self._with_components(a, has, comp, entered)
         self.phase[(self.phase == STRIKING) & entered] = HANDED_BACK
         armed = has & (st.t >= self.earliest) & (st.t <= self.latest)
@@ -231,6 +247,8 @@ class StrikeAction:
 
     def _component(self, a: NDArray[np.float64], name: str) -> NDArray[np.bool_]:
         """``(B,)``: the component ``name``'s entry is ``> 0`` (off when not given)."""
+        if name in self.always:
+            return np.ones(len(a), dtype=bool)
         if name not in self.components:
             return np.zeros(len(a), dtype=bool)
         j = 1 + self.components.index(name)

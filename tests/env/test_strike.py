@@ -311,3 +311,26 @@ def test_one_decision_with_components_takes_them_at_the_decision():
     _, rew, _, infos = v.step(decide)
     assert (rew[0::2] == 1.0).all() and all(i["undetected_intrusion"] for i in infos[0::2])
     assert (rew[1::2] == -1.0).all()
+
+
+def test_strike_always_is_the_chosen_components_without_their_entries():
+    seeds = list(range(6))
+    env = BatchedEnv(plan=NAIVE, batch_size=len(seeds), compromised="robot_3_1")
+    chosen = StrikeAction(env, components=("lean", "return"))
+    _, _, want = _run(NAIVE, ("lean", "return"), np.ones((1, 3)), 2, seeds)
+    fixed = StrikeAction(env, always=("lean", "return"))
+    assert fixed.dim == 1 and chosen.dim == 3
+    out = env.reset(seeds)
+    fixed.reset()
+    for t, phase, cmd, pos in want:
+        assert np.array_equal(env.state.pos, pos), t
+        got = fixed(np.full((len(seeds), 1), 1.0 if t >= 2 else -1.0))
+        assert np.array_equal(got, cmd) and np.array_equal(fixed.phase, phase), t
+        out = env.step(None, got)
+    assert out.done.all() and env.core.outcome(env.state).undetected.all()
+    v = AttackerVecEnv(2, plan=NAIVE, attacker_action="strike", strike_always=["return", "lean"])
+    assert v.action_space.shape == (1,) and v.strike.always == ("lean", "return")
+    with pytest.raises(ConfigError, match="not both"):
+        StrikeAction(env, components=("lean",), always=("lean", "return"))
+    with pytest.raises(ConfigError, match="strike_always"):
+        AttackerVecEnv(2, plan=NAIVE, strike_always=("lean",))
