@@ -2,7 +2,8 @@
 ``--schedule auto`` give a secure plan, how fast, with how many co-observations?
 
     python benchmarks/synthesis.py [--worlds 30] [--seeds 0:400] [--budget 90]
-        [--named-budget 400] [--only named|generated|compare] [--out runs/synthesis]
+        [--named-budget 400] [--only named|generated|compare|sweep] [--repeat]
+        [--out runs/synthesis]
 
 Worlds, each with its co-observation schedule removed (:func:`scenario_without`), planned by
 :func:`synthesize_schedule` from no schedule (what ``secenv plan SCENARIO --schedule fresh``
@@ -92,29 +93,51 @@ def chain_check(plan: Plan) -> str:
 
 
 #: the unsecured start's initialization (``--start``: SynthesisSettings.start)
-INIT = {"start": "detour"}
+INIT: dict[str, Any] = {"start": "detour", "repeat": False}
+#: with ``--repeat``: per synthesis, whether its rerun gave the same schedule and trajectories
+REPEATS: list[bool] = []
 
 
 def synthesize(sc: Scenario, budget: float, start: list[dict[str, Any]] | None = None) -> dict:
     """One synthesis from ``start`` (default none), both checks, the numbers of the table."""
     t0 = time.perf_counter()
+    settings = SynthesisSettings(time_budget=budget, start=INIT["start"])
     try:
-        settings = SynthesisSettings(time_budget=budget, start=INIT["start"])
         plan = synthesize_schedule(sc, start or [], settings)
     except SolverError as exc:
+        failed = time.perf_counter() - t0
+        if INIT.get("repeat"):
+            try:
+                synthesize_schedule(sc, start or [], settings)
+            except SolverError as again:
+                mine = (getattr(exc, "partial", None) or {}).get("schedule")
+                REPEATS.append((getattr(again, "partial", None) or {}).get("schedule") == mine)
+            else:
+                REPEATS.append(False)
         rounds = (getattr(exc, "partial", None) or {}).get("rounds", [])
         reached = len((getattr(exc, "partial", None) or {}).get("schedule", []))
         return {
             "secure": False,
             "chain": "-",
-            "time": time.perf_counter() - t0,
+            "time": failed,
             "coobs": None,
             "objective": None,
+            "rounds": len(rounds),
             "why": f"{type(exc).__name__}: {len(rounds)} rounds, {reached} co-observations "
             f"reached: {str(exc)[:90]}",
         }
     took = time.perf_counter() - t0
     syn = plan.metadata["synthesis"]
+    if INIT.get("repeat"):  # the same synthesis once more: repeatable means identical
+        try:
+            again = synthesize_schedule(sc, start or [], settings)
+        except SolverError:
+            REPEATS.append(False)
+        else:
+            same = again.metadata["synthesis"]["schedule"] == syn["schedule"]
+            REPEATS.append(
+                same and np.array_equal(np.asarray(again.trajectories), plan.trajectories)
+            )
     return {
         "secure": audit(plan).secure,
         "chain": chain_check(plan),
@@ -122,6 +145,7 @@ def synthesize(sc: Scenario, budget: float, start: list[dict[str, Any]] | None =
         "coobs": syn["coobservations"],
         "schedule": syn["schedule"],
         "objective": float(plan.metadata["objective"]),
+        "rounds": len(syn["rounds"]),
         "why": "",
     }
 
@@ -163,6 +187,7 @@ def row(name: str, r: dict, theirs: str, needed: str = "") -> str:
         "yes" if r["secure"] else "no",
         r["chain"],
         f"{r['time']:.1f}",
+        str(r["rounds"]),
         f"{coobs} vs {theirs}",
         fmt(r["objective"]),
         "" if ok else r["why"],
@@ -171,8 +196,8 @@ def row(name: str, r: dict, theirs: str, needed: str = "") -> str:
 
 
 HEAD = (
-    "| world | needed | secure (audit) | chain check | time (s) | co-observations "
-    "(synthesized vs given) | objective | note |\n|---|---|---|---|---|---|---|---|"
+    "| world | needed | secure (audit) | chain check | time (s) | rounds | co-observations "
+    "(synthesized vs given) | objective | note |\n|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -326,10 +351,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--named-budget", type=float, default=400.0, help="seconds per named world")
     ap.add_argument(
         "--only",
-        choices=("named", "generated", "compare"),
+        choices=("named", "generated", "compare", "sweep"),
         default=None,
         help="named: the named worlds and the comparison; generated: the generated worlds; "
-        "compare: the comparison alone (default: all)",
+        "compare: the comparison alone; sweep: the named and the generated worlds, no "
+        "comparison (default: all)",
     )
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "synthesis")
     ap.add_argument(
@@ -339,10 +365,16 @@ def main(argv: list[str] | None = None) -> None:
         help="the unsecured start's initialization (SynthesisSettings.start)",
     )
     ap.add_argument(
+        "--repeat",
+        action="store_true",
+        help="run every synthesis twice and count the reruns that give the same schedule and "
+        "trajectories (repeatability; the table's time is the first run's)",
+    )
+    ap.add_argument(
         "--names", default=None, help="comma-separated named worlds to run (default: all four)"
     )
     args = ap.parse_args(argv)
-    INIT["start"] = args.start
+    INIT["start"], INIT["repeat"] = args.start, args.repeat
     if args.names:
         keep = args.names.split(",")
         for name in list(NAMED):
@@ -353,21 +385,26 @@ def main(argv: list[str] | None = None) -> None:
     began = time.perf_counter()
     every: list[dict] = []
     fresh: dict[str, dict] | None = None
-    if args.only in (None, "named"):
+    if args.only in (None, "named", "sweep"):
         lines += ["### Named worlds, schedule removed", ""]
         part, fresh = named_part(args.named_budget)
         lines += [*part, "", *summary("named", list(fresh.values())), ""]
         every += list(fresh.values())
-    if args.only in (None, "generated"):
+    if args.only in (None, "generated", "sweep"):
         lines += ["### Generated worlds, schedule removed", ""]
         part, res = generated_part(args.worlds, range(a, b), args.budget)
         lines += [*part, ""]
         every += res
-    if args.only is None:
+    if args.only in (None, "sweep"):
         lines += [*summary("all worlds", every), ""]
     if args.only in (None, "named", "compare"):
         lines += ["### The thesis_6_6 schedule and the Sec. 4.5.1 rerun", ""]
         lines += [*compare_part(args.named_budget, fresh), ""]
+    if REPEATS:
+        lines.append(
+            f"reruns identical (schedule, trajectories; a failure: the schedule reached): "
+            f"{sum(REPEATS)} of {len(REPEATS)}"
+        )
     lines.append(
         f"wall time {time.perf_counter() - began:.0f} s, load at end {os.getloadavg()[0]:.1f}"
     )

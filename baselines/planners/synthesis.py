@@ -13,8 +13,8 @@ s from straight lines and converges in 5 s from the detour). One round:
 1. **pre-check** the schedule (:func:`~baselines.planners.admm.feasibility.infeasibilities`):
    when it proves that no secure plan meets it, no solve is tried this round;
 2. otherwise **re-plan secured** (reachability constraints, the ``--solver`` backend) from the
-   last trajectories, at most max(30 s, a quarter of the budget); a plan that audits secure ends
-   the growth;
+   last trajectories, at most :data:`SOLVE_ITERS` ADMM iterations per stage; a plan that audits
+   secure ends the growth;
 3. **audit** the last trajectories with the schedule (the failed solve's last iterate, or the
    previous plan) and **split** every vulnerable window (one per team and window): a new
    co-observation at an interior step of the window, the step nearest its middle first, with
@@ -35,10 +35,18 @@ What is **proved** and what is **heuristic**:
   user's schedule (``start``) is never removed;
 - a candidate skipped by the pre-check is proved unmeetable; a round whose schedule the
   pre-check refuses is proved to have no secure plan (so the solve is skipped, not guessed);
-- which windows to split, which step and which team, the per-solve time cap and the order of
-  the pruning are heuristics: the schedule is not proved minimal, and a failure (no secure plan
-  within the budget or :data:`MAX_ROUNDS`) proves nothing about the scenario
+- which windows to split, which step and which team, the per-solve iteration limit and the
+  order of the pruning are heuristics: the schedule is not proved minimal, and a failure (no
+  secure plan within the budget or :data:`MAX_ROUNDS`) proves nothing about the scenario
   (:class:`SynthesisError`, a :class:`~secenv.errors.SolverError`, CLI exit 3).
+
+**Repeatable**: every solve stops by its iteration count (the ADMM's ``max_iter`` per stage,
+IPOPT's iteration limit), never by a clock of its own; the whole ``time_budget`` is a backstop,
+checked between rounds and handed to each solve as what is left of it. While it does not run
+out, the same input gives the same rounds, schedule and plan on a quiet or a loaded machine
+(before, a per-solve wall-clock cap cut each failed solve where the load left it, and the next
+round split the windows of that iterate: ``thesis_4_5_1`` was secure in 1 of 3 runs). A
+``solve_cap`` puts a per-solve clock back, for whoever prefers speed to repeatability.
 
 After pruning, one more secured solve from the final trajectories with the smaller schedule
 (fewer constraints) may raise the objective; it is kept only when it audits secure and its
@@ -67,10 +75,15 @@ Array = NDArray[np.float64]
 DEFAULT_BUDGET = 240.0
 #: growth rounds at most (each adds at least one co-observation)
 MAX_ROUNDS = 12
-#: the longest one solve of a round may run (seconds), unless a quarter of the budget is
-#: longer: a schedule that admits no secure plan fails its solve slowly, and the next round
-#: splits further anyway (the ADMM on ``thesis_4_5_1``'s hand schedule needs about 60 s)
-SOLVE_CAP = 30.0
+#: ADMM iterations per stage of one solve (``max_iter``; the caller's ``admm`` settings do not
+#: change it, ``SynthesisSettings.solve_iters`` does): a solve stops by its iteration count,
+#: not the wall clock, so the same input gives the same rounds on a loaded machine. Measured
+#: (docs/results/synthesis.md): ``thesis_4_5_1`` with no schedule is secure at 150 (round 3,
+#: 399 iterations), not at 400 (round 2 ran 1,200 iterations, 426 s, and failed; its last
+#: iterate led to other splits); the secured ADMM with the hand schedule needs 105 + 166 + 44
+#: iterations, ``thesis_6_6``'s shipped schedule 95 + 112. About what the 30 s wall-clock cap
+#: before allowed at load 8 (0.16-0.35 s an iteration)
+SOLVE_ITERS = 150
 #: how far :func:`detour_lines` keeps its corners from a region (metres)
 DETOUR_MARGIN = 0.3
 
@@ -86,7 +99,12 @@ class SynthesisSettings:
 
     time_budget: float = DEFAULT_BUDGET
     max_rounds: int = MAX_ROUNDS
-    solve_cap: float | None = None  # None: max(SOLVE_CAP, time_budget / 4)
+    #: ADMM iterations per stage of each solve (None: :data:`SOLVE_ITERS`); the solves stop
+    #: by iterations, so a run is repeatable
+    solve_iters: int | None = None
+    #: wall-clock seconds one solve may run (None: no per-solve clock, only the whole
+    #: ``time_budget``); a clock makes the rounds depend on the machine's load
+    solve_cap: float | None = None
     prune: bool = True
     polish: bool = True
     #: the unsecured start's initialization: "detour" (:func:`detour_lines` where a straight
@@ -176,6 +194,15 @@ def _last_iterate(exc: BaseException) -> Array | None:
     return None
 
 
+def _iterations(exc: BaseException) -> int | None:
+    """Iterations a failed solve ran (its log), where it kept one."""
+    result = getattr(exc, "result", None)
+    log = getattr(result, "log", None)
+    if log is None and isinstance(getattr(exc, "partial", None), dict):
+        log = exc.partial.get("log")  # type: ignore[attr-defined]
+    return None if log is None else len(log)
+
+
 def _fmt(c: Mapping[str, Any]) -> str:
     a, b, t = _key(c)
     return f"{a},{b},{t}"
@@ -209,10 +236,14 @@ def synthesize_schedule(
     cfg = settings or SynthesisSettings()
     if not cfg.time_budget > 0:
         raise InputError(f"--time-budget must be positive seconds, got {cfg.time_budget}")
+    if cfg.start not in ("detour", "straight"):
+        raise InputError(f"synthesis start must be 'detour' or 'straight', got {cfg.start!r}")
     began = time.perf_counter()
-    cap = max(SOLVE_CAP, cfg.time_budget / 4) if cfg.solve_cap is None else cfg.solve_cap
     empty = scenario_without(scenario)
     opts = {**ADMM_DEFAULTS, **dict(admm or {})}
+    opts["max_iter"] = SOLVE_ITERS if cfg.solve_iters is None else cfg.solve_iters
+    if not int(opts["max_iter"]) >= 1:
+        raise InputError(f"synthesis solve_iters must be >= 1, got {opts['max_iter']}")
     for name in ("init", "coobs", "time_budget", "schedule"):
         opts.pop(name, None)
     margins = Margins() if opts.get("clearance") is None else Margins(region=opts["clearance"])
@@ -231,7 +262,8 @@ def synthesize_schedule(
         return cfg.time_budget - (time.perf_counter() - began)
 
     def solve(schedule: list[dict[str, Any]], base: Plan | None, secured: bool) -> Plan:
-        budget = max(min(left(), cap), 1e-3)
+        # the whole budget is a backstop; the solve stops by its iterations (repeatable)
+        budget = max(left() if cfg.solve_cap is None else min(left(), cfg.solve_cap), 1e-3)
         planner = SECURED if secured else UNSECURED
         s = {**opts, "coobs": [_key(c) for c in schedule], "time_budget": budget, "init": base}
         return planner.plan(empty, s, progress=None)
@@ -244,8 +276,6 @@ def synthesize_schedule(
         say(f"starting from the given plan, {len(schedule)} co-observations")
     else:
         t0 = time.perf_counter()
-        if cfg.start not in ("detour", "straight"):
-            raise InputError(f"synthesis start must be 'detour' or 'straight', got {cfg.start!r}")
         round_ = detour_lines(empty) if cfg.start == "detour" else None
         first = None if round_ is None else Plan.from_simple(empty, round_, schedule)
         try:  # may prove the start unmeetable (InfeasibleProblem): exit 2
@@ -303,6 +333,7 @@ def synthesize_schedule(
                 took = time.perf_counter() - t0
                 rec["outcome"] = "secured solve failed"
                 rec["time_s"] = took
+                rec["iterations"] = _iterations(exc)
                 got = _last_iterate(exc)
                 if got is not None and got.shape == X.shape and np.all(np.isfinite(got)):
                     X = got
@@ -315,6 +346,7 @@ def synthesize_schedule(
                 X = np.array(plan.trajectories, dtype=np.float64)
                 report = audit(plan)
                 rec["time_s"] = took
+                rec["iterations"] = int(plan.metadata.get("iterations", 0))
                 if report.secure:
                     rec["outcome"] = "secure"
                     rounds.append(rec)

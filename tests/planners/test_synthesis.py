@@ -125,3 +125,44 @@ def test_the_start_goes_round_the_regions_a_straight_line_crosses():
         assert steps.max() - steps.min() < 0.05  # uniform speed (a corner cuts its chord)
     # the yard's straight lines miss the shed: no detour, the Sec. 3.4 start
     assert detour_lines(load_scenario(YARD)) is None
+
+
+def test_every_solve_stops_by_its_iterations_so_a_loaded_machine_changes_nothing(monkeypatch):
+    """Repeatability: each solve of a synthesis runs to its iteration limit
+    (:data:`SOLVE_ITERS` per stage), its only clock the rest of the whole budget (a
+    backstop), so the rounds do not depend on how fast the machine is while the budget lasts.
+    A per-solve wall-clock cap (before: max(30 s, a quarter of the budget)) fails this."""
+    from baselines.planners import registered
+    from baselines.planners.synthesis import SOLVE_ITERS
+
+    seen: list[tuple[bool, dict]] = []
+    cls = type(registered.SECURED)  # (a frozen dataclass: its method is spied on)
+    assert type(registered.UNSECURED) is cls
+    real = cls.plan
+
+    def spy(self, source, settings=None, progress=None):
+        seen.append((self.secured, dict(settings or {})))
+        return real(self, source, settings, progress)
+
+    monkeypatch.setattr(cls, "plan", spy)
+    budget = 600.0
+    plan = synthesize_schedule(
+        scenario_without(load_scenario(YARD)), [], SynthesisSettings(time_budget=budget)
+    )
+    assert audit(plan).secure
+    took = plan.metadata["synthesis"]["time_s"]
+    assert [s for s, _ in seen][:2] == [False, True]  # the unsecured start, then secured
+    for _, s in seen:
+        assert s["max_iter"] == SOLVE_ITERS
+        assert s["time_budget"] >= budget - took - 1e-6  # no cap of its own
+    # a per-solve clock is still there for whoever asks for one
+    seen.clear()
+    try:
+        synthesize_schedule(
+            scenario_without(load_scenario(YARD)),
+            [],
+            SynthesisSettings(time_budget=budget, max_rounds=1, solve_cap=20.0, solve_iters=5),
+        )
+    except SynthesisError:
+        pass  # 5 iterations are not enough: what each solve was given is tested
+    assert seen and all(s["time_budget"] <= 20.0 and s["max_iter"] == 5 for _, s in seen)
