@@ -10,9 +10,18 @@ much less than the wall clock. ``--before DIR`` adds the same cases for another 
 first (an unpacked older commit: ``git archive COMMIT | tar -x -C DIR``), run from ``DIR``
 with ``PYTHONPATH=DIR``, so that the code before a change and after it are timed in the same
 run on the same machine; ``--warm-only`` runs only the cases after ``secenv warmup``;
-``--repeat N`` runs the cases N times, interleaved, for the spread.
+``--repeat N`` runs the cases N times, interleaved, for the spread. ``--compare-workers``
+instead times this tree's evaluation on one warmed cache with ``--workers`` set to every CPU
+and to 1 (this process), with and without the example figures (``--no-examples``).
 
     .venv/bin/python benchmarks/cold_start.py [--before DIR] [--episodes 200] [--warm-only]
+    .venv/bin/python benchmarks/cold_start.py --compare-workers [--episodes 1000] [--repeat 2]
+
+``--phases``: where a warm run's time goes, in a fresh process on a warmed cache, by what
+``secenv evaluate`` does in turn (in one process, as it now runs a matrix this small): wall
+clock and CPU time of each step.
+
+    .venv/bin/python benchmarks/cold_start.py --phases [--episodes 200]
 """
 
 from __future__ import annotations
@@ -66,7 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--warm-only", action="store_true", help="only the cases after warm-up")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--compare-workers", action="store_true", help="a pool against none")
+    ap.add_argument("--phases", action="store_true", help="a warm run, step by step")
+    ap.add_argument("--phases-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.phases_child:
+        return phases(args.episodes)
     if sys.platform == "linux":  # orphaned descendants come to this process: their CPU counts
         ctypes.CDLL(None).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
     secenv = [sys.executable, "-m", "secenv.cli"]
@@ -74,6 +88,14 @@ def main(argv: list[str] | None = None) -> int:
         f"load {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores; {PLAN}, "
         f"{args.episodes} episodes; each time: wall clock / CPU (user + sys, process tree)"
     )
+    if args.compare_workers:
+        return compare_workers(secenv, args.episodes, args.repeat)
+    if args.phases:
+        with tempfile.TemporaryDirectory() as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
+            timed([*secenv, "warmup"], ROOT, env)
+            child = [sys.executable, __file__, "--phases-child", "--episodes", str(args.episodes)]
+            return subprocess.run(child, cwd=ROOT, env=env).returncode
     trees = [("before", args.before.resolve())] if args.before is not None else []
     trees.append(("after" if args.before is not None else "this tree", ROOT))
     warmups = [True] if args.warm_only else [False, True]
@@ -99,6 +121,71 @@ def main(argv: list[str] | None = None) -> int:
             for warmup in warmups:
                 for name, tree in trees:
                     case(name, tree, warmup)
+    return 0
+
+
+def phases(episodes: int) -> int:
+    """The steps of a warm ``secenv evaluate PLAN --episodes N`` in this process, each timed."""
+    last = [time.perf_counter(), time.process_time()]
+
+    def mark(name: str) -> None:
+        wall, cpu = time.perf_counter(), time.process_time()
+        print(f"{name:<40} {wall - last[0]:5.2f} / {cpu - last[1]:5.2f} s", flush=True)
+        last[:] = [wall, cpu]
+
+    import secenv.cli  # noqa: F401
+
+    mark("import secenv.cli")
+    from secenv.cli.common import attacker_factories, default_attackers
+    from secenv.plan import load_plan
+
+    plan = load_plan(PLAN)
+    factories = attacker_factories(default_attackers(), {"p": plan})
+    mark("plan and attackers")
+    import scipy.stats  # noqa: F401
+
+    mark("import scipy.stats (Wilson intervals)")
+    from secenv.evaluate import evaluate
+
+    evaluate({"p": plan}, {"honest": factories["honest"]}, 1, backend="serial")
+    mark("secenv.evaluate, the kernels, numba cache")
+    cells = evaluate({"p": plan}, factories, episodes, backend="serial")
+    mark(f"{len(cells)} cells x {episodes} episodes")
+    from secenv.security import audit
+    from secenv.viz.episodes import bar_chart, example_figures
+    from secenv.viz.viewer import write_viewer
+
+    report = audit(plan)
+    mark("the audit (for the figures)")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for c in cells:
+            assert c.example is not None
+            example_figures(c.example, out / "a.png", out / "a.gif", c.attacker, report)
+            mark(f"still + GIF, {c.attacker}")  # the first: with matplotlib's import
+            write_viewer(c.example, out / "a.html", c.attacker)
+            mark(f"viewer, {c.attacker}")
+        bar_chart(cells, out / "m.png")
+        mark("bar chart")
+    return 0
+
+
+def compare_workers(secenv: list[str], episodes: int, repeat: int) -> int:
+    """``--workers`` every CPU against 1, with and without the examples, on one warm cache."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(dir=tmp)}
+        timed([*secenv, "warmup"], ROOT, env)
+        for _ in range(repeat):
+            for examples in ("--examples", "--no-examples"):
+                for workers in (os.cpu_count() or 1, 1):
+                    out = tempfile.mkdtemp(dir=tmp)
+                    cmd = [*secenv, "evaluate", PLAN, "--episodes", str(episodes), examples]
+                    wall, cpu = timed([*cmd, "--workers", str(workers), "--out", out], ROOT, env)
+                    print(
+                        f"--workers {workers} {examples:<14} {wall:.1f} / {cpu:.1f} s  "
+                        f"(load {os.getloadavg()[0]:.2f})",
+                        flush=True,
+                    )
     return 0
 
 

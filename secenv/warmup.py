@@ -28,7 +28,10 @@ after ``secenv warmup``     15.7 s / 19.0 s  8.7 s / 6.6 s    12.3 s / 14.3 s
 ==========================  ===============  ===============  ===============
 
 After ``secenv warmup`` the first run is a warm one. The pool's warm-up helps where the cores
-are busy (one compile rather than two competing), less on idle ones.
+are busy (one compile rather than two competing), less on idle ones. Since then a matrix that
+small runs in one process (:func:`secenv.evaluate.matrix_workers`): the first run after
+``secenv warmup`` takes 5.5-5.6 s of CPU against 9.0-9.4 s with the pool
+(``docs/results/cold_start.md``).
 """
 
 from __future__ import annotations

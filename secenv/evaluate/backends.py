@@ -48,9 +48,9 @@ MAX_SEED = 2**63 - 1
 #: process pool; a smaller matrix runs in this process. The episodes are batched, so a cell of
 #: 1,000 scripted episodes is a fraction of a second, less than a pool costs to start
 #: (forkserver, secenv imported and numba's cache loaded in every worker): ``secenv evaluate
-#: configs/plans/thesis_4_5_1_admm.json`` (5 cells) took 9.2-9.7 s of CPU with the pool of 2
-#: workers against 6.3-6.6 s in this process at 200 episodes, 10.2-10.8 s against 6.9-7.5 s at
-#: 1,000, and less wall time too (2-core machine at load 9-10; docs/results/cold_start.md).
+#: configs/plans/thesis_4_5_1_admm.json`` (5 cells) took 7.8-8.1 s of CPU with a pool of 2
+#: workers against 5.3-5.4 s in this process at 200 episodes, 8.9-9.1 s against 6.2-7.0 s at
+#: 1,000, and less wall time too (2-core machine at load 8-10; docs/results/cold_start.md).
 POOL_MIN_EPISODES = 20_000
 #: Memory one batch of episodes may take (bytes, estimated from the positions it keeps): a
 #: cell that would need more runs in chunks of contiguous seeds, in this process too.
