@@ -11,7 +11,7 @@ robot), TorchRL's ``ClipPPOLoss`` with GAE. Each iteration prints the robots' me
 step and the losses. The trained robots then play ``--episodes`` episodes
 (:func:`secenv.evaluate.rollout.run_batch` with ``robots=``), as does the built-in defender,
 and the script prints tasks served, alarms and undetected intrusions of both. Needs the ``dev``
-extra (torchrl). BenchMARL 1.5 needs ``torchrl<0.12``, which does not resolve with ours.
+extra (torchrl). The same robots as a BenchMARL task: :mod:`baselines.defenders.benchmarl_task`.
 """
 
 from __future__ import annotations
