@@ -136,6 +136,7 @@ class StrikeFactory:
     models: dict[str, str]
     view: int | None = 1
     always: tuple[str, ...] = ()
+    components: tuple[str, ...] = ()
 
     def __call__(self, plan: Plan) -> StrikePolicy:
         from stable_baselines3 import PPO
@@ -143,4 +144,4 @@ class StrikeFactory:
         if plan.digest() not in self.models:
             raise InputError(f"no strike model for plan {plan.digest()[:12]}")
         model = PPO.load(self.models[plan.digest()], device="cpu")
-        return StrikePolicy(model, plan, self.view, self.always)
+        return StrikePolicy(model, plan, self.view, self.always, self.components)

@@ -52,10 +52,16 @@ entries, read at the step the strike starts, in the order of :data:`STRIKE_COMPO
   instead of at the intrusion (the plan's tracking may not make a check the robot could).
 
 ``strike_always`` (names of the same components, default none): components every strike
-has, with no action entry (the action stays the one decision, when to strike). A choice of
-both as entries asks the learner for three positive entries at once; on
-``thesis_4_5_1_naive`` that is one strike in eight at the start, the rest caught, and plain
-PPO stays honest, where with both always on it learns the timing as on the other plans.
+has, with no action entry. What plain PPO learns with (``docs/results/attackers.md``, "Plain
+PPO with lean and return"): ``strike_always=("return",)`` and ``strike_components=("lean",)``.
+Both as entries ask for three positive entries at once (on ``thesis_4_5_1_naive`` a random
+strike has them one time in eight, the rest are caught, and PPO stays honest); both always on
+loses the plans where the lean waits for a check after which no strike fits (on
+``thesis_3_4_forbidden_admm_unsecured``, strikes started at every fifth step on 200
+episodes: with the lean undetected in 27-40% of them at 5 of the 20 starts and never in a
+region at the others, without it 100% at 16 of 20); the return always on does what the plain
+strike does at every start swept on 3.4, 4.5, 5.7 and 4.5.1 unsecured, and the naive plan
+needs it.
 
 On ``thesis_4_5_1_naive`` no strike without them is undetected at any start step (the
 oracle's attack passes the camera check at step 8 at the edge of its disk, towards Zone 2,
