@@ -12,7 +12,7 @@ paths resolve from any directory, as they do for an installed package):
   written to ``NAME`` in the working folder first, for the blocks after it;
 - a block under ``<!-- docs-test: slow REASON -->`` (a planner solve of a minute or two)
   runs in :func:`test_slow_blocks_run` (``pytest -m slow``), with the blocks of its file
-  before it;
+  before it; without ``-m slow`` it is checked as a block not run is (below);
 - a block under ``<!-- docs-test: synopsis -->`` (placeholders such as ``PLAN``, ``[--x N]``)
   and a block under ``<!-- docs-test: skip REASON -->`` (installs, hours of training; the
   reason is listed, :data:`MAX_SKIPS` at most) are not run but checked
@@ -30,6 +30,7 @@ and their printed output), not examples, and is not in scope.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import shlex
 import shutil
@@ -329,13 +330,18 @@ def _makefile_targets() -> set[str]:
     return set(re.findall(r"^([A-Za-z][\w.-]*):", text, re.M))
 
 
-def _check_statement(where: str, program: str, words: list[str], text: str) -> None:
-    import importlib
-
+@functools.cache
+def _subcommands() -> dict:
     from secenv.cli import build_parser
 
+    return build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+
+
+def _check_statement(where: str, program: str, words: list[str], text: str) -> None:
+    import importlib.util
+
     if program == "secenv":
-        sub = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+        sub = _subcommands()
         assert words and words[0] in sub, f"{where}: secenv {words[:1]}: no such command"
         parser = sub[words[0]]
         _check_options(where, parser, text)
@@ -344,9 +350,20 @@ def _check_statement(where: str, program: str, words: list[str], text: str) -> N
             for kind in words[1].strip("[]").split("|"):
                 assert kind in kinds, f"{where}: secenv list {kind}: not one of {kinds}"
     elif program == "python" and words[:1] == ["-m"]:
-        module = importlib.import_module(words[1])
-        assert hasattr(module, "parser"), f"{where}: {words[1]} has no parser() to check"
-        _check_options(where, module.parser(), text)
+        # the module's options from its source (importing it imports torch: 5 s of CPU)
+        spec = importlib.util.find_spec(words[1])
+        assert spec is not None and spec.origin, f"{where}: no module {words[1]}"
+        tree = ast.parse(Path(spec.origin).read_text())
+        known = {
+            arg.value
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "add_argument"
+            for arg in node.args
+            if isinstance(arg, ast.Constant) and str(arg.value).startswith("--")
+        }
+        assert known, f"{where}: {words[1]} adds no --options with argparse"
+        for opt, _ in OPTION.findall(text):
+            assert opt in known, f"{where}: {opt} is not an option (known: {sorted(known)})"
     elif program == "make":
         assert words[0] in _makefile_targets(), f"{where}: make {words[0]}: no such target"
     elif program == "pip":
@@ -365,12 +382,16 @@ def _check_statement(where: str, program: str, words: list[str], text: str) -> N
 
 
 def test_blocks_not_run_name_what_exists():
-    """A synopsis or a skipped shell block is not run, but what it names must exist."""
-    checked = [b for b in _all() if b.lang == "sh" and (b.synopsis or b.skip is not None)]
-    assert any(b.synopsis for b in checked)
+    """A synopsis or a skipped shell block is not run, but what it names must exist; so is a
+    slow block here (it runs under ``-m slow``), and a slow Python block must compile."""
+    checked = [b for b in _all() if b.lang == "sh" and not b.runs]
+    assert any(b.synopsis for b in checked) and any(b.slow for b in checked)
     for b in checked:
         for program, words, text in _statements(b):
             _check_statement(b.where, program, words, text)
+    for b in _all():
+        if b.lang == "python" and b.slow is not None:
+            compile(b.code, str(b.path), "exec", ast.PyCF_ONLY_AST)
 
 
 def test_the_check_of_blocks_not_run_can_fail():
