@@ -23,6 +23,10 @@ of tasks and information against steps.
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/learned_robots_curve.py [--plan thesis_6_6_admm]
         [--attacker oracle] [--seeds 0,1] [--iterations 50] [--frames 2000] [--n-envs 100]
         [--eval-every 5] [--episodes 200] [--info-reward 0] [--plot docs/results/x.png]
+    .venv/bin/python benchmarks/learned_robots_curve.py --report RUNS/curve.jsonl
+
+``--report`` prints the summary table (mean [min-max] over the seeds per point) of a rows file
+written before, and runs nothing.
 """
 
 from __future__ import annotations
@@ -108,7 +112,11 @@ def main() -> int:
     ap.add_argument("--info-reward", type=float, default=0.0)
     ap.add_argument("--out", default="runs/learned_robots_curve")
     ap.add_argument("--plot", default=None, help="write a PNG of the curves here")
+    ap.add_argument("--report", default=None, help="a curve.jsonl: print its summary, run nothing")
     args = ap.parse_args()
+    if args.report:
+        summary([json.loads(line) for line in Path(args.report).read_text().splitlines()])
+        return 0
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -171,6 +179,7 @@ def main() -> int:
             f.write("".join(json.dumps(r) + "\n" for r in record.rows))
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     report(rows)
+    summary(rows)
     if args.plot:
         plot(rows, args, Path(args.plot))
     return 0
@@ -184,6 +193,24 @@ def report(rows: list[dict]) -> None:
         who = "AssignmentDefender" if r["seed"] is None else f"MAPPO seed {r['seed']}"
         cells = " | ".join(f.format(r[k]) for k, _, f in MEASURES)
         print(f"| {who} | {r['steps']} | {cells} |")
+
+
+def summary(rows: list[dict]) -> None:
+    """The markdown table over the seeds: per point, the mean [min-max] of each measure."""
+    print("\n| robots | steps | seeds | " + " | ".join(h for _, h, _ in MEASURES) + " |")
+    print("|---" * (3 + len(MEASURES)) + "|")
+    for r in rows:
+        if r["seed"] is None:
+            cells = " | ".join(f.format(r[k]) for k, _, f in MEASURES)
+            print(f"| AssignmentDefender | - | - | {cells} |")
+    for steps in sorted({r["steps"] for r in rows if r["seed"] is not None}):
+        pts = [r for r in rows if r["seed"] is not None and r["steps"] == steps]
+        cells = []
+        for k, _, f in MEASURES:
+            v = [r[k] for r in pts]
+            mean, lo, hi = (f.format(x) for x in (sum(v) / len(v), min(v), max(v)))
+            cells.append(mean if lo == hi else f"{mean} [{lo}-{hi}]")
+        print(f"| MAPPO | {steps} | {len(pts)} | " + " | ".join(cells) + " |")
 
 
 def plot(rows: list[dict], args: argparse.Namespace, path: Path) -> None:
