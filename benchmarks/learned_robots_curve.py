@@ -24,9 +24,11 @@ of tasks and information against steps.
         [--attacker oracle] [--seeds 0,1] [--iterations 50] [--frames 2000] [--n-envs 100]
         [--eval-every 5] [--episodes 200] [--info-reward 0] [--plot docs/results/x.png]
     .venv/bin/python benchmarks/learned_robots_curve.py --report RUNS/curve.jsonl
+    .venv/bin/python benchmarks/learned_robots_curve.py --references [--episodes 500]
 
 ``--report`` prints the summary table (mean [min-max] over the seeds per point) of a rows file
-written before, and runs nothing.
+written before and what the training batches measured (:func:`training`), and runs nothing;
+``--references`` prints the built-in defenders' mission numbers (:func:`references`).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ try:
 except ImportError:  # a missing library must not print a number
     sys.exit("benchmarl is not installed: pip install -e '.[dev]'")
 
+import numpy as np
 import torch
 from benchmarl.experiment import Callback
 
@@ -113,9 +116,18 @@ def main() -> int:
     ap.add_argument("--out", default="runs/learned_robots_curve")
     ap.add_argument("--plot", default=None, help="write a PNG of the curves here")
     ap.add_argument("--report", default=None, help="a curve.jsonl: print its summary, run nothing")
+    ap.add_argument(
+        "--references",
+        action="store_true",
+        help="print the scripted and tracking robots' mission numbers, train nothing",
+    )
     args = ap.parse_args()
     if args.report:
         summary([json.loads(line) for line in Path(args.report).read_text().splitlines()])
+        training(Path(args.report).parent, args.plan)
+        return 0
+    if args.references:
+        references(args.plan, args.attacker, args.episodes)
         return 0
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -211,6 +223,67 @@ def summary(rows: list[dict]) -> None:
             mean, lo, hi = (f.format(x) for x in (sum(v) / len(v), min(v), max(v)))
             cells.append(mean if lo == hi else f"{mean} [{lo}-{hi}]")
         print(f"| MAPPO | {steps} | {len(pts)} | " + " | ".join(cells) + " |")
+
+
+def training(folder: Path, plan_name: str) -> None:
+    """What the training batches of each seed (``seed*/record.jsonl``) measured: at the last
+    iteration, the reward per episode of all robots, its tasks, and the rest once the alarms
+    are added back (the information term with ``--info-reward 1``; 0 without); over every
+    iteration, the range of the share of commands the filter corrected and the most
+    undetected intrusions and false alarms per episode of any batch."""
+    from secenv.env.batched import BatchedEnv, resolve
+
+    files = sorted(folder.glob("seed*/record.jsonl"))
+    if not files:
+        return
+    env = BatchedEnv(plan=resolve(None, plan_name), batch_size=1)
+    print(
+        "\n| seed | iterations | last: reward per episode | last: tasks | last: information "
+        "term | filter corrected | max undetected | max false alarms |"
+    )
+    print("|---" * 8 + "|")
+    for f in files:
+        rec = [json.loads(line) for line in f.read_text().splitlines()]
+        last = rec[-1]
+        reward = last["reward"] * env.T * env.n  # batches of whole episodes
+        served, alarms = last["secenv/served_per_episode"], last["secenv/alarms_per_episode"]
+        cbf = [r["secenv/cbf_intervened"] for r in rec]
+        worst = [max(r[k] for r in rec) for k in ("secenv/undetected", "secenv/false_alarm")]
+        print(
+            f"| {f.parent.name} | {len(rec)} | {reward:.2f} | {served:.2f} | "
+            f"{round(reward - served + alarms, 2) + 0.0:.2f} | {min(cbf):.1%}-{max(cbf):.1%} | "
+            f"{worst[0]:.1%} | {worst[1]:.1%} |"
+        )
+
+
+def references(plan_name: str, attacker: str, episodes: int) -> None:
+    """The robots driven by the built-in defenders on the evaluation seeds: ``assign`` (the
+    scripted ``AssignmentDefender``) and ``track`` (every robot tracks its plan): tasks served,
+    information (softmin of the final information), the information summed over the steps and
+    robots (the ``info_reward=1`` term, eq. 2.4) and the certified deviations, per episode."""
+    from secenv.env.batched import BatchedEnv, resolve
+    from secenv.evaluate.rollout import rollout
+
+    plan = resolve(None, plan_name)
+    seeds = list(range(EVAL_SEED, EVAL_SEED + episodes))
+    print("\n| defender | tasks | information | summed information | deviations |")
+    print("|---" * 5 + "|")
+    for defender in ("assign", "track"):
+        env = BatchedEnv(plan=plan, batch_size=episodes, defender=defender, info_reward=1.0)
+        total, alarms = np.zeros(episodes), np.zeros(episodes)
+
+        def add(out, total=total, alarms=alarms) -> None:
+            total += out.robot_reward.sum(axis=1)
+            for a in out.alarms:  # -1 each in the reward
+                alarms[a.batch] += 1.0
+
+        runs = rollout(env, registry.attackers.get(attacker)(plan), seeds, on_step=add)
+        deviations = np.array([len(d) for d in env.state.deviations], dtype=float)
+        summed = total - runs.served + alarms
+        print(
+            f"| {defender} | {runs.served.mean():.2f} | {runs.info_softmin.mean():.3f} | "
+            f"{summed.mean():.2f} | {deviations.mean():.2f} |"
+        )
 
 
 def plot(rows: list[dict], args: argparse.Namespace, path: Path) -> None:
