@@ -1,6 +1,7 @@
 """Learning curves of BenchMARL MAPPO robots, with the scripted defender's line beside them.
 
-The robots of ``--plan`` are trained with BenchMARL's MAPPO on the batched robots' view
+The robots of ``--plan`` (a shipped plan, or ``random:K``: a generated world, :func:`world`)
+are trained with BenchMARL's MAPPO (``--ippo``: IPPO) on the batched robots' view
 (:mod:`baselines.defenders.benchmarl_task`: ``--n-envs`` episodes per env step, the attacker
 ``--attacker`` played by its registered policy, the env's robot reward: +1 per task served, -1
 per alarm naming the robot, plus ``--info-reward`` times the information gathered). Every
@@ -53,6 +54,7 @@ from secenv import registry
 from secenv.evaluate.metrics import cell_metrics
 from secenv.evaluate.rollout import merge, run_batch
 from secenv.plan import Plan
+from secenv.worlds import random_world
 
 EVAL_SEED = 10**7  # evaluation episodes start here (the training env draws its own seeds)
 MEASURES = (
@@ -61,6 +63,16 @@ MEASURES = (
     ("false_alarm", "false alarms", "{:.1%}"),
     ("undetected", "undetected", "{:.1%}"),
 )
+
+
+def world(name: str) -> Plan:
+    """A shipped plan by name, or ``random:K``: ``random_world(K, tasks="poisson", teams=2,
+    robots_per_team=2)`` (the generated worlds of ``benchmarks/learned_defenders.py``)."""
+    from secenv.env.batched import resolve
+
+    if name.startswith("random:"):
+        return random_world(int(name[7:]), tasks="poisson", teams=2, robots_per_team=2)
+    return resolve(None, name)
 
 
 def play(plan: Plan, attacker: str, robots, episodes: int, batch: int = 250) -> dict[str, float]:
@@ -90,7 +102,9 @@ class Curve(Callback):
         t = time.perf_counter()
         res = play(self.plan, self.args.attacker, robots, self.args.episodes)
         frames = iteration * self.args.frames
-        self.emit({"seed": self.seed, "iteration": iteration, "steps": frames, **res}, t)
+        kind = "IPPO" if self.args.ippo else "MAPPO"
+        row = {"seed": self.seed, "kind": kind, "iteration": iteration, "steps": frames, **res}
+        self.emit(row, t)
 
     def on_train_end(self, training_td, group: str) -> None:
         self.iteration += 1
@@ -113,6 +127,7 @@ def main() -> int:
     ap.add_argument("--eval-every", type=int, default=5)
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--info-reward", type=float, default=0.0)
+    ap.add_argument("--ippo", action="store_true", help="IPPO: a critic per robot")
     ap.add_argument("--out", default="runs/learned_robots_curve")
     ap.add_argument("--plot", default=None, help="write a PNG of the curves here")
     ap.add_argument("--report", default=None, help="a curve.jsonl: print its summary, run nothing")
@@ -135,7 +150,11 @@ def main() -> int:
     rows_file = out / "curve.jsonl"
     rows_file.unlink(missing_ok=True)
     options = {"info_reward": args.info_reward} if args.info_reward else {}
-    task = robots_task(args.plan, args.attacker, **options)
+    plan_ref = args.plan
+    if plan_ref.startswith("random:"):  # a generated world, saved for the env to load
+        plan_ref = str(world(plan_ref).save(out / "plan.json"))
+    task = robots_task(plan_ref, args.attacker, **options)
+    kind = args.kind = "IPPO" if args.ippo else "MAPPO"
     t0 = time.perf_counter()
     rows: list[dict] = []
 
@@ -150,7 +169,7 @@ def main() -> int:
         print(f"  {who:<10}{row['steps']:>9}{cells}{row['wall_s']:>9.0f}", flush=True)
 
     print(
-        f"{args.plan} against {args.attacker}: BenchMARL MAPPO, {args.iterations} iterations x "
+        f"{args.plan} against {args.attacker}: BenchMARL {kind}, {args.iterations} iterations x "
         f"{args.frames} steps ({args.n_envs} batched episodes), {args.epochs} epochs of "
         f"{args.frames // args.minibatch} minibatches, lr {args.lr}, info_reward "
         f"{args.info_reward}; {args.episodes} evaluation episodes per point"
@@ -169,6 +188,7 @@ def main() -> int:
             epochs=args.epochs,
             lr=args.lr,
             seed=seed,
+            centralised=not args.ippo,
         )
         plan = exp.test_env.base_env.core.plan
         if seed == int(args.seeds.split(",")[0]):
@@ -202,7 +222,8 @@ def report(rows: list[dict]) -> None:
     print("\n| robots | steps | " + " | ".join(h for _, h, _ in MEASURES) + " |")
     print("|---" * (2 + len(MEASURES)) + "|")
     for r in rows:
-        who = "AssignmentDefender" if r["seed"] is None else f"MAPPO seed {r['seed']}"
+        kind = r.get("kind", "MAPPO")
+        who = "AssignmentDefender" if r["seed"] is None else f"{kind} seed {r['seed']}"
         cells = " | ".join(f.format(r[k]) for k, _, f in MEASURES)
         print(f"| {who} | {r['steps']} | {cells} |")
 
@@ -222,7 +243,8 @@ def summary(rows: list[dict]) -> None:
             v = [r[k] for r in pts]
             mean, lo, hi = (f.format(x) for x in (sum(v) / len(v), min(v), max(v)))
             cells.append(mean if lo == hi else f"{mean} [{lo}-{hi}]")
-        print(f"| MAPPO | {steps} | {len(pts)} | " + " | ".join(cells) + " |")
+        kind = pts[0].get("kind", "MAPPO")
+        print(f"| {kind} | {steps} | {len(pts)} | " + " | ".join(cells) + " |")
 
 
 def training(folder: Path, plan_name: str) -> None:
@@ -231,12 +253,12 @@ def training(folder: Path, plan_name: str) -> None:
     are added back (the information term with ``--info-reward 1``; 0 without); over every
     iteration, the range of the share of commands the filter corrected and the most
     undetected intrusions and false alarms per episode of any batch."""
-    from secenv.env.batched import BatchedEnv, resolve
+    from secenv.env.batched import BatchedEnv
 
     files = sorted(folder.glob("seed*/record.jsonl"))
     if not files:
         return
-    env = BatchedEnv(plan=resolve(None, plan_name), batch_size=1)
+    env = BatchedEnv(plan=world(plan_name), batch_size=1)
     print(
         "\n| seed | iterations | last: reward per episode | last: tasks | last: information "
         "term | filter corrected | max undetected | max false alarms |"
@@ -261,10 +283,10 @@ def references(plan_name: str, attacker: str, episodes: int) -> None:
     scripted ``AssignmentDefender``) and ``track`` (every robot tracks its plan): tasks served,
     information (softmin of the final information), the information summed over the steps and
     robots (the ``info_reward=1`` term, eq. 2.4) and the certified deviations, per episode."""
-    from secenv.env.batched import BatchedEnv, resolve
+    from secenv.env.batched import BatchedEnv
     from secenv.evaluate.rollout import rollout
 
-    plan = resolve(None, plan_name)
+    plan = world(plan_name)
     seeds = list(range(EVAL_SEED, EVAL_SEED + episodes))
     print("\n| defender | tasks | information | summed information | deviations |")
     print("|---" * 5 + "|")
@@ -302,14 +324,14 @@ def plot(rows: list[dict], args: argparse.Namespace, path: Path) -> None:
                 [r["steps"] for r in pts],
                 [r[key] for r in pts],
                 marker="o",
-                label=f"MAPPO seed {seed}",
+                label=f"{args.kind} seed {seed}",
             )
         ax.axhline(scripted[key], color="k", linestyle="--", label="AssignmentDefender")
         ax.set_xlabel("environment steps trained")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"{args.plan} against {args.attacker}: BenchMARL MAPPO robots", fontsize=10)
+    fig.suptitle(f"{args.plan} against {args.attacker}: BenchMARL {args.kind} robots", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
