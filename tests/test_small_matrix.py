@@ -1,7 +1,6 @@
 """A small evaluation runs in this process unless workers are asked for (issue 34 item 7: a
 pool costs more to start than a small matrix takes; ``benchmarks/cold_start.py``)."""
 
-
 import secenv.evaluate.backends as backends
 from secenv.cli import build_parser, main
 from secenv.evaluate import POOL_MIN_EPISODES, evaluate, matrix_workers
