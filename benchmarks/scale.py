@@ -80,6 +80,24 @@ def run(planner: str, sc: Scenario, budget: float) -> dict[str, Any]:
     }
 
 
+def read_table(path: Path) -> list[tuple[str, int, int, dict[str, Any]]]:
+    """The rows of a table printed by :func:`main` (for ``--from-table``)."""
+    rows = []
+    for line in path.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 5 or cells[2] not in PLANNERS:
+            continue
+        rows.append(
+            (
+                cells[2],
+                int(cells[0]),
+                int(cells[1]),
+                {"ok": cells[3] == "yes", "time": float(cells[4])},
+            )
+        )
+    return rows
+
+
 def plot(rows: list[tuple[str, int, int, dict[str, Any]]], path: Path) -> None:
     import matplotlib
 
@@ -126,7 +144,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--budget", type=float, default=300.0, help="seconds per planner and rung")
     ap.add_argument("--planners", default=",".join(PLANNERS), help="which planners to run")
     ap.add_argument("--plot", type=Path, default=None, help="write the plot here (png)")
+    ap.add_argument(
+        "--from-table",
+        type=Path,
+        default=None,
+        help="only plot the rows of a table this script printed (a run cut short)",
+    )
     args = ap.parse_args(argv)
+    if args.from_table is not None:
+        if args.plot is None:
+            ap.error("--from-table needs --plot")
+        plot(read_table(args.from_table), args.plot)
+        print(f"plot: {args.plot}")
+        return
     teams = [int(x) for x in args.teams.split(",")]
     horizons = [int(x) for x in args.horizons.split(",")]
     planners = [p for p in args.planners.split(",") if p]
