@@ -127,7 +127,9 @@ def test_the_start_goes_round_the_regions_a_straight_line_crosses():
     assert detour_lines(load_scenario(YARD)) is None
 
 
-def test_every_solve_stops_by_its_iterations_so_a_loaded_machine_changes_nothing(monkeypatch):
+def test_every_solve_stops_by_its_iterations_so_a_loaded_machine_changes_nothing(
+    monkeypatch, write
+):
     """Repeatability: each solve of a synthesis runs to its iteration limit
     (:data:`SOLVE_ITERS` per stage), its only clock the rest of the whole budget (a
     backstop), so the rounds do not depend on how fast the machine is while the budget lasts.
@@ -146,9 +148,8 @@ def test_every_solve_stops_by_its_iterations_so_a_loaded_machine_changes_nothing
 
     monkeypatch.setattr(cls, "plan", spy)
     budget = 600.0
-    plan = synthesize_schedule(
-        scenario_without(load_scenario(YARD)), [], SynthesisSettings(time_budget=budget)
-    )
+    tiny = scenario_without(load_scenario(write("tiny.yaml", TINY.format(T=10, t=5))))
+    plan = synthesize_schedule(tiny, [], SynthesisSettings(time_budget=budget))
     assert audit(plan).secure
     took = plan.metadata["synthesis"]["time_s"]
     assert [s for s, _ in seen][:2] == [False, True]  # the unsecured start, then secured
@@ -159,7 +160,7 @@ def test_every_solve_stops_by_its_iterations_so_a_loaded_machine_changes_nothing
     seen.clear()
     try:
         synthesize_schedule(
-            scenario_without(load_scenario(YARD)),
+            tiny,
             [],
             SynthesisSettings(time_budget=budget, max_rounds=1, solve_cap=20.0, solve_iters=5),
         )
