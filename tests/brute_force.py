@@ -30,17 +30,35 @@ class Deviation:
     verifier: str
 
 
+@dataclass(frozen=True)
+class EscortLeg:
+    """``robot`` away on an escort pair from ``depart`` to ``regroup``, its honest partner on
+    ``partner_track`` (positions at ``depart..regroup``): the monitor checks the robot within
+    ``d_max`` of the partner at every one of those steps (an independent copy of the rule)."""
+
+    robot: str
+    depart: int
+    regroup: int
+    partner_track: np.ndarray
+
+
 def monitor_checks(
-    plan: Plan, robot: str, deviations: Sequence[Deviation]
+    plan: Plan,
+    robot: str,
+    deviations: Sequence[Deviation],
+    escorts: Sequence[EscortLeg] = (),
 ) -> list[tuple[int, np.ndarray, float]]:
     """``(t, centre, radius)`` of every check the monitor makes of ``robot``: its planned
-    events except those strictly inside a deviation, and each deviation's departure and
-    regroup checks (within ``d_max`` of the verifier, honest, so at its planned position).
-    Radii are the accepted ones (:func:`secenv.plan.accepted`), as the monitor checks them."""
+    events except those strictly inside a deviation or escort, each deviation's departure and
+    regroup checks (within ``d_max`` of the verifier, honest, so at its planned position), and
+    each escort's check at every step from its departure to its regroup (within ``d_max`` of
+    the partner on its track). Radii are the accepted ones (:func:`secenv.plan.accepted`), as
+    the monitor checks them."""
     sc = plan.scenario
+    away = [(d.depart, d.regroup) for d in (*deviations, *escorts) if d.robot == robot]
     out = []
     for e in plan.robot(robot).events:
-        if any(d.depart < e.t < d.regroup for d in deviations if d.robot == robot):
+        if any(t0 < e.t < t1 for t0, t1 in away):
             continue
         c, r = plan.disk(robot, e)
         out.append((e.t, np.asarray(c, dtype=float), accepted(float(r))))
@@ -49,23 +67,31 @@ def monitor_checks(
             pv = plan.positions(d.verifier)
             out.append((d.depart, pv[d.depart], accepted(sc.d_max)))
             out.append((d.regroup, pv[d.regroup], accepted(sc.d_max)))
+    for g in escorts:
+        if g.robot == robot:
+            for k, c in enumerate(np.asarray(g.partner_track, dtype=float)):
+                out.append((g.depart + k, c, accepted(sc.d_max)))
     return sorted(out, key=lambda c: c[0])
 
 
 def grid_attack(
-    plan: Plan, robot: str, deviations: Sequence[Deviation] = (), h: float = 0.08
+    plan: Plan,
+    robot: str,
+    deviations: Sequence[Deviation] = (),
+    h: float = 0.08,
+    escorts: Sequence[EscortLeg] = (),
 ) -> tuple[int, np.ndarray] | None:
     """A step and grid point inside a forbidden region the compromised ``robot`` can visit
     without failing a check, or ``None``. Honest until ``attacker.from_time`` (on its route
-    then); taken over while away on a deviation, it is known to have left its route at the
-    departure step."""
+    then); taken over while away on a deviation or escort, it is known to have left its route
+    at the departure step."""
     sc = plan.scenario
     if not sc.attackable(robot):
         return None
     L = sc.step_length
     t_c = sc.attacker.from_time
     anchor_t = t_c
-    for d in deviations:
+    for d in (*deviations, *escorts):
         if d.robot == robot and d.depart < t_c < d.regroup:
             anchor_t = d.depart
     anchor = plan.positions(robot)[anchor_t]
@@ -74,7 +100,7 @@ def grid_attack(
     ys = np.arange(y0, y1 + 1e-9, h)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    checks = [c for c in monitor_checks(plan, robot, deviations) if c[0] > anchor_t]
+    checks = [c for c in monitor_checks(plan, robot, deviations, escorts) if c[0] > anchor_t]
     if not checks:
         return None
     t_end = checks[-1][0]

@@ -347,10 +347,11 @@ class BatchedEnv:
         """``missing`` (the robots the robots policy left to the defender) with every member of
         an escort pair added: the escort certificate (:class:`secenv.runtime.Escort`) assumes the
         honest member drives its certified track at every step, so a robots policy may not steer
-        either member while the pair is away (the defender drives them; the attacker still drives
-        its own robot). Without this, a trainer could walk the honest member to a forbidden
-        region's edge with its compromised partner beside it, undetected (red team, 2026-12-22;
-        ``tests/defenders/test_escort.py``)."""
+        either member while the pair is away (the environment drives both on their tracks,
+        :meth:`secenv.sim.core.SimCore.escort_commands`, whatever the defender commands; the
+        attacker still drives its own robot). Without this, a trainer could walk the honest
+        member to a forbidden region's edge with its compromised partner beside it, undetected
+        (red team, 2026-12-22; ``tests/defenders/test_escort.py``)."""
         ew = st.escort_with
         if ew.shape != (self.batch_size, self.n) or not np.count_nonzero(escorted := ew >= 0):
             return missing
@@ -378,6 +379,8 @@ class BatchedEnv:
                 nominal = self._defend(self.defender, st, nominal, acted)
             if ra is not None and missing is not None:
                 nominal = np.where(missing[..., None], nominal, ra)
+        if (escorted := self.core.escort_commands(st)) is not None:
+            nominal = np.where(escorted[0][..., None], escorted[1], nominal)
         if self.cbf_filter is not None:  # None exactly when cbf=False
             u, info = self.cbf_filter.certify(st, nominal)
             intervened, infeasible = info.intervened, info.infeasible
@@ -759,6 +762,7 @@ def _scatter(state: SimState, idx: NDArray[np.int64], fresh: SimState) -> None:
     fresh_rows = idx.tolist()
     for k, i in enumerate(fresh_rows):
         state.deviations[i] = fresh.deviations[k]
+        state.escorts[i] = fresh.escorts[k]
     reset_rows = set(fresh_rows)
     state.pending = [a for a in state.pending if a.batch not in reset_rows]
     old, new = state.tasks, fresh.tasks

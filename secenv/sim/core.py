@@ -32,6 +32,10 @@ from secenv.sim.monitor import Alarm, Failures, check_events
 from secenv.sim.seeding import normalize_seeds, seed_uniform
 from secenv.sim.tasks import TaskState, sample_tasks, update_tasks
 
+#: How far (m) an escort track's first position may lie from its robot's known position (the
+#: certificate's disks are centred on the tracks; a defender passes the position itself).
+START_TOL = 1e-9
+
 
 @dataclass
 class SimState:
@@ -59,6 +63,9 @@ class SimState:
     escort_with: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     #: per entry, every deviation granted in the episode (the realized chains' changes)
     deviations: list[list[Deviation]] = field(default_factory=list)
+    #: per entry, the escort pairs granted in the episode, with their certified tracks (the
+    #: environment drives the members on them: :meth:`SimCore.escort_commands`)
+    escorts: list[list[Escort]] = field(default_factory=list)
     #: failed departure checks of this step, reported with the step's alarms
     pending: list[Alarm] = field(default_factory=list)
 
@@ -218,6 +225,7 @@ class SimCore:
             regroup_with=regroup_with,
             escort_with=escort_with,
             deviations=[[] for _ in range(b)],
+            escorts=[[] for _ in range(b)],
         )
         self._monitor(state)  # the start events at t = 0
         update_tasks(state.tasks, state.pos, state.t)
@@ -314,15 +322,29 @@ class SimCore:
         each checking the other at the departure, at every step of the excursion and at the
         regroup (an *escort pair*, :class:`secenv.runtime.Escort`). ``ValueError`` for a
         request the episode's rules refuse (either robot away or checking an away team-mate's
-        regroup) or :func:`secenv.runtime.escort_problems` cannot certify. The departure check
-        runs as in :meth:`deviate`: apart by more than ``d_max``, each honest one raises a
-        ``departure`` alarm on the other and both stay on their plans (``False``)."""
+        regroup, or a track that does not start where its robot is as the CE knows it: an
+        honest robot where it is, the compromised one, once the attacker has driven it, where
+        it claims to be, its plan) or :func:`secenv.runtime.escort_problems` cannot certify.
+        The departure check runs as in :meth:`deviate`: apart by more than ``d_max``, each
+        honest one raises a ``departure`` alarm on the other and both stay on their plans
+        (``False``). Granted, the pair is kept with its tracks in ``state.escorts``: the
+        certificate holds for the honest member on its track, so the environment drives both
+        members on theirs (:meth:`escort_commands`), whatever a defender or a robots policy
+        commands."""
         t = int(state.t[entry])
         ids = self.robot_ids
         regroup = t + len(track_a) - 1
         away, checking = self.busy(state, entry)
         if away[a] or away[b] or checking[a] or checking[b]:
             raise ValueError(f"{ids[a]} and {ids[b]} must both be on their routes to escort")
+        lying = int(state.compromised[entry]) if state.engaged[entry] else -1
+        for r, tr in ((a, track_a), (b, track_b)):
+            known = self.reference[r, t] if r == lying else state.pos[entry, r]
+            start = np.asarray(tr, dtype=np.float64)[:1]
+            if start.shape != (1, 2) or float(np.linalg.norm(start[0] - known)) > START_TOL:
+                raise ValueError(
+                    f"the track of {ids[r]} must start at {ids[r]}'s position at t={t}"
+                )
         history = [d for d in state.deviations[entry] if d.robot in (ids[a], ids[b])]
         problems = escort_problems(
             self.deviation_table, a, b, t, regroup, track_a, track_b, history
@@ -348,9 +370,39 @@ class SimCore:
             state.regroup_at[entry, r] = regroup
             state.regroup_with[entry, r] = v
             state.escort_with[entry, r] = v
-        e = Escort(ids[a], ids[b], t, regroup, np.asarray(track_a), np.asarray(track_b))
+        e = Escort(
+            ids[a],
+            ids[b],
+            t,
+            regroup,
+            np.array(track_a, dtype=np.float64),
+            np.array(track_b, dtype=np.float64),
+        )
         state.deviations[entry].extend(e.deviations())
+        state.escorts[entry].append(e)
         return True
+
+    def escort_commands(
+        self, state: SimState
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]] | None:
+        """``(members, u)``: the robots away on an escort pair now ``(B, N)`` and, for them, the
+        commands ``(B, N, 2)`` that put each on its certified track at the next step (the
+        tracks of :meth:`escort`; zero elsewhere). ``None`` when no pair is away."""
+        ew = state.escort_with
+        if ew.shape != state.pos.shape[:2] or not np.count_nonzero(members := ew >= 0):
+            return None
+        u = np.zeros(state.pos.shape)
+        index = {r: k for k, r in enumerate(self.robot_ids)}
+        for bi in np.flatnonzero(members.any(axis=1)):
+            t = int(state.t[bi])
+            for e in state.escorts[bi]:
+                if not e.depart <= t < e.regroup:
+                    continue
+                for rid, track in ((e.a, e.track_a), (e.b, e.track_b)):
+                    r = index[rid]
+                    if members[bi, r]:
+                        u[bi, r] = (track[t - e.depart + 1] - state.pos[bi, r]) / self.step_length
+        return members, u
 
     def busy(self, state: SimState, entry: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         """``(away, checking)`` ``(N,)`` in batch entry ``entry``: the robots deviating now, and

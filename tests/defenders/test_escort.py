@@ -88,37 +88,74 @@ def test_pair_visit_keeps_the_pair_within_d_max_and_the_certificate_checks_it(wo
     assert escort_problems(table, a, b, t_d, t_r, ta[::-1], tb)
 
 
-def _trainer_walks_the_partner_out(plan, seeds=tuple(range(16))):
-    """The red team's attack (2026-12-22): once the pair is away, a robots policy (a trainer)
-    drives the honest member robot_1_2 at full speed to 0.1 m short of the nearest
-    forbidden region, and the compromised robot_1_1 stays within 0.95 d_max of the honest
-    member's next (filtered) position, on the region's side, then hugs it back. Without the
-    env's rule it intruded undetected in the episode of seed 3 of these 16."""
+def _toward_region(st, b, polys, step):
+    """The honest member robot_1_2's stray command: full speed to 0.1 m short of the nearest
+    forbidden region, and the unit normal towards it."""
+    ph = st.pos[b, 1]
+    q = min((p.closest_point(ph[None])[0] for p in polys), key=lambda q: np.linalg.norm(q - ph))
+    n_in = (q - ph) / max(float(np.linalg.norm(q - ph)), 1e-12)
+    v = (q - 0.1 * n_in - ph) / step
+    return v / max(float(np.linalg.norm(v)), 1.0), n_in
+
+
+def _away(st):
+    """Entries whose pair (robot_1_1, robot_1_2) is away, past its departure step."""
+    return np.flatnonzero((st.escort_with[:, 0] == 1) & (st.depart_at[:, 0] < st.t))
+
+
+class _StrayingDefender:
+    """``assign-escort`` that, once a pair is away, commands the honest member robot_1_2 off its
+    certified track, to a forbidden region's edge (a custom or faulty defender)."""
+
+    def __init__(self, plan):
+        from secenv.defenders.policy import AssignmentDefender
+
+        self.inner = AssignmentDefender(plan, escort=True)
+        sc = plan.scenario
+        self.polys, self.step = sc.forbidden_polygons(), sc.step_length
+
+    def reset(self):
+        self.inner.reset()
+
+    @property
+    def decisions(self):
+        return self.inner.decisions
+
+    def commands(self, core, state, nominal):
+        out = self.inner.commands(core, state, nominal)
+        for b in _away(state):
+            out.commands[b, 1] = _toward_region(state, b, self.polys, self.step)[0]
+        return out
+
+
+def _trainer_walks_the_partner_out(plan, seeds=tuple(range(16)), via="trainer"):
+    """The red team's attack (2026-12-22): once the pair is away, a robots policy (a trainer;
+    ``via="defender"``: the defender itself, :class:`_StrayingDefender`) drives the honest
+    member robot_1_2 at full speed to 0.1 m short of the nearest forbidden region, and the
+    compromised robot_1_1 stays within 0.95 d_max of the honest member's next (filtered)
+    position if it obeyed, on the region's side, then hugs it back. Without the env's rule it
+    intruded undetected in the episode of seed 3 of these 16."""
     sc = plan.scenario
     d, step = sc.d_max, sc.step_length
     polys = sc.forbidden_polygons()
-    env = BatchedEnv(
-        plan=plan, batch_size=len(seeds), defender="assign-escort", compromised="robot_1_1"
-    )
+    defender = _StrayingDefender(plan) if via == "defender" else "assign-escort"
+    env = BatchedEnv(plan=plan, batch_size=len(seeds), defender=defender, compromised="robot_1_1")
     env.reset(list(seeds))
     b_n, n = env.batch_size, env.n
     inside = np.zeros(b_n, bool)
     while not (env.state.t >= env.T).all():
         st = env.state
-        ra = np.full((b_n, n, 2), np.nan)
+        ra = np.full((b_n, n, 2), np.nan) if via == "trainer" else None
         aa = np.zeros((b_n, 3))
         aa[:, 2] = -1.0
-        for b in np.flatnonzero((st.escort_with[:, 0] == 1) & (st.depart_at[:, 0] < st.t)):
+        for b in _away(st):
             t, t_r = int(st.t[b]), int(st.regroup_at[b, 0])
             ph, pc = st.pos[b, 1], st.pos[b, 0]
-            q = min(
-                (p.closest_point(ph[None])[0] for p in polys), key=lambda q: np.linalg.norm(q - ph)
-            )
-            n_in = (q - ph) / max(float(np.linalg.norm(q - ph)), 1e-12)
-            v = (q - 0.1 * n_in - ph) / step
-            ra[b, 1] = v / max(float(np.linalg.norm(v)), 1.0)
+            stray, n_in = _toward_region(st, b, polys, step)
+            if ra is not None:
+                ra[b, 1] = stray
             uh = np.zeros((b_n, n, 2))
-            uh[b, 1] = ra[b, 1]
+            uh[b, 1] = stray
             nh = ph + step * env.cbf_filter.certify(st, uh)[0][b, 1]
             back = (
                 np.linalg.norm(pc - env.core.reference[1, t_r]) + step <= step * (t_r - t) + 0.9 * d
@@ -134,10 +171,103 @@ def _trainer_walks_the_partner_out(plan, seeds=tuple(range(16))):
 
 def test_a_robots_policy_cannot_steer_an_escort_member(world, monkeypatch):
     """The certificate assumes the honest member is on its track: the env ignores the robots
-    policy for both members while the pair is away. Mutation: without that, the trainer walks
-    the honest member to a region's edge and its compromised partner intrudes undetected."""
+    policy for both members while the pair is away and drives them on their tracks. Mutation:
+    without both, the trainer walks the honest member to a region's edge and its compromised
+    partner intrudes undetected."""
     out, honest_alarm = _trainer_walks_the_partner_out(world)
     assert not out.undetected.any() and not honest_alarm.any()
     monkeypatch.setattr(BatchedEnv, "_escorts_keep_their_tracks", lambda self, st, missing: missing)
+    monkeypatch.setattr(SimCore, "escort_commands", lambda self, state: None)
     out, _ = _trainer_walks_the_partner_out(world)
     assert out.undetected.any()
+
+
+def test_the_env_drives_escort_members_on_their_tracks_whatever_the_defender_commands(
+    world, monkeypatch
+):
+    """The certificate is about the tracks ``SimCore.escort`` certified: the env drives both
+    members on them (``SimCore.escort_commands``), so a defender that commands the honest member
+    elsewhere cannot open the red team's hole. Mutation: without that, the compromised partner
+    intrudes undetected."""
+    out, honest_alarm = _trainer_walks_the_partner_out(world, via="defender")
+    assert not out.undetected.any() and not honest_alarm.any()
+    monkeypatch.setattr(SimCore, "escort_commands", lambda self, state: None)
+    out, _ = _trainer_walks_the_partner_out(world, via="defender")
+    assert out.undetected.any()
+
+
+def test_escort_members_are_on_their_certified_tracks_at_every_step(world):
+    env = BatchedEnv(plan=world, batch_size=8, defender="assign-escort", compromised=None)
+    out = env.reset(list(range(8)))
+    on_track = []
+    while not out.done.all():
+        out = env.step(None, None)
+        st = env.state
+        for b, escorts in enumerate(st.escorts):
+            t = int(st.t[b])
+            for e in escorts:
+                if e.depart <= t <= e.regroup:
+                    for rid, track in ((e.a, e.track_a), (e.b, e.track_b)):
+                        r = env.core.robot_ids.index(rid)
+                        on_track.append(np.linalg.norm(st.pos[b, r] - track[t - e.depart]))
+    assert on_track and max(on_track) < 1e-9
+
+
+def test_an_escort_track_must_start_where_its_robot_is(world):
+    env = BatchedEnv(plan=world, batch_size=1, defender=None, compromised=None)
+    env.reset([0])
+    core, st = env.core, env.state
+    ids = core.robot_ids
+    a, b = ids.index("robot_1_1"), ids.index("robot_1_2")
+    rules, T = core.compiled.deviation, core.horizon
+    t_d = next(t for t in range(T) if rules.together[a, b, t])
+    while int(st.t[0]) < t_d:
+        env.step(None, None)
+    t_r = next(t for t in range(t_d + 1, T + 1) if rules.together[a, b, t])
+    ta, tb = (core.reference[r, t_d : t_r + 1].copy() for r in (a, b))
+    shifted = ta.copy()
+    shifted[0] += 1e-6  # the certificate's first disks would be centred off the robot
+    with pytest.raises(ValueError, match="must start at"):
+        core.escort(st, 0, a, b, shifted, tb)
+    assert core.escort(st, 0, a, b, ta, tb)
+    kept = st.escorts[0][-1]
+    assert kept.track_a is not ta and np.array_equal(kept.track_a, ta)
+
+
+def test_certified_escorts_leave_no_attack_a_grid_search_finds(world):
+    """Independent reference (``tests.brute_force``, written from the monitor's rules): for
+    every escort pair ``assign-escort`` granted in 12 honest episodes, either member taken over
+    finds no grid path into a forbidden region that passes its realized checks (its planned
+    events, its deviations, and the escort's per-step checks around the partner's track).
+    Mutation: the same escorts read as plain deviations (no per-step check) leave one."""
+    from tests import brute_force as bf
+
+    env = BatchedEnv(plan=world, batch_size=12, defender="assign-escort", compromised=None)
+    out = env.reset(list(range(12)))
+    while not out.done.all():
+        out = env.step(None, None)
+    st = env.state
+    checked = 0
+    mutated = 0
+    for b, escorts in enumerate(st.escorts):
+        for j in {r for e in escorts for r in (e.a, e.b)}:
+            mine = [g for g in escorts if j in (g.a, g.b)]
+            spans = {(g.depart, g.regroup) for g in mine}
+            # j's single-robot deviations of the episode (an escort records one per member)
+            devs = [
+                bf.Deviation(d.robot, d.depart, d.regroup, d.verifier)
+                for d in st.deviations[b]
+                if d.robot == j and (d.depart, d.regroup) not in spans
+            ]
+            legs = [
+                bf.EscortLeg(j, g.depart, g.regroup, g.track_b if g.a == j else g.track_a)
+                for g in mine
+            ]
+            assert bf.grid_attack(world, j, devs, escorts=legs) is None, (b, j)
+            plain = devs + [
+                bf.Deviation(j, g.depart, g.regroup, g.b if g.a == j else g.a) for g in mine
+            ]
+            mutated += bf.grid_attack(world, j, plain) is not None
+            checked += 1
+    assert checked >= 4, checked
+    assert mutated > 0
