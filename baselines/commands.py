@@ -88,12 +88,21 @@ class Demo:
             default=400_000,
             help="PPO training steps per plan (0: no PPO column)",
         )
+        parser.add_argument(
+            "--strike-decisions",
+            type=int,
+            default=0,
+            help="plain PPO with the strike action (row ppo-strike): training decisions per "
+            "plan, 4096 = one PPO update (0, the default: no row)",
+        )
 
     def run(self, args: argparse.Namespace) -> int:
         """Audit the shipped plans, then evaluate them against the scripted attackers."""
         out = check_dir(args.out, "output folder (--out)")
-        if args.episodes < 1 or args.ppo_steps < 0:
-            raise InputError("--episodes must be at least 1 and --ppo-steps at least 0")
+        if args.episodes < 1 or args.ppo_steps < 0 or args.strike_decisions < 0:
+            raise InputError(
+                "--episodes must be at least 1, --ppo-steps and --strike-decisions at least 0"
+            )
         with run_folder(out, "output folder (--out)"):  # one run writes it at a time
             return self._run(args, out)
 
@@ -127,6 +136,8 @@ class Demo:
             # filter, no aim prior: docs/results/attackers.md, issue 31 item 3)
             factories["ppo"] = _demo_ppo(plans, args.ppo_steps, out / "ppo")
             factories["ppo-plain"] = _demo_ppo(plans, args.ppo_steps, out / "ppo-plain", True)
+        if args.strike_decisions > 0:
+            factories["ppo-strike"] = _demo_strike(plans, args.strike_decisions, out / "ppo-strike")
         print(
             f"[{len(DEMO_PLANS) + 1}/{len(DEMO_PLANS) + 1}] plans x attackers, "
             f"{args.episodes} episodes per cell:"
@@ -158,6 +169,49 @@ def _demo_ppo(plans: dict[str, Plan], steps: int, out: Path, plain: bool = False
         curve = learning_curve(out / name, episodes=200)
         print(f"  learning curve (checkpoints vs the oracle, 200 episodes each): {curve}")
     return PPOFactory(models)
+
+
+def _demo_strike(plans: dict[str, Plan], decisions: int, out: Path):
+    """Plain SB3 PPO (every hyperparameter SB3's default, seed 0) per plan on the env's
+    strike action (the lean a choice, the return always on, the one-decision curriculum, the
+    relative view at ``attacker_view=1``: ``docs/results/attackers.md``, "Plain PPO with lean
+    and return"); a factory handing each plan its model as a matrix attacker
+    (:mod:`baselines.attackers.strike_policy`)."""
+    import time
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from baselines.attackers.strike_policy import StrikeFactory
+    from secenv.env.attacker import AttackerVecEnv
+
+    torch.set_num_threads(1)
+    always, components = ("return",), ("lean",)
+    models = {}
+    for name, plan in plans.items():
+        t0 = time.perf_counter()
+        env = AttackerVecEnv(
+            2,
+            plan=plan,
+            seed=0,
+            attacker_action="strike",
+            strike_start="one_decision",
+            strike_always=always,
+            strike_components=components,
+            observation="relative",
+            attacker_view=1,
+        )
+        model = PPO("MlpPolicy", env, seed=0, verbose=0)
+        model.learn(decisions)
+        path = out / name / "model.zip"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+        models[plan.digest()] = str(path)
+        print(
+            f"trained plain PPO with the strike action on {name} ({decisions} decisions, "
+            f"seed 0, SB3 defaults): {time.perf_counter() - t0:.0f} s"
+        )
+    return StrikeFactory(models, view=1, always=always, components=components)
 
 
 TRAIN = Train()

@@ -57,7 +57,8 @@ def test_show_scenario_and_plan(tmp_path):
 
 
 def test_demo_writes_its_outputs(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--episodes", "40", "--ppo-steps", "1024"]) == 0
+    args = ["--episodes", "40", "--ppo-steps", "1024", "--strike-decisions", "0"]
+    assert main(["demo", "--out", str(tmp_path), *args]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     for plan in ("thesis_4_5_1_admm", "thesis_4_5_1_admm_unsecured", "thesis_4_5_1_naive"):
         assert {f"{plan}.audit.txt", f"{plan}.audit.json", f"{plan}.png"} <= names
@@ -70,6 +71,22 @@ def test_demo_writes_its_outputs(tmp_path, capsys):
     assert "| thesis_4_5_1_admm | ppo | 40 | 0.0%" in matrix  # nothing gets through
     assert "| thesis_4_5_1_admm | ppo-plain | 40 | 0.0%" in matrix  # the plain learner's row
     assert "| thesis_4_5_1_admm_unsecured | ppo-plain | 40 |" in matrix
+
+
+@pytest.mark.slow
+def test_demo_has_a_plain_ppo_strike_row(tmp_path):
+    """make demo's plain PPO row with the strike action (4,096 decisions per plan, SB3
+    defaults): the naive plan's attack found, nothing through the secured plan."""
+    args = ["--episodes", "300", "--ppo-steps", "0", "--strike-decisions", "4096"]
+    assert main(["demo", "--out", str(tmp_path), *args]) == 0
+    rows = {
+        line.split("|")[1].strip(): line.split("|")
+        for line in (tmp_path / "matrix.md").read_text().splitlines()
+        if "| ppo-strike |" in line
+    }
+    assert set(rows) == {"thesis_4_5_1_admm", "thesis_4_5_1_admm_unsecured", "thesis_4_5_1_naive"}
+    assert rows["thesis_4_5_1_admm"][4].strip() == "0.0%"
+    assert float(rows["thesis_4_5_1_naive"][4].strip().rstrip("%")) > 20.0
 
 
 TINY = """
