@@ -610,7 +610,7 @@ def test_a_solver_failure_stays_exit_3_when_its_last_iterate_cannot_be_kept(
 
     monkeypatch.setattr(cli_plan, "atomic_write_text", no_space)
     out = tmp_path / "p.json"
-    code = main(["plan", "thesis_4_5_1", "--max-iter", "1", "-o", str(out)])
+    code = main(["plan", "thesis_4_5_1", "--planner", "admm", "--max-iter", "1", "-o", str(out)])
     err = capsys.readouterr().err
     assert code == 3, err
     assert "no convergence" in err and "the last iterate was not kept: cannot write" in err
