@@ -385,22 +385,25 @@ class SimCore:
     def escort_commands(
         self, state: SimState
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]] | None:
-        """``(members, u)``: the robots away on an escort pair now ``(B, N)`` and, for them, the
-        commands ``(B, N, 2)`` that put each on its certified track at the next step (the
-        tracks of :meth:`escort`; zero elsewhere). ``None`` when no pair is away."""
+        """``(members, u)``: the robots away on an escort pair now whose pair is kept in
+        ``state.escorts`` ``(B, N)`` and, for them, the commands ``(B, N, 2)`` that put each on
+        its certified track at the next step (the tracks of :meth:`escort`; zero elsewhere).
+        ``None`` when no pair is away."""
         ew = state.escort_with
-        if ew.shape != state.pos.shape[:2] or not np.count_nonzero(members := ew >= 0):
+        if ew.shape != state.pos.shape[:2] or not np.count_nonzero(away := ew >= 0):
             return None
+        members = np.zeros_like(away)
         u = np.zeros(state.pos.shape)
         index = {r: k for k, r in enumerate(self.robot_ids)}
-        for bi in np.flatnonzero(members.any(axis=1)):
+        for bi in np.flatnonzero(away.any(axis=1)):
             t = int(state.t[bi])
-            for e in state.escorts[bi]:
+            for e in state.escorts[bi] if bi < len(state.escorts) else ():
                 if not e.depart <= t < e.regroup:
                     continue
                 for rid, track in ((e.a, e.track_a), (e.b, e.track_b)):
                     r = index[rid]
-                    if members[bi, r]:
+                    if away[bi, r]:
+                        members[bi, r] = True
                         u[bi, r] = (track[t - e.depart + 1] - state.pos[bi, r]) / self.step_length
         return members, u
 
